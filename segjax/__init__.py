@@ -1,0 +1,36 @@
+"""segjax: segregation of size-bidisperse granular mixtures in quasi-2D bounded heaps.
+
+The forward model of Schlick, Fan, Umbanhowar, Ottino & Lueptow (Phys. Fluids 2015): control
+parameters → kinematic laws (S, δ, D) → (Λ, Pe) → a conservative steady march over the flowing
+layer → the deposit c(x, −1) and Danckwerts' intensity of segregation I_d. Float64 by default.
+"""
+
+import os as _os
+
+import jax as _jax
+
+if _os.environ.get("SEGJAX_ENABLE_X64", "1") != "0":
+    _jax.config.update("jax_enable_x64", True)
+
+from ._constants import CONSTANT_NAMES as CONSTANT_NAMES
+from ._constants import GRAVITY as GRAVITY
+from ._constants import PAPER_CONSTANTS as PAPER_CONSTANTS
+from ._constants import ScalingConstants as ScalingConstants
+from ._flow import column_geometry as column_geometry
+from ._grid import Grid as Grid
+from ._intensity import intensity_from_profile as intensity_from_profile
+from ._intensity import intensity_of_segregation as intensity_of_segregation
+from ._intensity import quadrature_weights as quadrature_weights
+from ._kinematics import DEFAULT_HEAP_ANGLE_DEG as DEFAULT_HEAP_ANGLE_DEG
+from ._kinematics import Kinematics as Kinematics
+from ._kinematics import dimensionless as dimensionless
+from ._kinematics import flow_rate_from_mass_feed as flow_rate_from_mass_feed
+from ._kinematics import flow_rate_from_rise_velocity as flow_rate_from_rise_velocity
+from ._kinematics import kinematics as kinematics
+from ._kinematics import rise_velocity_from_flow_rate as rise_velocity_from_flow_rate
+from ._solve import Solution as Solution
+from ._solve import SolveStatus as SolveStatus
+from ._solve import intensity as intensity
+from ._solve import solve as solve
+
+__version__ = "0.1.0"

@@ -1,0 +1,115 @@
+"""The discretisation: grid sizes, x grading, time-like scheme, iteration count, dtype.
+
+Everything here is static (hashable): a change of grid compiles a new solver, a change of
+Λ, Pe, c0 or the scaling constants does not.
+
+Why the x grid is graded towards the feed and not the end wall: the uniform inlet column does
+not satisfy the zero-flux conditions, so the deposit departs from c0 like √x. With x = ξ²
+(ξ uniform) that departure is smooth in ξ and the march keeps its order. The end wall
+(u → 0) is no singularity for the implicit march: its last step is a steady 1D solve.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from ._validate import check_choice, check_positive_int
+
+SCHEMES = ("crank_nicolson", "backward_euler")
+GRADINGS = ("quadratic", "cosine", "uniform")
+DTYPES = ("float64", "float32")
+
+
+@dataclasses.dataclass(frozen=True)
+class Grid:
+    """Discretisation of the steady march (static: hashable, compiled into the solver).
+
+    Attributes:
+        num_x: number of steps in x (x stations: num_x + 1).
+        num_z: number of intervals in z (nodes: num_z + 1).
+        newton_iterations: fixed Newton iterations per step (3 leave ≲ 1e-12 in I_d).
+        scheme: ``"crank_nicolson"`` (second order) or ``"backward_euler"`` (first order,
+            L-stable, bounded).
+        safeguard: with Crank–Nicolson, redo a step with backward Euler when the CN column
+            leaves [0, 1] or its Newton iteration has not converged. This is what keeps sharp
+            moving fronts (Λ·Pe ≳ 100) bounded; on smooth cases no step is redone.
+        startup_steps: the first steps taken with backward Euler (Rannacher start-up): the
+            uniform inlet column violates the boundary conditions, and CN would carry that
+            incompatibility as an undamped oscillation. The x = ξ² steps there are O(num_x⁻²)
+            long, so the order is kept.
+        grading: ``"quadratic"`` (x = ξ², fine near the feed) or ``"uniform"``.
+        dtype: ``"float64"`` (default) or ``"float32"``.
+    """
+
+    num_x: int = 96
+    num_z: int = 48
+    newton_iterations: int = 3
+    scheme: str = "crank_nicolson"
+    safeguard: bool = True
+    startup_steps: int = 2
+    grading: str = "quadratic"
+    dtype: str = "float64"
+
+    def __post_init__(self):
+        check_positive_int("num_x", self.num_x)
+        check_positive_int("num_z", self.num_z)
+        if self.num_z < 2:
+            raise ValueError(f"num_z must be an integer >= 2; got {self.num_z!r}")
+        check_positive_int("newton_iterations", self.newton_iterations)
+        check_choice("scheme", self.scheme, SCHEMES)
+        check_choice("grading", self.grading, GRADINGS)
+        check_choice("dtype", self.dtype, DTYPES)
+        if isinstance(self.startup_steps, bool) or not isinstance(self.startup_steps, int) \
+                or self.startup_steps < 0:
+            raise ValueError(f"startup_steps must be an integer >= 0; got {self.startup_steps!r}")
+        if not isinstance(self.safeguard, bool):
+            raise ValueError(f"safeguard must be True or False; got {self.safeguard!r}")
+
+    # -- presets ------------------------------------------------------------------------------
+    @classmethod
+    def default(cls) -> Grid:
+        """The default grid: |ΔI_d| ≤ 1e-3 over the paper's physical range (Λ·Pe ≈ 10–40)."""
+        return cls()
+
+    @classmethod
+    def accurate(cls) -> Grid:
+        """A fine grid: ≲ 1e-6 in I_d on smooth cases, ≲ 1e-3 up to (Λ, Pe) = (10, 1000)."""
+        return cls(num_x=1024, num_z=384)
+
+    @classmethod
+    def for_tolerance(cls, tolerance: float) -> Grid:
+        """A grid whose I_d error on the paper's physical range is about ``tolerance``.
+
+        The scheme is second order in both directions, so the error scales like
+        (num_x⁻² + num_z⁻²); the default grid's measured ≈ 1e-4 sets the constant.
+        """
+        if not (isinstance(tolerance, (int, float)) and 0 < tolerance < 1):
+            raise ValueError(f"tolerance must be a number in (0, 1); got {tolerance!r}")
+        refine = max(1.0, math.sqrt(1e-4 / tolerance))
+        return cls(num_x=int(math.ceil(96 * refine)), num_z=int(math.ceil(48 * refine)))
+
+    def coarsened(self) -> Grid:
+        """The same scheme on half the resolution (for Richardson error estimates)."""
+        return dataclasses.replace(self, num_x=max(2, self.num_x // 2), num_z=max(2, self.num_z // 2))
+
+    # -- derived arrays (NumPy float64, made at trace time) -----------------------------------
+    def x_stations(self) -> np.ndarray:
+        """The num_x + 1 stations 0 = x_0 < … < x_N = 1."""
+        xi = np.linspace(0.0, 1.0, self.num_x + 1)
+        if self.grading == "quadratic":
+            return xi**2
+        if self.grading == "cosine":
+            return 1.0 - np.cos(0.5 * np.pi * xi)
+        return xi
+
+    def distance_to_wall(self) -> np.ndarray:
+        """1 − x at the stations, computed without cancellation near x = 1."""
+        xi = np.linspace(0.0, 1.0, self.num_x + 1)
+        if self.grading == "quadratic":
+            return (1.0 - xi) * (1.0 + xi)
+        if self.grading == "cosine":
+            return np.cos(0.5 * np.pi * xi)
+        return 1.0 - xi

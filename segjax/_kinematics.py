@@ -1,0 +1,178 @@
+"""From control parameters to the kinematic parameters (S, δ, D) and to (Λ, Pe).
+
+Control parameters (SI units): small and large particle diameters d_s, d_l (m), the 2D flow
+rate q (m²/s) and the flowing-layer length L (m). With d̄ = (d_s + d_l)/2, R = d_l/d_s and
+Q = q / sqrt(g d̄³) (eqs. 8–10 of the paper):
+
+    |S| = C_S d_s ln R,    δ = C_δ d̄ Q^{β_δ},    D = C_D sqrt(g d̄³) (d̄/δ)² Q^{β_D}
+
+and the two groups of the transport equation (eq. 5):
+
+    Λ  = |S| L / δ²        (advection time / segregation time)
+    Pe = 2 q δ / (D L)     (diffusion time / advection time)
+
+The flow rate comes from the rise velocity of the heap, or from a mass feed (eq. 4):
+
+    q = v_r L cos α = ṁ L cos α / (ρ f T W).
+
+Every function here is plain ``jax.numpy``: it accepts arrays, and ``jit``, ``vmap`` and
+``grad`` pass through it (also with respect to the :class:`ScalingConstants`).
+"""
+
+from __future__ import annotations
+
+import warnings
+from typing import NamedTuple
+
+import jax.numpy as jnp
+import numpy as np
+
+from ._constants import GRAVITY, PAPER_CONSTANTS, ScalingConstants
+from ._validate import check_positive, check_range, concrete
+
+DEFAULT_HEAP_ANGLE_DEG = 24.0
+"""Default heap angle α in degrees: the inclination of the DEM bottom wall, which the paper
+calls similar to the dynamic angle of repose of glass beads (the experiments give none)."""
+
+SIZE_RATIO_VALIDATED = 3.0
+"""Largest R = d_l/d_s for which the percolation law (eq. 8) was validated."""
+
+
+class Kinematics(NamedTuple):
+    """Kinematic parameters of the flowing layer, SI units.
+
+    Attributes:
+        S: percolation length |S|, m.
+        delta: flowing-layer depth δ, m.
+        D: diffusion coefficient, m²/s.
+    """
+
+    S: jnp.ndarray
+    delta: jnp.ndarray
+    D: jnp.ndarray
+
+
+def _check_sizes(d_s, d_l):
+    check_positive("d_s", d_s, "m")
+    check_positive("d_l", d_l, "m")
+    ds, dl = concrete(d_s), concrete(d_l)
+    if ds is None or dl is None:
+        return
+    ratio = np.broadcast_to(dl / ds, np.broadcast_shapes(ds.shape, dl.shape))
+    if np.any(ratio < 1.0):
+        raise ValueError(
+            "d_l must be at least d_s (d_l is the large diameter); got d_s = "
+            f"{float(np.ravel(np.broadcast_to(ds, ratio.shape))[np.argmin(ratio)]):g} m, "
+            f"d_l = {float(np.ravel(np.broadcast_to(dl, ratio.shape))[np.argmin(ratio)]):g} m"
+        )
+    if np.any(ratio > SIZE_RATIO_VALIDATED):
+        warnings.warn(
+            f"size ratio R = d_l/d_s = {float(np.max(ratio)):.3g} is above "
+            f"{SIZE_RATIO_VALIDATED:g}: the percolation law |S| = C_S d_s ln R (eq. 8) was "
+            "validated for 1/3 < R < 3 and is extrapolated here",
+            stacklevel=3,
+        )
+
+
+def kinematics(d_s, d_l, q, constants: ScalingConstants | None = None, g=GRAVITY) -> Kinematics:
+    """Percolation length |S|, layer depth δ and diffusion coefficient D (eqs. 8–10).
+
+    Args:
+        d_s: small-particle diameter, m.
+        d_l: large-particle diameter, m (≥ d_s; R = d_l/d_s = 1 gives S = 0).
+        q: 2D volumetric flow rate per unit width, m²/s.
+        constants: the scaling constants; the paper's by default.
+        g: gravitational acceleration, m/s².
+
+    Returns:
+        :class:`Kinematics` ``(S, delta, D)`` in m, m, m²/s, broadcast over the inputs.
+    """
+    _check_sizes(d_s, d_l)
+    check_positive("q", q, "m^2/s")
+    check_positive("g", g, "m/s^2")
+    c = PAPER_CONSTANTS if constants is None else constants
+    d_s, d_l, q, g = (jnp.asarray(a, dtype=float) for a in (d_s, d_l, q, g))
+    d_mean = 0.5 * (d_s + d_l)
+    velocity_scale = jnp.sqrt(g * d_mean**3)  # sqrt(g d̄³), m²/s
+    flow_number = q / velocity_scale  # Q, dimensionless
+    S = c.C_S * d_s * jnp.log(d_l / d_s)
+    delta = c.C_delta * d_mean * flow_number**c.beta_delta
+    D = c.C_D * velocity_scale * (d_mean / delta) ** 2 * flow_number**c.beta_D
+    return Kinematics(S=S, delta=delta, D=D)
+
+
+def dimensionless(d_s, d_l, q, L, constants: ScalingConstants | None = None, g=GRAVITY):
+    """The segregation number Λ = |S| L / δ² and the Péclet number Pe = 2 q δ / (D L).
+
+    Args:
+        d_s, d_l: particle diameters, m.
+        q: 2D flow rate, m²/s.
+        L: flowing-layer length (bin width), m.
+        constants: the scaling constants; the paper's by default.
+        g: gravitational acceleration, m/s².
+
+    Returns:
+        ``(lam, pe)``, dimensionless, broadcast over the inputs. Λ ≥ 0 (it uses |S|); the
+        large-particle equation is selected in :func:`segjax.solve` by ``species``.
+    """
+    check_positive("L", L, "m")
+    S, delta, D = kinematics(d_s, d_l, q, constants, g)
+    L = jnp.asarray(L, dtype=float)
+    q = jnp.asarray(q, dtype=float)
+    lam = S * L / delta**2
+    pe = 2.0 * q * delta / (D * L)
+    return lam, pe
+
+
+def _cos_heap_angle(alpha_deg):
+    check_range("alpha_deg", alpha_deg, low=0.0, high=90.0, low_open=False, unit="degrees")
+    return jnp.cos(jnp.deg2rad(jnp.asarray(alpha_deg, dtype=float)))
+
+
+def flow_rate_from_rise_velocity(v_r, L, alpha_deg=DEFAULT_HEAP_ANGLE_DEG):
+    """2D flow rate q = v_r L cos α (eq. 4), m²/s.
+
+    Args:
+        v_r: rise velocity of the heap surface, m/s.
+        L: flowing-layer length, m.
+        alpha_deg: heap angle α, degrees (default 24°, the DEM wall angle).
+    """
+    check_positive("v_r", v_r, "m/s")
+    check_positive("L", L, "m")
+    cos_alpha = _cos_heap_angle(alpha_deg)
+    return jnp.asarray(v_r, dtype=float) * jnp.asarray(L, dtype=float) * cos_alpha
+
+
+def rise_velocity_from_flow_rate(q, L, alpha_deg=DEFAULT_HEAP_ANGLE_DEG):
+    """Inverse of :func:`flow_rate_from_rise_velocity`: v_r = q / (L cos α), m/s."""
+    check_positive("q", q, "m^2/s")
+    check_positive("L", L, "m")
+    cos_alpha = _cos_heap_angle(alpha_deg)
+    return jnp.asarray(q, dtype=float) / (jnp.asarray(L, dtype=float) * cos_alpha)
+
+
+def flow_rate_from_mass_feed(m_dot, L, *, rho, f, T, W, alpha_deg=DEFAULT_HEAP_ANGLE_DEG):
+    """2D flow rate from a mass feed, q = ṁ L cos α / (ρ f T W) (eq. 4), m²/s.
+
+    The rise velocity is v_r = ṁ / (ρ f T W): the feed fills the bin's cross-section W × T
+    at solid fraction f.
+
+    Args:
+        m_dot: mass feed rate ṁ, kg/s.
+        L: flowing-layer length, m.
+        rho: particle material density ρ, kg/m³ (glass: 2500).
+        f: solid volume fraction of the bed, dimensionless, in (0, 1] (≈ 0.6).
+        T: bin gap thickness, m.
+        W: bin width, m.
+        alpha_deg: heap angle α, degrees.
+    """
+    check_positive("m_dot", m_dot, "kg/s")
+    check_positive("rho", rho, "kg/m^3")
+    check_range("f", f, low=0.0, high=1.0, high_open=False)
+    check_positive("T", T, "m")
+    check_positive("W", W, "m")
+    v_r = jnp.asarray(m_dot, dtype=float) / (
+        jnp.asarray(rho, dtype=float) * jnp.asarray(f, dtype=float)
+        * jnp.asarray(T, dtype=float) * jnp.asarray(W, dtype=float)
+    )
+    return flow_rate_from_rise_velocity(v_r, L, alpha_deg)

@@ -1,0 +1,217 @@
+"""Public forward model: (Λ, Pe, c0) → deposit c(x, −1), I_d, and the field when asked.
+
+:func:`solve` returns a :class:`Solution` (stations, quadrature weights, deposit, I_d, status,
+and the field only with ``return_field=True``); :func:`intensity` returns I_d alone and
+carries a single column through the march. Both compile once per grid (Λ, Pe and c0 are
+array leaves), broadcast over array inputs, and pass ``jit``, ``vmap`` and ``grad``.
+"""
+
+from __future__ import annotations
+
+import functools
+import warnings
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._flow import column_geometry
+from ._grid import Grid
+from ._intensity import intensity_from_moments, quadrature_weights
+from ._march import Column, MarchStatus, Physics, march
+from ._validate import check_choice, check_positive, check_range, concrete
+
+SPECIES = ("small", "large")
+TRACE_COUNT = {"solve": 0}
+"""Number of times the solver has been traced (compiled), for tests and benchmarks."""
+
+_TOLERANCES = {"float64": (1e-10, 1e-6), "float32": (1e-5, 1e-3)}
+
+
+class SolveStatus(NamedTuple):
+    """What the solver knows about the quality of a solve.
+
+    Attributes:
+        fallback_steps: x steps that the safeguard redid with backward Euler (0 on smooth
+            cases); each one is locally first order.
+        bound_violation: max distance of the field outside [0, 1] (≤ 1e-10 is rounding).
+        newton_increment: largest final Newton increment of any step (convergence).
+        cell_peclet: max cell Péclet number Pe (|w| + |Λ| h) Δz; above 2 the flux adds
+            numerical diffusion where the grid cannot resolve the layer.
+    """
+
+    fallback_steps: jnp.ndarray
+    bound_violation: jnp.ndarray
+    newton_increment: jnp.ndarray
+    cell_peclet: jnp.ndarray
+
+    @property
+    def resolved(self):
+        """True where the grid resolved the solution (no fallback, cell Péclet ≤ 2)."""
+        return (self.fallback_steps == 0) & (self.cell_peclet <= 2.0)
+
+
+class Solution(NamedTuple):
+    """Result of :func:`solve`. Arrays broadcast over the input shape ``...``.
+
+    Attributes:
+        x: stations x_n / L, shape (num_x + 1,).
+        z: nodes z / δ, shape (num_z + 1,).
+        weights: quadrature weights of the stations (Σ = 1) for ``...`` × (num_x + 1,).
+        deposit: c(x_n, −1), the concentration frozen into the bed.
+        intensity: Danckwerts' I_d, shape ``...``.
+        status: :class:`SolveStatus`.
+        field: c(x_n, z_i), shape ``...`` × (num_x + 1, num_z + 1), or None.
+    """
+
+    x: jnp.ndarray
+    z: jnp.ndarray
+    weights: jnp.ndarray
+    deposit: jnp.ndarray
+    intensity: jnp.ndarray
+    status: SolveStatus
+    field: jnp.ndarray | None = None
+
+
+def _solve_flat(lam, pe, c0, *, grid: Grid, output: str):
+    """March a flat batch (B,) of (Λ, Pe, c0); outputs carry the batch axis first."""
+    dtype = jnp.dtype(grid.dtype)
+    geometry = column_geometry(grid.num_z)
+    column = Column.from_geometry(geometry, dtype)
+    phi = jnp.asarray(grid.distance_to_wall(), dtype)
+    dx = jnp.asarray(np.diff(grid.x_stations()), dtype)
+    physics = Physics(lam=lam.astype(dtype), inv_pe=(1.0 / pe).astype(dtype), c0=c0.astype(dtype))
+    bound_tol, newton_tol = _TOLERANCES[grid.dtype]
+    first, second, status, stacked = march(
+        physics, column, phi, dx, scheme=grid.scheme, safeguard=grid.safeguard,
+        iterations=grid.newton_iterations, startup_steps=grid.startup_steps,
+        bound_tol=bound_tol, newton_tol=newton_tol, output=output,
+    )
+    # |a_f| ≤ |w_f| + |Λ| h_f since |1 − 2c| ≤ 1; h is largest at the feed (1 − x = 1).
+    cell_peclet = pe.astype(dtype) * geometry.dz * jnp.max(
+        jnp.abs(column.w_faces)[None, :]
+        + jnp.abs(physics.lam)[:, None] * column.shear_faces[None, :], axis=1
+    )
+    full_status = SolveStatus(*status, cell_peclet=cell_peclet)
+    intensity = intensity_from_moments(first, second, physics.c0)
+    if output == "intensity":
+        return intensity, full_status
+    values, theta = stacked  # (num_x, B[, N_z + 1]), (num_x, B)
+    weights = jax.vmap(quadrature_weights, in_axes=(None, 1))(dx, theta)
+    if output == "deposit":
+        bottom = values.T
+    else:
+        field = jnp.moveaxis(values, 0, 1)  # (B, num_x, N_z + 1)
+        field = physics.c0[:, None, None] + jnp.concatenate(
+            [jnp.zeros((field.shape[0], 1, field.shape[2]), dtype), field], axis=1)
+        bottom = field[:, 1:, 0] - physics.c0[:, None]
+    deposit = physics.c0[:, None] + jnp.concatenate(
+        [jnp.zeros((bottom.shape[0], 1), dtype), bottom], axis=1)
+    return intensity, full_status, weights, deposit, (field if output == "field" else None)
+
+
+@functools.partial(jax.jit, static_argnames=("grid", "output"))
+def _batched(lam, pe, c0, *, grid: Grid, output: str):
+    TRACE_COUNT["solve"] += 1
+    shape = jnp.broadcast_shapes(lam.shape, pe.shape, c0.shape)
+    flat = [jnp.broadcast_to(a, shape).reshape(-1) for a in (lam, pe, c0)]
+    out = _solve_flat(*flat, grid=grid, output=output)
+    return jax.tree_util.tree_map(lambda a: a.reshape(shape + a.shape[1:]), out)
+
+
+def _prepare(lam, pe, c0, species, grid):
+    if not isinstance(grid, Grid):
+        raise ValueError(f"grid must be a segjax.Grid; got {grid!r}")
+    check_range("lam", lam, unit="(signed; negative = large-particle equation)")
+    check_positive("pe", pe)
+    check_range("c0", c0, low=0.0, high=1.0)
+    check_choice("species", species, SPECIES)
+    lam = jnp.asarray(lam, dtype=float)
+    if species == "large":
+        lam = -lam
+    return lam, jnp.asarray(pe, dtype=float), jnp.asarray(c0, dtype=float)
+
+
+def _warn_if_unresolved(lam, pe, c0, species, grid, intensity, status):
+    resolved = concrete(status.resolved)
+    if resolved is None or np.all(resolved):
+        return
+    coarse = intensity_fn(lam, pe, c0=c0, species=species, grid=grid.coarsened(), _warn=False)
+    estimate = np.abs(np.asarray(intensity) - np.asarray(coarse)) / 3.0
+    worst = float(np.max(np.where(resolved, 0.0, estimate)))
+    warnings.warn(
+        f"the grid (num_x={grid.num_x}, num_z={grid.num_z}) does not resolve this case "
+        f"(cell Péclet up to {float(np.max(concrete(status.cell_peclet))):.3g}, "
+        f"{int(np.max(concrete(status.fallback_steps)))} backward-Euler fallback steps); "
+        f"estimated I_d error {worst:.2e} (Richardson against the half grid). "
+        "Use a finer grid, e.g. segjax.Grid.accurate() or Grid.for_tolerance(...).",
+        stacklevel=3,
+    )
+
+
+def solve(lam, pe, *, c0=0.5, species="small", grid: Grid | None = None, return_field=False,
+          warn=True) -> Solution:
+    """Solve the steady segregation problem of the bounded heap for given (Λ, Pe).
+
+    Solves ∂x(u c) + ∂z [w c ∓ Λ h c(1 − c) − (1/Pe) ∂z c] = 0 on x ∈ [0, 1], z ∈ [−1, 0]
+    with c(0, z) = c0 and zero segregation + diffusion flux at z = 0, −1 (MODEL.md); the
+    method is described in ``segjax._march``.
+
+    Args:
+        lam: segregation number Λ = |S| L / δ² (dimensionless). Signed: a negative Λ solves
+            the large-particle ('+') equation, the same as ``species="large"``.
+        pe: Péclet number Pe = 2 q δ / (D L) > 0.
+        c0: feed concentration of the species solved for, in (0, 1).
+        species: ``"small"`` (c = c_s, default) or ``"large"`` (c = c_l = 1 − c_s; pass the
+            large-particle feed fraction as c0).
+        grid: the discretisation, :class:`Grid` (default: ``Grid.default()``).
+        return_field: also return c on every (x, z) node (memory ∝ num_x · num_z).
+        warn: warn (with a Richardson error estimate) when concrete inputs are not resolved.
+
+    Returns:
+        :class:`Solution`; arrays carry the broadcast shape of (lam, pe, c0) in front.
+    """
+    grid = Grid() if grid is None else grid
+    lam_, pe_, c0_ = _prepare(lam, pe, c0, species, grid)
+    output = "field" if return_field else "deposit"
+    intensity, status, weights, deposit, field = _batched(lam_, pe_, c0_, grid=grid, output=output)
+    if warn:
+        _warn_if_unresolved(lam, pe, c0, species, grid, intensity, status)
+    geometry = column_geometry(grid.num_z)
+    dtype = jnp.dtype(grid.dtype)
+    return Solution(
+        x=jnp.asarray(grid.x_stations(), dtype),
+        z=jnp.asarray(geometry.z_nodes, dtype),
+        weights=weights,
+        deposit=deposit,
+        intensity=intensity,
+        status=status,
+        field=field,
+    )
+
+
+def intensity(lam, pe, *, c0=0.5, species="small", grid: Grid | None = None, return_status=False,
+              warn=True, _warn=True):
+    """Danckwerts' intensity of segregation I_d of the deposit, for given (Λ, Pe).
+
+    The lean path of :func:`solve`: the march carries one column and two running sums
+    (Σ w (c − c0), Σ w (c − c0)²), so memory does not grow with num_x.
+
+    Args:
+        lam, pe, c0, species, grid: as in :func:`solve`.
+        return_status: also return the :class:`SolveStatus`.
+        warn: as in :func:`solve`.
+
+    Returns:
+        I_d with the broadcast shape of the inputs (and the status if asked).
+    """
+    grid = Grid() if grid is None else grid
+    lam_, pe_, c0_ = _prepare(lam, pe, c0, species, grid)
+    value, status = _batched(lam_, pe_, c0_, grid=grid, output="intensity")
+    if warn and _warn:
+        _warn_if_unresolved(lam, pe, c0, species, grid, value, status)
+    return (value, status) if return_status else value
+
+
+intensity_fn = intensity

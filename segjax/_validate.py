@@ -1,0 +1,76 @@
+"""Checks of user input at the public boundary.
+
+Concrete values (Python numbers, NumPy arrays, JAX arrays outside a trace) are checked and a
+``ValueError`` names the parameter, its value and the valid range. Traced values (inside
+``jit``, ``vmap`` or ``grad``) cannot be inspected and pass unchecked: the caller who traces is
+responsible, and the solver reports failures through its status fields instead.
+"""
+
+from __future__ import annotations
+
+import numbers
+
+import jax
+import numpy as np
+
+
+def concrete(value):
+    """``value`` as a NumPy array, or ``None`` when it is a JAX tracer."""
+    if isinstance(value, jax.core.Tracer):
+        return None
+    try:
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"expected a number or an array of numbers, got {value!r}") from error
+
+
+def _describe(array: np.ndarray) -> str:
+    if array.ndim == 0:
+        return repr(float(array))
+    return f"array with entries in [{np.nanmin(array):g}, {np.nanmax(array):g}]"
+
+
+def check_range(name, value, *, low=None, high=None, low_open=True, high_open=True, unit=""):
+    """Raise ``ValueError`` unless every entry of ``value`` is finite and within the bounds."""
+    array = concrete(value)
+    if array is None:
+        return
+    lo = "-inf" if low is None else f"{low:g}"
+    hi = "inf" if high is None else f"{high:g}"
+    interval = ("(" if low_open else "[") + f"{lo}, {hi}" + (")" if high_open else "]")
+    suffix = f" {unit}" if unit else ""
+    if not np.all(np.isfinite(array)):
+        raise ValueError(
+            f"{name} must be finite and in {interval}{suffix}; got {_describe_raw(array)}"
+        )
+    ok = np.ones(array.shape, bool)
+    if low is not None:
+        ok &= (array > low) if low_open else (array >= low)
+    if high is not None:
+        ok &= (array < high) if high_open else (array <= high)
+    if not np.all(ok):
+        bad = array[~ok].ravel()[0]
+        raise ValueError(f"{name} must be in {interval}{suffix}; got {bad!r}")
+
+
+def _describe_raw(array: np.ndarray) -> str:
+    bad = array[~np.isfinite(array)].ravel()
+    return repr(float(bad[0])) if bad.size else _describe(array)
+
+
+def check_positive(name, value, unit=""):
+    """Raise ``ValueError`` unless every entry is finite and > 0."""
+    check_range(name, value, low=0.0, unit=unit)
+
+
+def check_positive_int(name, value):
+    """Raise ``ValueError`` unless ``value`` is an integer ≥ 1 (bool excluded)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
+        raise ValueError(f"{name} must be a positive integer (1, 2, ...); got {value!r}")
+
+
+def check_choice(name, value, choices):
+    """Raise ``ValueError`` unless ``value`` is one of ``choices``."""
+    if value not in choices:
+        options = ", ".join(repr(c) for c in choices)
+        raise ValueError(f"{name} must be one of {options}; got {value!r}")
