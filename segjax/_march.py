@@ -116,19 +116,22 @@ def theta_step(guess, explicit, phi_next, dx, theta, physics: Physics, column: C
     mass_next = phi_next * column.inflow_volume
     v_next = guess
     increment = jnp.zeros((), guess.dtype)
-    for _ in range(iterations):
+    for iteration in range(iterations):
         value, (lower, diagonal, upper) = divergence(v_next, phi_next, physics, column)
         residual = mass_next * v_next + explicit + dx * theta * value
         delta = tridiagonal_solve(
             dx * theta * lower, mass_next + dx * theta * diagonal, dx * theta * upper,
             -residual[:, None],
         )[:, 0]
-        # The exact solution of a bounded step lies in [0, 1]: projecting the iterate back
-        # keeps Newton from wandering off when a front jumps a cell (stiff cases); where the
-        # solution lies inside, the projection is inactive and convergence is quadratic.
-        # The increment is measured before the projection: a projected iterate stuck on the
-        # bound is not a solution, and must not pass for a converged one.
-        v_next = jnp.clip(v_next + delta, -physics.c0, 1.0 - physics.c0)
+        v_next = v_next + delta
+        if iteration < iterations - 1:
+            # A bounded step's solution lies in [0, 1]: projecting intermediate iterates keeps
+            # Newton from wandering off when a front jumps a cell (stiff cases). The last
+            # iterate is left unprojected, because Σ_i residual_i is linear in v (interior
+            # fluxes cancel), so any exact Newton update restores the column's mass balance
+            # exactly; a projection would break it. Out-of-range results are left for the
+            # safeguard to see.
+            v_next = jnp.clip(v_next, -physics.c0, 1.0 - physics.c0)
         increment = jnp.max(jnp.abs(delta))
     return v_next, increment
 

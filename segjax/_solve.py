@@ -39,17 +39,20 @@ class SolveStatus(NamedTuple):
         newton_increment: largest final Newton increment of any step (convergence).
         cell_peclet: max cell Péclet number Pe (|w| + |Λ| h) Δz; above 2 the flux adds
             numerical diffusion where the grid cannot resolve the layer.
+        converged: every step's Newton iteration met its tolerance.
     """
 
     fallback_steps: jnp.ndarray
     bound_violation: jnp.ndarray
     newton_increment: jnp.ndarray
     cell_peclet: jnp.ndarray
+    converged: jnp.ndarray
 
     @property
     def resolved(self):
-        """True where the grid resolved the solution (no fallback, cell Péclet ≤ 2)."""
-        return (self.fallback_steps == 0) & (self.cell_peclet <= 2.0)
+        """True where the grid resolved the solution: Newton converged, no step fell back
+        to backward Euler, and the cell Péclet number stayed ≤ 2 (no added diffusion)."""
+        return self.converged & (self.fallback_steps == 0) & (self.cell_peclet <= 2.0)
 
 
 class Solution(NamedTuple):
@@ -93,7 +96,8 @@ def _solve_flat(lam, pe, c0, *, grid: Grid, output: str):
         jnp.abs(column.w_faces)[None, :]
         + jnp.abs(physics.lam)[:, None] * column.shear_faces[None, :], axis=1
     )
-    full_status = SolveStatus(*status, cell_peclet=cell_peclet)
+    full_status = SolveStatus(*status, cell_peclet=cell_peclet,
+                              converged=status.newton_increment <= newton_tol)
     intensity = intensity_from_moments(first, second, physics.c0)
     if output == "intensity":
         return intensity, full_status
@@ -133,25 +137,35 @@ def _prepare(lam, pe, c0, species, grid):
     return lam, jnp.asarray(pe, dtype=float), jnp.asarray(c0, dtype=float)
 
 
-def _warn_if_unresolved(lam, pe, c0, species, grid, intensity, status):
+def _warn_if_unresolved(lam, pe, c0, species, grid, intensity, status, tolerance):
+    """Warn, with a Richardson estimate, where an unresolved solve may miss ``tolerance``."""
     resolved = concrete(status.resolved)
     if resolved is None or np.all(resolved):
         return
-    coarse = intensity_fn(lam, pe, c0=c0, species=species, grid=grid.coarsened(), _warn=False)
-    estimate = np.abs(np.asarray(intensity) - np.asarray(coarse)) / 3.0
-    worst = float(np.max(np.where(resolved, 0.0, estimate)))
+    resolved = resolved.astype(bool)
+    coarse = intensity_fn(lam, pe, c0=c0, species=species, grid=grid.coarsened(), warn=False)
+    # Second order: I_h − I ≈ (I_2h − I_h) / 3. Where a step fell back to first order the
+    # estimate is optimistic by at most a factor 3, so the unscaled difference is reported.
+    estimate = np.abs(np.asarray(intensity) - np.asarray(coarse))
+    estimate = np.where(resolved, 0.0, estimate)
+    if not np.any(estimate > tolerance) and np.all(concrete(status.converged) > 0):
+        return
+    worst = int(np.argmax(estimate))
     warnings.warn(
-        f"the grid (num_x={grid.num_x}, num_z={grid.num_z}) does not resolve this case "
-        f"(cell Péclet up to {float(np.max(concrete(status.cell_peclet))):.3g}, "
-        f"{int(np.max(concrete(status.fallback_steps)))} backward-Euler fallback steps); "
-        f"estimated I_d error {worst:.2e} (Richardson against the half grid). "
-        "Use a finer grid, e.g. segjax.Grid.accurate() or Grid.for_tolerance(...).",
+        f"the grid (num_x={grid.num_x}, num_z={grid.num_z}) does not resolve "
+        f"{int(np.sum(~resolved))} of {resolved.size} case(s): cell Péclet up to "
+        f"{float(np.max(concrete(status.cell_peclet))):.3g}, up to "
+        f"{int(np.max(concrete(status.fallback_steps)))} backward-Euler fallback steps, "
+        f"Newton converged everywhere: {bool(np.all(concrete(status.converged) > 0))}; "
+        f"estimated I_d error up to {float(estimate.ravel()[worst]):.2e} (difference to the "
+        f"half grid; tolerance {tolerance:g}). Use a finer grid, e.g. segjax.Grid.accurate() "
+        "or segjax.Grid.for_tolerance(...).",
         stacklevel=3,
     )
 
 
 def solve(lam, pe, *, c0=0.5, species="small", grid: Grid | None = None, return_field=False,
-          warn=True) -> Solution:
+          warn=True, tolerance=1e-3) -> Solution:
     """Solve the steady segregation problem of the bounded heap for given (Λ, Pe).
 
     Solves ∂x(u c) + ∂z [w c ∓ Λ h c(1 − c) − (1/Pe) ∂z c] = 0 on x ∈ [0, 1], z ∈ [−1, 0]
@@ -167,7 +181,10 @@ def solve(lam, pe, *, c0=0.5, species="small", grid: Grid | None = None, return_
             large-particle feed fraction as c0).
         grid: the discretisation, :class:`Grid` (default: ``Grid.default()``).
         return_field: also return c on every (x, z) node (memory ∝ num_x · num_z).
-        warn: warn (with a Richardson error estimate) when concrete inputs are not resolved.
+        warn: for concrete inputs that the grid does not resolve (``status.resolved``),
+            estimate the I_d error against the half grid and warn if it exceeds ``tolerance``
+            or if Newton did not converge. Costs one coarse solve, only when unresolved.
+        tolerance: the I_d error accepted silently (default 1e-3).
 
     Returns:
         :class:`Solution`; arrays carry the broadcast shape of (lam, pe, c0) in front.
@@ -177,7 +194,7 @@ def solve(lam, pe, *, c0=0.5, species="small", grid: Grid | None = None, return_
     output = "field" if return_field else "deposit"
     intensity, status, weights, deposit, field = _batched(lam_, pe_, c0_, grid=grid, output=output)
     if warn:
-        _warn_if_unresolved(lam, pe, c0, species, grid, intensity, status)
+        _warn_if_unresolved(lam, pe, c0, species, grid, intensity, status, tolerance)
     geometry = column_geometry(grid.num_z)
     dtype = jnp.dtype(grid.dtype)
     return Solution(
@@ -192,7 +209,7 @@ def solve(lam, pe, *, c0=0.5, species="small", grid: Grid | None = None, return_
 
 
 def intensity(lam, pe, *, c0=0.5, species="small", grid: Grid | None = None, return_status=False,
-              warn=True, _warn=True):
+              warn=True, tolerance=1e-3):
     """Danckwerts' intensity of segregation I_d of the deposit, for given (Λ, Pe).
 
     The lean path of :func:`solve`: the march carries one column and two running sums
@@ -201,7 +218,7 @@ def intensity(lam, pe, *, c0=0.5, species="small", grid: Grid | None = None, ret
     Args:
         lam, pe, c0, species, grid: as in :func:`solve`.
         return_status: also return the :class:`SolveStatus`.
-        warn: as in :func:`solve`.
+        warn, tolerance: as in :func:`solve`.
 
     Returns:
         I_d with the broadcast shape of the inputs (and the status if asked).
@@ -209,8 +226,8 @@ def intensity(lam, pe, *, c0=0.5, species="small", grid: Grid | None = None, ret
     grid = Grid() if grid is None else grid
     lam_, pe_, c0_ = _prepare(lam, pe, c0, species, grid)
     value, status = _batched(lam_, pe_, c0_, grid=grid, output="intensity")
-    if warn and _warn:
-        _warn_if_unresolved(lam, pe, c0, species, grid, value, status)
+    if warn:
+        _warn_if_unresolved(lam, pe, c0, species, grid, value, status, tolerance)
     return (value, status) if return_status else value
 
 

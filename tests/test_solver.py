@@ -1,0 +1,208 @@
+"""The forward model against exact properties: conservation, Λ = 0, bounds, symmetry,
+the zero-flux column, convergence order, gradients, compile-once, bad input."""
+
+import warnings
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+import segjax
+from segjax._flow import AMPLITUDE, SHEAR_DECAY, column_geometry
+from segjax._march import Column, Physics, face_flux
+
+SMALL = segjax.Grid(num_x=48, num_z=24)
+
+
+def test_mass_balance_many_cases():
+    rng = np.random.default_rng(1)
+    lam = np.concatenate([10 ** rng.uniform(-3, 2, 40), [30.0, 100.0, -5.0, 0.0]])
+    pe = np.concatenate([10 ** rng.uniform(-1, 3, 40), [1000.0, 1e4, 50.0, 10.0]])
+    c0 = np.concatenate([rng.uniform(0.05, 0.95, 40), [0.5, 0.3, 0.7, 0.5]])
+    sol = segjax.solve(lam, pe, c0=c0, warn=False)
+    deposited = np.sum(np.asarray(sol.weights) * np.asarray(sol.deposit), axis=-1)
+    np.testing.assert_allclose(deposited, c0, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(sol.weights).sum(-1), 1.0, atol=1e-14)
+
+
+def test_lambda_zero_is_uniform():
+    for pe in (0.1, 10.0, 1e4):
+        sol = segjax.solve(0.0, pe, c0=0.3, return_field=True)
+        np.testing.assert_allclose(np.asarray(sol.field), 0.3, rtol=0, atol=1e-15)
+        assert abs(float(sol.intensity)) < 1e-28
+
+
+@pytest.mark.parametrize("lam, pe", [(0.83, 19.4), (3.0, 50.0), (30.0, 1000.0), (100.0, 1e4)])
+def test_field_bounded_and_intensity_in_unit_interval(lam, pe):
+    sol = segjax.solve(lam, pe, return_field=True, warn=False)
+    field = np.asarray(sol.field)
+    assert np.all(np.isfinite(field))
+    assert field.min() >= -1e-9 and field.max() <= 1 + 1e-9
+    assert 0.0 <= float(sol.intensity) <= 1.0
+    assert float(sol.status.bound_violation) <= 1e-9
+
+
+def test_stiff_case_is_flagged_not_silent():
+    with pytest.warns(UserWarning, match="does not resolve"):
+        segjax.intensity(30.0, 1000.0)
+    _, status = segjax.intensity(30.0, 1000.0, return_status=True, warn=False)
+    assert not bool(status.resolved)
+
+
+def test_species_symmetry():
+    # The large-particle equation with c0 → 1 − c0 gives 1 − (small-particle deposit).
+    for lam, pe, c0 in [(0.83, 19.4, 0.5), (2.0, 8.0, 0.3), (0.2, 100.0, 0.8)]:
+        small = segjax.solve(lam, pe, c0=c0, grid=SMALL, return_field=True, warn=False)
+        large = segjax.solve(lam, pe, c0=1 - c0, species="large", grid=SMALL, return_field=True,
+                             warn=False)
+        np.testing.assert_allclose(np.asarray(large.field), 1 - np.asarray(small.field),
+                                   atol=1e-13)
+        np.testing.assert_allclose(float(large.intensity), float(small.intensity), atol=1e-13)
+        signed = segjax.solve(-lam, pe, c0=1 - c0, grid=SMALL, warn=False)
+        np.testing.assert_allclose(np.asarray(signed.deposit), np.asarray(large.deposit),
+                                   atol=1e-15)
+
+
+def _zero_flux_profile(num_z, lam, pe, c_bottom):
+    """March F_f(c_i, c_{i+1}) = 0 upwards with the solver's face flux, w switched off."""
+    geometry = column_geometry(num_z)
+    column = Column.from_geometry(geometry, jnp.float64)._replace(
+        w_faces=jnp.zeros(num_z), w_bottom=jnp.zeros(()))
+    physics = Physics(lam=jnp.asarray(lam), inv_pe=jnp.asarray(1 / pe), c0=jnp.asarray(0.0))
+    c = [c_bottom]
+    for i in range(num_z):
+        def flux(c_next, c_now=c[-1], i=i):
+            value, _, _ = face_flux(jnp.asarray([c_now]), jnp.asarray([c_next]), 1.0, physics,
+                                    column._replace(shear_faces=column.shear_faces[i:i + 1],
+                                                    w_faces=column.w_faces[i:i + 1]))
+            return float(value[0])
+        c.append(brentq(flux, 0.0, 1.0, xtol=1e-15))
+    return geometry.z_nodes, np.array(c)
+
+
+def test_column_operator_reproduces_zero_flux_state_second_order():
+    # Constant D, shear-dependent percolation: logit c = logit c(-1) − Λ Pe ∫ H dz.
+    lam, pe, c_bottom = 2.0, 3.0, 0.9
+    errors = []
+    sizes = [8, 16, 32, 64]
+    for num_z in sizes:
+        z, c = _zero_flux_profile(num_z, lam, pe, c_bottom)
+        integral = AMPLITUDE * SHEAR_DECAY * (np.exp(SHEAR_DECAY * z) - np.exp(-SHEAR_DECAY))
+        logit = np.log(c_bottom / (1 - c_bottom)) - lam * pe * integral
+        exact = 1 / (1 + np.exp(-logit))
+        errors.append(np.max(np.abs(c - exact)))
+    order = -np.polyfit(np.log(sizes), np.log(errors), 1)[0]
+    assert errors[-1] < 1e-3
+    assert 1.8 < order < 2.3, (errors, order)
+
+
+def _order(sizes, errors):
+    return -np.polyfit(np.log(sizes), np.log(np.abs(errors)), 1)[0]
+
+
+def test_convergence_order_in_x():
+    lam, pe, num_z = 0.83, 19.4, 24
+    reference = float(segjax.intensity(lam, pe, grid=segjax.Grid(num_x=2048, num_z=num_z)))
+    sizes = [64, 128, 256]
+    errors = [float(segjax.intensity(lam, pe, grid=segjax.Grid(num_x=n, num_z=num_z)))
+              - reference for n in sizes]
+    assert 1.8 < _order(sizes, errors) < 2.3, errors
+
+
+def test_convergence_order_in_z():
+    # From 24 cells on: below, the cell Péclet number exceeds 2 and the flux adds diffusion.
+    lam, pe, num_x = 0.83, 19.4, 256
+    reference = float(segjax.intensity(lam, pe, grid=segjax.Grid(num_x=num_x, num_z=384)))
+    sizes = [24, 48, 96]
+    errors = [float(segjax.intensity(lam, pe, grid=segjax.Grid(num_x=num_x, num_z=n)))
+              - reference for n in sizes]
+    assert 1.8 < _order(sizes, errors) < 2.3, errors
+
+
+def test_default_grid_reference_values():
+    # I_d(0.83, 19.4) converges to ≈ 0.47997 (MODEL.md); the default grid is within 1e-3.
+    fine = float(segjax.intensity(0.83, 19.4, grid=segjax.Grid(num_x=1024, num_z=256)))
+    assert abs(fine - 0.47997) < 5e-5
+    assert abs(float(segjax.intensity(0.83, 19.4)) - fine) < 1e-3
+
+
+def test_intensity_routes_agree():
+    sol = segjax.solve(0.83, 19.4, grid=SMALL)
+    lean = segjax.intensity(0.83, 19.4, grid=SMALL)
+    from_deposit = segjax.intensity_of_segregation(sol.deposit, sol.weights)
+    np.testing.assert_allclose([float(lean), float(from_deposit)], float(sol.intensity),
+                               rtol=1e-12)
+
+
+def test_gradient_matches_finite_differences():
+    grid = SMALL
+
+    def f(p):
+        return segjax.intensity(p[0], p[1], grid=grid)
+
+    point = jnp.array([0.83, 19.4])
+    grad = np.asarray(jax.grad(f)(point))
+    for i in range(2):
+        h = 1e-5 * float(point[i])
+        e = jnp.zeros(2).at[i].set(h)
+        fd = (float(f(point + e)) - float(f(point - e))) / (2 * h)
+        np.testing.assert_allclose(grad[i], fd, rtol=1e-6)
+
+
+def test_one_compilation_for_a_sweep():
+    grid = segjax.Grid(num_x=40, num_z=20)
+    before = segjax._solve.TRACE_COUNT["solve"]
+    for lam in np.linspace(0.1, 2.0, 10):
+        segjax.intensity(float(lam), 5.0 + lam, grid=grid, warn=False)
+    assert segjax._solve.TRACE_COUNT["solve"] - before == 1
+
+
+def test_float32_option():
+    grid32 = segjax.Grid(num_x=48, num_z=24, dtype="float32")
+    with jax.numpy_dtype_promotion("standard"):
+        value = segjax.intensity(0.83, 19.4, grid=grid32)
+    assert value.dtype == jnp.float32
+    np.testing.assert_allclose(float(value), float(segjax.intensity(0.83, 19.4, grid=SMALL)),
+                               atol=1e-5)
+
+
+@pytest.mark.parametrize(
+    "kwargs, name",
+    [
+        (dict(lam=float("nan"), pe=1.0), "lam"),
+        (dict(lam=1.0, pe=0.0), "pe"),
+        (dict(lam=1.0, pe=-3.0), "pe"),
+        (dict(lam=1.0, pe=float("inf")), "pe"),
+        (dict(lam=1.0, pe=1.0, c0=1.0), "c0"),
+        (dict(lam=1.0, pe=1.0, c0=-0.1), "c0"),
+        (dict(lam=1.0, pe=1.0, species="medium"), "species"),
+        (dict(lam=1.0, pe=1.0, grid=(10, 10)), "grid"),
+    ],
+)
+def test_bad_solver_input(kwargs, name):
+    with pytest.raises(ValueError, match=name):
+        segjax.solve(**kwargs)
+    with pytest.raises(ValueError, match=name):
+        segjax.intensity(**kwargs)
+
+
+@pytest.mark.parametrize(
+    "kwargs, name",
+    [
+        (dict(num_x=0), "num_x"), (dict(num_x=10.5), "num_x"), (dict(num_z=-2), "num_z"),
+        (dict(num_z=True), "num_z"), (dict(newton_iterations=0), "newton_iterations"),
+        (dict(scheme="rk4"), "scheme"), (dict(grading="log"), "grading"),
+        (dict(dtype="float16"), "dtype"), (dict(startup_steps=-1), "startup_steps"),
+    ],
+)
+def test_bad_grid(kwargs, name):
+    with pytest.raises(ValueError, match=name):
+        segjax.Grid(**kwargs)
+
+
+def test_resolved_case_does_not_warn():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        segjax.solve(0.83, 19.4)
