@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import hashlib
 import os
 import platform
 import sys
@@ -42,6 +41,7 @@ from pathlib import Path
 
 import jax
 import numpy as np
+from _fingerprint import SOLVER_FILES, solver_fingerprint
 from tqdm import tqdm
 
 import segjax
@@ -52,7 +52,6 @@ CASES = ((0.1, 10.0), (0.83, 19.4), (1.0, 1.0), (3.0, 50.0), (10.0, 100.0), (30.
 
 C0 = 0.5
 RESULTS = Path(__file__).resolve().parent / "results"
-SOLVER_FILES = ("_march.py", "_solve.py", "_grid.py", "_flow.py")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -92,37 +91,29 @@ VARIANTS = {v.label: v for v in (
 SETTINGS = {
     # ladder: num_z per variant; reference: (num_x, num_z) of the coarsest of three levels.
     "quick": dict(
-        ladder={"CN+safeguard": (12, 24, 48), "CN, no safeguard": (12, 24, 48),
-                "BE": (12, 24, 48), "CN+safeguard, cosine": (12, 24, 48),
-                "CN+safeguard, uniform": (12, 24, 48), "CN+safeguard, float32": (12, 24, 48),
-                "CN+safeguard, 2 Newton": (24, 48)},
-        reference=(512, 64), batch=64, cells_cap=64 * 96 * 48, min_time=0.05, repeats=3,
+        ladder={"CN+safeguard": (24, 48), "CN, no safeguard": (24, 48), "BE": (24, 48),
+                "CN+safeguard, cosine": (24, 48), "CN+safeguard, uniform": (24, 48),
+                "CN+safeguard, float32": (24, 48)},
+        reference=(512, 64), batch=32, cells_cap=32 * 96 * 48, min_time=0.05, repeats=5,
     ),
     "full": dict(
         ladder={"CN+safeguard": (12, 24, 48, 96, 192, 384),
-                "CN, no safeguard": (12, 24, 48, 96, 192),
-                "BE": (12, 24, 48, 96, 192, 384),
-                "CN+safeguard, cosine": (12, 24, 48, 96, 192),
-                "CN+safeguard, uniform": (12, 24, 48, 96, 192),
-                "CN+safeguard, float32": (12, 24, 48, 96, 192),
-                "BE, float32": (12, 24, 48, 96, 192),
-                "CN+safeguard, aspect 8": (12, 24, 48, 96, 192),
-                "CN+safeguard, 2 Newton": (24, 48, 96),
-                "CN+safeguard, 5 Newton": (24, 48, 96)},
-        reference=(2048, 256), batch=256, cells_cap=256 * 96 * 48, min_time=0.2, repeats=5,
+                "CN, no safeguard": (24, 48, 96, 192),
+                "BE": (24, 48, 96, 192, 384),
+                "CN+safeguard, cosine": (24, 48, 96, 192),
+                "CN+safeguard, uniform": (24, 48, 96, 192),
+                "CN+safeguard, float32": (24, 48, 96, 192),
+                "BE, float32": (48, 96),
+                "CN+safeguard, aspect 8": (24, 48, 96),
+                "CN+safeguard, 2 Newton": (48, 96),
+                "CN+safeguard, 5 Newton": (48, 96)},
+        reference=(2048, 256), batch=256, cells_cap=256 * 96 * 48, min_time=0.3, repeats=7,
     ),
 }
 
 
-def solver_fingerprint() -> str:
-    """Short hash of the solver sources, so that a table can be matched to a solver state."""
-    digest = hashlib.sha256()
-    package = Path(segjax.__file__).resolve().parent
-    for name in SOLVER_FILES:
-        path = package / name
-        if path.exists():
-            digest.update(path.read_bytes())
-    return digest.hexdigest()[:12]
+FINGERPRINT = solver_fingerprint()
+"""Taken at import, with the solver modules, in case the sources change during a run."""
 
 
 def grid_name(grid: Grid) -> str:
@@ -256,6 +247,7 @@ def measure_grid(variant: str, grid: Grid, references, settings, is_default: boo
             deposit_error=float(np.max(np.abs(deposit - interpolate_reference(reference, x)))),
             mass_error=abs(float(np.sum(weights * deposit)) - C0),
             fallback=int(status.fallback_steps), resolved=bool(status.resolved),
+            bound_violation=float(status.bound_violation),
             cell_peclet=float(status.cell_peclet),
             single=single, batched=batched, batch=size, x=x, deposit=deposit,
         ))
@@ -300,7 +292,7 @@ def fmt(value, digits=2):
 def markdown(rows, references, reference_seconds, settings, mode, elapsed):
     lines = [f"# Work-precision of the heap solver ({mode} mode)", ""]
     lines += [
-        f"Solver sources fingerprint `{solver_fingerprint()}` (sha256 of "
+        f"Solver sources fingerprint `{FINGERPRINT}` (sha256 of "
         f"{', '.join(SOLVER_FILES)}); segjax {segjax.__version__}, jax {jax.__version__}, "
         f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, load average "
         f"at start {os.getloadavg()[0]:.2f} (the machine is shared: timings are the minimum of "
@@ -384,15 +376,16 @@ def markdown(rows, references, reference_seconds, settings, mode, elapsed):
 
     lines += ["## Every measured point", "",
               "| Λ | Pe | variant | grid | I_d | error I_d | error deposit | mass error | "
-              "fallback | resolved | cell Pe | ms single | ms batched (B) |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              "fallback | resolved | bound violation | cell Pe | ms single | ms batched (B) |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in sorted(rows, key=lambda r: (CASES.index((r["lam"], r["pe"])), r["variant"],
                                           r["grid"].num_z)):
         lines.append(
             f"| {r['lam']:g} | {r['pe']:g} | {r['variant']}{' (default)' if r['default'] else ''}"
             f" | {grid_name(r['grid'])} | {r['intensity']:.6f} | {fmt(r['error'])} | "
             f"{fmt(r['deposit_error'])} | {fmt(r['mass_error'])} | {r['fallback']} | "
-            f"{r['resolved']} | {r['cell_peclet']:.3g} | {1e3 * r['single']:.3f} | "
+            f"{r['resolved']} | {fmt(r['bound_violation'], 1)} | {r['cell_peclet']:.3g} | "
+            f"{1e3 * r['single']:.3f} | "
             f"{1e3 * r['batched']:.4f} ({r['batch']}) |")
     lines.append("")
     return "\n".join(lines)

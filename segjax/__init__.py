@@ -12,10 +12,16 @@ import jax as _jax
 if _os.environ.get("SEGJAX_ENABLE_X64", "1") != "0":
     _jax.config.update("jax_enable_x64", True)
 
+from . import fitting as fitting
 from ._constants import CONSTANT_NAMES as CONSTANT_NAMES
 from ._constants import GRAVITY as GRAVITY
 from ._constants import PAPER_CONSTANTS as PAPER_CONSTANTS
 from ._constants import ScalingConstants as ScalingConstants
+from ._contour import Contour as Contour
+from ._contour import intensity_contour as intensity_contour
+from ._critical import CriticalRate as CriticalRate
+from ._critical import critical_mass_feed as critical_mass_feed
+from ._critical import critical_rise_velocity as critical_rise_velocity
 from ._flow import column_geometry as column_geometry
 from ._grid import Grid as Grid
 from ._intensity import intensity_from_profile as intensity_from_profile
@@ -28,9 +34,14 @@ from ._kinematics import flow_rate_from_mass_feed as flow_rate_from_mass_feed
 from ._kinematics import flow_rate_from_rise_velocity as flow_rate_from_rise_velocity
 from ._kinematics import kinematics as kinematics
 from ._kinematics import rise_velocity_from_flow_rate as rise_velocity_from_flow_rate
+from ._phase import PhaseMap as PhaseMap
+from ._phase import phase_map as phase_map
 from ._solve import Solution as Solution
 from ._solve import SolveStatus as SolveStatus
 from ._solve import intensity as intensity
 from ._solve import solve as solve
+from .fitting import FitResult as FitResult
+from .fitting import fit as fit
+from .fitting import load_observations as load_observations
 
 __version__ = "0.1.0"

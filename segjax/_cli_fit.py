@@ -1,8 +1,97 @@
-"""``segjax fit``: placeholder until segjax.fitting lands."""
+"""``segjax fit``: observation files in (``fits/README.md``), a fit report out.
+
+    segjax fit fits/data --out my-fit
+    segjax fit run1.csv run2.csv delta.json --fix C_delta --out my-fit
+
+Each path is an observation set (``name.csv`` + ``name.json`` sidecar, either named) or a
+folder of them. The fit is ``segjax.fitting.fit``; the report (``fit_report.json`` and
+``fit_report.png``: constants ± standard errors, the Gauss–Newton eigen-analysis, residuals,
+data against model) is written by ``segjax.fitting``'s report writer. With concentration data
+alone the constants are determined only up to (C_S, C_δ, C_D) → (a² C_S, a C_δ, a³ C_D): the
+fit then warns and names the direction; add δ, D or |S| data or hold a constant (``--fix``).
+"""
 
 from __future__ import annotations
 
+from pathlib import Path
+
+from ._cli_common import (
+    CommandError,
+    add_constants_option,
+    add_grid_options,
+    constants_from,
+    grid_from,
+)
+
 
 def add_fit_parser(commands):
-    fit = commands.add_parser("fit", help="refit the constants")
-    fit.set_defaults(handler=lambda args: 0)
+    fit = commands.add_parser(
+        "fit", help="refit the five constants to data files; a report out",
+        description="Fit the five scaling constants (C_S, C_delta, beta_delta, C_D, beta_D) to "
+                    "observation sets (fits/README.md describes the files) and write "
+                    "fit_report.json and fit_report.png into DIR. Concentration data alone "
+                    "determine the constants only up to (C_S, C_delta, C_D) -> (a^2 C_S, "
+                    "a C_delta, a^3 C_D): the fit then warns and names the direction; add "
+                    "delta, D or |S| data, or hold a constant with --fix.",
+        epilog="Example: segjax fit fits/data --out my-fit")
+    fit.add_argument("paths", nargs="+", metavar="PATH",
+                     help="observation files (name.csv / name.json) or folders of them")
+    fit.add_argument("--out", default="segjax-fit", metavar="DIR",
+                     help="report folder (default: segjax-fit)")
+    fit.add_argument("--name", default="fit_report", help="report file stem (fit_report)")
+    fit.add_argument("--fix", action="append", metavar="NAME[=VALUE]",
+                     help="hold a constant (at its initial value, or VALUE); repeatable")
+    add_constants_option(fit, "initial guess of the constants (default: the paper's): "
+                              "'C_S=0.3,beta_D=1.4' or a JSON file")
+    fit.add_argument("--optimizer", choices=("lbfgs", "adam"), default="lbfgs")
+    fit.add_argument("--max-steps", type=int, default=200, metavar="N",
+                     help="most optimizer steps (200)")
+    fit.add_argument("--restarts", type=int, default=0, metavar="N",
+                     help="extra random starts around the initial guess (0)")
+    fit.add_argument("--seed", type=int, default=0, help="seed of the restarts (0)")
+    add_grid_options(fit)
+    fit.add_argument("--overwrite", action="store_true", help="replace an existing report")
+    fit.add_argument("--no-progress", action="store_true", help="no progress bar")
+    fit.set_defaults(handler=run_fit)
+
+
+def _fixed(specs):
+    if not specs:
+        return None
+    fixed = {}
+    for spec in specs:
+        name, equals, value = spec.partition("=")
+        name = name.strip()
+        if not equals:
+            fixed[name] = None
+            continue
+        try:
+            fixed[name] = float(value)
+        except ValueError:
+            raise CommandError(f"--fix {spec}: {value!r} is not a number") from None
+    return fixed
+
+
+def run_fit(args):
+    from . import fitting
+    from .fitting._report import check_writable, report_paths, write_report
+
+    out_dir = Path(args.out)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ValueError(f"--out {out_dir} exists and is not a folder")
+    check_writable(report_paths(out_dir, args.name), args.overwrite)  # before any work
+    sets = fitting.load_observations(*args.paths)
+    print(f"{len(sets)} observation sets: "
+          + ", ".join(f"{s.name} ({s.kind}, {s.num_points})" for s in sets))
+    result = fitting.fit(
+        sets, initial=constants_from(args.constants), fixed=_fixed(args.fix),
+        optimizer=args.optimizer, max_steps=args.max_steps, restarts=args.restarts,
+        seed=args.seed, grid=grid_from(args), progress=not args.no_progress,
+    )
+    paths = write_report(result, sets, out_dir, name=args.name, overwrite=args.overwrite,
+                         extra={"inputs": [str(p) for p in args.paths]})
+    print(result.summary())
+    for path in paths:
+        print(f"written: {path}")
+    print(f"use them: segjax solve ... --constants {paths[0]}")
+    return 0

@@ -1,8 +1,362 @@
-"""``segjax phase``: placeholder until segjax._phase lands."""
+"""``segjax phase``: an I_d map over two parameters, or its I_d = level contours.
+
+From options or from a TOML scene file (options override the file)::
+
+    segjax phase --x v_r:0.1:100:24 --y L:0.1:30:16 --d-s 1 --d-l 2 --level 0.3679 --png m.png
+    segjax phase scene.toml
+
+An axis is ``NAME:MIN:MAX[:NUM[:log|lin]]`` with NAME one of v_r (mm/s), q (m²/s), m_dot (g/s),
+L (m), d_s, d_l, d_mean (mm), R, or the pair lam, pe; MIN and MAX are in the unit shown, or
+carry their own (``v_r:0.1mm/s:0.1m/s``). Positive axes are log-spaced unless ``lin``. The map
+is ``segjax._phase.phase_map``; contours are refined by root finds on the solver
+(``segjax._contour.intensity_contour``), not read off the map.
+
+A scene file holds the same in tables (every key optional except the axes)::
+
+    [x]                          [fixed]                 [contour]
+    name = "v_r"                 d_s = 1        # mm     levels = [0.3679]
+    min = 0.1                    d_l = "2 mm"            along = "x"
+    max = 100                    alpha = 24
+    num = 24                                             [output]
+    scale = "log"                [grid]                  png = "map.png"
+    [y] ...                      num_x = 48              csv = "map.csv"
+"""
 
 from __future__ import annotations
 
+import math
+from pathlib import Path
 
-def add_phase_parser(commands, add_grid_options, add_constants_option):
-    phase = commands.add_parser("phase", help="I_d map or contour")
-    phase.set_defaults(handler=lambda args: 0)
+import numpy as np
+
+from ._cli_common import (
+    CommandError,
+    UsageError,
+    add_constants_option,
+    add_grid_options,
+    check_output,
+    constants_from,
+    grid_from,
+)
+from ._units import parse_quantity, quantity
+
+AXIS_UNITS = {
+    "v_r": ("velocity", "mm/s", 1e-3), "q": ("flow rate", "m^2/s", 1.0),
+    "m_dot": ("mass rate", "g/s", 1e-3), "L": ("length", "m", 1.0),
+    "d_s": ("length", "mm", 1e-3), "d_l": ("length", "mm", 1e-3),
+    "d_mean": ("length", "mm", 1e-3), "R": ("number", "", 1.0),
+    "lam": ("number", "", 1.0), "pe": ("number", "", 1.0),
+}
+"""Axis name → (kind of quantity, unit on the command line, that unit in SI)."""
+
+FIXED = {  # scene key / option dest → (phase_map keyword, kind, unit)
+    "d_s": ("d_s", "length", "mm"), "d_l": ("d_l", "length", "mm"),
+    "d_mean": ("d_mean", "length", "mm"), "R": ("R", "number", ""),
+    "v_r": ("v_r", "velocity", "mm/s"), "q": ("q", "flow rate", "m^2/s"),
+    "m_dot": ("m_dot", "mass rate", "g/s"), "L": ("L", "length", "m"),
+    "alpha": ("alpha_deg", "angle", "deg"), "rho": ("rho", "density", "kg/m^3"),
+    "solid_fraction": ("f", "number", ""), "gap": ("T", "length", "mm"),
+    "width": ("W", "length", "m"),
+}
+DEFAULT_NUM = 24
+SCENE_TABLES = {"x", "y", "fixed", "contour", "output", "grid", "c0", "constants"}
+
+
+_SCENE_EXAMPLE = """\
+  [x]
+  name = "v_r"
+  min = 0.1                  # mm/s
+  max = "0.1 m/s"
+  num = 24
+  scale = "log"
+  [y]
+  name = "L"
+  min = 0.1
+  max = 30
+  [fixed]
+  d_s = 1                    # mm
+  d_l = "2 mm"
+  alpha = 24
+  [contour]
+  levels = [0.3679, 0.2]
+  along = "x"
+  [grid]
+  num_x = 96
+  num_z = 48
+  [output]
+  png = "fig9.png"
+  csv = "fig9.csv"
+"""
+
+
+def add_phase_parser(commands):
+    import argparse
+
+    phase = commands.add_parser(
+        "phase", help="an I_d map over two parameters, or its I_d = level contours",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="An I_d map over two parameters, or the contours I_d = level refined by\n"
+                    "root finds on the solver, from options or a TOML scene file (options\n"
+                    "override the file). An axis is NAME:MIN:MAX[:NUM[:log|lin]], NAME one of\n"
+                    "v_r (mm/s), q (m²/s), m_dot (g/s), L (m), d_s, d_l, d_mean (mm), R, or the\n"
+                    "pair lam, pe; MIN and MAX may carry their own unit (v_r:0.1mm/s:0.1m/s).\n"
+                    "The parameters not on an axis are fixed with the options below.",
+        epilog="examples:\n"
+               "  segjax phase --x v_r:0.1:100 --y L:0.1:30 --d-s 1 --d-l 2 --level 0.3679 \\\n"
+               "               --png fig9.png\n"
+               "  segjax phase --x lam:0.05:5:32 --y pe:1:200:32 --csv map.csv\n"
+               "  segjax phase scene.toml\n\n"
+               "a scene file (numbers in the units above, or strings with a unit):\n"
+               + _SCENE_EXAMPLE)
+    phase.add_argument("scene", nargs="?", help="TOML scene file (options override it)")
+    phase.add_argument("--x", metavar="NAME:MIN:MAX[:NUM[:SCALE]]", help="horizontal axis")
+    phase.add_argument("--y", metavar="NAME:MIN:MAX[:NUM[:SCALE]]", help="vertical axis")
+    fixed = phase.add_argument_group("fixed parameters (physical units; a value may carry its "
+                                     "own)")
+    for dest, (_, kind, unit) in FIXED.items():
+        flag = "--" + dest.replace("_", "-")
+        metavar = unit.upper().replace("^", "") or "X"
+        fixed.add_argument(flag, dest=dest, type=quantity(kind, unit, positive=dest != "alpha"),
+                           metavar=metavar, help=f"{dest}{', ' + unit if unit else ''}")
+    phase.add_argument("--c0", type=float, help="feed fraction of small particles (0.5)")
+    phase.add_argument("--level", type=float, action="append", metavar="I_D",
+                       help="draw the contour I_d = I_D, refined by root finds (repeatable; "
+                            "1/e = 0.3679 separates mixed from segregated)")
+    phase.add_argument("--along", choices=("x", "y"), help="axis the root finds move along (x)")
+    add_constants_option(phase)
+    add_grid_options(phase)
+    phase.add_argument("--png", metavar="FILE", help="write the map (and contours) as PNG")
+    phase.add_argument("--csv", metavar="FILE", help="write the map, or the contour points, "
+                                                     "as CSV (SI units)")
+    phase.add_argument("--overwrite", action="store_true", help="replace existing outputs")
+    phase.add_argument("--no-progress", action="store_true", help="no progress bar")
+    phase.set_defaults(handler=run_phase)
+
+
+# -- reading the scene ------------------------------------------------------------------------
+def _scene(path):
+    import tomllib
+
+    try:
+        with open(path, "rb") as file:
+            scene = tomllib.load(file)
+    except tomllib.TOMLDecodeError as error:
+        raise CommandError(f"{path}: not valid TOML: {error}") from None
+    unknown = sorted(set(scene) - SCENE_TABLES)
+    if unknown:
+        raise CommandError(f"{path}: unknown entry {unknown[0]!r} (known: "
+                           f"{', '.join(sorted(SCENE_TABLES))})")
+    return scene
+
+
+def _value(where, key, value, kind, unit):
+    """A scene value (a number in ``unit`` or a string with its own unit) in SI."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, str)):
+        raise CommandError(f"{where}: {key} must be a number or a string with a unit; "
+                           f"got {value!r}")
+    try:
+        return parse_quantity(str(value), kind, unit)
+    except ValueError as error:
+        raise CommandError(f"{where}: {key}: {error}") from None
+
+
+def _axis_from_text(text):
+    parts = text.split(":")
+    if len(parts) < 3 or len(parts) > 5:
+        raise UsageError(f"axis {text!r} is not NAME:MIN:MAX[:NUM[:log|lin]]")
+    spec = {"name": parts[0], "min": parts[1], "max": parts[2]}
+    if len(parts) > 3:
+        spec["num"] = parts[3]
+    if len(parts) > 4:
+        spec["scale"] = parts[4]
+    return spec
+
+
+def _axis(spec, where):
+    """(name, values in SI) of an axis spec {name, min, max, num, scale}."""
+    if not isinstance(spec, dict):
+        raise CommandError(f"{where}: expected a table with name, min, max")
+    unknown = sorted(set(spec) - {"name", "min", "max", "num", "scale"})
+    if unknown:
+        raise CommandError(f"{where}: unknown key {unknown[0]!r} (known: name, min, max, num, "
+                           "scale)")
+    name = spec.get("name")
+    if name not in AXIS_UNITS:
+        raise CommandError(f"{where}: axis name must be one of {', '.join(AXIS_UNITS)}; "
+                           f"got {name!r}")
+    kind, unit, _ = AXIS_UNITS[name]
+    for key in ("min", "max"):
+        if key not in spec:
+            raise CommandError(f"{where}: axis {name} needs {key}")
+    low = _value(where, "min", spec["min"], kind, unit)
+    high = _value(where, "max", spec["max"], kind, unit)
+    try:
+        num = int(spec.get("num", DEFAULT_NUM))
+    except (TypeError, ValueError):
+        raise CommandError(f"{where}: num must be an integer >= 2; got {spec['num']!r}") from None
+    if num < 2:
+        raise CommandError(f"{where}: num must be an integer >= 2; got {num}")
+    if not (math.isfinite(low) and math.isfinite(high) and low < high):
+        raise CommandError(f"{where}: axis {name} needs min < max; got {spec['min']!r}, "
+                           f"{spec['max']!r}")
+    scale = spec.get("scale", "log" if low > 0 else "lin")
+    if scale not in ("log", "lin"):
+        raise CommandError(f"{where}: scale must be 'log' or 'lin'; got {scale!r}")
+    if scale == "log" and low <= 0:
+        raise CommandError(f"{where}: a log axis needs min > 0; got {spec['min']!r}")
+    values = np.geomspace(low, high, num) if scale == "log" else np.linspace(low, high, num)
+    return name, values
+
+
+def _settings(args):
+    """Axes, fixed parameters, levels, grid options and outputs from the scene and options."""
+    scene = _scene(args.scene) if args.scene else {}
+    where = str(args.scene) if args.scene else "options"
+    axes = []
+    for key in ("x", "y"):
+        text = getattr(args, key)
+        if text is not None:
+            axes.append(_axis(_axis_from_text(text), f"--{key}"))
+        elif key in scene:
+            axes.append(_axis(scene[key], f"{where} [{key}]"))
+        else:
+            raise UsageError(f"the {key} axis is missing: give --{key} NAME:MIN:MAX or a scene "
+                             f"file with a [{key}] table")
+    fixed = {}
+    table = scene.get("fixed", {})
+    for key, value in table.items():
+        if key not in FIXED:
+            raise UsageError(f"{where} [fixed]: unknown parameter {key!r} (known: "
+                             f"{', '.join(FIXED)})")
+        keyword, kind, unit = FIXED[key]
+        fixed[keyword] = _value(f"{where} [fixed]", key, value, kind, unit)
+    for dest, (keyword, _, _) in FIXED.items():
+        if getattr(args, dest) is not None:
+            fixed[keyword] = getattr(args, dest)
+    contour = scene.get("contour", {})
+    levels = args.level if args.level else contour.get("levels", [])
+    if not isinstance(levels, list):
+        levels = [levels]
+    output = scene.get("output", {})
+    grid = scene.get("grid", {})
+    for key in ("num_x", "num_z"):
+        if getattr(args, key) is None and key in grid:
+            setattr(args, key, grid[key])
+    c0 = args.c0 if args.c0 is not None else scene.get("c0", 0.5)
+    return dict(
+        axes=axes, fixed=fixed, levels=[float(v) for v in levels],
+        along=args.along or contour.get("along", "x"),
+        png=args.png or output.get("png"), csv=args.csv or output.get("csv"), c0=c0,
+        constants=args.constants or _constants_text(scene.get("constants")),
+    )
+
+
+def _constants_text(table):
+    if table is None:
+        return None
+    if not isinstance(table, dict):
+        raise ValueError("scene [constants] must be a table of NAME = value")
+    return ",".join(f"{k}={v}" for k, v in table.items())
+
+
+# -- running ----------------------------------------------------------------------------------
+def run_phase(args):
+    from . import _contour, _phase
+
+    settings = _settings(args)
+    outputs = {k: check_output(settings[k], args.overwrite) if settings[k] else None
+               for k in ("png", "csv")}
+    (x_name, x), (y_name, y) = settings["axes"]
+    grid = grid_from(args)
+    constants = constants_from(settings["constants"])
+    result = _phase.phase_map(x_name, x, y_name, y, **settings["fixed"], constants=constants,
+                              c0=settings["c0"], grid=grid, progress=not args.no_progress)
+    contours = [_contour.intensity_contour(result, level, along=settings["along"])
+                for level in settings["levels"]]
+    print(_summary(result, contours))
+    if outputs["csv"] is not None:
+        _write_csv(outputs["csv"], result, contours)
+        print(f"written: {outputs['csv']}")
+    if outputs["png"] is not None:
+        _write_png(outputs["png"], result, contours)
+        print(f"written: {outputs['png']}")
+    return 0
+
+
+def _display(name, values):
+    """Values of an axis in its command-line unit, and the label."""
+    _, unit, factor = AXIS_UNITS[name]
+    return np.asarray(values) / factor, (f"{name} ({unit})" if unit else name)
+
+
+def _summary(result, contours) -> str:
+    x, x_label = _display(result.x_name, result.x)
+    y, y_label = _display(result.y_name, result.y)
+    resolved = result.resolved
+    lines = [
+        f"I_d over {x_label} {x[0]:.4g} … {x[-1]:.4g} ({x.size}) × {y_label} "
+        f"{y[0]:.4g} … {y[-1]:.4g} ({y.size}): {np.nanmin(result.intensity):.4f} … "
+        f"{np.nanmax(result.intensity):.4f}; resolved at {int(resolved.sum())} of "
+        f"{resolved.size} points",
+    ]
+    for contour in contours:
+        cx, _ = _display(contour.x_name, contour.x)
+        cy, _ = _display(contour.y_name, contour.y)
+        lines.append(f"I_d = {contour.level:.4g}: {cx.size} points "
+                     f"({int(np.sum(contour.converged))} converged)")
+        lines += [f"  {x_label} = {a:<10.5g} {y_label} = {b:<10.5g} I_d = {v:.6f}"
+                  for a, b, v in zip(cx, cy, contour.intensity, strict=True)]
+    return "\n".join(lines)
+
+
+def _write_csv(path: Path, result, contours):
+    def number(value):
+        return repr(float(value))
+
+    if contours:
+        rows = ["level,x_name,x,y_name,y,intensity,resolved,converged"]
+        for c in contours:
+            rows += [f"{number(c.level)},{c.x_name},{number(a)},{c.y_name},{number(b)},"
+                     f"{number(v)},{bool(r)},{bool(k)}"
+                     for a, b, v, r, k in zip(c.x, c.y, c.intensity, c.resolved, c.converged,
+                                              strict=True)]
+    else:
+        rows = [f"{result.x_name},{result.y_name},lam,pe,intensity,resolved"]
+        for j, b in enumerate(result.y):
+            rows += [f"{number(a)},{number(b)},{number(result.lam[j, i])},"
+                     f"{number(result.pe[j, i])},{number(result.intensity[j, i])},"
+                     f"{bool(result.resolved[j, i])}"
+                     for i, a in enumerate(result.x)]
+    path.write_text("\n".join(rows) + "\n", encoding="utf-8")
+
+
+def _write_png(path: Path, result, contours):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import matplotlib.ticker
+
+    x, x_label = _display(result.x_name, result.x)
+    y, y_label = _display(result.y_name, result.y)
+    figure, ax = plt.subplots(figsize=(6.4, 4.8), constrained_layout=True)
+    mesh = ax.pcolormesh(x, y, result.intensity, shading="auto", cmap="viridis", vmin=0, vmax=1)
+    figure.colorbar(mesh, ax=ax, label="$I_d$")
+    for contour, color in zip(contours, ("w", "r", "orange", "k"), strict=False):
+        cx, _ = _display(contour.x_name, contour.x)
+        cy, _ = _display(contour.y_name, contour.y)
+        order = np.argsort(cy if result.x_name == contour.x_name else cx)
+        ax.plot(cx[order], cy[order], "o-", ms=3, color=color,
+                label=f"$I_d$ = {contour.level:.3g}")
+    for axis, values, setter in ((ax.xaxis, result.x, ax.set_xscale),
+                                 (ax.yaxis, result.y, ax.set_yscale)):
+        ratios = values[1:] / values[:-1] if np.all(values > 0) else None
+        if ratios is not None and np.allclose(ratios, ratios[0]) and ratios[0] != 1:
+            setter("log")
+            axis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
+    ax.set_xlabel(x_label)
+    ax.set_ylabel(y_label)
+    if contours:
+        ax.legend(loc="best", fontsize=8)
+    figure.savefig(path, dpi=120)
+    plt.close(figure)

@@ -32,10 +32,13 @@ class Grid:
         num_z: number of intervals in z (nodes: num_z + 1).
         newton_iterations: fixed Newton iterations per step (3 leave ≲ 1e-12 in I_d).
         scheme: ``"crank_nicolson"`` (second order) or ``"backward_euler"`` (first order,
-            L-stable, bounded).
-        safeguard: with Crank–Nicolson, redo a step with backward Euler when the CN column
-            leaves [0, 1] or its Newton iteration has not converged. This is what keeps sharp
-            moving fronts (Λ·Pe ≳ 100) bounded; on smooth cases no step is redone.
+            L-stable; bounded wherever its Newton iteration converges).
+        safeguard: redo a step with backward Euler (and 2·newton_iterations + 2 Newton
+            iterations) when its column leaves [0, 1] by more than 5e-10 or its Newton
+            iteration has not converged. This is what keeps sharp moving fronts (Λ·Pe ≳ 100)
+            bounded; on smooth cases no step is redone. Each redone step is first order, and
+            counted in ``status.fallback_steps``. Without it, Crank–Nicolson can overshoot
+            (I_d > 1, or NaN) on stiff cases.
         startup_steps: the first steps taken with backward Euler (Rannacher start-up): the
             uniform inlet column violates the boundary conditions, and CN would carry that
             incompatibility as an undamped oscillation. The x = ξ² steps there are O(num_x⁻²)
@@ -71,29 +74,40 @@ class Grid:
     # -- presets ------------------------------------------------------------------------------
     @classmethod
     def default(cls) -> Grid:
-        """The default grid: |ΔI_d| ≤ 1e-3 over the paper's physical range (Λ·Pe ≈ 10–40)."""
+        """The default grid, 96 × 48: |ΔI_d| ≤ 1e-3 over the paper's physical range
+        (Λ·Pe ≈ 2–30; measured worst 8.7e-4 on a 68-point sample against 2048 × 384)."""
         return cls()
 
     @classmethod
     def accurate(cls) -> Grid:
-        """A fine grid: ≲ 1e-6 in I_d on smooth cases, ≲ 1e-3 up to (Λ, Pe) = (10, 1000)."""
+        """A fine grid, 1024 × 384 (≈ 40× the default's cost).
+
+        Alone it is within ~1e-5 of converged on smooth cases; with
+        ``segjax.intensity(..., richardson=True)`` within ~1e-8 (at (Λ, Pe) = (0.83, 19.4):
+        0.479965046 against 0.479965047 on 2048 × 768). Sharp fronts (Λ·Pe ≳ 1000) converge
+        at first order only: at (10, 1000) this grid is ≈ 2e-3 below the converged I_d.
+        """
         return cls(num_x=1024, num_z=384)
 
     @classmethod
     def for_tolerance(cls, tolerance: float) -> Grid:
-        """A grid whose I_d error on the paper's physical range is about ``tolerance``.
+        """A grid whose I_d error on smooth cases is about ``tolerance`` without extrapolation.
 
-        The scheme is second order in both directions, so the error scales like
-        (num_x⁻² + num_z⁻²); the default grid's measured ≈ 1e-4 sets the constant.
+        The scheme is second order in x and z; the default grid's error (≲ 9e-4) sets the
+        constant: num ∝ sqrt(9e-4 / tolerance). Below ~1e-5 prefer a coarser grid with
+        ``richardson=True``. Cases with unresolved fronts converge at first order (their
+        status says so) and need more.
         """
-        if not (isinstance(tolerance, (int, float)) and 0 < tolerance < 1):
+        if isinstance(tolerance, bool) or not isinstance(tolerance, (int, float)) \
+                or not 0 < tolerance < 1:
             raise ValueError(f"tolerance must be a number in (0, 1); got {tolerance!r}")
-        refine = max(1.0, math.sqrt(1e-4 / tolerance))
+        refine = max(1.0, math.sqrt(9e-4 / tolerance))
         return cls(num_x=int(math.ceil(96 * refine)), num_z=int(math.ceil(48 * refine)))
 
     def coarsened(self) -> Grid:
         """The same scheme on half the resolution (for Richardson error estimates)."""
-        return dataclasses.replace(self, num_x=max(2, self.num_x // 2), num_z=max(2, self.num_z // 2))
+        return dataclasses.replace(
+            self, num_x=max(2, self.num_x // 2), num_z=max(2, self.num_z // 2))
 
     # -- derived arrays (NumPy float64, made at trace time) -----------------------------------
     def x_stations(self) -> np.ndarray:

@@ -178,8 +178,9 @@ def march(physics: Physics, column: Column, phi, dx, *, scheme, safeguard, itera
     """March a batch of columns from the feed to the end wall with ``lax.scan``.
 
     The column step is written for one column and vmapped over the batch; the safeguard's
-    retry (backward Euler with 2 · iterations + 2 Newton iterations) sits outside that vmap, in a ``lax.cond`` on "any column rejected", so a batch in
-    which no column needs it pays nothing for it.
+    retry (backward Euler with 2 · iterations + 2 Newton iterations) sits outside that vmap,
+    in a ``lax.cond`` on "any column rejected", so a batch in which no column needs it pays
+    nothing for it.
 
     Args:
         physics: Λ, 1/Pe, c0, each of shape (B,).
@@ -221,8 +222,11 @@ def march(physics: Physics, column: Column, phi, dx, *, scheme, safeguard, itera
         theta = jnp.broadcast_to(jnp.where(startup, one, base_theta), (batch,))
         v_next, increment = step_all(v, guess, physics, phi_now, phi_next, step_dx, theta)
         fallback = jnp.zeros((batch,), jnp.int32)
-        if scheme == "crank_nicolson" and safeguard:
-            rejected = ~startup & (
+        if safeguard:
+            # Crank–Nicolson steps are checked after the start-up, backward-Euler steps always
+            # (a stiff step can need more Newton iterations than the fixed count).
+            checked = ~startup if scheme == "crank_nicolson" else True
+            rejected = checked & (
                 (violation_all(v_next, physics.c0) > bound_tol)
                 | (increment > newton_tol)
                 | ~jnp.all(jnp.isfinite(v_next), axis=1)

@@ -8,16 +8,18 @@ mm/s, D in mm²/s (the sizes the paper prints).
 from __future__ import annotations
 
 import datetime
+import json
 import os
 from pathlib import Path
 
 import numpy as np
 
 from ._constants import CONSTANT_NAMES, PAPER_CONSTANTS
+from ._grid import Grid
 
 CASE_COLUMNS = (
     ("d_s (mm)", "d_s", 1e3), ("d_l (mm)", "d_l", 1e3), ("q (m²/s)", "q", 1.0),
-    ("L (m)", "L", 1.0), ("v_r (mm/s)", "v_r", 1e3), ("|S| (mm)", "S", 1e3),
+    ("L (m)", "L", 1.0), ("v_r (mm/s)", "v_r", 1e3), ("\\|S\\| (mm)", "S", 1e3),
     ("δ (mm)", "delta", 1e3), ("D (mm²/s)", "D", 1e6), ("Λ", "lam", 1.0), ("Pe", "pe", 1.0),
     ("I_d", "intensity", 1.0),
 )
@@ -30,10 +32,7 @@ def _check_free(path: Path, overwrite: bool):
 
 
 def _fmt(value) -> str:
-    value = float(value)
-    if value == 0.0 or 1e-3 <= abs(value) < 1e4:
-        return f"{value:.4g}"
-    return f"{value:.3e}"
+    return f"{float(value):.4g}"
 
 
 def markdown_table(header, rows) -> str:
@@ -43,11 +42,13 @@ def markdown_table(header, rows) -> str:
     return "\n".join(lines)
 
 
-def cases_table(cases, condition, reference=None) -> str:
+def cases_table(cases, condition, reference=None, reference_grid=None) -> str:
     """Markdown table of the paper's cases; ``reference`` adds a fine-grid I_d column."""
     header = ["case"] + [h for h, _, _ in CASE_COLUMNS]
     if reference is not None:
-        header.append("I_d (fine grid)")
+        size = "" if reference_grid is None else \
+            f" ({reference_grid.num_x} × {reference_grid.num_z})"
+        header.append(f"I_d, fine grid{size}")
     rows = []
     for i, case in enumerate(cases):
         row = [case.label] + [_fmt(getattr(condition, f)[i] * k) for _, f, k in CASE_COLUMNS]
@@ -88,31 +89,50 @@ def _checks(cases, condition) -> list[str]:
 
 
 def _fit_section(fit, out_dir: Path) -> list[str]:
-    lines = []
-    constants = getattr(fit, "constants", None)
-    errors = getattr(fit, "standard_errors", None)
-    if constants is not None:
-        header = ["constant", "paper", "refit"] + (["standard error"] if errors is not None
-                                                     else [])
-        rows = []
-        for i, name in enumerate(CONSTANT_NAMES):
-            row = [name, _fmt(PAPER_CONSTANTS[i]), _fmt(np.asarray(constants[i]))]
-            if errors is not None:
-                error = np.asarray(errors[i])
-                row.append("not determined" if not np.isfinite(error) else _fmt(error))
-            rows.append(row)
-        lines += [markdown_table(header, rows), ""]
-    for label, attribute in (("final loss", "loss"), ("optimizer steps", "steps")):
-        value = getattr(fit, attribute, None)
-        if value is not None and np.ndim(value) == 0:
-            lines.append(f"- {label}: {_fmt(value)}")
-    summary = getattr(fit, "summary", None)
-    if callable(summary):
-        lines += ["", "```", str(summary()).rstrip(), "```"]
-    files = sorted((out_dir / "fit").glob("*")) if (out_dir / "fit").is_dir() else []
-    if files:
-        lines.append("")
-        lines += [f"- [{p.name}]({os.path.relpath(p, out_dir)})" for p in files]
+    """Constants ± standard errors, χ², what the data determine, sets, I_d ± σ (from JSON)."""
+    rows = []
+    for name, paper, value, error in zip(CONSTANT_NAMES, PAPER_CONSTANTS, fit.constants,
+                                         fit.standard_errors, strict=True):
+        shown = "not determined" if not np.isfinite(error) else _fmt(error)
+        pull = (value - paper) / error if np.isfinite(error) and error > 0 else float("nan")
+        rows.append([name, _fmt(paper), _fmt(value), shown,
+                     "" if not np.isfinite(pull) else f"{pull:+.2f}"])
+    lines = [
+        markdown_table(["constant", "paper", "refit", "standard error",
+                        "(refit − paper)/σ"], rows),
+        "",
+        f"- χ² = {fit.chi2:.4g} for {fit.dof} degrees of freedom (χ²/dof = "
+        f"{fit.reduced_chi2:.3g}); {fit.optimizer}, {fit.steps} steps, "
+        f"{'converged' if fit.converged else 'NOT converged'}; grid {fit.grid.num_x} × "
+        f"{fit.grid.num_z}",
+        "- " + ("the data determine all fitted constants" if fit.determined else
+                "the data do NOT determine every constant (see the directions below)")
+        + "; Gauss–Newton eigenvalues (log-constants): "
+        + ", ".join(f"{v:.3g}" for v in np.asarray(fit.identifiability.eigenvalues)),
+        "",
+        "```",
+        fit.summary().rstrip(),
+        "```",
+    ]
+    record_path = out_dir / "fit" / "fit_report.json"
+    record = json.loads(record_path.read_text(encoding="utf-8")) if record_path.is_file() else {}
+    sets = record.get("observation_sets", [])
+    if sets:
+        lines += ["", "Observation sets (synthetic ones were made with this library at the "
+                  "paper's constants plus the stated noise):", "",
+                  markdown_table(["set", "kind", "points", "synthetic", "χ²/n"],
+                                 [[s["name"], s["kind"], str(s["points"]),
+                                   "yes" if s["synthetic"] else "no",
+                                   f"{s['chi2'] / max(s['points'], 1):.2f}"] for s in sets])]
+    cases = record.get("intensity_with_uncertainty", {})
+    if cases:
+        lines += ["", "I_d at the Fig. 7 conditions with the refit constants, ± its standard "
+                  "error propagated from their covariance (delta method):", "",
+                  markdown_table(["condition", "I_d", "± σ"],
+                                 [[name, f"{c['I_d']:.4f}", f"{c['I_d_standard_error']:.4f}"]
+                                  for name, c in cases.items()])]
+    files = sorted((out_dir / "fit").glob("*.png")) if (out_dir / "fit").is_dir() else []
+    lines += [""] + [f"![{p.stem}]({os.path.relpath(p, out_dir)})" for p in files]
     return lines
 
 
@@ -146,7 +166,7 @@ def write_report(path, *, cases, reference, figures, fit, grid, quick, seconds, 
         "Pe = 2 q δ / (D L), and the solver (I_d of the small-particle deposit, c0 = 0.5). "
         "v_r = q / (L cos α).",
         "",
-        cases_table(paper_cases, cases, reference),
+        cases_table(paper_cases, cases, reference, Grid.accurate()),
         "",
     ]
     checks = _checks(paper_cases, cases)

@@ -19,14 +19,14 @@ import numpy as np
 from ._flow import column_geometry
 from ._grid import Grid
 from ._intensity import intensity_from_moments, quadrature_weights
-from ._march import Column, MarchStatus, Physics, march
+from ._march import Column, Physics, march
 from ._validate import check_choice, check_positive, check_range, concrete
 
 SPECIES = ("small", "large")
 TRACE_COUNT = {"solve": 0}
 """Number of times the solver has been traced (compiled), for tests and benchmarks."""
 
-_TOLERANCES = {"float64": (1e-10, 1e-6), "float32": (1e-5, 1e-3)}
+_TOLERANCES = {"float64": (5e-10, 1e-6), "float32": (1e-5, 1e-3)}
 
 
 class SolveStatus(NamedTuple):
@@ -35,7 +35,8 @@ class SolveStatus(NamedTuple):
     Attributes:
         fallback_steps: x steps that the safeguard redid with backward Euler (0 on smooth
             cases); each one is locally first order.
-        bound_violation: max distance of the field outside [0, 1] (≤ 1e-10 is rounding).
+        bound_violation: max distance of the field outside [0, 1]; CN steps beyond 5e-10
+            are redone by the safeguard.
         newton_increment: largest final Newton increment of any step (convergence).
         cell_peclet: max cell Péclet number Pe (|w| + |Λ| h) Δz; above 2 the flux adds
             numerical diffusion where the grid cannot resolve the layer.
@@ -144,9 +145,10 @@ def _warn_if_unresolved(lam, pe, c0, species, grid, intensity, status, tolerance
         return
     resolved = resolved.astype(bool)
     coarse = intensity_fn(lam, pe, c0=c0, species=species, grid=grid.coarsened(), warn=False)
-    # Second order: I_h − I ≈ (I_2h − I_h) / 3. Where a step fell back to first order the
-    # estimate is optimistic by at most a factor 3, so the unscaled difference is reported.
-    estimate = np.abs(np.asarray(intensity) - np.asarray(coarse))
+    # Resolved and second order, I_h − I ≈ (I_2h − I_h) / 3. Unresolved cases converge at
+    # first order at best, and the stability atlas shows the half grid still outside the
+    # asymptotic range there (true errors up to ~3.5× |I_h − I_2h|), hence the factor 3.
+    estimate = 3.0 * np.abs(np.asarray(intensity) - np.asarray(coarse))
     estimate = np.where(resolved, 0.0, estimate)
     if not np.any(estimate > tolerance) and np.all(concrete(status.converged) > 0):
         return
@@ -157,8 +159,9 @@ def _warn_if_unresolved(lam, pe, c0, species, grid, intensity, status, tolerance
         f"{float(np.max(concrete(status.cell_peclet))):.3g}, up to "
         f"{int(np.max(concrete(status.fallback_steps)))} backward-Euler fallback steps, "
         f"Newton converged everywhere: {bool(np.all(concrete(status.converged) > 0))}; "
-        f"estimated I_d error up to {float(estimate.ravel()[worst]):.2e} (difference to the "
-        f"half grid; tolerance {tolerance:g}). Use a finer grid, e.g. segjax.Grid.accurate() "
+        f"estimated I_d error up to {float(estimate.ravel()[worst]):.2e} (3 × the difference "
+        f"to the half grid; tolerance {tolerance:g}). Use a finer grid, e.g. "
+        "segjax.Grid.accurate() "
         "or segjax.Grid.for_tolerance(...).",
         stacklevel=3,
     )
@@ -209,7 +212,7 @@ def solve(lam, pe, *, c0=0.5, species="small", grid: Grid | None = None, return_
 
 
 def intensity(lam, pe, *, c0=0.5, species="small", grid: Grid | None = None, return_status=False,
-              warn=True, tolerance=1e-3):
+              warn=True, tolerance=1e-3, richardson=False):
     """Danckwerts' intensity of segregation I_d of the deposit, for given (Λ, Pe).
 
     The lean path of :func:`solve`: the march carries one column and two running sums
@@ -219,6 +222,11 @@ def intensity(lam, pe, *, c0=0.5, species="small", grid: Grid | None = None, ret
         lam, pe, c0, species, grid: as in :func:`solve`.
         return_status: also return the :class:`SolveStatus`.
         warn, tolerance: as in :func:`solve`.
+        richardson: also solve on ``grid.coarsened()`` (half num_x and num_z, 1/4 of the
+            cost) and return the extrapolation (4 I_h − I_2h)/3, which removes the leading
+            h² error term of the second-order scheme. Worth it where the grid resolves the
+            solution (``status.resolved``); it is ~10–30× more accurate there. Where steps
+            fell back to first order it gains little (and the status says so).
 
     Returns:
         I_d with the broadcast shape of the inputs (and the status if asked).
@@ -226,6 +234,12 @@ def intensity(lam, pe, *, c0=0.5, species="small", grid: Grid | None = None, ret
     grid = Grid() if grid is None else grid
     lam_, pe_, c0_ = _prepare(lam, pe, c0, species, grid)
     value, status = _batched(lam_, pe_, c0_, grid=grid, output="intensity")
+    if richardson:
+        coarse, coarse_status = _batched(lam_, pe_, c0_, grid=grid.coarsened(), output="intensity")
+        value = (4.0 * value - coarse) / 3.0
+        status = jax.tree_util.tree_map(
+            lambda a, b: jnp.maximum(a, b) if a.dtype != jnp.bool_ else a & b,
+            status, coarse_status)
     if warn:
         _warn_if_unresolved(lam, pe, c0, species, grid, value, status, tolerance)
     return (value, status) if return_status else value

@@ -5,11 +5,13 @@ The CLI is run in-process through ``segjax.cli.main`` (one JAX compilation per g
 whole file), and once as a subprocess to see what a user's shell sees.
 """
 
+import csv
 import importlib.util
 import json
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -79,7 +81,7 @@ def test_mass_feed_route(capsys):
     np.testing.assert_allclose(r["q"], expected, rtol=1e-14)
 
 
-def test_solve_lam_pe_and_large_species_symmetry(capsys):
+def test_solve_lam_pe_direct(capsys):
     """Given (Λ, Pe) directly; and the text output carries the same I_d to its 6 digits."""
     r = solve_json(capsys, "--lam", 0.83, "--pe", 19.4, "--c0", 0.3)
     np.testing.assert_allclose(r["intensity"], segjax.intensity(0.83, 19.4, c0=0.3, grid=SMALL),
@@ -103,6 +105,12 @@ def test_solve_constants_option(capsys, tmp_path):
     r2 = solve_json(capsys, "--d-s", 1, "--d-l", 2, "--q", 8.2e-4, "--L", 0.5,
                     "--constants", path)
     np.testing.assert_allclose([r2["lam"], r2["pe"]], [lam, pe], rtol=1e-14)
+    report = tmp_path / "fit_report.json"  # the layout `segjax fit` writes
+    report.write_text(json.dumps({"constants": {k: {"value": v, "standard_error": 0.1}
+                                                for k, v in constants._asdict().items()}}))
+    r3 = solve_json(capsys, "--d-s", 1, "--d-l", 2, "--q", 8.2e-4, "--L", 0.5,
+                    "--constants", report)
+    np.testing.assert_allclose([r3["lam"], r3["pe"]], [lam, pe], rtol=1e-14)
 
 
 def test_solve_png_written_and_not_overwritten(capsys, tmp_path):
@@ -150,6 +158,7 @@ BAD_INPUTS = [
     (["frobnicate"], 2, ["invalid choice"]),
     ([], 2, ["no command"]),
     (["bench", "no-such-benchmark"], 1, ["no-such-benchmark"]),
+    (["bench", "--batch", "0"], 1, ["--batch", "0"]),
 ]
 
 
@@ -211,3 +220,287 @@ def test_bench_runs_a_script_main_with_its_arguments(capsys, tmp_path):
     assert code == 0 and out.split() == ["echo_args"]
     code, out, _ = run(capsys, "bench", "--dir", tmp_path, "echo_args", "--quick", "7")
     assert code == 3 and json.loads(out) == ["--quick", "7"]
+
+
+# -- paper ----------------------------------------------------------------------------------
+def test_paper_quick_end_to_end(capsys, tmp_path):
+    """`segjax paper --quick`: the cases through the library, 7 figures, a refit, a report."""
+    from segjax._paper import PAPER_CASES, QUICK_GRID
+
+    out = tmp_path / "segjax-output"
+    code, stdout, err = run(capsys, "paper", "--quick", "--out", out, "--no-progress")
+    assert code == 0, err
+    report = out / "report.md"
+    assert stdout.strip() == str(report)
+    # The cases table: Λ, Pe from the scaling laws, I_d from the solver, SI units.
+    rows = list(csv.reader((out / "cases.csv").read_text().splitlines()))[1:]
+    assert [r[0] for r in rows] == [c.label for c in PAPER_CASES]
+    values = np.array([[float(v) for v in r[1:12]] for r in rows])
+    d_s, d_l, q, L = (np.array([getattr(c, n) for c in PAPER_CASES]) for n in
+                      ("d_s", "d_l", "q", "L"))
+    lam, pe = segjax.dimensionless(d_s, d_l, q, L)
+    np.testing.assert_allclose(values[:, 8], lam, rtol=1e-14)
+    np.testing.assert_allclose(values[:, 9], pe, rtol=1e-14)
+    np.testing.assert_allclose(values[:, 10], segjax.intensity(lam, pe, grid=QUICK_GRID),
+                               rtol=1e-12)
+    np.testing.assert_allclose(values[:, 4], q / (L * math.cos(math.radians(24.0))), rtol=1e-14)
+    # Figures 7–11 and the (Λ, Pe) map, as PNG, each shown in the report.
+    pngs = sorted((out / "figures").glob("*.png"))
+    assert len(pngs) == 7
+    text = report.read_text()
+    for png in pngs:
+        assert png.read_bytes()[:4] == b"\x89PNG"
+        assert f"(figures/{png.name})" in text
+    # The refit: the shipped data were made at the paper's constants; it must find them.
+    record = json.loads((out / "fit" / "fit_report.json").read_text())
+    for name, entry in record["constants"].items():
+        assert abs(entry["value"] - entry["paper"]) < 3 * entry["standard_error"], name
+        assert f"| {name} | {entry['paper']:.4g} | {entry['value']:.4g} |" in text
+    assert "0.178 mm" in text  # the |S| the text states for Fig. 4, beside eq. 8's value
+
+
+def test_paper_does_not_clobber_an_earlier_run(capsys, tmp_path, monkeypatch):
+    """A second run goes to OUT-2 (and says so); --overwrite reuses OUT; the library refuses."""
+    import segjax._paper as paper
+
+    out = tmp_path / "segjax-output"
+    out.mkdir()
+    (out / "report.md").write_text("earlier run")
+    with pytest.raises(ValueError, match="not empty"):
+        paper.reproduce_paper(out, quick=True)
+    assert (out / "report.md").read_text() == "earlier run"
+
+    targets = []
+
+    def record(target, **options):
+        targets.append((Path(target), options["overwrite"]))
+        Path(target).mkdir(exist_ok=True)
+        (Path(target) / "report.md").write_text("new run")
+        return paper.PaperRun(Path(target), Path(target) / "report.md", None, None, [], None, {})
+
+    monkeypatch.setattr(paper, "reproduce_paper", record)
+    code, _, err = run(capsys, "paper", "--quick", "--out", out)
+    assert code == 0 and targets[-1] == (tmp_path / "segjax-output-2", False)
+    assert "segjax-output-2" in err and "--overwrite" in err
+    code, _, _ = run(capsys, "paper", "--quick", "--out", out)
+    assert targets[-1] == (tmp_path / "segjax-output-3", False)
+    code, _, _ = run(capsys, "paper", "--quick", "--out", out, "--overwrite")
+    assert targets[-1] == (out, True)
+    assert (out / "report.md").read_text() == "new run"  # only when told to
+
+
+def test_next_free_directory(tmp_path):
+    from segjax._paper import next_free_directory
+
+    base = tmp_path / "out"
+    assert next_free_directory(base) == base
+    base.mkdir()
+    assert next_free_directory(base) == base  # empty: usable
+    (base / "x").write_text("")
+    (tmp_path / "out-2").mkdir()
+    (tmp_path / "out-2" / "y").write_text("")
+    assert next_free_directory(base) == tmp_path / "out-3"
+    (tmp_path / "file").write_text("")
+    with pytest.raises(ValueError, match="not a folder"):
+        next_free_directory(tmp_path / "file")
+
+
+# -- phase ----------------------------------------------------------------------------------
+def phase_available():
+    return have("segjax._phase") and have("segjax._contour")
+
+
+needs_phase = pytest.mark.skipif(not phase_available(), reason="segjax._phase not there yet")
+
+
+@needs_phase
+def test_phase_map_csv_equals_the_solver(capsys, tmp_path):
+    """The map's CSV: (Λ, Pe) from the laws at each (v_r, L), I_d from the solver."""
+    csv_path, png = tmp_path / "map.csv", tmp_path / "map.png"
+    code, out, err = run(capsys, "phase", "--x", "v_r:0.5:20:4", "--y", "L:30cm:1m:3:lin",
+                         "--d-s", 1, "--d-l", 2, *GRID, "--csv", csv_path, "--png", png,
+                         "--no-progress")
+    assert code == 0, err
+    rows = np.array([[float(v) for v in r[:5]]
+                     for r in csv.reader(csv_path.read_text().splitlines()[1:])])
+    v_r, L = rows[:, 0], rows[:, 1]
+    np.testing.assert_allclose(np.unique(v_r), np.geomspace(0.5e-3, 20e-3, 4), rtol=1e-14)
+    np.testing.assert_allclose(np.unique(L), np.linspace(0.3, 1.0, 3), rtol=1e-14)
+    q = segjax.flow_rate_from_rise_velocity(v_r, L, 24.0)
+    lam, pe = segjax.dimensionless(1e-3, 2e-3, q, L)
+    np.testing.assert_allclose(rows[:, 2], lam, rtol=1e-12)
+    np.testing.assert_allclose(rows[:, 3], pe, rtol=1e-12)
+    np.testing.assert_allclose(rows[:, 4], segjax.intensity(lam, pe, grid=SMALL, warn=False),
+                               atol=1e-12)
+    assert png.read_bytes()[:4] == b"\x89PNG"
+    code, _, err = run(capsys, "phase", "--x", "v_r:0.5:20:4", "--y", "L:0.3:1:3",
+                       "--d-s", 1, "--d-l", 2, *GRID, "--csv", csv_path)
+    assert code == 1 and "exists" in err
+
+
+@needs_phase
+def test_phase_scene_contour_points_are_on_the_level(capsys, tmp_path):
+    """A TOML scene: the contour I_d = 1/e; each printed point re-solved gives 1/e ± 1e-4."""
+    scene = tmp_path / "scene.toml"
+    scene.write_text(
+        "[x]\nname = 'v_r'\nmin = '0.3 mm/s'\nmax = 30\nnum = 6\n"
+        "[y]\nname = 'L'\nmin = 0.2\nmax = 2\nnum = 3\n"
+        "[fixed]\nd_s = 1\nd_l = '2 mm'\nalpha = 24\n"
+        "[contour]\nlevels = [0.36787944117144233]\n"
+        f"[grid]\nnum_x = 48\nnum_z = 24\n[output]\ncsv = '{tmp_path / 'c.csv'}'\n")
+    code, out, err = run(capsys, "phase", scene, "--no-progress")
+    assert code == 0, err
+    rows = list(csv.reader((tmp_path / "c.csv").read_text().splitlines()))[1:]
+    assert len(rows) == 3  # one crossing per L
+    v_r = np.array([float(r[2]) for r in rows])
+    L = np.array([float(r[4]) for r in rows])
+    lam, pe = segjax.dimensionless(1e-3, 2e-3, segjax.flow_rate_from_rise_velocity(v_r, L), L)
+    np.testing.assert_allclose(segjax.intensity(lam, pe, grid=SMALL, warn=False),
+                               math.exp(-1), atol=1e-4)
+    assert np.all(np.diff(v_r) > 0)  # a longer heap needs a faster fill to stay mixed
+    # The options override the scene: another level.
+    code, out, _ = run(capsys, "phase", scene, "--level", "0.2", "--csv", tmp_path / "d.csv")
+    assert code == 0 and "I_d = 0.2:" in out
+
+
+PHASE_BAD = [
+    (["phase", "--y", "L:0.1:1"], 2, ["x axis"]),
+    (["phase", "--x", "v_r:1", "--y", "L:0.1:1"], 2, ["NAME:MIN:MAX"]),
+    (["phase", "--x", "speed:1:2", "--y", "L:0.1:1", "--d-s", "1", "--d-l", "2"], 1,
+     ["axis name", "speed"]),
+    (["phase", "--x", "v_r:2:1", "--y", "L:0.1:1", "--d-s", "1", "--d-l", "2"], 1,
+     ["min < max"]),
+    (["phase", "--x", "v_r:1:2:1", "--y", "L:0.1:1", "--d-s", "1", "--d-l", "2"], 1, ["num"]),
+    (["phase", "--x", "v_r:1:2:4:cubic", "--y", "L:0.1:1", "--d-s", "1", "--d-l", "2"], 1,
+     ["scale"]),
+    (["phase", "--x", "v_r:1in:2:4", "--y", "L:0.1:1", "--d-s", "1", "--d-l", "2"], 1,
+     ["unknown unit"]),
+    (["phase", "--x", "v_r:1:2", "--y", "L:0.1:1", "--d-s", "1"], 1, ["d_s", "d_l"]),
+    (["phase", "--x", "v_r:1:2", "--y", "L:0.1:1", "--d-s", "1", "--d-l", "2", "--L", "1"], 1,
+     ["L"]),
+    (["phase", "/nonexistent/scene.toml"], 1, ["/nonexistent/scene.toml"]),
+]
+
+
+@needs_phase
+@pytest.mark.parametrize("argv, code, words", PHASE_BAD, ids=lambda v: " ".join(v)
+                         if isinstance(v, list) else None)
+def test_phase_bad_input(capsys, argv, code, words):
+    got, out, err = run(capsys, *argv)
+    assert got == code
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("segjax: error: "), err
+    for word in words:
+        assert word in lines[0]
+
+
+@needs_phase
+def test_phase_bad_scene_file(capsys, tmp_path):
+    broken = tmp_path / "broken.toml"
+    broken.write_text("[x\nname = 'v_r'\n")
+    code, _, err = run(capsys, "phase", broken)
+    assert code == 1 and "broken.toml" in err and "TOML" in err
+    unknown = tmp_path / "unknown.toml"
+    unknown.write_text("[axes]\nname = 'v_r'\n")
+    code, _, err = run(capsys, "phase", unknown)
+    assert code == 1 and "'axes'" in err
+
+
+# -- fit ------------------------------------------------------------------------------------
+FITS = Path(__file__).resolve().parents[1] / "fits" / "data"
+needs_fitting = pytest.mark.skipif(not (have("segjax.fitting") and FITS.is_dir()),
+                                   reason="segjax.fitting or fits/data not there yet")
+
+
+def _copy_set(name, folder):
+    import shutil
+
+    source = next(FITS.rglob(f"{name}.json"))
+    folder.mkdir(exist_ok=True)
+    for path in (source, source.with_suffix(".csv")):
+        if path.exists():
+            shutil.copy(path, folder / path.name)
+    return folder / source.name
+
+
+FIT_GRID = [*GRID, "--no-safeguard", "--max-steps", "30", "--no-progress"]
+
+
+def _deposits(tmp_path):
+    data = tmp_path / "data"
+    for name in ("fig7a_deposit_1_1.5mm", "fig7b_deposit_1_2mm"):
+        _copy_set(name, data)
+    return data
+
+
+@needs_fitting
+def test_fit_writes_a_report_and_names_the_degeneracy(capsys, tmp_path):
+    """Deposits only: one warning line names the undetermined combination, ≈ (2, 1, 0, 3, 0)/√14
+    in (log C_S, log C_δ, log β_δ, log C_D, log β_D); the report is written, never replaced."""
+    data, out = _deposits(tmp_path), tmp_path / "report"
+    code, stdout, err = run(capsys, "fit", data, "--out", out, *FIT_GRID)
+    assert code == 0, err
+    warning = [line for line in err.splitlines() if "undetermined" in line]
+    assert len(warning) == 1 and warning[0].startswith("segjax: warning: ")
+    record = json.loads((out / "fit_report.json").read_text())
+    assert record["determined"] is False and record["identifiability"]["rank"] == 4
+    vectors = np.array(record["identifiability"]["eigenvectors_columns"], dtype=float)
+    weakest = vectors[:, 0]  # eigenvalues ascending
+    expected = np.array([2.0, 1.0, 0.0, 3.0, 0.0]) / math.sqrt(14.0)
+    assert abs(weakest @ expected) > math.cos(math.radians(3.0))
+    assert (out / "fit_report.png").read_bytes()[:4] == b"\x89PNG"
+    assert "poorly determined" in stdout
+    code, _, err = run(capsys, "fit", data, "--out", out)
+    assert code == 1 and "exists" in err and "--overwrite" in err
+
+
+@pytest.mark.slow
+@needs_fitting
+def test_fit_with_a_constant_held_is_determined(capsys, tmp_path):
+    """Holding C_delta removes the ridge: every other constant gets a finite error bar."""
+    data, out = _deposits(tmp_path), tmp_path / "report"
+    code, _, err = run(capsys, "fit", data, "--out", out, "--fix", "C_delta", *FIT_GRID)
+    assert code == 0, err
+    record = json.loads((out / "fit_report.json").read_text())
+    assert record["determined"] is True and record["constants"]["C_delta"]["fixed"]
+    assert record["constants"]["C_delta"]["value"] == segjax.PAPER_CONSTANTS.C_delta
+    assert all(c["standard_error"] is not None for c in record["constants"].values())
+
+
+@needs_fitting
+def test_fit_bad_files_one_line(capsys, tmp_path):
+    bad = tmp_path / "bad"
+    sidecar = _copy_set("fig7b_deposit_1_2mm", bad)
+    csv_path = sidecar.with_suffix(".csv")
+    lines = csv_path.read_text().splitlines()
+    lines[2] = "0.1,abc"
+    csv_path.write_text("\n".join(lines) + "\n")
+    code, _, err = run(capsys, "fit", bad, "--out", tmp_path / "out")
+    assert code == 1
+    (line,) = err.strip().splitlines()
+    assert line.startswith("segjax: error: ") and "line 3" in line and "abc" in line
+    code, _, err = run(capsys, "fit", tmp_path / "nothing-here", "--out", tmp_path / "out")
+    assert code == 1 and len(err.strip().splitlines()) == 1
+    good = _deposits(tmp_path)
+    code, _, err = run(capsys, "fit", good, "--fix", "C_X", "--out", tmp_path / "out")
+    assert code == 1 and "C_X" in err and len(err.strip().splitlines()) == 1
+    code, _, err = run(capsys, "fit", good, "--fix", "C_S=x", "--out", tmp_path / "out")
+    assert code == 1 and "C_S=x" in err
+
+
+def test_phase_help_scene_example_means_what_it_says(tmp_path):
+    """The scene file shown in 'segjax phase --help' parses to its stated SI values."""
+    import textwrap
+
+    from segjax._cli_phase import _SCENE_EXAMPLE, _settings
+    from segjax.cli import build_parser
+
+    scene = tmp_path / "scene.toml"
+    scene.write_text(textwrap.dedent(_SCENE_EXAMPLE))
+    settings = _settings(build_parser().parse_args(["phase", str(scene)]))
+    (x_name, x), (y_name, y) = settings["axes"]
+    assert (x_name, y_name) == ("v_r", "L")
+    np.testing.assert_allclose(x, np.geomspace(1e-4, 0.1, 24), rtol=1e-14)
+    np.testing.assert_allclose(y, np.geomspace(0.1, 30.0, 24), rtol=1e-14)
+    assert settings["fixed"] == {"d_s": 1e-3, "d_l": 2e-3, "alpha_deg": 24.0}
+    assert settings["levels"] == [0.3679, 0.2] and settings["png"] == "fig9.png"

@@ -206,3 +206,21 @@ def test_resolved_case_does_not_warn():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         segjax.solve(0.83, 19.4)
+
+
+def test_richardson_removes_leading_error():
+    fine = float(segjax.intensity(0.83, 19.4, grid=segjax.Grid(num_x=512, num_z=192),
+                                  richardson=True))
+    grid = segjax.Grid(num_x=96, num_z=48)
+    plain = float(segjax.intensity(0.83, 19.4, grid=grid))
+    extrapolated = float(segjax.intensity(0.83, 19.4, grid=grid, richardson=True))
+    assert abs(extrapolated - fine) < abs(plain - fine) / 10
+
+
+@pytest.mark.slow
+def test_accurate_preset_reaches_1e6_on_smooth_cases():
+    for lam, pe in [(0.83, 19.4), (0.1, 10.0), (1.0, 1.0)]:
+        accurate = float(segjax.intensity(lam, pe, grid=segjax.Grid.accurate(), richardson=True))
+        finer = float(segjax.intensity(lam, pe, grid=segjax.Grid(num_x=2048, num_z=768),
+                                       richardson=True))
+        assert abs(accurate - finer) < 1e-6

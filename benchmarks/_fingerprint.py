@@ -1,0 +1,22 @@
+"""A short hash of the solver sources, printed in every results file, so that a table can be
+matched to the solver state that produced it."""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import segjax
+
+SOLVER_FILES = ("_march.py", "_solve.py", "_grid.py", "_flow.py")
+
+
+def solver_fingerprint() -> str:
+    """First 12 hex digits of the sha256 of the solver modules."""
+    digest = hashlib.sha256()
+    package = Path(segjax.__file__).resolve().parent
+    for name in SOLVER_FILES:
+        path = package / name
+        if path.exists():
+            digest.update(path.read_bytes())
+    return digest.hexdigest()[:12]

@@ -1,0 +1,188 @@
+"""Cost of one forward solve at the default grid: NumPy/SciPy loop vs segjax, single vs batch.
+
+Prints a Markdown table: milliseconds per solve of (Λ, Pe) → I_d for
+
+- the plain NumPy/SciPy implementation of the same scheme (``numpy_reference.py``: a Python
+  loop over the x stations, vectorised over z, ``scipy.linalg.solve_banded`` per Newton step);
+- ``segjax.solve`` and ``segjax.intensity`` on one point (compiled; median of repeats);
+- ``segjax.intensity`` on a batch of 1024 points (one compiled, batched march), per solve;
+- the same batch in float32, with its largest |ΔI_d| against float64;
+
+plus the compile time of each path (first call minus a compiled call) and the ratio of the
+batched rate to the NumPy rate. The points are drawn from the paper's physical range (glass
+spheres d_s ≥ 0.5 mm, d_l ≤ 4 mm, 1.1 ≤ R ≤ 2.9, v_r = 0.1–100 mm/s, L = 0.1–30 m, α = 24°)
+through ``segjax.dimensionless``. Timings are wall-clock on whatever the machine runs at the
+same time (its load is printed); they are evidence, not assertions.
+
+Usage:
+    python benchmarks/bench_solve.py [--out benchmarks/results/solve.md [--overwrite]]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+from tqdm import tqdm
+
+import segjax
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from numpy_reference import solve_reference_on  # noqa: E402
+
+BATCH = 1024
+NUMPY_POINTS = 16
+SINGLE_REPEATS = 30
+BATCH_REPEATS = 5
+
+
+def physical_points(count, seed=0):
+    """(Λ, Pe) of ``count`` random heaps in the paper's range of the scaling laws."""
+    rng = np.random.default_rng(seed)
+    ratio = rng.uniform(1.1, 2.9, count)
+    d_s = np.exp(rng.uniform(np.log(0.5e-3), np.log(4e-3 / ratio)))  # m, keeps d_l ≤ 4 mm
+    v_r = np.exp(rng.uniform(np.log(1e-4), np.log(0.1), count))  # m/s
+    length = np.exp(rng.uniform(np.log(0.1), np.log(30.0), count))  # m
+    q = segjax.flow_rate_from_rise_velocity(v_r, length)
+    lam, pe = segjax.dimensionless(d_s, ratio * d_s, q, length)
+    return np.asarray(lam), np.asarray(pe)
+
+
+def _time(call, repeats):
+    """(first-call seconds, (median, best) seconds of ``repeats`` further calls)."""
+    start = time.perf_counter()
+    jax.block_until_ready(call(0))
+    first = time.perf_counter() - start
+    times = []
+    for i in range(repeats):
+        start = time.perf_counter()
+        jax.block_until_ready(call(i + 1))
+        times.append(time.perf_counter() - start)
+    return first, (statistics.median(times), min(times))
+
+
+def run(grid):
+    lam, pe = physical_points(BATCH)
+    rows = {}
+
+    reference, numpy_times = [], []
+    for i in tqdm(range(NUMPY_POINTS), desc="NumPy reference", leave=False):
+        start = time.perf_counter()
+        reference.append(solve_reference_on(float(lam[i]), float(pe[i]), grid).intensity)
+        numpy_times.append(time.perf_counter() - start)
+    rows["numpy"] = (statistics.median(numpy_times), min(numpy_times))
+
+    def pick(i):
+        return float(lam[i % BATCH]), float(pe[i % BATCH])
+
+    steps = tqdm(total=5, desc="segjax", leave=False)
+    rows["solve_first"], rows["solve"] = _time(
+        lambda i: segjax.solve(*pick(i), warn=False).intensity, SINGLE_REPEATS)
+    steps.update()
+    rows["intensity_first"], rows["intensity"] = _time(
+        lambda i: segjax.intensity(*pick(i), warn=False), SINGLE_REPEATS)
+    steps.update()
+
+    rows["batch_first"], rows["batch"] = _time(
+        lambda i: segjax.intensity(lam, pe, warn=False), BATCH_REPEATS)
+    steps.update()
+    grid32 = dataclasses.replace(grid, dtype="float32")
+    rows["batch32_first"], rows["batch32"] = _time(
+        lambda i: segjax.intensity(lam, pe, grid=grid32, warn=False), BATCH_REPEATS)
+    batch32 = segjax.intensity(lam, pe, grid=grid32, warn=False)
+    steps.update()
+    batch64, status = segjax.intensity(lam, pe, warn=False, return_status=True)
+    steps.update()
+    steps.close()
+
+    batch64 = np.asarray(batch64, dtype=float)
+    rows["numpy_vs_segjax"] = float(np.max(np.abs(np.asarray(reference)
+                                                  - batch64[:NUMPY_POINTS])))
+    rows["f32_error"] = float(np.max(np.abs(np.asarray(batch32, dtype=float) - batch64)))
+    rows["f32_error_median"] = float(np.median(np.abs(np.asarray(batch32, dtype=float)
+                                                      - batch64)))
+    rows["unresolved"] = int(np.sum(~np.asarray(status.resolved)))
+    rows["fallback"] = int(np.sum(np.asarray(status.fallback_steps) > 0))
+    return lam, pe, batch64, rows
+
+
+def table(grid, lam, pe, intensity, rows):
+    ms = 1e3
+    per_solve = {key: tuple(t / (BATCH if key.startswith("batch") else 1) for t in rows[key])
+                 for key in ("numpy", "solve", "intensity", "batch", "batch32")}
+    compile_of = {key: rows[f"{key}_first"] - rows[key][0] for key in
+                  ("solve", "intensity", "batch", "batch32")}
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+
+    def cells(key):
+        median, best = per_solve[key]
+        digits = 3 if key.startswith("batch") else 2
+        return f"{median * ms:.{digits}f} | {best * ms:.{digits}f}"
+
+    def ratio(key, which):
+        return per_solve["numpy"][which] / per_solve[key][which]
+
+    lines = [
+        f"Forward solve at the default grid: num_x = {grid.num_x}, num_z = {grid.num_z}, "
+        f"{grid.newton_iterations} Newton iterations, {grid.scheme}, safeguard = "
+        f"{grid.safeguard}.",
+        "",
+        f"Machine: {os.cpu_count()} CPUs ({platform.processor() or platform.machine()}), "
+        f"load average {load:.1f} at the end; jax {jax.__version__}, backend "
+        f"{jax.default_backend()}.",
+        f"Points: {BATCH} heaps from the paper's physical range, Λ ∈ [{lam.min():.3g}, "
+        f"{lam.max():.3g}], Pe ∈ [{pe.min():.3g}, {pe.max():.3g}], Λ·Pe ∈ "
+        f"[{(lam * pe).min():.3g}, {(lam * pe).max():.3g}], I_d ∈ [{intensity.min():.3g}, "
+        f"{intensity.max():.3g}]; {rows['unresolved']} flagged unresolved, "
+        f"{rows['fallback']} with backward-Euler fallback steps.",
+        "",
+        "| path | ms per solve, median | best | compile (s) | notes |",
+        "|---|---:|---:|---:|---|",
+        f"| NumPy/SciPy reference (Python loop over x) | {cells('numpy')} | – | "
+        f"{NUMPY_POINTS} points; max abs ΔI_d vs segjax {rows['numpy_vs_segjax']:.1e} |",
+        f"| `segjax.solve`, single | {cells('solve')} | {compile_of['solve']:.1f} | "
+        f"{SINGLE_REPEATS} repeats, `warn=False` |",
+        f"| `segjax.intensity`, single | {cells('intensity')} | "
+        f"{compile_of['intensity']:.1f} | {SINGLE_REPEATS} repeats, `warn=False` |",
+        f"| `segjax.intensity`, batch of {BATCH}, float64 | {cells('batch')} | "
+        f"{compile_of['batch']:.1f} | {rows['batch'][0]:.2f} s per batch, "
+        f"{BATCH_REPEATS} repeats |",
+        f"| `segjax.intensity`, batch of {BATCH}, float32 | {cells('batch32')} | "
+        f"{compile_of['batch32']:.1f} | {rows['batch32'][0]:.2f} s per batch; abs ΔI_d vs "
+        f"float64: max {rows['f32_error']:.1e}, median {rows['f32_error_median']:.1e} |",
+        "",
+        f"Batched float64 rate / NumPy rate: **{ratio('batch', 0):.1f}×** from the medians "
+        f"({ratio('batch', 1):.1f}× from the best times; target ≥ 100×). float32: "
+        f"{ratio('batch32', 0):.1f}×; single `segjax.intensity`: {ratio('intensity', 0):.1f}×.",
+        "Compile time is the first call minus a compiled call.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, help="also write the table to this Markdown file")
+    parser.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    args = parser.parse_args(argv)
+    if args.out is not None and args.out.exists() and not args.overwrite:
+        parser.error(f"--out {args.out} exists; pass --overwrite to replace it")
+    grid = segjax.Grid()
+    lam, pe, intensity, rows = run(grid)
+    text = table(grid, lam, pe, intensity, rows)
+    print(text)
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(text)
+        print(f"written to {args.out}")
+
+
+if __name__ == "__main__":
+    main()

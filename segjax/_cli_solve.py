@@ -1,0 +1,198 @@
+"""``segjax solve``: one condition, in physical units or as (Λ, Pe); Λ, Pe, S, δ, D and I_d.
+
+    segjax solve --d-s 1 --d-l 2 --v-r 1.8 --L 0.5          # mm, mm, mm/s, m
+    segjax solve --d-s 1mm --d-l 2mm --q 8.2e-4 --L 50cm --png field.png
+    segjax solve --lam 0.83 --pe 19.4 --json
+
+The chain is the library's: q = v_r L cos α (or ṁ L cos α / (ρ f T W)), ``segjax.kinematics``
+(|S|, δ, D), ``segjax.dimensionless`` (Λ, Pe) and ``segjax.solve`` (deposit, I_d).
+"""
+
+from __future__ import annotations
+
+import json
+
+from ._cli_common import (
+    EXIT_OK,
+    INVERSE_E,
+    UsageError,
+    add_constants_option,
+    add_grid_options,
+    check_output,
+    constants_from,
+    grid_from,
+)
+from ._units import quantity
+
+
+def add_condition_options(parser):
+    group = parser.add_argument_group("condition (physical units; a value may carry its own)")
+    group.add_argument("--d-s", type=quantity("length", "mm"), metavar="MM",
+                       help="small-particle diameter, mm")
+    group.add_argument("--d-l", type=quantity("length", "mm"), metavar="MM",
+                       help="large-particle diameter, mm")
+    flow = group.add_mutually_exclusive_group()
+    flow.add_argument("--q", type=quantity("flow rate", "m^2/s"), metavar="M2/S",
+                      help="2D flow rate q, m²/s")
+    flow.add_argument("--v-r", type=quantity("velocity", "mm/s"), metavar="MM/S",
+                      help="rise velocity of the heap v_r, mm/s (q = v_r L cos α)")
+    flow.add_argument("--m-dot", type=quantity("mass rate", "g/s"), metavar="G/S",
+                      help="mass feed rate, g/s (needs --solid-fraction, --gap, --width)")
+    group.add_argument("--L", type=quantity("length", "m"), metavar="M",
+                       help="flowing-layer length (bin width), m")
+    group.add_argument("--alpha", type=quantity("angle", "deg", positive=False), default=24.0,
+                       metavar="DEG", help="heap angle α, degrees (default 24)")
+    group.add_argument("--rho", type=quantity("density", "kg/m^3"), default=2500.0,
+                       metavar="KG/M3", help="particle density for --m-dot, kg/m³ (2500)")
+    group.add_argument("--solid-fraction", type=float, metavar="F",
+                       help="solid volume fraction of the bed for --m-dot (e.g. 0.6)")
+    group.add_argument("--gap", type=quantity("length", "mm"), metavar="MM",
+                       help="gap thickness T of the bin for --m-dot, mm")
+    group.add_argument("--width", type=quantity("length", "m"), metavar="M",
+                       help="bin width W for --m-dot, m")
+
+
+def _flow_rate(args):
+    """q in m²/s from whichever of --q, --v-r, --m-dot was given."""
+    import segjax
+
+    if args.q is not None:
+        return args.q
+    if args.v_r is not None:
+        return float(segjax.flow_rate_from_rise_velocity(args.v_r, args.L, args.alpha))
+    missing = [name for name, value in (("--solid-fraction", args.solid_fraction),
+                                        ("--gap", args.gap), ("--width", args.width))
+               if value is None]
+    if missing:
+        raise UsageError(f"--m-dot needs {', '.join(missing)}")
+    return float(segjax.flow_rate_from_mass_feed(
+        args.m_dot, args.L, rho=args.rho, f=args.solid_fraction, T=args.gap, W=args.width,
+        alpha_deg=args.alpha))
+
+
+def add_solve_parser(commands):
+    solve = commands.add_parser(
+        "solve", help="one condition: Λ, Pe, S, δ, D and I_d (optionally the field as PNG)",
+        description="Solve one condition, given in physical units (--d-s, --d-l, one of --q, "
+                    "--v-r, --m-dot, and --L) or directly as --lam and --pe.",
+        epilog="Example: segjax solve --d-s 1 --d-l 2 --v-r 1.8 --L 0.5")
+    add_condition_options(solve)
+    direct = solve.add_argument_group("dimensionless condition")
+    direct.add_argument("--lam", type=float, metavar="X", help="segregation number Λ")
+    direct.add_argument("--pe", type=float, metavar="X", help="Péclet number Pe")
+    solve.add_argument("--c0", type=float, default=0.5,
+                       help="feed fraction of small particles (default 0.5)")
+    add_constants_option(solve)
+    add_grid_options(solve)
+    solve.add_argument("--png", metavar="FILE", help="write the field and the deposit as PNG")
+    solve.add_argument("--overwrite", action="store_true", help="replace an existing --png")
+    solve.add_argument("--json", action="store_true", help="print JSON (SI units) instead")
+    solve.set_defaults(handler=run_solve)
+
+
+def run_solve(args):
+    import numpy as np
+
+    import segjax
+
+    grid = grid_from(args)
+    png = None if args.png is None else check_output(args.png, args.overwrite)  # before work
+    direct = args.lam is not None or args.pe is not None
+    physical = any(getattr(args, name) is not None
+                   for name in ("d_s", "d_l", "q", "v_r", "m_dot", "L"))
+    if direct and physical:
+        raise UsageError("give either --lam/--pe or a physical condition, not both")
+    if direct:
+        if args.lam is None or args.pe is None:
+            raise UsageError("--lam and --pe go together")
+        if args.constants is not None:
+            raise UsageError("--constants has no effect with --lam/--pe")
+        result = {"lam": args.lam, "pe": args.pe}
+        lam, pe = args.lam, args.pe
+    else:
+        missing = [flag for flag, value in (("--d-s", args.d_s), ("--d-l", args.d_l),
+                                            ("--L", args.L)) if value is None]
+        if args.q is None and args.v_r is None and args.m_dot is None:
+            missing.append("one of --q, --v-r, --m-dot")
+        if missing:
+            raise UsageError(f"missing {', '.join(missing)} (or give --lam and --pe)")
+        constants = constants_from(args.constants)
+        q = _flow_rate(args)
+        S, delta, D = (float(v) for v in segjax.kinematics(args.d_s, args.d_l, q, constants))
+        lam, pe = (float(v) for v in segjax.dimensionless(args.d_s, args.d_l, q, args.L,
+                                                          constants))
+        v_r = float(segjax.rise_velocity_from_flow_rate(q, args.L, args.alpha))
+        result = {"d_s": args.d_s, "d_l": args.d_l, "q": q, "L": args.L, "alpha_deg":
+                  args.alpha, "v_r": v_r, "S": S, "delta": delta, "D": D, "lam": lam, "pe": pe}
+    solution = segjax.solve(lam, pe, c0=args.c0, grid=grid, return_field=args.png is not None)
+    result.update(
+        c0=args.c0, intensity=float(solution.intensity),
+        resolved=bool(np.asarray(solution.status.resolved)),
+        grid={"num_x": grid.num_x, "num_z": grid.num_z, "dtype": grid.dtype},
+    )
+    if png is not None:
+        _write_field_png(png, solution, result)
+        result["png"] = str(png)
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        print(_format_solve(result))
+    return EXIT_OK
+
+
+def _format_solve(r) -> str:
+    def row(name, value, meaning=""):
+        return f"{name:<5} = {value:<18} {meaning}".rstrip()
+
+    lines = []
+    if "d_s" in r:
+        lines += [
+            row("d_s", f"{r['d_s'] * 1e3:.4g} mm", "small-particle diameter"),
+            row("d_l", f"{r['d_l'] * 1e3:.4g} mm", f"large-particle diameter "
+                f"(R = {r['d_l'] / r['d_s']:.4g})"),
+            row("q", f"{r['q']:.4g} m²/s", "2D flow rate"),
+            row("v_r", f"{r['v_r'] * 1e3:.4g} mm/s", f"rise velocity (α = {r['alpha_deg']:g}°)"),
+            row("L", f"{r['L']:.4g} m", "flowing-layer length"),
+            row("|S|", f"{r['S'] * 1e3:.4g} mm", "percolation length (eq. 8)"),
+            row("δ", f"{r['delta'] * 1e3:.4g} mm", "flowing-layer depth (eq. 9)"),
+            row("D", f"{r['D'] * 1e6:.4g} mm²/s", "diffusion coefficient (eq. 10)"),
+        ]
+    else:
+        lines.append("|S|, δ, D: not defined (Λ and Pe given directly)")
+    state = "segregated" if r["intensity"] > INVERSE_E else "mixed"
+    lines += [
+        row("Λ", f"{r['lam']:.6g}", "segregation number |S| L / δ²"),
+        row("Pe", f"{r['pe']:.6g}", "Péclet number 2 q δ / (D L)"),
+        row("I_d", f"{r['intensity']:.6f}", f"intensity of segregation, c0 = {r['c0']:g}: "
+            f"{state} (threshold 1/e)"),
+        row("grid", f"{r['grid']['num_x']} × {r['grid']['num_z']}", r["grid"]["dtype"]
+            + ("" if r["resolved"] else ", not resolved: see the warning above")),
+    ]
+    if "png" in r:
+        lines.append(f"field and deposit written to {r['png']}")
+    return "\n".join(lines)
+
+
+def _write_field_png(path, solution, result):
+    """Field c(x, z) and deposit c(x, −1), the layout of the paper's Fig. 7 (c–f)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    x, z = np.asarray(solution.x), np.asarray(solution.z)
+    field = np.asarray(solution.field)
+    figure, (top, bottom) = plt.subplots(2, 1, figsize=(6.4, 5.2), sharex=True,
+                                         constrained_layout=True)
+    mesh = top.pcolormesh(x, z, field.T, shading="gouraud", cmap="coolwarm_r", vmin=0, vmax=1)
+    figure.colorbar(mesh, ax=(top, bottom), label="$c_s$", shrink=0.5, anchor=(0.0, 1.0))
+    top.set_ylabel(r"$z/\delta$")
+    top.set_title(f"Λ = {result['lam']:.4g}, Pe = {result['pe']:.4g}, "
+                  f"I_d = {result['intensity']:.4f}")
+    bottom.plot(x, np.asarray(solution.deposit))
+    bottom.set_ylim(-0.02, 1.02)
+    bottom.set_xlabel("$x/L$")
+    bottom.set_ylabel("$c_s(x, z=-\\delta)$")
+    figure.savefig(path, dpi=120)
+    plt.close(figure)

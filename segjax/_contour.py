@@ -1,0 +1,128 @@
+"""Level curves of I_d, refined by root finds on the solver itself.
+
+A contour read off a grid of I_d values is only as good as the interpolation between grid
+points. Here a coarse :class:`~segjax._phase.PhaseMap` only brackets each crossing of
+I_d = level along one axis, and every bracket is then closed by a root find on the solver,
+all brackets (of all levels) batched together, until |I_d − level| ≤ tolerance.
+
+The root find is the Illinois variant of regula falsi (a bracketing secant that halves the
+stale end's value when one end is kept twice): it never leaves the bracket, like bisection,
+and converges superlinearly without derivatives, so it runs on the map's own compiled chunk
+solve. Along positive axes it works in ln(value), in which I_d is close to linear.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from ._controls import groups
+from ._phase import PhaseMap, solve_points
+from ._validate import check_positive_int, check_range
+
+
+class Contour(NamedTuple):
+    """Points of the curve I_d = level in the plane of a :class:`PhaseMap`.
+
+    Attributes:
+        level: the level of I_d.
+        x_name, y_name: the map's axes; x, y: the points, SI units, ordered along the axis
+            that was held fixed for each root find.
+        intensity: I_d at the points (from the final solve).
+        resolved: the solver's status at the points (see ``segjax.SolveStatus.resolved``).
+        converged: |I_d − level| ≤ tolerance was reached.
+    """
+
+    level: float
+    x_name: str
+    y_name: str
+    x: np.ndarray
+    y: np.ndarray
+    intensity: np.ndarray
+    resolved: np.ndarray
+    converged: np.ndarray
+
+
+def intensity_contour(phase_map: PhaseMap, level, *, along="x", tolerance=1e-5,
+                      max_iterations=60):
+    """The curve I_d = ``level`` in the plane of ``phase_map``, refined by root finds.
+
+    For each line of the map at fixed y (``along="x"``) or fixed x (``along="y"``), every
+    sign change of I_d − level between neighbouring samples is closed by a bracketed root
+    find on the solver (same grid, constants and fixed parameters as the map). Several
+    levels are refined together, in one batch.
+
+    Args:
+        phase_map: a map from :func:`phase_map`; its sampling must bracket the crossings.
+        level: the level in (0, 1) (1/e: mixed ↔ segregated; 0.2: Fig. 11), or a sequence.
+        along: the axis each root find moves along, ``"x"`` or ``"y"``.
+        tolerance: required |I_d − level| at the returned points (default 1e-5).
+        max_iterations: bound on the batched root-find iterations.
+
+    Returns:
+        a :class:`Contour` (a list of them for a sequence of levels); empty arrays where the
+        map holds no crossing.
+    """
+    levels = np.atleast_1d(np.asarray(level, dtype=float))
+    check_range("level", levels, low=0.0, high=1.0)
+    if levels.ndim != 1:
+        raise ValueError(f"level must be a number or a 1D sequence; got shape {levels.shape}")
+    check_range("tolerance", tolerance, low=0.0, high=1.0)
+    check_positive_int("max_iterations", max_iterations)
+    if along not in ("x", "y"):
+        raise ValueError(f"along must be 'x' or 'y'; got {along!r}")
+    m = phase_map
+    samples, lines = (m.x, m.y) if along == "x" else (m.y, m.x)
+    moving, fixed = (m.x_name, m.y_name) if along == "x" else (m.y_name, m.x_name)
+    values = m.intensity if along == "x" else m.intensity.T  # (lines, samples)
+    logarithmic = bool(np.all(samples > 0))
+    coordinate = np.log(samples) if logarithmic else samples
+
+    brackets = []
+    for k, target in enumerate(levels):
+        residual = values - target
+        above = residual > 0
+        change = (above[:, :-1] != above[:, 1:]) & np.isfinite(residual[:, :-1]) \
+            & np.isfinite(residual[:, 1:])
+        line, i = np.nonzero(change)
+        brackets.append((np.full(line.size, k), line, i, residual[line, i], residual[line, i + 1]))
+    which, line, i, fa, fb = (np.concatenate(parts) for parts in zip(*brackets, strict=True))
+    target = levels[which]
+    a, b, other = coordinate[i], coordinate[i + 1], lines[line]
+    root, value = np.full(a.size, np.nan), np.full(a.size, np.nan)
+    resolved, converged = np.zeros(a.size, bool), np.zeros(a.size, bool)
+    active = np.ones(a.size, bool)
+    for _ in range(max_iterations):
+        if not active.any():
+            break
+        # Every bracket is re-solved each pass, converged or not: the batch keeps one shape,
+        # so the whole refinement runs on one compiled chunk size.
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = b - fb * (b - a) / (fb - fa)
+        inside = np.isfinite(s) & (s > np.minimum(a, b)) & (s < np.maximum(a, b))
+        s = np.where(active, np.where(inside, s, 0.5 * (a + b)), b)
+        point = np.exp(s) if logarithmic else s
+        lam, pe = groups(m.setup, {moving: point, fixed: other})
+        intensity, status = solve_points(m.setup, lam, pe)
+        f = intensity - target
+        root = np.where(active, point, root)
+        value = np.where(active, intensity, value)
+        resolved = np.where(active, np.asarray(status.resolved), resolved)
+        converged |= active & (np.abs(f) <= tolerance)
+        # Illinois: when the new point has the sign of the last one, the kept end has been
+        # kept twice and its value is halved, so the secant cannot stall on one side.
+        flip = f * fb < 0
+        a = np.where(active & flip, b, a)
+        fa = np.where(active, np.where(flip, fb, 0.5 * fa), fa)
+        b, fb = np.where(active, s, b), np.where(active, f, fb)
+        width = np.abs(b - a) <= 1e-14 * (1.0 + np.abs(b))
+        active &= ~converged & ~width & np.isfinite(f)
+    xs, ys = (root, other) if along == "x" else (other, root)
+    contours = [
+        Contour(level=float(t), x_name=m.x_name, y_name=m.y_name, x=xs[which == k],
+                y=ys[which == k], intensity=value[which == k], resolved=resolved[which == k],
+                converged=converged[which == k])
+        for k, t in enumerate(levels)
+    ]
+    return contours[0] if np.ndim(level) == 0 else contours

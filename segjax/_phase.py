@@ -1,0 +1,238 @@
+"""Phase maps: I_d over a grid of two control parameters, batched, chunked and sharded.
+
+A phase map evaluates Danckwerts' intensity I_d (eq. 12) at every point of a grid in two of
+
+    v_r (m/s), q (m²/s), ṁ (kg/s)          fill rate (one of the three)
+    L (m)                                  flowing-layer length
+    d_s, d_l, d̄ = (d_s + d_l)/2 (m), R     mixture (two of the four)
+
+with the others fixed, or directly over (Λ, Pe). The control parameters go through the
+scaling laws to (Λ, Pe) on the host (``segjax._controls``: eqs. 4, 8–10), and the points
+are solved in chunks of a fixed size by the lean march, which carries one column of state per
+point (memory independent of num_x).
+
+Why chunks of a fixed size: the solver compiles once per input shape, so a map of any size
+is cut into chunks of ``chunk_size`` points and the last one is padded (with copies of a real
+point, so the padding cannot fail); a map of ten or ten million points compiles once, and the
+device holds one chunk at a time. Batches smaller than a chunk (contour refinement) are padded
+to one of at most four sizes chunk_size / 2^k, k = 0…3, none below ``MIN_BATCH`` unless the
+chunk itself is smaller, so the number of compilations stays bounded.
+
+Why shard_map and not automatic partitioning: each chunk is split along its batch axis over
+all devices of a 1D mesh, and each device marches its own columns; the safeguard's "any column
+rejected" test then stays local to a device instead of becoming a collective at every x step.
+Results do not depend on the number of devices (each column is marched independently). With
+several processes (``jax.distributed.initialize``) every process passes the same host arrays,
+keeps its addressable shards, and the results are gathered back to all of them. On a machine
+without accelerators, ``XLA_FLAGS=--xla_force_host_platform_device_count=N`` (set before jax
+is imported) gives N CPU devices, and the map then runs on N cores.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import jax
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+from tqdm.auto import tqdm
+
+from ._constants import GRAVITY, ScalingConstants
+from ._controls import Setup, axis_label, axis_values, groups, make_setup
+from ._grid import Grid
+from ._kinematics import DEFAULT_HEAP_ANGLE_DEG
+from ._solve import SolveStatus
+from ._solve import intensity as solve_intensity
+
+TRACE_COUNT = {"phase": 0}
+"""Number of times a phase-map chunk has been traced (compiled), for tests and benchmarks."""
+
+DEFAULT_CHUNK_SIZE = 256
+"""Points solved per compiled call (rounded up to a multiple of the number of devices). On
+CPU, 256 ran faster than 1024 (benchmarks/bench_phase.py: fewer whole-chunk safeguard
+retries, columns stay in cache); on an accelerator, pass 10⁴ or more."""
+
+MIN_BATCH = 128
+"""Smallest batch a small request is padded to when the chunk is larger (see _batch_size)."""
+
+
+# -- batched evaluation ----------------------------------------------------------------------
+@functools.lru_cache(maxsize=32)
+def _chunk_solver(grid: Grid, devices: tuple):
+    """The compiled chunk solve of ``grid``, batch axis sharded over ``devices``."""
+    mesh = Mesh(np.array(devices), ("batch",))
+    spec = PartitionSpec("batch")
+
+    def local(lam, pe, c0):
+        TRACE_COUNT["phase"] += 1
+        return solve_intensity(lam, pe, c0=c0, grid=grid, return_status=True, warn=False)
+
+    # check_vma=False: the march's lax.cond mixes per-device and replicated values (θ of the
+    # step), which the varying-axis check rejects although every device computes its own.
+    solver = jax.jit(jax.shard_map(local, mesh=mesh, in_specs=(spec, spec, spec),
+                                   out_specs=spec, check_vma=False))
+    return solver, NamedSharding(mesh, spec)
+
+
+def _batch_size(n: int, chunk: int, num_devices: int) -> int:
+    """Compiled batch size for ``n`` points: a full chunk, or for small ``n`` the chunk halved
+    up to three times, never below :data:`MIN_BATCH` (below it a solve costs less than a
+    compilation, so small batches share one shape)."""
+    size = chunk
+    for _ in range(3):
+        half = size // 2
+        if half < max(n, MIN_BATCH) or half % num_devices:
+            break
+        size = half
+    return size
+
+
+def _to_devices(host: np.ndarray, sharding: NamedSharding):
+    return jax.make_array_from_callback(host.shape, sharding, lambda index: host[index])
+
+
+def _to_host(tree):
+    if jax.process_count() > 1:
+        from jax.experimental import multihost_utils
+
+        return multihost_utils.process_allgather(tree, tiled=True)
+    return jax.device_get(tree)
+
+
+def solve_points(setup: Setup, lam: np.ndarray, pe: np.ndarray, *, progress=False,
+                 description="I_d"):
+    """I_d and :class:`SolveStatus` (NumPy, flat) at flat arrays of (Λ, Pe), chunk by chunk.
+
+    The points are solved in order of Λ. The safeguard's backward-Euler retry of a step runs
+    for a whole chunk as soon as one of its columns needs it, and those columns are the
+    large-Λ ones: grouped together they make the retry rarer (≈ 20 % less CPU on the
+    benchmark map). Each column is marched on its own, so the order changes no result.
+    """
+    order = np.argsort(np.ravel(lam), kind="stable")
+    lam, pe = np.ravel(lam)[order], np.ravel(pe)[order]
+    n = lam.size
+    num_devices = len(setup.devices)
+    chunk = -(-setup.chunk_size // num_devices) * num_devices
+    size = _batch_size(n, chunk, num_devices)
+    solver, sharding = _chunk_solver(setup.grid, setup.devices)
+    padded = -(-n // size) * size
+    # Padding repeats the last point: a real, valid case that cannot fail, and that triggers
+    # no safeguard retry that the point itself, in the same chunk, does not already trigger.
+    inputs = [np.pad(np.asarray(a, float), (0, padded - n), mode="edge") for a in (lam, pe)]
+    inputs.append(np.full(padded, setup.c0))
+    pieces = []
+    pending = None
+    with tqdm(total=n, desc=description, unit="pt", disable=not progress or padded == size,
+              leave=False) as bar:
+        for start in range(0, padded, size):
+            # Dispatch chunk k + 1 before waiting for chunk k: the host prepares while it runs.
+            result = solver(*(_to_devices(a[start:start + size], sharding) for a in inputs))
+            if pending is not None:
+                pieces.append(_to_host(pending))
+                bar.update(size)
+            pending = result
+        pieces.append(_to_host(pending))
+        bar.update(n - bar.n)
+    def unsort(*parts):
+        values = np.concatenate(parts)[:n]
+        restored = np.empty_like(values)
+        restored[order] = values
+        return restored
+
+    intensity, status = jax.tree_util.tree_map(unsort, *pieces)
+    return intensity, SolveStatus(*status)
+
+
+# -- the public map --------------------------------------------------------------------------
+@dataclasses.dataclass(frozen=True)
+class PhaseMap:
+    """I_d over a grid of two parameters. Arrays have shape (len(y), len(x)) (row = y).
+
+    Attributes:
+        x_name, y_name: the axes, names of ``segjax._controls.AXES`` (SI units; ``x_label``
+            and ``y_label`` give 'description (unit)').
+        x, y: axis values, SI.
+        intensity: I_d at each point.
+        lam, pe: (Λ, Pe) at each point.
+        status: :class:`segjax.SolveStatus` of each point (NumPy arrays).
+        setup: the fixed parameters, constants and grid, to evaluate further points.
+    """
+
+    x_name: str
+    y_name: str
+    x: np.ndarray
+    y: np.ndarray
+    intensity: np.ndarray
+    lam: np.ndarray
+    pe: np.ndarray
+    status: SolveStatus
+    setup: Setup = dataclasses.field(repr=False)
+
+    @property
+    def resolved(self) -> np.ndarray:
+        """``SolveStatus.resolved``: Newton converged, no safeguard fallback, cell Péclet ≤ 2."""
+        return np.asarray(self.status.resolved)
+
+    @property
+    def valid(self) -> np.ndarray:
+        """True where I_d is finite and resolved."""
+        return self.resolved & np.isfinite(self.intensity)
+
+    @property
+    def x_label(self) -> str:
+        return axis_label(self.x_name)
+
+    @property
+    def y_label(self) -> str:
+        return axis_label(self.y_name)
+
+
+def phase_map(x_name: str, x_values, y_name: str, y_values, *, d_s=None, d_l=None, d_mean=None,
+              R=None, v_r=None, q=None, m_dot=None, L=None, rho=None, f=None, T=None, W=None,
+              alpha_deg=DEFAULT_HEAP_ANGLE_DEG, constants: ScalingConstants | None = None,
+              g=GRAVITY, c0=0.5, grid: Grid | None = None, chunk_size=DEFAULT_CHUNK_SIZE,
+              devices=None, progress=True) -> PhaseMap:
+    """Danckwerts' I_d over the grid ``x_values × y_values`` of two parameters.
+
+    Each point goes control parameters → q = v_r L cos α (or q = ṁ L cos α / (ρ f T W)) →
+    (|S|, δ, D) (eqs. 8–10) → Λ = |S| L / δ², Pe = 2 q δ / (D L) → steady march → I_d. The
+    map is solved in compiled chunks of ``chunk_size`` points, sharded over ``devices``.
+
+    Args:
+        x_name, y_name: the axes, two of ``v_r, q, m_dot, L, d_s, d_l, d_mean, R`` or the
+            pair ``lam, pe`` (see ``segjax._controls.AXES``).
+        x_values, y_values: 1D arrays of axis values, SI units (m/s, m²/s, kg/s, m, –).
+        d_s, d_l, d_mean, R: the mixture: diameters (m) and R = d_l/d_s; the axes and these
+            must give exactly two of the four.
+        v_r, q, m_dot: the fill rate, m/s, m²/s or kg/s; exactly one, as an axis or fixed.
+        L: flowing-layer length, m (an axis or fixed).
+        rho, f, T, W: for a mass feed: density (kg/m³), solid fraction, gap and bin width (m).
+        alpha_deg: heap angle α in degrees (default 24°, ``DEFAULT_HEAP_ANGLE_DEG``).
+        constants: scaling constants (the paper's by default); g: gravity, m/s².
+        c0: feed concentration of small particles.
+        grid: the discretisation (``segjax.Grid()`` by default).
+        chunk_size: points per compiled call; memory holds one chunk.
+        devices: JAX devices to shard over (default: all, ``jax.devices()``).
+        progress: show a progress bar when the map takes more than one chunk.
+
+    Returns:
+        :class:`PhaseMap`; its ``status``/``resolved`` say where the grid is insufficient.
+    """
+    axes = (x_name, y_name)
+    fixed = dict(d_s=d_s, d_l=d_l, d_mean=d_mean, R=R, v_r=v_r, q=q, m_dot=m_dot, L=L)
+    setup = make_setup(axes, fixed, feed=dict(rho=rho, f=f, T=T, W=W), alpha_deg=alpha_deg,
+                       constants=constants, g=g, c0=c0, grid=grid, chunk_size=chunk_size,
+                       devices=devices)
+    x = axis_values(x_name, x_values)
+    y = axis_values(y_name, y_values)
+    xx, yy = np.meshgrid(x, y)
+    lam, pe = groups(setup, {x_name: xx, y_name: yy})
+    intensity, status = solve_points(setup, lam, pe, progress=progress,
+                                     description=f"I_d({x_name}, {y_name})")
+    shape = xx.shape
+    return PhaseMap(
+        x_name=x_name, y_name=y_name, x=x, y=y,
+        intensity=intensity.reshape(shape), lam=lam, pe=pe,
+        status=SolveStatus(*(np.reshape(a, shape) for a in status)), setup=setup,
+    )

@@ -1,0 +1,212 @@
+"""The weighted least-squares misfit of heterogeneous observations, and its derivatives.
+
+For observations y_i with stated standard uncertainties σ_i and model predictions m_i(θ),
+
+    r_i(θ) = (m_i(θ) − y_i) / σ_i,        ℓ(θ) = ½ Σ_i r_i²  (= ½ χ²)
+
+over every point of every set: deposit concentrations c(x_i, −1), intensities I_d, layer
+depths δ (m), diffusion coefficients D (m²/s) and percolation lengths |S| (m). Dividing by σ_i
+makes the kinds commensurable (each residual is in units of its own uncertainty), and makes ℓ
+the negative log-likelihood of independent Gaussian errors, so that its curvature at the
+optimum is the inverse covariance (``_identifiability``).
+
+The parameters are θ = log of the five constants (C_S, C_δ, β_δ, C_D, β_D): the constants
+stay positive, and the degeneracy (C_S, C_δ, C_D) → (a² C_S, a C_δ, a³ C_D) of the
+concentrations becomes the straight line θ + t (2, 1, 0, 3, 0).
+
+Model. Deposits and I_d come from one batched :func:`segjax.solve` over all their conditions
+(Λ, Pe from :func:`segjax.dimensionless`); a deposit is interpolated linearly from the grid
+stations to the measured x/L (the weights are fixed on the host, so the interpolation is linear
+in the solution and costs nothing to differentiate). δ, D and |S| come from
+:func:`segjax.kinematics` and need no solve.
+
+Derivatives (``benchmarks/bench_fit.py``, default grid 96 × 48, 2-core CPU shared with other
+work, CPU-time ratios to one forward solve of the same batch):
+
+- forward mode, J = ∂r/∂θ by ``jax.jacfwd`` (5 tangents carried through the march): 4–9× a
+  forward solve for B = 12–64 conditions; no tape, XLA temporaries 2.5 MB at B = 64 (forward
+  alone: 0.4 MB). J gives both the gradient Jᵀr and the Gauss–Newton matrix JᵀJ, so the fit
+  uses it by default;
+- reverse mode, ∇ℓ by ``jax.grad``: 10–15× a forward solve; the scan stores every step's
+  Newton iterates, 83 MB at B = 12 and 438 MB at B = 64 (≈ 7 MB per condition, linear in B and
+  in num_x · num_z), which fits without ``jax.checkpoint``; for batches of thousands, chunk the
+  conditions or use forward mode.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._constants import ScalingConstants
+from .._grid import Grid
+from .._kinematics import dimensionless, kinematics
+from .._solve import solve
+from ._data import ObservationSet
+
+TRACE_COUNT = {"jacobian": 0, "gradient": 0, "update": 0}
+"""Traces (compilations) of the fit's jitted functions, for tests and benchmarks."""
+
+_KINEMATIC_KINDS = ("delta", "D", "S")
+
+
+class Problem(NamedTuple):
+    """The array leaves of a fit (a pytree; shapes are static, values are not).
+
+    Solve conditions (B,): d_s, d_l (m), q (m²/s), L (m), c0. Deposit points (P_d,): the
+    condition, the lower station and linear weight of the interpolation, and (offset, sign)
+    giving c_s (0, 1) or c_l = 1 − c_s (1, −1). Intensity points (P_i,): the condition.
+    Kinematic points (P_k,): d_s, d_l, q and the kind (0: δ, 1: D, 2: |S|). Observed values and
+    uncertainties (P,) in the order deposits, intensities, kinematics.
+    """
+
+    solve_d_s: jnp.ndarray
+    solve_d_l: jnp.ndarray
+    solve_q: jnp.ndarray
+    solve_L: jnp.ndarray
+    solve_c0: jnp.ndarray
+    deposit_condition: jnp.ndarray
+    deposit_lower: jnp.ndarray
+    deposit_weight: jnp.ndarray
+    deposit_offset: jnp.ndarray
+    deposit_sign: jnp.ndarray
+    intensity_condition: jnp.ndarray
+    kinematic_d_s: jnp.ndarray
+    kinematic_d_l: jnp.ndarray
+    kinematic_q: jnp.ndarray
+    kinematic_kind: jnp.ndarray
+    observed: jnp.ndarray
+    sigma: jnp.ndarray
+
+
+class Layout(NamedTuple):
+    """Where each observation set sits in the residual vector (host-side bookkeeping)."""
+
+    names: tuple
+    kinds: tuple
+    slices: tuple  # slice of the residual vector, per set
+
+
+def build_problem(sets: list[ObservationSet], grid: Grid) -> tuple[Problem, Layout]:
+    """Gather observation sets into one :class:`Problem` for ``grid`` (order: deposits,
+    intensities, kinematics; within a kind, the order given)."""
+    if not sets:
+        raise ValueError("observations must hold at least one observation set; got none")
+    stations = grid.x_stations()
+    solve_rows, deposit, intensity, kinematic = [], [], [], []
+    observed, sigma, order = [], [], []
+    for kind_group in (("deposit",), ("intensity",), _KINEMATIC_KINDS):
+        for s in (s for s in sets if s.kind in kind_group):
+            d_s, d_l, q, L = s.control_parameters()
+            start = sum(len(v) for v in observed)
+            if s.kind == "deposit":
+                condition = len(solve_rows)
+                solve_rows.append((d_s[0], d_l[0], q[0], L[0], s.c0))
+                lower = np.clip(np.searchsorted(stations, s.x, side="right") - 1,
+                                0, stations.size - 2)
+                weight = (s.x - stations[lower]) / (stations[lower + 1] - stations[lower])
+                large = s.species == "large"
+                deposit += [(condition, i, w, float(large), -1.0 if large else 1.0)
+                            for i, w in zip(lower, weight, strict=True)]
+            elif s.kind == "intensity":
+                for k in range(s.num_points):
+                    intensity.append(len(solve_rows))
+                    solve_rows.append((d_s[k], d_l[k], q[k], L[k], s.c0))
+            else:
+                code = _KINEMATIC_KINDS.index(s.kind)
+                kinematic += [(d_s[k], d_l[k], q[k], code) for k in range(s.num_points)]
+            observed.append(s.values)
+            sigma.append(s.sigma)
+            order.append((s.name, s.kind, slice(start, start + s.num_points)))
+
+    def column(rows, index, dtype=jnp.float64):
+        return jnp.asarray(np.array([r[index] for r in rows]), dtype) if rows \
+            else jnp.zeros((0,), dtype)
+
+    problem = Problem(
+        *(column(solve_rows, i) for i in range(5)),
+        column(deposit, 0, jnp.int32), column(deposit, 1, jnp.int32),
+        *(column(deposit, i) for i in (2, 3, 4)),
+        jnp.asarray(np.array(intensity, int), jnp.int32),
+        *(column(kinematic, i) for i in range(3)), column(kinematic, 3, jnp.int32),
+        jnp.asarray(np.concatenate(observed)), jnp.asarray(np.concatenate(sigma)),
+    )
+    names, kinds, slices = zip(*order, strict=True)
+    return problem, Layout(names, kinds, slices)
+
+
+def _model(constants: ScalingConstants, problem: Problem, grid: Grid):
+    """Model values m_i in the order of ``problem.observed``, and per solved condition
+    whether the grid resolved it (``SolveStatus.resolved``)."""
+    parts = []
+    resolved = jnp.ones((problem.solve_d_s.shape[0],), bool)
+    if problem.solve_d_s.shape[0]:
+        lam, pe = dimensionless(problem.solve_d_s, problem.solve_d_l, problem.solve_q,
+                                problem.solve_L, constants)
+        solution = solve(lam, pe, c0=problem.solve_c0, grid=grid, warn=False)
+        resolved = solution.status.resolved
+        deposit = solution.deposit.astype(jnp.float64)
+        rows = deposit[problem.deposit_condition]
+        lower = jnp.take_along_axis(rows, problem.deposit_lower[:, None], axis=1)[:, 0]
+        upper = jnp.take_along_axis(rows, problem.deposit_lower[:, None] + 1, axis=1)[:, 0]
+        c = lower + problem.deposit_weight * (upper - lower)
+        parts.append(problem.deposit_offset + problem.deposit_sign * c)
+        parts.append(solution.intensity.astype(jnp.float64)[problem.intensity_condition])
+    if problem.kinematic_d_s.shape[0]:
+        S, delta, D = kinematics(problem.kinematic_d_s, problem.kinematic_d_l,
+                                 problem.kinematic_q, constants)
+        kind = problem.kinematic_kind
+        parts.append(jnp.where(kind == 0, delta, jnp.where(kind == 1, D, S)))
+    return jnp.concatenate(parts), resolved
+
+
+def predictions(constants: ScalingConstants, problem: Problem, grid: Grid) -> jnp.ndarray:
+    """Model values m_i for every observation, in the order of ``problem.observed``."""
+    return _model(constants, problem, grid)[0]
+
+
+def constants_from_log(theta) -> ScalingConstants:
+    """θ = log(C_S, C_δ, β_δ, C_D, β_D) → :class:`ScalingConstants`."""
+    return ScalingConstants.from_array(jnp.exp(theta))
+
+
+def residuals(theta, problem: Problem, grid: Grid) -> jnp.ndarray:
+    """r_i = (m_i − y_i)/σ_i at log-constants θ (shape (5,))."""
+    return (predictions(constants_from_log(theta), problem, grid) - problem.observed) \
+        / problem.sigma
+
+
+@functools.partial(jax.jit, static_argnames=("grid",))
+def residual_jacobian(theta, problem: Problem, *, grid: Grid):
+    """Forward mode: (J, r, resolved): J = ∂r/∂θ over all five log-constants, shape (P, 5),
+    and per solved condition whether the grid resolved it.
+
+    The fit drops the columns of held constants on the host, so that the choice of ``fixed``
+    does not change what is compiled.
+    """
+    TRACE_COUNT["jacobian"] += 1
+
+    def r(t):
+        model, resolved = _model(constants_from_log(t), problem, grid)
+        value = (model - problem.observed) / problem.sigma
+        return value, (value, resolved)
+
+    J, (value, resolved) = jax.jacfwd(r, has_aux=True)(theta)
+    return J, value, resolved
+
+
+@functools.partial(jax.jit, static_argnames=("grid",))
+def loss_and_gradient(theta, problem: Problem, *, grid: Grid):
+    """Reverse mode: (ℓ, ∂ℓ/∂θ) with ℓ = ½ Σ r², θ the five log-constants."""
+    TRACE_COUNT["gradient"] += 1
+    return jax.value_and_grad(loss)(theta, problem, grid)
+
+
+def loss(theta, problem: Problem, grid: Grid):
+    """ℓ = ½ Σ r² at log-constants θ (not jitted: it is traced inside its callers)."""
+    r = residuals(theta, problem, grid)
+    return 0.5 * jnp.sum(r * r)

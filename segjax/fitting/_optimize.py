@@ -1,0 +1,271 @@
+"""The fit: minimise ℓ(θ) = ½ Σ r_i² over the log-constants with optax, then ask what is known.
+
+    θ = log(C_S, C_δ, β_δ, C_D, β_D),   θ* = argmin ℓ(θ)   (``_loss``)
+
+The optimiser is optax's Adam or L-BFGS (L-BFGS direction, a step clipped to ``MAX_STEP`` in
+log units, and a backtracking Armijo line search on ℓ). Each step evaluates the residual
+Jacobian J in forward mode (or ∇ℓ in reverse mode): ℓ = ½ rᵀr and ∇ℓ = Jᵀr. The loop runs on
+the host (progress bar, history, stopping rule) over two jitted functions that compile once
+per grid and data shapes, not once per step, per fit or per value of the data.
+
+Stopping rule: the Gauss–Newton decrement ½ ∇ℓᵀ H⁺ ∇ℓ (H = JᵀJ) — the decrease still
+available, in units of χ² — falls below ``tolerance``; the estimate is then within
+√(2 tolerance) standard errors of the optimum.
+
+A ridge is never returned silently. When H has an undetermined direction (concentration data
+alone: (2, 1, 0, 3, 0)/√14), the returned point is the one on the ridge nearest the initial
+guess (the step from it is projected onto the determined subspace, which changes no residual),
+the standard errors along the ridge are infinite, and an :class:`IdentifiabilityWarning` (or,
+with ``on_ridge="raise"``, a ``ValueError``) names the direction and the remedies: δ, D or |S|
+data, or ``fixed=...``.
+"""
+
+from __future__ import annotations
+
+import functools
+import warnings
+from collections.abc import Mapping
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from tqdm.auto import tqdm
+
+from .._constants import CONSTANT_NAMES, PAPER_CONSTANTS, ScalingConstants
+from .._grid import Grid
+from ._data import ObservationSet, load_observations
+from ._identifiability import LOG_NAMES, analyze, describe_direction
+from ._loss import TRACE_COUNT, build_problem, loss, loss_and_gradient, residual_jacobian
+from ._result import FitResult, build_result
+
+OPTIMIZERS = ("lbfgs", "adam")
+GRADIENTS = ("forward", "reverse")
+MAX_STEP = 0.5
+"""Largest L-BFGS step, in log units (a factor e^0.5 ≈ 1.65 on a constant)."""
+
+
+class IdentifiabilityWarning(UserWarning):
+    """The data leave a combination of the constants undetermined."""
+
+
+@functools.cache
+def make_optimizer(name: str, learning_rate: float | None = None):
+    """The optax transformation for ``name`` (cached, so that it compiles once)."""
+    if name == "adam":
+        return optax.with_extra_args_support(optax.adam(0.05 if learning_rate is None
+                                                        else learning_rate))
+    return optax.chain(
+        optax.scale_by_lbfgs(memory_size=10),
+        optax.clip_by_global_norm(MAX_STEP),
+        optax.scale(-1.0 if learning_rate is None else -learning_rate),
+        optax.scale_by_backtracking_linesearch(max_backtracking_steps=30, decrease_factor=0.5,
+                                               max_learning_rate=1.0),
+    )
+
+
+@functools.partial(jax.jit, static_argnames=("grid", "optimizer"))
+def _update(theta, state, value, gradient, mask, problem, *, grid, optimizer):
+    """One optax step on the log-constants; held ones (mask 0) get a zero gradient and step."""
+    TRACE_COUNT["update"] += 1
+    held = theta
+
+    def value_fn(t):
+        return loss(held + mask * (t - held), problem, grid)
+
+    updates, state = optimizer.update(mask * gradient, state, theta, value=value,
+                                      grad=mask * gradient, value_fn=value_fn)
+    return optax.apply_updates(theta, mask * updates), state
+
+
+def _fixed_spec(fixed, initial):
+    if fixed is None:
+        return {}
+    if isinstance(fixed, str):
+        fixed = (fixed,)
+    items = fixed.items() if isinstance(fixed, Mapping) else ((n, None) for n in fixed)
+    spec = {}
+    for name, value in items:
+        if name not in CONSTANT_NAMES:
+            raise ValueError(f"fixed names a constant that does not exist: {name!r} "
+                             f"(valid: {', '.join(CONSTANT_NAMES)})")
+        value = getattr(initial, name) if value is None else value
+        if not (np.isfinite(value) and value > 0):
+            raise ValueError(f"fixed[{name!r}] must be a finite number > 0; got {value!r}")
+        spec[name] = float(value)
+    if len(spec) == len(CONSTANT_NAMES):
+        raise ValueError("fixed holds all five constants: nothing is left to fit")
+    return spec
+
+
+def _check_arguments(optimizer, gradient, max_steps, tolerance, restarts, learning_rate, on_ridge):
+    if optimizer not in OPTIMIZERS:
+        raise ValueError(f"optimizer must be one of {OPTIMIZERS}; got {optimizer!r}")
+    if gradient not in GRADIENTS:
+        raise ValueError(f"gradient must be one of {GRADIENTS}; got {gradient!r}")
+    if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
+        raise ValueError(f"max_steps must be an integer >= 1; got {max_steps!r}")
+    if not (isinstance(tolerance, (int, float)) and tolerance > 0):
+        raise ValueError(f"tolerance must be a number > 0 (units of chi2); got {tolerance!r}")
+    if isinstance(restarts, bool) or not isinstance(restarts, int) or restarts < 0:
+        raise ValueError(f"restarts must be an integer >= 0; got {restarts!r}")
+    if learning_rate is not None and not (isinstance(learning_rate, (int, float))
+                                          and learning_rate > 0):
+        raise ValueError(f"learning_rate must be a number > 0 or None; got {learning_rate!r}")
+    if on_ridge not in ("warn", "raise"):
+        raise ValueError(f"on_ridge must be 'warn' or 'raise'; got {on_ridge!r}")
+
+
+def _decrement(J, g):
+    """½ gᵀ (JᵀJ)⁺ g: the decrease of ℓ a Gauss–Newton step would still bring."""
+    return 0.5 * float(g @ np.linalg.lstsq(J.T @ J, g, rcond=1e-12)[0])
+
+
+def _evaluate(theta, problem, grid, gradient, free):
+    """ℓ, ∇ℓ (5,) and, in forward mode, J restricted to the free columns (else None)."""
+    if gradient == "forward":
+        J, r, _ = (np.asarray(a) for a in residual_jacobian(theta, problem, grid=grid))
+        return 0.5 * float(r @ r), J.T @ r, J[:, list(free)]
+    value, g = loss_and_gradient(theta, problem, grid=grid)
+    return float(value), np.asarray(g), None
+
+
+def _run(theta, mask, problem, *, grid, free, optimizer, gradient, max_steps, tolerance, bar):
+    """One optimisation from log-constants ``theta``; returns the point, history and flags."""
+    # Strong dtypes: optax's initial state holds a weakly typed counter that its update
+    # returns strongly typed, which would compile the jitted update a second time.
+    state = jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype=jnp.asarray(a).dtype),
+                                   optimizer.init(theta))
+    history = {"loss": [], "gradient_norm": [], "theta": []}
+    converged = False
+    for step in range(max_steps + 1):
+        value, g, J = _evaluate(theta, problem, grid, gradient, free)
+        g = g * np.asarray(mask)
+        if not np.isfinite(value):
+            raise FloatingPointError(f"the misfit is not finite at step {step} (constants "
+                                     f"{np.exp(np.asarray(theta))}); try another initial "
+                                     "guess or optimizer")
+        history["loss"].append(value)
+        history["gradient_norm"].append(float(np.linalg.norm(g)))
+        history["theta"].append(np.asarray(theta))
+        previous = history["loss"][-4:-1]
+        if J is not None:
+            converged = _decrement(J, g[list(free)]) <= tolerance
+        else:
+            converged = len(previous) == 3 and max(previous) - value <= tolerance
+        if converged or step == max_steps:
+            break
+        # optax's L-BFGS adds int32 and int64 indices, which strict promotion refuses.
+        with jax.numpy_dtype_promotion("standard"):
+            theta, state = _update(theta, state, jnp.asarray(value), jnp.asarray(g), mask,
+                                   problem, grid=grid, optimizer=optimizer)
+        bar.update(1)
+        bar.set_postfix(loss=f"{value:.6g}")
+    return theta, history, converged, step
+
+
+def fit(observations, *, initial: ScalingConstants | None = None, fixed=None,
+        optimizer: str = "lbfgs", learning_rate: float | None = None, max_steps: int = 200,
+        tolerance: float = 1e-8, grid: Grid | None = None, gradient: str = "forward",
+        seed: int = 0, restarts: int = 0, scale_by_chi2: bool = False, progress: bool = True,
+        on_ridge: str = "warn") -> FitResult:
+    """Fit the five scaling constants to observation sets by weighted least squares.
+
+    Minimises ℓ(θ) = ½ Σ ((m_i(θ) − y_i)/σ_i)² over θ = log(constants) (see ``_loss``) and
+    analyses the curvature at the optimum (see ``_identifiability``).
+
+    Args:
+        observations: :class:`ObservationSet` objects, or paths of files or folders to load.
+        initial: starting constants (default: the paper's).
+        fixed: constants held during the fit: names (held at ``initial``) or a mapping
+            name → value, e.g. ``{"C_delta": 4.10}``.
+        optimizer: ``"lbfgs"`` (default) or ``"adam"``.
+        learning_rate: Adam's step (default 0.05, in log units); for L-BFGS a scale on the
+            direction (default 1).
+        max_steps: most optimiser steps.
+        tolerance: stop when the Gauss–Newton decrement is below this (units of χ²); with
+            ``gradient="reverse"`` (no J per step), when ℓ fell by less over 3 steps.
+        grid: the discretisation of the forward model (default ``Grid()``).
+        gradient: ``"forward"`` (Jacobian by jacfwd, default) or ``"reverse"`` (jax.grad).
+        seed: seed of the restarts' random initial guesses (the fit is deterministic).
+        restarts: extra starts from initial · exp(N(0, 0.3²)); the best is kept.
+        scale_by_chi2: scale the covariance by the reduced χ² (uncertainties known only up
+            to a common factor); default: the stated uncertainties are absolute.
+        progress: show a tqdm progress bar.
+        on_ridge: ``"warn"`` (default) or ``"raise"`` when a direction is undetermined.
+
+    Returns:
+        :class:`FitResult`.
+    """
+    _check_arguments(optimizer, gradient, max_steps, tolerance, restarts, learning_rate,
+                     on_ridge)
+    grid = Grid() if grid is None else grid
+    if not isinstance(grid, Grid):
+        raise ValueError(f"grid must be a segjax.Grid; got {grid!r}")
+    if isinstance(observations, (str, bytes)) or hasattr(observations, "__fspath__"):
+        observations = [observations]
+    sets = [s if isinstance(s, ObservationSet) else None for s in observations]
+    paths = [o for o, s in zip(observations, sets, strict=True) if s is None]
+    sets = [s for s in sets if s is not None] + (load_observations(*paths) if paths else [])
+    initial = PAPER_CONSTANTS if initial is None else ScalingConstants(*map(float, initial))
+    for name, value in zip(CONSTANT_NAMES, initial, strict=True):
+        if not (np.isfinite(value) and value > 0):
+            raise ValueError(f"initial.{name} must be a finite number > 0; got {value!r}")
+    spec = _fixed_spec(fixed, initial)
+    start = ScalingConstants(*(spec.get(n, v) for n, v in zip(CONSTANT_NAMES, initial,
+                                                                strict=True)))
+    free = tuple(i for i, n in enumerate(CONSTANT_NAMES) if n not in spec)
+    problem, layout = build_problem(sets, grid)
+    theta0 = np.log(np.array(start, float))
+    mask = jnp.asarray([0.0 if n in spec else 1.0 for n in CONSTANT_NAMES])
+    transform = make_optimizer(optimizer, learning_rate)
+    rng = np.random.default_rng(seed)
+    starts = [theta0] + [theta0 + np.asarray(mask) * rng.normal(0.0, 0.3, theta0.size)
+                         for _ in range(restarts)]
+
+    best = None
+    with tqdm(total=max_steps * len(starts), desc=f"fit ({optimizer})", disable=not progress,
+              leave=False) as bar:
+        for guess in starts:
+            run = _run(jnp.asarray(guess), mask, problem, grid=grid, free=free,
+                       optimizer=transform, gradient=gradient, max_steps=max_steps,
+                       tolerance=tolerance, bar=bar)
+            if best is None or run[1]["loss"][-1] < best[1]["loss"][-1]:
+                best = run
+    theta, history, converged, steps = best
+    theta = np.asarray(theta)
+
+    names = tuple(LOG_NAMES[i] for i in free)
+    J, r, unresolved = _jacobian_and_residuals(theta, problem, grid, free)
+    ident = analyze(J, r, names, scale_by_chi2=scale_by_chi2)
+    if not ident.determined:
+        U = np.zeros((theta.size, ident.undetermined.shape[1]))
+        U[list(free)] = ident.undetermined
+        step = theta - theta0
+        theta = theta0 + step - U @ (U.T @ step)
+        J, r, unresolved = _jacobian_and_residuals(theta, problem, grid, free)
+        ident = analyze(J, r, names, scale_by_chi2=scale_by_chi2)
+        directions = "; ".join(describe_direction(U[list(free), k], names)
+                               for k in range(U.shape[1]))
+        message = (f"the data determine only {ident.rank} of the {len(free)} fitted "
+                   f"combinations of the constants; undetermined: {directions}. Returned: the "
+                   "point of the ridge nearest the initial guess, with infinite standard errors "
+                   "along it. Add delta, D or S observations, or hold constants fixed "
+                   "(fixed={'C_delta': 4.10}).")
+        if on_ridge == "raise":
+            raise ValueError(message)
+        warnings.warn(message, IdentifiabilityWarning, stacklevel=2)
+    if not converged:
+        warnings.warn(f"the fit did not converge in {max_steps} steps (loss "
+                      f"{history['loss'][-1]:.6g}); raise max_steps or try optimizer='lbfgs'",
+                      RuntimeWarning, stacklevel=2)
+    return build_result(theta, free, spec, J, r, ident, layout, problem, history,
+                   initial=initial, optimizer=optimizer, gradient=gradient, steps=steps,
+                   converged=converged, seed=seed, grid=grid, unresolved_conditions=unresolved,
+                   solved_conditions=int(problem.solve_d_s.shape[0]))
+
+
+def _jacobian_and_residuals(theta, problem, grid, free):
+    J, r, resolved = (np.asarray(a) for a in residual_jacobian(jnp.asarray(theta), problem,
+                                                                grid=grid))
+    return J[:, list(free)], r, int(np.sum(~resolved.astype(bool)))

@@ -1,0 +1,252 @@
+"""Fit reports: a JSON record of a :class:`FitResult` and a PNG of data against model.
+
+The JSON holds the constants with standard errors, χ², the Gauss–Newton eigen-analysis (which
+directions the data determine, which they do not), correlations, the per-set residuals and the
+optimiser's history; null stands for a value that does not exist (the standard error along an
+undetermined direction, the correlation of a fixed constant). The PNG has one panel per
+observation set: the data with their stated ±σ, the fitted model, and its ±1σ band from the
+fit's covariance (delta method). Neither file is ever replaced without ``overwrite=True``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .._constants import CONSTANT_NAMES, PAPER_CONSTANTS
+from ._data import ObservationSet
+from ._identifiability import describe_direction, propagate_uncertainty
+from ._loss import build_problem, predictions
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+_UNITS = {  # plotting unit: (factor from SI, label)
+    "deposit": (1.0, "c (deposit)"), "intensity": (1.0, "I_d"),
+    "delta": (1e3, "δ [mm]"), "D": (1e6, "D [mm²/s]"), "S": (1e3, "|S| [mm]"),
+    "d_s": (1e3, "d_s [mm]"), "d_l": (1e3, "d_l [mm]"), "L": (1.0, "L [m]"),
+    "q": (1e3, "q [10⁻³ m²/s]"), "v_r": (1e3, "v_r [mm/s]"), "m_dot": (1e3, "ṁ [g/s]"),
+}
+
+
+def _finite(value):
+    """JSON-safe: non-finite floats become None (null), arrays become lists."""
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _finite(value.tolist())
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    return value
+
+
+def report_dict(result, sets: list[ObservationSet], extra: dict | None = None) -> dict:
+    """The JSON-ready record of a fit (see the module docstring)."""
+    ident = result.identifiability
+    by_name = {s.name: s for s in sets}
+    record = {
+        "constants": {
+            name: {"value": value, "standard_error": error, "fixed": name in result.fixed,
+                   "paper": getattr(PAPER_CONSTANTS, name)}
+            for name, value, error in zip(CONSTANT_NAMES, result.constants,
+                                          result.standard_errors, strict=True)},
+        "determined": result.determined,
+        "grid_resolved": {"solved_conditions": result.solved_conditions,
+                          "unresolved_conditions": result.unresolved_conditions},
+        "chi2": result.chi2, "dof": result.dof, "reduced_chi2": result.reduced_chi2,
+        "loss": result.loss,
+        "fit": {"optimizer": result.optimizer, "gradient": result.gradient,
+                "steps": result.steps, "converged": result.converged, "seed": result.seed,
+                "initial": dict(zip(CONSTANT_NAMES, result.initial, strict=True)),
+                "fixed": list(result.fixed), "grid": dataclasses.asdict(result.grid)},
+        "identifiability": {
+            "parameters": list(ident.names),
+            "gauss_newton": ident.gauss_newton,
+            "eigenvalues": ident.eigenvalues,
+            "eigenvectors_columns": ident.eigenvectors,
+            "direction_standard_errors": ident.direction_errors,
+            "rank": ident.rank,
+            "undetermined": [describe_direction(v, ident.names) for v in ident.undetermined.T],
+            "poorly_determined": [describe_direction(v, ident.names)
+                                  for v in ident.poorly_determined.T],
+            "covariance_scale": ident.scale,
+        },
+        "log_constants": {"names": [f"log {n}" for n in CONSTANT_NAMES],
+                          "covariance": result.covariance, "correlations": result.correlations},
+        "observation_sets": [
+            {"name": name, "kind": by_name[name].kind, "synthetic": by_name[name].synthetic,
+             "source": by_name[name].source, "points": int(r.size),
+             "chi2": float(r @ r), "rms_residual": float(np.sqrt(np.mean(r * r))),
+             "residuals": r}
+            for name, r in result.residuals.items()],
+        "history": {"loss": result.history["loss"],
+                    "gradient_norm": result.history["gradient_norm"]},
+    }
+    if extra:
+        record.update(extra)
+    return _finite(record)
+
+
+class _Predictors(dict):
+    """One hashable model function per grid, so that repeated reports compile once."""
+
+    def __missing__(self, grid):
+        def function(constants, problem):
+            return predictions(constants, problem, grid)
+
+        self[grid] = function
+        return function
+
+
+_PREDICT = _Predictors()
+
+
+def _curve(s: ObservationSet):
+    """A template of ``s`` on a dense set of points, for the model line."""
+    if s.kind == "deposit":
+        x = np.linspace(0.0, 1.0, 101)
+    elif s.sweep is not None:
+        low, high = float(np.min(s.x)), float(np.max(s.x))
+        x = np.geomspace(0.8 * low, 1.25 * high, 41)
+    else:
+        return s
+    return dataclasses.replace(s, x=x, values=np.full(x.size, 0.5), sigma=np.ones(x.size))
+
+
+def _intensity_template(name, d_s, d_l, q, L, c0=0.5):
+    return ObservationSet(name=name, kind="intensity", conditions={"d_s": d_s, "d_l": d_l,
+                          "q": q, "L": L}, sweep=None, x=None, values=np.full(1, 0.5),
+                          sigma=np.ones(1), c0=c0)
+
+
+def model_curves(result, sets: list[ObservationSet], intensity_cases: dict | None = None):
+    """Model ± 1σ (delta method) on dense curves for each set, and I_d ± σ at extra cases.
+
+    One forward-mode Jacobian over all curves and cases (one compilation).
+
+    Returns:
+        ``(curves, cases)``: name → (x, value, std) for each set (x is None for a single
+        number), and name → (I_d, std) for each entry (d_s, d_l, q, L) of ``intensity_cases``.
+    """
+    cases = intensity_cases or {}
+    templates = [_curve(s) for s in sets]
+    extra = [_intensity_template(f"case:{name}", *map(float, condition))
+             for name, condition in cases.items()]
+    problem, layout = build_problem(templates + extra, result.grid)
+    value, std = propagate_uncertainty(result, _PREDICT[result.grid], problem)
+    where = dict(zip(layout.names, layout.slices, strict=True))
+    curves = {t.name: (t.x, value[where[t.name]], std[where[t.name]]) for t in templates}
+    found = {name: (float(value[where[f"case:{name}"]][0]), float(std[where[f"case:{name}"]][0]))
+             for name in cases}
+    return curves, found
+
+
+def plot_fit(result, sets: list[ObservationSet], curves: dict | None = None) -> Figure:
+    """Data (±σ) against the fitted model (±1σ band) for every observation set.
+
+    ``curves``: the first output of :func:`model_curves` (computed when not given).
+    """
+    # Imported here: matplotlib is needed only for the picture, not to fit.
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    curves = model_curves(result, sets)[0] if curves is None else curves
+    columns = min(3, len(sets))
+    rows = math.ceil(len(sets) / columns)
+    figure = Figure(figsize=(4.2 * columns, 3.3 * rows), layout="constrained")
+    FigureCanvasAgg(figure)
+    for k, s in enumerate(sets):
+        axes = figure.add_subplot(rows, columns, k + 1)
+        scale, label = _UNITS[s.kind]
+        xs, model, band = curves[s.name]
+        model, band = model * scale, band * scale
+        if s.kind == "deposit" or s.sweep is not None:
+            if s.kind != "deposit":
+                xs, x_data = xs * _UNITS[s.sweep][0], s.x * _UNITS[s.sweep][0]
+            else:
+                x_data = s.x
+            axes.plot(xs, model, color="C3", label="model (fit)")
+            finite = np.isfinite(band)
+            axes.fill_between(xs[finite], (model - band)[finite], (model + band)[finite],
+                              color="C3", alpha=0.25, linewidth=0, label="±1σ (fit)")
+            axes.set_xlabel("x / L" if s.kind == "deposit" else _UNITS[s.sweep][1])
+            if s.kind != "deposit" and np.max(xs) > 20 * np.min(xs):
+                axes.set_xscale("log")
+        else:
+            x_data = np.zeros(1)
+            axes.errorbar([0.1], model, yerr=np.where(np.isfinite(band), band, 0.0), fmt="s",
+                          color="C3", capsize=4, label="model (fit)")
+            axes.set_xlim(-0.5, 0.6)
+            axes.set_xticks([])
+        axes.errorbar(x_data, s.values * scale, yerr=s.sigma * scale, fmt="o", ms=3,
+                      color="k", ecolor="0.5", capsize=2, label="data ±σ")
+        axes.set_ylabel(label)
+        tag = " — SYNTHETIC" if s.synthetic else ""
+        r = result.residuals[s.name]
+        axes.set_title(f"{s.name}{tag}\nχ²/n = {float(r @ r) / r.size:.2f}", fontsize=8)
+        axes.legend(fontsize=6)
+    title = "fit: " + ", ".join(f"{n} = {v:.4g}" for n, v in zip(CONSTANT_NAMES,
+                                                                 result.constants, strict=True))
+    ident = result.identifiability
+    if not result.determined:
+        title += "\nUNDETERMINED (ridge point nearest the initial guess): " + "; ".join(
+            describe_direction(v, ident.names) for v in ident.undetermined.T)
+    figure.suptitle(title, fontsize=9)
+    return figure
+
+
+def report_paths(out_dir, name: str = "fit_report"):
+    """The two files a report writes: ``name.json`` and ``name.png`` in ``out_dir``."""
+    out_dir = Path(out_dir)
+    return out_dir / f"{name}.json", out_dir / f"{name}.png"
+
+
+def check_writable(paths, overwrite: bool):
+    """Raise ``FileExistsError`` naming the first existing path, unless ``overwrite``."""
+    for path in paths:
+        if Path(path).exists() and not overwrite:
+            raise FileExistsError(f"{path} exists; pass overwrite=True (--overwrite) to "
+                                  "replace it")
+
+
+def write_report(result, sets: list[ObservationSet], out_dir, *, name: str = "fit_report",
+                 overwrite: bool = False, extra: dict | None = None,
+                 intensity_cases: dict | None = None):
+    """Write ``name.json`` and ``name.png`` into ``out_dir``; returns the two paths.
+
+    Args:
+        result, sets: the fit and the observation sets it used.
+        out_dir, name: where, and the file stem.
+        overwrite: replace existing files.
+        extra: more entries for the JSON record.
+        intensity_cases: name → (d_s, d_l, q, L) (SI): the record gets I_d ± σ there.
+
+    Raises:
+        FileExistsError: when either file exists and ``overwrite`` is False (nothing is
+            written then).
+    """
+    json_path, png_path = report_paths(out_dir, name)
+    check_writable((json_path, png_path), overwrite)
+    curves, cases = model_curves(result, sets, intensity_cases)
+    extra = dict(extra or {})
+    if intensity_cases:
+        extra["intensity_with_uncertainty"] = {
+            name: {**dict(zip(("d_s", "d_l", "q", "L"), map(float, intensity_cases[name]),
+                              strict=True)), "I_d": value, "I_d_standard_error": std}
+            for name, (value, std) in cases.items()}
+    record = report_dict(result, sets, extra)
+    figure = plot_fit(result, sets, curves)
+    json_path.parent.mkdir(parents=True, exist_ok=True)
+    json_path.write_text(json.dumps(record, indent=1, ensure_ascii=False) + "\n",
+                         encoding="utf-8")
+    figure.savefig(png_path, dpi=110)
+    return json_path, png_path

@@ -1,0 +1,363 @@
+"""The fit as evidence: gradients against finite differences, recovery of known constants
+within the reported errors, the (2, 1, 3) degeneracy of concentration data, the delta method,
+one compilation per fit, and reports that never overwrite without being told to."""
+
+import json
+import warnings
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import segjax
+from segjax import ScalingConstants
+from segjax.fitting import (
+    TRACE_COUNT,
+    IdentifiabilityWarning,
+    fit,
+    intensity_uncertainty,
+    propagate_uncertainty,
+    refit_shipped_data,
+    synthetic_set,
+    write_report,
+)
+from segjax.fitting._loss import build_problem, residual_jacobian
+
+GRID = segjax.Grid(num_x=48, num_z=24, safeguard=False)
+PAPER = np.array(segjax.PAPER_CONSTANTS)
+TRUE = ScalingConstants(*(PAPER * np.array([1.10, 0.92, 1.08, 0.90, 1.05])))
+START = ScalingConstants(*(np.array(TRUE) * np.array([1.35, 0.70, 1.30, 1.40, 0.68])))
+DEPOSIT_CONDITIONS = [  # (d_s, d_l, q, L), SI: moderate segregation, few points clipped
+    (1.0e-3, 1.5e-3, 1.2e-3, 0.50),
+    (1.0e-3, 2.0e-3, 2.0e-3, 0.50),
+    (1.5e-3, 2.5e-3, 3.0e-3, 0.40),
+    (2.0e-3, 3.0e-3, 1.5e-3, 0.30),
+]
+FLOW_RATES = np.geomspace(4e-4, 6e-3, 6)
+
+
+def make_sets(seed, constants=TRUE, kinematic=True):
+    rng = np.random.default_rng(seed)
+    sets = [synthetic_set(f"deposit{k}", "deposit", dict(zip(("d_s", "d_l", "q", "L"), c,
+                                                             strict=True)),
+                          x=np.linspace(0.03, 0.97, 20), uncertainty=0.02, constants=constants,
+                          rng=rng, grid=GRID)
+            for k, c in enumerate(DEPOSIT_CONDITIONS)]
+    if kinematic:
+        for kind, sigma in (("delta", "5%"), ("D", "10%")):
+            sets.append(synthetic_set(kind, kind, {"d_s": 1e-3, "d_l": 2e-3}, sweep="q",
+                                      x=FLOW_RATES, uncertainty=sigma, constants=constants,
+                                      rng=rng, grid=GRID))
+    return sets
+
+
+# -- gradients --------------------------------------------------------------------------------
+CONDITIONS = tuple(jnp.asarray(a) for a in zip(*[(1.0e-3, 1.5e-3, 1.2e-3, 0.5),
+                                                 (1.0e-3, 2.0e-3, 8.2e-4, 0.5),
+                                                 (1.5e-3, 3.0e-3, 3.0e-3, 0.4)], strict=True))
+PROBE = jnp.asarray(np.random.default_rng(7).standard_normal(GRID.num_x + 1))
+
+
+def outputs(a, d_s, d_l, q, L):
+    """(Σ_n p_n c(x_n, −1), I_d): a random projection of the deposit, and I_d."""
+    lam, pe = segjax.dimensionless(d_s, d_l, q, L, ScalingConstants.from_array(a))
+    solution = segjax.solve(lam, pe, grid=GRID, warn=False)
+    return jnp.stack([solution.deposit @ PROBE, solution.intensity], axis=-1)
+
+
+def central_differences(a0, grid_outputs, h_relative=1e-5):
+    """∂(outputs)/∂a by central differences, shape (conditions, 2, 5)."""
+    h = h_relative * np.asarray(a0)
+    columns = []
+    for k in range(5):
+        step = jnp.asarray(np.eye(5)[k] * h[k])
+        columns.append((grid_outputs(a0 + step, *CONDITIONS)
+                        - grid_outputs(a0 - step, *CONDITIONS)) / (2 * h[k]))
+    return np.stack([np.asarray(c) for c in columns], axis=-1)
+
+
+def assert_matches(ad, finite_difference):
+    # ≤ 1e-6 relative to the largest derivative of each output (deposit probe, I_d).
+    scale = np.max(np.abs(finite_difference), axis=(0, 2), keepdims=True)
+    np.testing.assert_allclose(np.asarray(ad) / scale, finite_difference / scale, rtol=0,
+                               atol=1e-6)
+
+
+def test_gradients_through_vmap_match_central_differences():
+    """grad(vmap): reverse mode over a batch of three conditions, as a fit differentiates."""
+    a0 = jnp.asarray(PAPER)
+    batched = jax.vmap(outputs, in_axes=(None, 0, 0, 0, 0))
+    reverse_of_batch = jax.jacrev(lambda a: batched(a, *CONDITIONS))(a0)
+    assert_matches(reverse_of_batch, central_differences(a0, jax.jit(outputs)))
+
+
+@pytest.mark.slow
+def test_per_condition_gradients_match_central_differences_and_grad_of_vmap():
+    """vmap(grad): per-condition reverse-mode gradients; equal to grad(vmap) to rounding."""
+    a0 = jnp.asarray(PAPER)
+    batch_of_reverse = jax.vmap(jax.jacrev(outputs), in_axes=(None, 0, 0, 0, 0))(
+        a0, *CONDITIONS)
+    assert_matches(batch_of_reverse, central_differences(a0, jax.jit(outputs)))
+    batched = jax.vmap(outputs, in_axes=(None, 0, 0, 0, 0))
+    reverse_of_batch = jax.jacrev(lambda a: batched(a, *CONDITIONS))(a0)
+    np.testing.assert_allclose(reverse_of_batch, batch_of_reverse, rtol=1e-12, atol=1e-14)
+
+
+@pytest.mark.slow
+def test_gradients_at_the_default_grid_with_safeguard_match_central_differences():
+    def default_outputs(a, d_s, d_l, q, L):
+        lam, pe = segjax.dimensionless(d_s, d_l, q, L, ScalingConstants.from_array(a))
+        solution = segjax.solve(lam, pe, warn=False)
+        probe = jnp.cos(3.0 * jnp.asarray(segjax.Grid().x_stations()))
+        return jnp.stack([solution.deposit @ probe, solution.intensity], axis=-1)
+
+    a0 = jnp.asarray(PAPER)
+    reverse = jax.jacrev(lambda a: default_outputs(a, *CONDITIONS))(a0)
+    per_condition = jax.vmap(jax.jacrev(default_outputs), in_axes=(None, 0, 0, 0, 0))(
+        a0, *CONDITIONS)
+    finite_difference = central_differences(a0, jax.jit(default_outputs))
+    assert_matches(reverse, finite_difference)
+    assert_matches(per_condition, finite_difference)
+
+
+# -- recovery ---------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def recovery_fits():
+    before = TRACE_COUNT["jacobian"]
+    results = [fit(make_sets(seed), initial=START, grid=GRID, progress=False)
+               for seed in (11, 12, 13)]
+    assert TRACE_COUNT["jacobian"] - before <= 1  # three fits, one compilation
+    return results
+
+
+def test_recovery_within_reported_standard_errors(recovery_fits):
+    assert all(abs(s / t - 1) >= 0.3 for s, t in zip(START, TRUE, strict=True))
+    z = []
+    for result in recovery_fits:
+        assert result.converged and result.determined
+        fitted, error = np.array(result.constants), np.array(result.standard_errors)
+        assert np.all(error / fitted < 0.2), "standard errors too loose to mean anything"
+        z.append((fitted - np.array(TRUE)) / error)
+    z = np.array(z)
+    assert np.all(np.abs(z) < 3.0), z
+    assert np.mean(z**2) < 3.0, z  # errors not underestimated as a whole
+
+
+def test_result_holds_residuals_per_set_and_history(recovery_fits):
+    result = recovery_fits[0]
+    assert set(result.residuals) == {"deposit0", "deposit1", "deposit2", "deposit3", "delta",
+                                     "D"}
+    chi2 = sum(float(r @ r) for r in result.residuals.values())
+    np.testing.assert_allclose(chi2, result.chi2, rtol=1e-12)
+    np.testing.assert_allclose(result.loss, 0.5 * result.chi2, rtol=1e-15)
+    loss = result.history["loss"]
+    assert len(loss) == result.steps + 1 and loss[-1] < 0.05 * loss[0]
+    assert np.all(np.diff(loss) <= 1e-9 * loss[0])  # the Armijo search never goes uphill
+    np.testing.assert_allclose(result.history["constants"][0], np.array(START), rtol=1e-14)
+    assert result.dof == 92 - 5
+
+
+def test_restarts_are_reproducible_with_a_fixed_seed(recovery_fits):
+    sets = make_sets(11)
+    runs = [fit(sets, initial=START, grid=GRID, progress=False, restarts=2, seed=5)
+            for _ in range(2)]
+    np.testing.assert_array_equal(np.array(runs[0].constants), np.array(runs[1].constants))
+    assert runs[0].loss <= recovery_fits[0].loss * (1 + 1e-9)
+
+
+@pytest.mark.parametrize("bad, words", [
+    ({"optimizer": "sgd"}, "optimizer must be one of"),
+    ({"gradient": "sideways"}, "gradient must be one of"),
+    ({"max_steps": 0}, "max_steps must be an integer >= 1"),
+    ({"fixed": {"C_X": 1.0}}, "fixed names a constant that does not exist: 'C_X'"),
+    ({"fixed": {"C_D": -1.0}}, "fixed['C_D'] must be a finite number > 0"),
+    ({"fixed": list(segjax.CONSTANT_NAMES)}, "nothing is left to fit"),
+    ({"initial": ScalingConstants(C_S=0.0)}, "initial.C_S must be a finite number > 0"),
+    ({"on_ridge": "ignore"}, "on_ridge must be 'warn' or 'raise'"),
+    ({"restarts": -1}, "restarts must be an integer >= 0"),
+])
+def test_bad_fit_arguments_name_the_parameter(bad, words):
+    with pytest.raises(ValueError) as info:
+        fit(kinematic_sets(0), grid=GRID, progress=False, **bad)
+    assert words in str(info.value)
+
+
+@pytest.mark.slow
+def test_reverse_mode_fit_reaches_the_forward_mode_optimum(recovery_fits):
+    result = fit(make_sets(11), initial=START, grid=GRID, progress=False, gradient="reverse",
+                 tolerance=1e-12)
+    np.testing.assert_allclose(np.array(result.constants), np.array(recovery_fits[0].constants),
+                               rtol=1e-5)
+
+
+# -- degeneracy -------------------------------------------------------------------------------
+RIDGE = np.array([2.0, 1.0, 0.0, 3.0, 0.0])  # (log C_S, log C_δ, log β_δ, log C_D, log β_D)
+
+
+@pytest.fixture(scope="module")
+def deposits_only():
+    sets = make_sets(11, kinematic=False)
+    with pytest.warns(IdentifiabilityWarning, match="undetermined"):
+        result = fit(sets, initial=START, grid=GRID, progress=False)
+    return sets, result
+
+
+def test_deposits_alone_report_the_213_direction(deposits_only):
+    _, result = deposits_only
+    ident = result.identifiability
+    assert ident.rank == 4 and not result.determined
+    assert ident.eigenvalues[0] < 1e-10 * ident.eigenvalues[-1]
+    v = ident.eigenvectors[:, 0]
+    expected = RIDGE / np.linalg.norm(RIDGE)
+    angle = np.degrees(np.arccos(min(1.0, abs(v @ expected))))
+    assert angle < 1.0, angle
+    restricted = v[[0, 1, 3]] / np.linalg.norm(v[[0, 1, 3]])
+    angle_213 = np.degrees(np.arccos(min(1.0, abs(restricted @ np.array([2, 1, 3]))
+                                     / np.sqrt(14.0))))
+    assert angle_213 < 1.0, angle_213
+    errors = np.array(result.standard_errors)
+    assert np.all(np.isinf(errors[[0, 1, 3]])) and np.all(np.isfinite(errors[[2, 4]]))
+    # The point returned is the ridge point nearest the initial guess, not an arbitrary one.
+    step = result.theta - np.log(np.array(START))
+    np.testing.assert_allclose(step @ expected, 0.0, atol=1e-10)
+
+
+def test_loss_is_invariant_along_the_ridge(deposits_only):
+    sets, result = deposits_only
+    problem, _ = build_problem(sets, GRID)
+
+    def loss_at(theta):
+        _, r, _ = residual_jacobian(jnp.asarray(theta), problem, grid=GRID)
+        return 0.5 * float(jnp.sum(r * r))
+
+    base = loss_at(result.theta)
+    along = [loss_at(result.theta + t * RIDGE) for t in (-0.4, -0.1, 0.15, 0.4)]
+    np.testing.assert_allclose(along, base, rtol=1e-12)
+    across = loss_at(result.theta + 0.05 * np.array([1.0, -2.0, 0.0, 0.0, 0.0]))
+    assert across > base + 1.0  # a direction off the ridge costs χ²
+
+
+def test_ridge_can_raise_and_fixing_a_constant_breaks_it(deposits_only):
+    sets, _ = deposits_only
+    with pytest.raises(ValueError, match="undetermined"):
+        fit(sets, initial=START, grid=GRID, progress=False, on_ridge="raise")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", IdentifiabilityWarning)
+        held = fit(sets, initial=START, fixed={"C_delta": TRUE.C_delta}, grid=GRID,
+                   progress=False)
+    assert held.determined and held.fixed == ("C_delta",)
+    assert held.constants.C_delta == pytest.approx(TRUE.C_delta, rel=1e-14)
+    assert held.standard_errors.C_delta == 0.0
+    fitted, error = np.array(held.constants), np.array(held.standard_errors)
+    free = [0, 2, 3, 4]
+    assert np.all(np.abs(fitted[free] - np.array(TRUE)[free]) < 3.0 * error[free])
+
+
+def test_intensity_uncertainty_is_finite_on_the_ridge_and_matches_the_delta_method(
+        deposits_only):
+    _, result = deposits_only
+    d_s, d_l, q, L = (np.array(a) for a in zip(*DEPOSIT_CONDITIONS[:2], strict=True))
+    value, std = intensity_uncertainty(result, d_s, d_l, q, L)
+    assert np.all(np.isfinite(std)) and np.all(std > 0)
+    # Delta method by hand: central differences in the free log-constants.
+    free = list(result.free)
+    h = 1e-5
+
+    def intensity_at(theta):
+        lam, pe = segjax.dimensionless(d_s, d_l, q, L, ScalingConstants(*np.exp(theta)))
+        return np.asarray(segjax.intensity(lam, pe, grid=GRID, warn=False))
+
+    np.testing.assert_allclose(value, intensity_at(result.theta), rtol=1e-12)
+    gradient = np.stack([(intensity_at(result.theta + h * e) - intensity_at(result.theta - h * e))
+                         / (2 * h) for e in np.eye(5)], axis=-1)
+    assert np.max(np.abs(gradient @ RIDGE)) < 1e-6 * np.max(np.abs(gradient))
+    covariance = result.covariance[np.ix_(free, free)]
+    by_hand = np.sqrt(np.einsum("bi,ij,bj->b", gradient[:, free], covariance, gradient[:, free]))
+    np.testing.assert_allclose(std, by_hand, rtol=1e-5)
+
+
+def delta_of(constants, d_s, d_l, q):
+    return segjax.kinematics(d_s, d_l, q, constants).delta
+
+
+def test_delta_method_on_the_layer_depth_matches_the_closed_form(recovery_fits):
+    # log δ = log C_δ + β_δ log Q + log d̄, so in θ = log-constants
+    # var(log δ) = Σ_CC + 2 β_δ log Q Σ_Cβ + (β_δ log Q)² Σ_ββ.
+    result = recovery_fits[0]
+    d_s, d_l, q = 1e-3, 2e-3, np.geomspace(1e-4, 1e-2, 5)
+    value, std = propagate_uncertainty(result, delta_of, d_s, d_l, q)
+    d_mean = 0.5 * (d_s + d_l)
+    slope = result.constants.beta_delta * np.log(q / np.sqrt(9.81 * d_mean**3))
+    S = result.covariance
+    closed = value * np.sqrt(S[1, 1] + 2 * slope * S[1, 2] + slope**2 * S[2, 2])
+    np.testing.assert_allclose(std, closed, rtol=1e-10)
+
+
+# -- compilation ------------------------------------------------------------------------------
+def test_fifty_adam_steps_compile_once(recovery_fits):
+    counts = dict(TRACE_COUNT)
+    solves = segjax._solve.TRACE_COUNT["solve"]
+    with pytest.warns(RuntimeWarning, match="did not converge"):
+        result = fit(make_sets(21), initial=START, grid=GRID, optimizer="adam", max_steps=50,
+                     tolerance=1e-30, progress=False)
+    assert result.steps == 50 and len(result.history["loss"]) == 51
+    assert result.history["loss"][-1] < result.history["loss"][0]
+    assert TRACE_COUNT["update"] - counts["update"] == 1
+    assert TRACE_COUNT["jacobian"] - counts["jacobian"] <= 1
+    assert segjax._solve.TRACE_COUNT["solve"] - solves <= 1
+    counts = dict(TRACE_COUNT)
+    with pytest.warns(RuntimeWarning, match="did not converge"):
+        fit(make_sets(22), initial=START, grid=GRID, optimizer="adam", max_steps=50,
+            tolerance=1e-30, progress=False)
+    assert TRACE_COUNT == counts  # new data, same shapes: nothing is compiled again
+
+
+# -- reports ----------------------------------------------------------------------------------
+def kinematic_sets(seed):
+    rng = np.random.default_rng(seed)
+    sets = [synthetic_set(kind, kind, {"d_s": 1e-3, "d_l": 2e-3}, sweep="q", x=FLOW_RATES,
+                          uncertainty=sigma, constants=TRUE, rng=rng, grid=GRID)
+            for kind, sigma in (("delta", "5%"), ("D", "10%"), ("S", "5%"))]
+    return sets
+
+
+def test_report_is_written_once_and_replaced_only_when_told(tmp_path):
+    sets = kinematic_sets(3)
+    result = fit(sets, grid=GRID, progress=False)  # δ, D, |S| alone: no march, all determined
+    assert result.determined
+    json_path, png_path = write_report(result, sets, tmp_path)
+    record = json.loads(json_path.read_text())
+    assert png_path.stat().st_size > 10_000
+    for name in segjax.CONSTANT_NAMES:
+        np.testing.assert_allclose(record["constants"][name]["value"],
+                                   getattr(result.constants, name), rtol=1e-15)
+    assert record["identifiability"]["rank"] == 5
+    assert [s["name"] for s in record["observation_sets"]] == ["delta", "D", "S"]
+    before = (json_path.read_bytes(), png_path.read_bytes())
+    with pytest.raises(FileExistsError, match="overwrite"):
+        write_report(result, sets, tmp_path)
+    assert (json_path.read_bytes(), png_path.read_bytes()) == before
+    write_report(result, sets, tmp_path, overwrite=True, extra={"note": "second"})
+    assert json.loads(json_path.read_text())["note"] == "second"
+
+
+def test_refit_refuses_an_existing_report_before_any_work(tmp_path):
+    (tmp_path / "fit_report.png").write_bytes(b"not mine")
+    counts = dict(TRACE_COUNT)
+    with pytest.raises(FileExistsError, match="fit_report.png exists"):
+        refit_shipped_data(tmp_path, quick=True, progress=False)
+    assert (tmp_path / "fit_report.png").read_bytes() == b"not mine"
+    assert not (tmp_path / "fit_report.json").exists()
+    assert TRACE_COUNT == counts
+
+
+@pytest.mark.slow
+def test_refit_shipped_data_quick_recovers_the_paper(tmp_path):
+    result = refit_shipped_data(tmp_path, quick=True, progress=False)
+    record = json.loads((tmp_path / "fit_report.json").read_text())
+    assert result.determined and record["determined"]
+    for name, paper, value, error in zip(segjax.CONSTANT_NAMES, PAPER, result.constants,
+                                         result.standard_errors, strict=True):
+        assert abs(value - paper) < 4 * error, name
+    assert set(record["intensity_with_uncertainty"]) == {"fig7_R1.5", "fig7_R2"}

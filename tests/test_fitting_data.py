@@ -1,0 +1,194 @@
+"""The observation file format: WebPlotDigitizer CSV + JSON sidecar, units, and every error.
+
+Each bad file must fail with a DataFormatError that names the file, the line and the problem;
+good files must load with their units converted to SI exactly as the core would compute.
+"""
+
+import json
+
+import numpy as np
+import pytest
+
+import segjax
+from segjax.fitting import (
+    DataFormatError,
+    load_observation_set,
+    load_observations,
+    shipped_data_dir,
+    synthetic_set,
+    write_observation_set,
+)
+
+DEPOSIT_META = {
+    "kind": "deposit",
+    "conditions": {"d_s": "1 mm", "d_l": "2 mm", "L": "0.5 m", "q": "8.2e-4 m^2/s"},
+    "uncertainty": 0.02,
+}
+# As WebPlotDigitizer exports it: no header, "x, y" with spaces, a trailing blank line.
+DEPOSIT_CSV = "0.05, 0.61\n0.25, 0.78\n0.5, 0.83\n0.75, 0.10\n0.95, 0.01\n\n"
+
+
+def write(tmp_path, name, meta, csv=None, raw_json=None):
+    json_path = tmp_path / f"{name}.json"
+    json_path.write_text(raw_json if raw_json is not None else json.dumps(meta, indent=2))
+    if csv is not None:
+        (tmp_path / f"{name}.csv").write_text(csv)
+    return tmp_path / f"{name}.csv"
+
+
+def test_webplotdigitizer_deposit_loads_in_si(tmp_path):
+    path = write(tmp_path, "dep", DEPOSIT_META, DEPOSIT_CSV)
+    s = load_observation_set(path)
+    assert s.kind == "deposit" and s.name == "dep" and not s.synthetic
+    np.testing.assert_allclose(s.x, [0.05, 0.25, 0.5, 0.75, 0.95], rtol=0, atol=0)
+    np.testing.assert_allclose(s.values, [0.61, 0.78, 0.83, 0.10, 0.01], rtol=0, atol=0)
+    np.testing.assert_allclose(s.sigma, 0.02, rtol=0, atol=0)
+    d_s, d_l, q, L = s.control_parameters()
+    np.testing.assert_allclose([d_s[0], d_l[0], q[0], L[0]], [1e-3, 2e-3, 8.2e-4, 0.5],
+                               rtol=1e-15)
+
+
+def test_units_positions_and_feed_rate_convert_like_the_core(tmp_path):
+    # x in cm along a 0.4 m layer, c in %, the flow rate from a mass feed in g/s.
+    meta = {"kind": "deposit", "x_unit": "cm", "value_unit": "%", "species": "large",
+            "conditions": {"d_s": "1.75 mm", "d_l": 0.003, "L": "40 cm", "m_dot": "18.4 g/s",
+                           "rho": "2.5 g/cm^3", "f": "60 %", "T": "9 mm", "W": "0.44 m",
+                           "alpha_deg": "24 deg"},
+            "uncertainty": 0.03}
+    s = load_observation_set(write(tmp_path, "feed", meta, "4,40\n20,55\n36,90\n"))
+    np.testing.assert_allclose(s.x, [0.1, 0.5, 0.9], rtol=1e-15)
+    np.testing.assert_allclose(s.values, [0.40, 0.55, 0.90], rtol=1e-15)
+    assert s.species == "large"
+    expected = segjax.flow_rate_from_mass_feed(18.4e-3, 0.4, rho=2500.0, f=0.6, T=9e-3,
+                                               W=0.44, alpha_deg=24.0)
+    np.testing.assert_allclose(s.control_parameters()[2], expected, rtol=1e-14)
+
+
+def test_sweep_of_rise_velocity_and_relative_uncertainty(tmp_path):
+    meta = {"kind": "I_d", "sweep": "v_r", "x_unit": "mm/s",
+            "conditions": {"d_s": "1 mm", "d_l": "3 mm", "L": 0.5}, "uncertainty": "10%"}
+    s = load_observation_set(write(tmp_path, "sweep", meta, "1;0.7\n3;0.4\n10;0.2\n"))
+    assert s.kind == "intensity" and s.sweep == "v_r"
+    np.testing.assert_allclose(s.sigma, 0.1 * np.array([0.7, 0.4, 0.2]), rtol=1e-15)
+    q = s.control_parameters()[2]
+    np.testing.assert_allclose(q, segjax.flow_rate_from_rise_velocity(
+        np.array([1e-3, 3e-3, 1e-2]), 0.5, 24.0), rtol=1e-14)
+
+
+def test_single_value_without_csv(tmp_path):
+    meta = {"kind": "S", "conditions": {"d_s": "1.25 mm", "d_l": "2.25 mm", "q": 4.02e-3},
+            "value": "0.178 mm", "uncertainty": "0.01 mm"}
+    write(tmp_path, "s", meta)
+    s = load_observation_set(tmp_path / "s.json")
+    np.testing.assert_allclose(s.values, [1.78e-4], rtol=1e-15)
+    np.testing.assert_allclose(s.sigma, [1e-5], rtol=1e-15)
+    assert np.isnan(s.control_parameters()[3][0])  # L is not needed for |S|
+
+
+def test_synthetic_set_round_trips_through_files(tmp_path):
+    grid = segjax.Grid(num_x=24, num_z=12, safeguard=False)
+    made = synthetic_set("rt", "delta", {"d_s": 1e-3, "d_l": 2e-3}, sweep="q",
+                         x=np.geomspace(1e-3, 5e-3, 4), uncertainty="5%",
+                         rng=np.random.default_rng(0), grid=grid)
+    write_observation_set(made, tmp_path)
+    back = load_observation_set(tmp_path / "rt.csv")
+    assert back.synthetic
+    np.testing.assert_allclose(back.x, made.x, rtol=1e-9)
+    np.testing.assert_allclose(back.values, made.values, rtol=1e-9)
+    np.testing.assert_allclose(back.sigma, made.sigma, rtol=1e-9)
+    with pytest.raises(FileExistsError, match="overwrite=True"):
+        write_observation_set(made, tmp_path)
+    write_observation_set(made, tmp_path, overwrite=True)
+
+
+def test_shipped_data_load_and_are_labelled():
+    sets = load_observations(shipped_data_dir())
+    kinds = {s.kind for s in sets}
+    assert kinds == {"deposit", "intensity", "delta", "D", "S"}
+    paper = [s for s in sets if not s.synthetic]
+    assert [s.name for s in paper] == ["fig4_percolation_length"]
+    np.testing.assert_allclose(paper[0].values, [(0.1787e-3 + 0.1768e-3) / 2], rtol=1e-12)
+    assert all("synthetic" in s.source for s in sets if s.synthetic)
+
+
+BAD_CASES = {
+    # name: (meta change or raw JSON, CSV text, file that is named, line, words in the problem)
+    "missing column": ({}, "0.1,0.5\n0.2\n", "csv", 2, "expected 2 columns"),
+    "text in number": ({}, "0.1,0.5\n0.2,O.6\n", "csv", 2, "'O.6' is not a number"),
+    "header line": ({}, "x,c\n0.1,0.5\n", "csv", 1, "'x' is not a number"),
+    "x/L above 1": ({}, "0.1,0.5\n0.5,0.5\n\n1.07,0.2\n", "csv", 4, "x/L = 1.07 is outside"),
+    "x/L below 0": ({}, "-0.02,0.5\n", "csv", 1, "x/L = -0.02 is outside"),
+    "c above 1": ({}, "0.1,0.5\n0.2,1.2\n", "csv", 2, "concentration = 1.2 is outside"),
+    "c below 0": ({}, "0.1,-0.05\n", "csv", 1, "concentration = -0.05 is outside"),
+    "not finite": ({}, "0.1,nan\n", "csv", 1, "not finite"),
+    "three columns": ({}, "0.1,0.5,3\n", "csv", 1, "found 3"),
+    "empty csv": ({}, "\n\n", "csv", 1, "no data rows"),
+    "unknown condition unit": ({"conditions": {**DEPOSIT_META["conditions"], "L": "2 ft"}},
+                               DEPOSIT_CSV, "json", 6, "unknown unit 'ft'"),
+    "unknown value unit": ({"value_unit": "ppm"}, DEPOSIT_CSV, "json", 10, "unknown unit 'ppm'"),
+    "unknown x unit": ({"x_unit": "inch"}, DEPOSIT_CSV, "json", 10, "unknown unit 'inch'"),
+    "unknown kind": ({"kind": "temperature"}, DEPOSIT_CSV, "json", 2, "kind must be one of"),
+    "unknown key": ({"uncertainity": 0.02}, DEPOSIT_CSV, "json", 10, "unknown key"),
+    "unknown condition": ({"conditions": {**DEPOSIT_META["conditions"], "H": 1.0}},
+                          DEPOSIT_CSV, "json", 8, "unknown condition 'H'"),
+    "missing condition": ({"conditions": {"d_s": "1 mm", "d_l": "2 mm", "q": 1e-3}},
+                          DEPOSIT_CSV, "json", 3, "missing condition 'L'"),
+    "two flow rates": ({"conditions": {**DEPOSIT_META["conditions"], "v_r": "2 mm/s"}},
+                       DEPOSIT_CSV, "json", 3, "exactly one of q, v_r, m_dot"),
+    "feed without density": ({"conditions": {"d_s": "1 mm", "d_l": "2 mm", "L": 0.5,
+                                             "m_dot": "18 g/s", "f": 0.6, "T": 0.009,
+                                             "W": 0.44}},
+                             DEPOSIT_CSV, "json", 7, "m_dot needs 'rho'"),
+    "d_l below d_s": ({"conditions": {**DEPOSIT_META["conditions"], "d_l": "0.5 mm"}},
+                      DEPOSIT_CSV, "json", 3, "d_l ≥ d_s"),
+    "d_l below d_s in a sweep": ({"kind": "intensity", "sweep": "d_l"},
+                                 "0.002,0.3\n0.0005,0.3\n", "csv", 2, "d_l ≥ d_s"),
+    "malformed quantity": ({"conditions": {**DEPOSIT_META["conditions"], "d_s": "one mm"}},
+                           DEPOSIT_CSV, "json", 4, "expected '<number> <unit>'"),
+    "missing uncertainty": ({"uncertainty": None}, DEPOSIT_CSV, "json", 1,
+                            "missing 'uncertainty'"),
+    "negative uncertainty": ({"uncertainty": -0.1}, DEPOSIT_CSV, "json", 9, "must be > 0"),
+    "invalid json": ("{\n  \"kind\": \"deposit\",\n  \"conditions\": {,\n}\n", DEPOSIT_CSV,
+                     "json", 3, "not valid JSON"),
+    "I_d above 1": ({"kind": "intensity", "sweep": "v_r"}, "0.002,0.3\n0.004,1.3\n", "csv", 2,
+                    "I_d = 1.3 is outside"),
+    "negative depth": ({"kind": "delta", "sweep": "q"}, "0.001,0.01\n0.002,-0.02\n", "csv", 2,
+                       "delta = -0.02 must be > 0"),
+    "sweep not positive": ({"kind": "D", "sweep": "q"}, "0.0,1e-5\n", "csv", 1,
+                           "q = 0 must be > 0"),
+    "scalar csv without sweep": ({"kind": "delta"}, "0.001,0.01\n", "json", 1, "needs 'sweep'"),
+    "deposit with sweep": ({"sweep": "q"}, DEPOSIT_CSV, "json", 10, "a deposit has no sweep"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_CASES))
+def test_bad_file_error_names_file_line_and_problem(tmp_path, case):
+    change, csv, which, line, words = BAD_CASES[case]
+    if isinstance(change, str):
+        csv_path = write(tmp_path, "obs", None, csv, raw_json=change)
+    else:
+        meta = {**DEPOSIT_META, **change}
+        meta = {k: v for k, v in meta.items() if v is not None}
+        if meta["kind"] != "deposit":
+            rate = {} if meta.get("sweep") in ("q", "v_r", "m_dot") else {"q": 1e-3}
+            meta["conditions"] = {"d_s": "1 mm", "d_l": "2 mm", "L": 0.5, **rate}
+        csv_path = write(tmp_path, "obs", meta, csv)
+    with pytest.raises(DataFormatError) as info:
+        load_observation_set(csv_path)
+    error = info.value
+    assert error.path.endswith(f"obs.{which}"), error
+    assert error.line == line, error
+    assert words in error.problem, error
+    assert str(error).startswith(f"{error.path}, line {line}: ")
+
+
+def test_missing_sidecar_and_missing_csv_are_named(tmp_path):
+    (tmp_path / "orphan.csv").write_text(DEPOSIT_CSV)
+    with pytest.raises(DataFormatError, match=r"orphan\.json, line 1: missing sidecar"):
+        load_observation_set(tmp_path / "orphan.csv")
+    with pytest.raises(DataFormatError, match="missing sidecar"):
+        load_observations(tmp_path)  # a folder with a CSV that has no sidecar
+    (tmp_path / "orphan.csv").unlink()
+    write(tmp_path, "nodata", DEPOSIT_META)
+    with pytest.raises(DataFormatError, match=r"nodata\.csv, line 1: missing data file"):
+        load_observation_set(tmp_path / "nodata.json")

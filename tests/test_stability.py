@@ -1,0 +1,127 @@
+"""Stability of the solver on the corners and the stiffest points of the (Λ, Pe) atlas.
+
+A slice of ``benchmarks/stability_atlas.py``: at Λ ∈ {1e-4, 1e3} × Pe ∈ {1e-2, 1e5} and at the
+stiff points (30, 1000) and (100, 1e4), on the default grid ``segjax.Grid()``, the solution of
+
+    ∂x(u c) + ∂z [w c − Λ h c (1 − c) − (1/Pe) ∂z c] = 0,   c(0, z) = c0,
+
+must be finite, stay in [0, 1] (a concentration), conserve mass exactly with the solver's own
+weights (Σ_n w_n c(x_n, −1) = c0: every small grain fed in is deposited), have finite
+gradients ∂I_d/∂Λ, ∂I_d/∂Pe, and flag every point where its I_d is off by more than 1e-3.
+
+The slow test checks the default grid's accuracy claim, |I_d(default) − I_d(fine)| ≤ 1e-3, over
+the paper's physical range (glass spheres, d 0.5–4 mm, 1 < R < 3, v_r 0.1–100 mm/s,
+L 0.1–30 m), where Λ·Pe ≈ 2–40.
+"""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import segjax
+from segjax import Grid
+
+C0 = 0.5
+POINTS = [(1e-4, 1e-2), (1e-4, 1e5), (1e3, 1e-2), (1e3, 1e5), (30.0, 1000.0), (100.0, 1e4)]
+IDS = [f"lam={lam:g}-pe={pe:g}" for lam, pe in POINTS]
+LAM = np.array([p[0] for p in POINTS])
+PE = np.array([p[1] for p in POINTS])
+BOUND_TOL = 1e-9
+MASS_TOL = 1e-10
+ACCURACY = 1e-3
+
+
+def finer(grid: Grid, factor: int) -> Grid:
+    return dataclasses.replace(grid, num_x=factor * grid.num_x, num_z=factor * grid.num_z)
+
+
+@pytest.fixture(scope="module")
+def solution():
+    return segjax.solve(LAM, PE, c0=C0, grid=Grid(), return_field=True, warn=False)
+
+
+@pytest.fixture(scope="module")
+def gradients():
+    def single(lam, pe):
+        return segjax.intensity(lam, pe, c0=C0, grid=Grid(), warn=False)
+
+    # jit around the vmapped gradient: one compiled program instead of op-by-op dispatch.
+    grad = jax.jit(jax.vmap(jax.grad(single, argnums=(0, 1))))
+    g_lam, g_pe = grad(jnp.asarray(LAM), jnp.asarray(PE))
+    return np.asarray(g_lam), np.asarray(g_pe)
+
+
+@pytest.mark.parametrize("index", range(len(POINTS)), ids=IDS)
+def test_finite(solution, index):
+    for name in ("field", "deposit", "weights", "intensity"):
+        values = np.asarray(getattr(solution, name)[index])
+        assert np.all(np.isfinite(values)), f"{name} has non-finite entries at {POINTS[index]}"
+
+
+@pytest.mark.parametrize("index", range(len(POINTS)), ids=IDS)
+def test_field_is_a_concentration(solution, index):
+    field = np.asarray(solution.field[index])
+    below, above = float(-np.min(field)), float(np.max(field) - 1.0)
+    assert below <= BOUND_TOL and above <= BOUND_TOL, (
+        f"field leaves [0, 1] at {POINTS[index]}: min {np.min(field):.3g}, "
+        f"max {np.max(field):.3g}")
+
+
+@pytest.mark.parametrize("index", range(len(POINTS)), ids=IDS)
+def test_mass_balance(solution, index):
+    deposited = np.sum(np.asarray(solution.weights[index]) * np.asarray(solution.deposit[index]))
+    np.testing.assert_allclose(deposited, C0, rtol=0, atol=MASS_TOL,
+                               err_msg=f"mass balance at {POINTS[index]}")
+
+
+@pytest.mark.parametrize("index", range(len(POINTS)), ids=IDS)
+def test_gradients_finite(gradients, index):
+    g_lam, g_pe = gradients
+    assert np.isfinite(g_lam[index]) and np.isfinite(g_pe[index]), (
+        f"dI_d/dlam = {g_lam[index]}, dI_d/dpe = {g_pe[index]} at {POINTS[index]}")
+
+
+def test_large_errors_are_flagged(solution):
+    """No silent wrong number: where the default grid's I_d differs from a 4× finer grid's by
+    more than 1e-3, ``status.resolved`` must be false."""
+    fine = segjax.intensity(LAM, PE, c0=C0, grid=finer(Grid(), 4), warn=False)
+    error = np.abs(np.asarray(solution.intensity) - np.asarray(fine))
+    resolved = np.asarray(solution.status.resolved)
+    silent = [(POINTS[i], float(error[i])) for i in range(len(POINTS))
+              if resolved[i] and not error[i] <= ACCURACY]
+    assert not silent, f"unflagged I_d errors above {ACCURACY:g}: {silent}"
+
+
+def physical_sample(count=40, seed=2015):
+    """Glass spheres across the paper's range, plus the 16 corners of (d_s, R, v_r, L)."""
+    rng = np.random.default_rng(seed)
+    ratio = np.exp(rng.uniform(np.log(1.05), np.log(2.95), count))
+    d_s = np.exp(rng.uniform(np.log(0.5e-3), np.log(4e-3 / ratio)))
+    v_r = np.exp(rng.uniform(np.log(1e-4), np.log(0.1), count))
+    length = np.exp(rng.uniform(np.log(0.1), np.log(30.0), count))
+    corners = np.array(np.meshgrid([1.05, 2.95], [0.0, 1.0], [1e-4, 0.1], [0.1, 30.0],
+                                   indexing="ij")).reshape(4, -1)
+    corner_ratio = corners[0]
+    corner_ds = np.where(corners[1] == 0.0, 0.5e-3, 4e-3 / corner_ratio)
+    ratio = np.concatenate([ratio, corner_ratio])
+    d_s = np.concatenate([d_s, corner_ds])
+    v_r = np.concatenate([v_r, corners[2]])
+    length = np.concatenate([length, corners[3]])
+    q = segjax.flow_rate_from_rise_velocity(v_r, length)
+    lam, pe = segjax.dimensionless(d_s, d_s * ratio, q, length)
+    return np.asarray(lam), np.asarray(pe)
+
+
+@pytest.mark.slow
+def test_default_grid_accuracy_over_physical_range():
+    lam, pe = physical_sample()
+    default = np.asarray(segjax.intensity(lam, pe, c0=C0, grid=Grid(), warn=False))
+    fine = np.asarray(segjax.intensity(lam, pe, c0=C0, grid=finer(Grid(), 8), warn=False))
+    worst = int(np.argmax(np.abs(default - fine)))
+    np.testing.assert_allclose(
+        default, fine, rtol=0, atol=ACCURACY,
+        err_msg=f"worst at lam={lam[worst]:.4g}, pe={pe[worst]:.4g} (lam*pe="
+                f"{lam[worst] * pe[worst]:.3g})")
