@@ -1,6 +1,6 @@
 """segjax: segregation of size-bidisperse granular mixtures in quasi-2D bounded heaps.
 
-The forward model of Schlick, Fan, Umbanhowar, Ottino & Lueptow (Phys. Fluids 2015): control
+The forward model of Schlick, Fan, Isner, Umbanhowar, Ottino & Lueptow (AIChE J. 2015): control
 parameters → kinematic laws (S, δ, D) → (Λ, Pe) → a conservative steady march over the flowing
 layer → the deposit c(x, −1) and Danckwerts' intensity of segregation I_d. Float64 by default.
 """

@@ -49,7 +49,7 @@ def check_range(name, value, *, low=None, high=None, low_open=True, high_open=Tr
     if high is not None:
         ok &= (array < high) if high_open else (array <= high)
     if not np.all(ok):
-        bad = array[~ok].ravel()[0]
+        bad = float(array[~ok].ravel()[0])
         raise ValueError(f"{name} must be in {interval}{suffix}; got {bad!r}")
 
 
