@@ -90,6 +90,18 @@ class Grid:
         return cls(num_x=1024, num_z=384)
 
     @classmethod
+    def sharp_fronts(cls) -> Grid:
+        """A grid for sharp fronts (Λ·Pe ~ 10³–10⁴), 8192 × 1024: a few seconds per solve.
+
+        Unresolved fronts converge at first order, mostly through Δz. At (Λ, Pe) = (10, 1000)
+        it gives I_d = 0.99934 against 0.99892 on 8192 × 512 and 0.99718 on
+        ``accurate()``; a first-order extrapolation in Δz puts the converged value near
+        0.9998, so the error is ≈ 4e-4 (an estimate: no independent reference exists there).
+        At (10, 100) it agrees with 4096 × 512 to 2e-5.
+        """
+        return cls(num_x=8192, num_z=1024)
+
+    @classmethod
     def for_tolerance(cls, tolerance: float) -> Grid:
         """A grid whose I_d error on smooth cases is about ``tolerance`` without extrapolation.
 
