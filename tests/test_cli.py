@@ -162,15 +162,21 @@ BAD_INPUTS = [
 ]
 
 
-@pytest.mark.parametrize("argv, code, words", BAD_INPUTS, ids=lambda v: " ".join(v)
-                         if isinstance(v, list) else None)
-def test_bad_input_one_line_and_exit_code(capsys, argv, code, words):
+def _assert_one_line_error(capsys, argv, code, words):
+    """Run the CLI; it must exit with ``code`` and one stderr line naming every word."""
     got, out, err = run(capsys, *argv)
     assert got == code
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("segjax: error: "), err
     for word in words:
         assert word in lines[0]
+    return out, err
+
+
+@pytest.mark.parametrize("argv, code, words", BAD_INPUTS, ids=lambda v: " ".join(v)
+                         if isinstance(v, list) else None)
+def test_bad_input_one_line_and_exit_code(capsys, argv, code, words):
+    out, err = _assert_one_line_error(capsys, argv, code, words)
     assert "Traceback" not in err and out == ""
 
 
@@ -386,12 +392,7 @@ PHASE_BAD = [
 @pytest.mark.parametrize("argv, code, words", PHASE_BAD, ids=lambda v: " ".join(v)
                          if isinstance(v, list) else None)
 def test_phase_bad_input(capsys, argv, code, words):
-    got, out, err = run(capsys, *argv)
-    assert got == code
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("segjax: error: "), err
-    for word in words:
-        assert word in lines[0]
+    _assert_one_line_error(capsys, argv, code, words)
 
 
 @needs_phase
