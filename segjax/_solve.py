@@ -138,17 +138,17 @@ def _prepare(lam, pe, c0, species, grid):
     return lam, jnp.asarray(pe, dtype=float), jnp.asarray(c0, dtype=float)
 
 
-def _warn_if_unresolved(lam, pe, c0, species, grid, intensity, status, tolerance):
+def _warn_if_unresolved(lam, pe, c0, species, grid, value, status, tolerance):
     """Warn, with a Richardson estimate, where an unresolved solve may miss ``tolerance``."""
     resolved = concrete(status.resolved)
     if resolved is None or np.all(resolved):
         return
     resolved = resolved.astype(bool)
-    coarse = intensity_fn(lam, pe, c0=c0, species=species, grid=grid.coarsened(), warn=False)
+    coarse = intensity(lam, pe, c0=c0, species=species, grid=grid.coarsened(), warn=False)
     # Resolved and second order, I_h − I ≈ (I_2h − I_h) / 3. Unresolved cases converge at
     # first order at best, and the stability atlas shows the half grid still outside the
     # asymptotic range there (true errors up to ~3.5× |I_h − I_2h|), hence the factor 3.
-    estimate = 3.0 * np.abs(np.asarray(intensity) - np.asarray(coarse))
+    estimate = 3.0 * np.abs(np.asarray(value) - np.asarray(coarse))
     estimate = np.where(resolved, 0.0, estimate)
     if not np.any(estimate > tolerance) and np.all(concrete(status.converged) > 0):
         return
@@ -244,5 +244,3 @@ def intensity(lam, pe, *, c0=0.5, species="small", grid: Grid | None = None, ret
         _warn_if_unresolved(lam, pe, c0, species, grid, value, status, tolerance)
     return (value, status) if return_status else value
 
-
-intensity_fn = intensity
