@@ -13,7 +13,7 @@ a fine grid (each size times ``--fine-factor``), and the script records:
   the bound violation max(−min c, max c − 1, 0);
 - the mass-balance error |Σ_n w_n c(x_n, −1) − c0| with the solver's weights (exact: 0);
 - |ΔI_d| = |I_d(default) − I_d(fine)|, and the estimate a user can get from the solver,
-  |I_d(default) − I_d(default.coarsened())| (what the warning of ``segjax.solve`` reports);
+  3 |I_d(default) − I_d(default.coarsened())| (what the warning of ``segjax.solve`` reports);
 - whether ∂I_d/∂Λ and ∂I_d/∂Pe (``jax.vmap(jax.grad(segjax.intensity))``, default grid) are
   finite, and how they compare with central differences (relative step 1e-4 in Λ and Pe);
 - the status: ``resolved``, fallback steps, cell Péclet number, Newton increment;
@@ -173,7 +173,7 @@ def run_atlas(num_lam, num_pe, fine_factor, chunk_default, chunk_fine, tolerance
     delta = np.abs(d["intensity"] - f["intensity"])
     points = dict(
         lam=lam, pe=pe, default=d, fine=f, delta=delta,
-        estimate=np.abs(d["intensity"] - coarse),
+        estimate=3.0 * np.abs(d["intensity"] - coarse),  # the solver's warning rule
         float32=np.abs(single - d["intensity"]),
         grad_lam=g_lam, grad_pe=g_pe,
         grad_finite=np.isfinite(g_lam) & np.isfinite(g_pe),
@@ -327,7 +327,7 @@ def plot(p, path: Path):
         ("I_d on the fine grid (contour 1/e)", np.nan_to_num(f["intensity"]).reshape(shape),
          "viridis", (0, 1)),
         ("log10 abs. ΔI_d (default vs fine)", log_map(p["delta"]), "magma", (-12, 0)),
-        ("log10 half-grid estimate abs. I − I_coarse", log_map(p["estimate"]), "magma",
+        ("log10 half-grid estimate 3 abs. I − I_coarse", log_map(p["estimate"]), "magma",
          (-12, 0)),
         ("flags: 0 ok, 1 flagged, 2 UNFLAGGED error, 3 flagged error", flags.reshape(shape),
          ListedColormap(["#d9f0d3", "#fee08b", "#d73027", "#fc8d59"]), (-0.5, 3.5)),
