@@ -47,7 +47,3 @@ def intensity_from_profile(x, deposit):
     weights = jnp.concatenate([dx, jnp.zeros(1)]) / 2 + jnp.concatenate([jnp.zeros(1), dx]) / 2
     return intensity_of_segregation(deposit, weights / jnp.sum(weights))
 
-
-def deposited_fraction(deposit, weights):
-    """∫ c(x, −1) dx with the scheme's weights: c0 exactly for a conservative march."""
-    return jnp.sum(weights * deposit)

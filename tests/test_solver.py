@@ -7,10 +7,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from scipy.integrate import quad
 from scipy.optimize import brentq
 
 import segjax
-from segjax._flow import AMPLITUDE, SHEAR_DECAY, column_geometry
+from segjax._flow import AMPLITUDE, SHEAR_DECAY, column_geometry, streamwise_profile
 from segjax._march import Column, Physics, face_flux
 
 SMALL = segjax.Grid(num_x=48, num_z=24)
@@ -224,3 +225,23 @@ def test_accurate_preset_reaches_1e6_on_smooth_cases():
         finer = float(segjax.intensity(lam, pe, grid=segjax.Grid(num_x=2048, num_z=768),
                                        richardson=True))
         assert abs(accurate - finer) < 1e-6
+
+
+def test_discrete_continuity_is_exact():
+    # ∫ U dz over each dual cell equals the jump of w across it: the property that makes a
+    # uniform column a discrete steady state (Λ = 0 → c ≡ c0 to rounding).
+    geometry = column_geometry(10)
+    edges = np.concatenate([[-1.0], (geometry.z_nodes[:-1] + geometry.z_nodes[1:]) / 2, [0.0]])
+    integrals = [quad(streamwise_profile, a, b, epsabs=1e-14)[0]
+                 for a, b in zip(edges[:-1], edges[1:], strict=True)]
+    np.testing.assert_allclose(geometry.inflow_volume, integrals, rtol=1e-12)
+    np.testing.assert_allclose(geometry.inflow_volume.sum(), 0.5, rtol=1e-14)  # ∫ u dz at x = 0
+    np.testing.assert_allclose(geometry.w_bottom, -0.5, rtol=1e-14)
+
+
+@pytest.mark.slow
+def test_sharp_fronts_preset_agrees_with_a_finer_x_march():
+    # (10, 100): sharp_fronts (8192 × 1024) against 4096 × 512 measured 1.7e-5 apart.
+    preset = float(segjax.intensity(10.0, 100.0, grid=segjax.Grid.sharp_fronts()))
+    other = float(segjax.intensity(10.0, 100.0, grid=segjax.Grid(num_x=4096, num_z=512)))
+    assert abs(preset - other) < 1e-4
