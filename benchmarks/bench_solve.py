@@ -7,6 +7,9 @@ Prints a Markdown table: milliseconds per solve of (Λ, Pe) → I_d for
 - ``segjax.solve`` and ``segjax.intensity`` on one point (compiled; median of repeats);
 - ``segjax.intensity`` on a batch of 1024 points (one compiled, batched march), per solve;
 - the same batch in float32, with its largest |ΔI_d| against float64;
+- the same batch split over all cores: a child process with
+  ``XLA_FLAGS=--xla_force_host_platform_device_count=<cores>`` runs the sharded chunk solver
+  that ``segjax.phase_map`` uses (each CPU device marches its share of the columns);
 
 plus the compile time of each path (first call minus a compiled call) and the ratio of the
 batched rate to the NumPy rate. The points are drawn from the paper's physical range (glass
@@ -16,15 +19,18 @@ same time (its load is printed); they are evidence, not assertions.
 
 Usage:
     python benchmarks/bench_solve.py [--out benchmarks/results/solve.md [--overwrite]]
+        [--devices N]   (N CPU devices for the all-cores row; default: the number of cores)
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import os
 import platform
 import statistics
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -69,7 +75,33 @@ def _time(call, repeats):
     return first, (statistics.median(times), min(times))
 
 
-def run(grid):
+def _sharded_worker(num_devices):
+    """Child process: time the batch on ``num_devices`` CPU devices; print JSON."""
+    from segjax._phase import _chunk_solver, _to_devices
+
+    devices = tuple(jax.devices())
+    if len(devices) != num_devices:
+        raise SystemExit(f"expected {num_devices} devices, got {len(devices)}")
+    lam, pe = physical_points(BATCH)
+    solver, sharding = _chunk_solver(segjax.Grid(), devices)
+    inputs = [_to_devices(np.asarray(a, float), sharding) for a in (lam, pe, np.full(BATCH, 0.5))]
+    first, times = _time(lambda i: solver(*inputs)[0], BATCH_REPEATS)
+    values = np.asarray(solver(*inputs)[0], dtype=float)
+    print(json.dumps({"first": first, "times": times, "intensity": values.tolist()}))
+
+
+def run_sharded(num_devices):
+    """Run :func:`_sharded_worker` in a child with ``num_devices`` host devices."""
+    env = dict(os.environ)
+    env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count="
+                        f"{num_devices}").strip()
+    done = subprocess.run([sys.executable, __file__, "--worker", str(num_devices)], env=env,
+                          capture_output=True, text=True, check=True)
+    result = json.loads(done.stdout.strip().splitlines()[-1])
+    return result["first"], tuple(result["times"]), np.asarray(result["intensity"])
+
+
+def run(grid, num_devices):
     lam, pe = physical_points(BATCH)
     rows = {}
 
@@ -83,7 +115,7 @@ def run(grid):
     def pick(i):
         return float(lam[i % BATCH]), float(pe[i % BATCH])
 
-    steps = tqdm(total=5, desc="segjax", leave=False)
+    steps = tqdm(total=6, desc="segjax", leave=False)
     rows["solve_first"], rows["solve"] = _time(
         lambda i: segjax.solve(*pick(i), warn=False).intensity, SINGLE_REPEATS)
     steps.update()
@@ -101,6 +133,8 @@ def run(grid):
     steps.update()
     batch64, status = segjax.intensity(lam, pe, warn=False, return_status=True)
     steps.update()
+    rows["sharded_first"], rows["sharded"], sharded = run_sharded(num_devices)
+    steps.update()
     steps.close()
 
     batch64 = np.asarray(batch64, dtype=float)
@@ -109,6 +143,8 @@ def run(grid):
     rows["f32_error"] = float(np.max(np.abs(np.asarray(batch32, dtype=float) - batch64)))
     rows["f32_error_median"] = float(np.median(np.abs(np.asarray(batch32, dtype=float)
                                                       - batch64)))
+    rows["sharded_error"] = float(np.max(np.abs(sharded - batch64)))
+    rows["devices"] = num_devices
     rows["unresolved"] = int(np.sum(~np.asarray(status.resolved)))
     rows["fallback"] = int(np.sum(np.asarray(status.fallback_steps) > 0))
     return lam, pe, batch64, rows
@@ -117,14 +153,15 @@ def run(grid):
 def table(grid, lam, pe, intensity, rows):
     ms = 1e3
     per_solve = {key: tuple(t / (BATCH if key.startswith("batch") else 1) for t in rows[key])
-                 for key in ("numpy", "solve", "intensity", "batch", "batch32")}
+                 for key in ("numpy", "solve", "intensity", "batch", "batch32", "sharded")}
+    per_solve["sharded"] = tuple(t / BATCH for t in rows["sharded"])
     compile_of = {key: rows[f"{key}_first"] - rows[key][0] for key in
-                  ("solve", "intensity", "batch", "batch32")}
+                  ("solve", "intensity", "batch", "batch32", "sharded")}
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
 
     def cells(key):
         median, best = per_solve[key]
-        digits = 3 if key.startswith("batch") else 2
+        digits = 3 if key.startswith(("batch", "sharded")) else 2
         return f"{median * ms:.{digits}f} | {best * ms:.{digits}f}"
 
     def ratio(key, which):
@@ -158,10 +195,17 @@ def table(grid, lam, pe, intensity, rows):
         f"| `segjax.intensity`, batch of {BATCH}, float32 | {cells('batch32')} | "
         f"{compile_of['batch32']:.1f} | {rows['batch32'][0]:.2f} s per batch; abs ΔI_d vs "
         f"float64: max {rows['f32_error']:.1e}, median {rows['f32_error_median']:.1e} |",
+        f"| batch of {BATCH}, float64, over {rows['devices']} CPU devices (all cores; "
+        f"the `phase_map` chunk solver) | {cells('sharded')} | {compile_of['sharded']:.1f} | "
+        f"{rows['sharded'][0]:.2f} s per batch; max abs ΔI_d vs one device "
+        f"{rows['sharded_error']:.1e} |",
         "",
-        f"Batched float64 rate / NumPy rate: **{ratio('batch', 0):.1f}×** from the medians "
-        f"({ratio('batch', 1):.1f}× from the best times; target ≥ 100×). float32: "
-        f"{ratio('batch32', 0):.1f}×; single `segjax.intensity`: {ratio('intensity', 0):.1f}×.",
+        f"Batched float64 rate / NumPy rate: **{ratio('batch', 0):.1f}×** on one device, "
+        f"**{ratio('sharded', 0):.1f}×** over {rows['devices']} devices, from the medians "
+        f"({ratio('batch', 1):.1f}× and {ratio('sharded', 1):.1f}× from the best times; "
+        f"target ≥ 100×). float32: {ratio('batch32', 0):.1f}×; single `segjax.intensity`: "
+        f"{ratio('intensity', 0):.1f}×. The NumPy reference uses one core (NumPy's small "
+        "array operations are single-threaded).",
         "Compile time is the first call minus a compiled call.",
     ]
     return "\n".join(lines) + "\n"
@@ -171,11 +215,17 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, help="also write the table to this Markdown file")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    parser.add_argument("--devices", type=int, default=os.cpu_count() or 1,
+                        help="CPU devices for the all-cores row (default: number of cores)")
+    parser.add_argument("--worker", type=int, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    if args.worker is not None:
+        _sharded_worker(args.worker)
+        return
     if args.out is not None and args.out.exists() and not args.overwrite:
         parser.error(f"--out {args.out} exists; pass --overwrite to replace it")
     grid = segjax.Grid()
-    lam, pe, intensity, rows = run(grid)
+    lam, pe, intensity, rows = run(grid, args.devices)
     text = table(grid, lam, pe, intensity, rows)
     print(text)
     if args.out is not None:

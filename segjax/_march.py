@@ -36,10 +36,16 @@ At the end wall M' = 0 and the step is a steady 1D solve, regular since h = 0 th
 
 Each step runs a fixed number of Newton iterations from the previous column (no while loop,
 so reverse-mode gradients pass) with the exact tridiagonal Jacobian and a direct tridiagonal
-solve. Why CN rings and what is done about it: where a sharp front moves, modes with
+solve (cyclic reduction, which needs no pivoting here: see :func:`solve_tridiagonal`).
+
+Layout. A batch of columns is one (N_z + 1, B) array, z first and the batch last, so that
+every operation of the step, the tridiagonal sweeps included, is a vector operation over the
+batch (on a CPU, ~2.5× faster than mapping a per-column solve over the batch). Why CN rings and what is done about it: where a sharp front moves, modes with
 Δx·(stiffness) ≫ 1 are amplified by ≈ −1 per step; with ``safeguard`` the step is redone with
 backward Euler whenever the CN column leaves [0, 1] (or Newton has not converged), which
-damps them, and the switch is counted in the status.
+damps them, and the switch is counted in the status. Only the rejected columns are redone:
+up to ``B // 16`` of them are gathered into a small batch, more than that redo the whole
+batch, none costs nothing (a ``lax.switch``).
 """
 
 from __future__ import annotations
@@ -54,7 +60,9 @@ from ._flow import ColumnGeometry
 
 
 class Physics(NamedTuple):
-    """The array leaves of one solve: Λ (signed), 1/Pe and c0, all scalars."""
+    """The array leaves of a solve: Λ (signed), 1/Pe and c0.
+
+    Scalars for one column, or shape (1, B) for a batch laid out as (N_z + 1, B)."""
 
     lam: jnp.ndarray
     inv_pe: jnp.ndarray
@@ -62,7 +70,10 @@ class Physics(NamedTuple):
 
 
 class Column(NamedTuple):
-    """The z-grid arrays of ``ColumnGeometry`` as JAX arrays of the solve's dtype."""
+    """The z-grid arrays of ``ColumnGeometry`` as JAX arrays of the solve's dtype.
+
+    Shapes (N_z,) and (N_z + 1,) as built; :meth:`batch_last` gives them a trailing axis of
+    length 1 so that they broadcast against (N_z, B) batches of columns."""
 
     dz: jnp.ndarray
     inflow_volume: jnp.ndarray
@@ -72,57 +83,181 @@ class Column(NamedTuple):
 
     @classmethod
     def from_geometry(cls, geometry: ColumnGeometry, dtype) -> Column:
-        return cls(*(jnp.asarray(getattr(geometry, name), dtype) for name in cls._fields))
+        # Δz stays a Python float: a compile-time constant (it is static with the grid).
+        return cls(*(getattr(geometry, name) if name == "dz"
+                     else jnp.asarray(getattr(geometry, name), dtype) for name in cls._fields))
+
+    def batch_last(self) -> Column:
+        return self._replace(inflow_volume=self.inflow_volume[:, None],
+                             w_faces=self.w_faces[:, None],
+                             shear_faces=self.shear_faces[:, None])
 
 
-def face_flux(v_left, v_right, phi, physics: Physics, column: Column):
+class FaceCoefficients(NamedTuple):
+    """The parts of the face flux that do not depend on the state, at one station.
+
+    Attributes:
+        lam_h: Λ h_f = Λ (1 − x) H(z_f).
+        conductance: (1/Pe + ε_f) / Δz, with ε_f the numerical diffusion (module docstring).
+    """
+
+    lam_h: jnp.ndarray
+    conductance: jnp.ndarray
+
+
+def face_coefficients(phi, physics: Physics, column: Column) -> FaceCoefficients:
+    """Λ h_f and (1/Pe + ε_f)/Δz at 1 − x = ``phi`` (computed once per station)."""
+    lam_h = physics.lam * (phi * column.shear_faces)
+    # |a| ≤ |w| + |Λ h| for every c in [0, 1] (a = ∂(w c − Λ h c(1 − c))/∂c): with this
+    # bound the flux is monotone (non-decreasing in v_left, non-increasing in v_right) for
+    # all states, not only the current one, which is what makes the implicit step bounded.
+    speed_bound = jnp.abs(column.w_faces) + jnp.abs(lam_h)
+    diffusivity = jnp.maximum(physics.inv_pe, 0.5 * speed_bound * column.dz)  # 1/Pe + ε_f
+    return FaceCoefficients(lam_h=lam_h, conductance=diffusivity / column.dz)
+
+
+def face_flux(v_left, v_right, phi, physics: Physics, column: Column,
+              coefficients: FaceCoefficients | None = None):
     """Interior face fluxes F_f (v form) at 1 − x = ``phi`` and their derivatives.
 
-    Returns ``(F, ∂F/∂v_left, ∂F/∂v_right)``, each of shape (N_z,).
+    ``coefficients`` (from :func:`face_coefficients` at the same ``phi``) may be passed to
+    reuse them across Newton iterations. Returns ``(F, ∂F/∂v_left, ∂F/∂v_right)``, each of
+    the broadcast shape of the faces: (N_z,) for one column, (N_z, B) for a batch.
     """
+    if coefficients is None:
+        coefficients = face_coefficients(phi, physics, column)
+    lam_h, conductance = coefficients
     v_face = 0.5 * (v_left + v_right)
-    c_face = physics.c0 + v_face
-    lam_h = physics.lam * (phi * column.shear_faces)
-    speed = column.w_faces - lam_h * (1.0 - 2.0 * c_face)  # a_f = ∂(w c − Λ h c(1 − c))/∂c
-    # |a| ≤ |w| + |Λ h| for every c in [0, 1]: with this bound the flux is monotone
-    # (non-decreasing in v_left, non-increasing in v_right) for all states, not only the
-    # current one, which is what makes the implicit step bounded.
-    speed_bound = jnp.abs(column.w_faces) + jnp.abs(lam_h)
-    diffusivity = physics.inv_pe + jnp.maximum(0.5 * speed_bound * column.dz - physics.inv_pe, 0.0)
-    mobility = physics.c0 * (1.0 - physics.c0) + v_face * (1.0 - 2.0 * physics.c0 - v_face)
-    gradient = (v_right - v_left) / column.dz
-    flux = column.w_faces * v_face - lam_h * mobility - diffusivity * gradient
-    return flux, 0.5 * speed + diffusivity / column.dz, 0.5 * speed - diffusivity / column.dz
+    slope = (1.0 - 2.0 * physics.c0) - 2.0 * v_face  # 1 − 2 c_f
+    speed = column.w_faces - lam_h * slope  # a_f = ∂(w c − Λ h c(1 − c))/∂c at c_f
+    mobility = physics.c0 * (1.0 - physics.c0) + v_face * (slope + v_face)  # c_f (1 − c_f)
+    flux = column.w_faces * v_face - lam_h * mobility - conductance * (v_right - v_left)
+    return flux, 0.5 * speed + conductance, 0.5 * speed - conductance
 
 
-def divergence(v, phi, physics: Physics, column: Column):
+def divergence(v, phi, physics: Physics, column: Column,
+               coefficients: FaceCoefficients | None = None):
     """Net flux out of each dual cell G_i = F_{i+1/2} − F_{i−1/2} and its tridiagonal
-    Jacobian ``(lower, diagonal, upper)``, each of shape (N_z + 1,)."""
-    flux, d_left, d_right = face_flux(v[:-1], v[1:], phi, physics, column)
-    zero = jnp.zeros((1,), v.dtype)
-    value = jnp.concatenate([flux, zero]) - jnp.concatenate([(column.w_bottom * v[0])[None], flux])
-    bottom = jnp.concatenate([(-column.w_bottom)[None], jnp.zeros_like(flux)])
-    diagonal = jnp.concatenate([d_left, zero]) - jnp.concatenate([zero, d_right]) + bottom
+    Jacobian ``(lower, diagonal, upper)``, each of the shape of ``v``: (N_z + 1,) or
+    (N_z + 1, B), z first."""
+    flux, d_left, d_right = face_flux(v[:-1], v[1:], phi, physics, column, coefficients)
+    zero = jnp.zeros_like(v[:1])
+    outflow = column.w_bottom * v[:1]
+    value = jnp.concatenate([flux, zero]) - jnp.concatenate([outflow, flux])
+    diagonal = (jnp.concatenate([d_left, zero])
+                - jnp.concatenate([zero + column.w_bottom, d_right]))
     upper = jnp.concatenate([d_right, zero])
     lower = jnp.concatenate([zero, -d_left])
     return value, (lower, diagonal, upper)
 
 
+def cyclic_reduction(lower, diagonal, upper, rhs):
+    """Solve tridiagonal systems by cyclic reduction, without pivoting, z first.
+
+    All arguments have the same shape (n,) or (n, B): row i of each system reads
+    lower[i] x[i−1] + diagonal[i] x[i] + upper[i] x[i+1] = rhs[i] (lower[0] and upper[n−1]
+    must be 0). Each level eliminates the even rows from the odd ones,
+
+        α = −a_o / b_{o−1},  γ = −c_o / b_{o+1},
+        a' = α a_{o−1},  b' = b_o + α c_{o−1} + γ a_{o+1},  c' = γ c_{o+1},
+        d' = d_o + α d_{o−1} + γ d_{o+1},
+
+    which halves the system; the even unknowns follow from the odd ones on the way back,
+    x_e = (d_e − a_e x_{e−1} − c_e x_{e+1}) / b_e. A system of even size gets one identity row.
+    That is ⌈log₂ n⌉ levels of whole-array operations (vectorised over the batch and over z)
+    instead of the 2 n sequential row operations of the Thomas algorithm; on a CPU with
+    n ≈ 50 and B ≈ 10³ it is ~1.5× faster, and several times faster than a per-system
+    LAPACK call.
+
+    No pivoting is needed for the march's matrices M' + Δx θ J: the monotone face flux gives
+    ∂F/∂v_left ≥ 0 ≥ ∂F/∂v_right, so J has a non-negative diagonal, non-positive
+    off-diagonals and non-negative column sums (interior fluxes cancel, the outflow adds
+    |w(−1)| = 1/2 to the first): a non-singular M-matrix once M' ≥ 0 is added. Each level's
+    reduced system is a Schur complement of it, hence again an M-matrix, so every divisor
+    b_e is positive and the reduction is stable.
+    """
+    n = diagonal.shape[0]
+    if n == 1:
+        return rhs / diagonal
+    if n % 2 == 0:
+        zero = jnp.zeros_like(diagonal[:1])
+        lower, upper, rhs = (jnp.concatenate([part, zero]) for part in (lower, upper, rhs))
+        diagonal = jnp.concatenate([diagonal, zero + 1.0])
+    a_e, b_e, c_e, d_e = lower[0::2], diagonal[0::2], upper[0::2], rhs[0::2]
+    a_o, b_o, c_o, d_o = lower[1::2], diagonal[1::2], upper[1::2], rhs[1::2]
+    alpha = -a_o / b_e[:-1]
+    gamma = -c_o / b_e[1:]
+    x_o = cyclic_reduction(alpha * a_e[:-1], b_o + alpha * c_e[:-1] + gamma * a_e[1:],
+                            gamma * c_e[1:], d_o + alpha * d_e[:-1] + gamma * d_e[1:])
+    zero = jnp.zeros_like(x_o[:1])
+    x_padded = jnp.concatenate([zero, x_o, zero])
+    x_e = (d_e - a_e * x_padded[:-1] - c_e * x_padded[1:]) / b_e
+    half = x_o.shape[0]
+    interleaved = jnp.stack([x_e[:half], x_o], axis=1).reshape((2 * half,) + x_o.shape[1:])
+    return jnp.concatenate([interleaved, x_e[half:]])[:n]
+
+
+RETRY_CHUNKS = 16
+"""The safeguard redoes rejected columns in chunks of ⌈B / RETRY_CHUNKS⌉ (see :func:`march`)."""
+
+CYCLIC_REDUCTION_MIN_BATCH = 16
+"""Batches of at least this many columns are solved by :func:`cyclic_reduction`, smaller ones
+by LAPACK's ``gtsv`` (``lax.linalg.tridiagonal_solve``), which compiles faster. On the
+2-core CPU the reduction was 1.6× (B = 16) to 2.7× (B = 1024) faster per column."""
+
+
+def _lapack_solve(lower, diagonal, upper, rhs):
+    if rhs.ndim == 1:
+        return tridiagonal_solve(lower, diagonal, upper, rhs[:, None])[:, 0]
+    return tridiagonal_solve(lower.T, diagonal.T, upper.T, rhs.T[:, :, None])[:, :, 0].T
+
+
+@jax.custom_jvp
+def solve_tridiagonal(lower, diagonal, upper, rhs):
+    """Solve the tridiagonal systems of a column (N_z + 1,) or a batch (N_z + 1, B), z first
+    (conventions of :func:`cyclic_reduction`); the method depends on B only.
+
+    Derivatives are those of the solution, A ẋ = ḃ − Ȧ x, with the tangent system solved by
+    LAPACK: reverse mode then transposes one ``gtsv`` call instead of the reduction's
+    levels (≈ 4× faster to compile and 3× faster to run than differentiating through them).
+    """
+    if rhs.ndim == 2 and rhs.shape[1] >= CYCLIC_REDUCTION_MIN_BATCH:
+        return cyclic_reduction(lower, diagonal, upper, rhs)
+    return _lapack_solve(lower, diagonal, upper, rhs)
+
+
+@solve_tridiagonal.defjvp
+def _solve_tridiagonal_jvp(primals, tangents):
+    lower, diagonal, upper, rhs = primals
+    lower_dot, diagonal_dot, upper_dot, rhs_dot = tangents
+    x = solve_tridiagonal(lower, diagonal, upper, rhs)
+    residual_dot = rhs_dot - _tridiagonal_product(lower_dot, diagonal_dot, upper_dot, x)
+    return x, _lapack_solve(lower, diagonal, upper, residual_dot)
+
+
+def _tridiagonal_product(lower, diagonal, upper, x):
+    """(A x)_i = lower_i x_{i−1} + diagonal_i x_i + upper_i x_{i+1}, z first."""
+    zero = jnp.zeros_like(x[:1])
+    return (diagonal * x + lower * jnp.concatenate([zero, x[:-1]])
+            + upper * jnp.concatenate([x[1:], zero]))
+
+
 def theta_step(guess, explicit, phi_next, dx, theta, physics: Physics, column: Column, iterations):
     """Solve M' v' + explicit + Δx θ G(x', v') = 0 for v' by Newton from ``guess``.
 
-    Returns the new column and the max-norm of the last Newton increment.
+    Returns the new columns and the max-norm over z of each one's last Newton increment.
     """
     mass_next = phi_next * column.inflow_volume
+    implicit = dx * theta
+    coefficients = face_coefficients(phi_next, physics, column)
     v_next = guess
-    increment = jnp.zeros((), guess.dtype)
+    increment = jnp.zeros(guess.shape[1:], guess.dtype)
     for iteration in range(iterations):
-        value, (lower, diagonal, upper) = divergence(v_next, phi_next, physics, column)
-        residual = mass_next * v_next + explicit + dx * theta * value
-        delta = tridiagonal_solve(
-            dx * theta * lower, mass_next + dx * theta * diagonal, dx * theta * upper,
-            -residual[:, None],
-        )[:, 0]
+        value, (lower, diagonal, upper) = divergence(v_next, phi_next, physics, column,
+                                                     coefficients)
+        residual = mass_next * v_next + explicit + implicit * value
+        delta = solve_tridiagonal(implicit * lower, mass_next + implicit * diagonal,
+                                  implicit * upper, -residual)
         v_next = v_next + delta
         if iteration < iterations - 1:
             # A bounded step's solution lies in [0, 1]: projecting intermediate iterates keeps
@@ -132,13 +267,13 @@ def theta_step(guess, explicit, phi_next, dx, theta, physics: Physics, column: C
             # exactly; a projection would break it. Out-of-range results are left for the
             # safeguard to see.
             v_next = jnp.clip(v_next, -physics.c0, 1.0 - physics.c0)
-        increment = jnp.max(jnp.abs(delta))
+        increment = jnp.max(jnp.abs(delta), axis=0)
     return v_next, increment
 
 
 def column_step(v, guess, physics: Physics, column: Column, phi_now, phi_next, dx, theta,
                 iterations):
-    """One θ-step of a single column from x to x' (see the module docstring)."""
+    """One θ-step of a column, or of a (N_z + 1, B) batch of them, from x to x'."""
     mass_now = phi_now * column.inflow_volume
     g_now, _ = divergence(v, phi_now, physics, column)
     explicit = -mass_now * v + dx * (1.0 - theta) * g_now
@@ -146,7 +281,7 @@ def column_step(v, guess, physics: Physics, column: Column, phi_now, phi_next, d
 
 
 class MarchStatus(NamedTuple):
-    """Diagnostics accumulated over the march (scalars).
+    """Diagnostics accumulated over the march, shape (B,) each.
 
     Attributes:
         fallback_steps: steps redone with backward Euler by the safeguard.
@@ -160,8 +295,8 @@ class MarchStatus(NamedTuple):
 
 
 class _Carry(NamedTuple):
-    v: jnp.ndarray  # (B, N_z + 1) current columns
-    v_previous: jnp.ndarray  # (B, N_z + 1) columns one station back (for the predictor)
+    v: jnp.ndarray  # (N_z + 1, B) current columns
+    v_previous: jnp.ndarray  # (N_z + 1, B) columns one station back (for the predictor)
     dx_previous: jnp.ndarray  # () length of the previous step
     first_moment: jnp.ndarray  # (B,) Σ weight · v_bottom
     second_moment: jnp.ndarray  # (B,) Σ weight · v_bottom²
@@ -169,22 +304,23 @@ class _Carry(NamedTuple):
 
 
 def _bound_violation(v, c0):
+    """Distance of c = c0 + v outside [0, 1], per column of a (N_z + 1, B) batch."""
     c = c0 + v
-    return jnp.maximum(jnp.max(-c), jnp.max(c - 1.0)).clip(min=0.0)
+    return jnp.maximum(jnp.max(-c, axis=0), jnp.max(c - 1.0, axis=0)).clip(min=0.0)
 
 
 def march(physics: Physics, column: Column, phi, dx, *, scheme, safeguard, iterations,
           startup_steps, bound_tol, newton_tol, output):
     """March a batch of columns from the feed to the end wall with ``lax.scan``.
 
-    The column step is written for one column and vmapped over the batch; the safeguard's
-    retry (backward Euler with 2 · iterations + 2 Newton iterations) sits outside that vmap,
-    in a ``lax.cond`` on "any column rejected", so a batch in which no column needs it pays
-    nothing for it.
+    The batch is one (N_z + 1, B) array (z first). The safeguard's retry (backward Euler with
+    2 · iterations + 2 Newton iterations) costs nothing when no column is rejected; otherwise
+    the rejected columns are gathered in chunks of ⌈B / RETRY_CHUNKS⌉, and only the chunks
+    that hold one are redone (a ``lax.cond`` per chunk in a ``lax.scan``: one trace).
 
     Args:
         physics: Λ, 1/Pe, c0, each of shape (B,).
-        column: z-grid arrays.
+        column: z-grid arrays (as built by ``Column.from_geometry``).
         phi: 1 − x at the num_x + 1 stations; dx: the num_x step lengths.
         scheme, safeguard, iterations, startup_steps: see :class:`segjax.Grid`.
         bound_tol, newton_tol: what the safeguard accepts from a Crank–Nicolson step.
@@ -194,61 +330,71 @@ def march(physics: Physics, column: Column, phi, dx, *, scheme, safeguard, itera
     Returns:
         (first_moment, second_moment, status, stacked): the weighted sums of the deposit
         departure and of its square, shape (B,); the status; and ``None``, or
-        ``(v_bottom, theta)`` of shapes (num_x, B), or ``(v, theta)`` of (num_x, B, N_z + 1).
+        ``(v_bottom, theta)`` of shapes (num_x, B), or ``(v, theta)`` of (num_x, N_z + 1, B).
     """
     dtype = phi.dtype
     one = jnp.asarray(1.0, dtype)
     base_theta = jnp.asarray(0.5 if scheme == "crank_nicolson" else 1.0, dtype)
     batch = physics.lam.shape[0]
-    step_all = jax.vmap(
-        lambda v, guess, p, phi_now, phi_next, step_dx, theta: column_step(
-            v, guess, p, column, phi_now, phi_next, step_dx, theta, iterations),
-        in_axes=(0, 0, 0, None, None, None, 0),
-    )
-    retry_all = jax.vmap(
-        lambda v, guess, p, phi_now, phi_next, step_dx, theta: column_step(
-            v, guess, p, column, phi_now, phi_next, step_dx, theta, 2 * iterations + 2),
-        in_axes=(0, 0, 0, None, None, None, 0),
-    )
-    violation_all = jax.vmap(_bound_violation)
+    physics = Physics(*(leaf[None, :] for leaf in physics))  # (1, B)
+    column = column.batch_last()
+    gather_size = -(-batch // RETRY_CHUNKS)  # columns per retry chunk
+    num_chunks = -(-batch // gather_size)
+    retry_iterations = 2 * iterations + 2
+
+    def retry(v, rejected, new, phi_now, phi_next, step_dx):
+        # The rejected columns' indices, in order, padded with `batch` (past the end: clipped
+        # when gathered, dropped when scattered back), in chunks of gather_size; a chunk is
+        # redone only if it holds a rejected column, so the cost follows their number.
+        (index,) = jnp.nonzero(rejected, size=num_chunks * gather_size, fill_value=batch)
+
+        def redo_chunk(state, chunk):
+            def redo(state):
+                v_next, increment, theta = state
+                subset = Physics(*(jnp.take(leaf, chunk, axis=1, mode="clip")
+                                   for leaf in physics))
+                v_sub = jnp.take(v, chunk, axis=1, mode="clip")
+                v_be, inc_be = column_step(v_sub, v_sub, subset, column, phi_now, phi_next,
+                                           step_dx, one, retry_iterations)
+                return (v_next.at[:, chunk].set(v_be, mode="drop"),
+                        increment.at[chunk].set(inc_be, mode="drop"),
+                        theta.at[chunk].set(one, mode="drop"))
+
+            return jax.lax.cond(chunk[0] < batch, redo, lambda state: state, state), None
+
+        return jax.lax.scan(redo_chunk, new, index.reshape(num_chunks, gather_size))[0]
 
     def step(carry: _Carry, coefficients):
         phi_now, phi_next, step_dx, startup = coefficients
         v = carry.v
         # Newton starts from the linear extrapolation of the last two columns, kept in range.
         ratio = step_dx / carry.dx_previous
-        c0 = physics.c0[:, None]
-        guess = jnp.clip(v + ratio * (v - carry.v_previous), -c0, 1.0 - c0)
-        theta = jnp.broadcast_to(jnp.where(startup, one, base_theta), (batch,))
-        v_next, increment = step_all(v, guess, physics, phi_now, phi_next, step_dx, theta)
+        guess = jnp.clip(v + ratio * (v - carry.v_previous), -physics.c0, 1.0 - physics.c0)
+        step_theta = jnp.where(startup, one, base_theta)  # the same for the whole batch
+        v_next, increment = column_step(v, guess, physics, column, phi_now, phi_next, step_dx,
+                                        step_theta, iterations)
+        theta = jnp.broadcast_to(step_theta, (batch,))
         fallback = jnp.zeros((batch,), jnp.int32)
         if safeguard:
             # Crank–Nicolson steps are checked after the start-up, backward-Euler steps always
             # (a stiff step can need more Newton iterations than the fixed count).
             checked = ~startup if scheme == "crank_nicolson" else True
             rejected = checked & (
-                (violation_all(v_next, physics.c0) > bound_tol)
+                (_bound_violation(v_next, physics.c0) > bound_tol)
                 | (increment > newton_tol)
-                | ~jnp.all(jnp.isfinite(v_next), axis=1)
+                | ~jnp.all(jnp.isfinite(v_next), axis=0)
             )
-
-            def retry():
-                ones = jnp.broadcast_to(one, (batch,))
-                v_be, inc_be = retry_all(v, v, physics, phi_now, phi_next, step_dx, ones)
-                return (jnp.where(rejected[:, None], v_be, v_next),
-                        jnp.where(rejected, inc_be, increment),
-                        jnp.where(rejected, one, theta))
-
             v_next, increment, theta = jax.lax.cond(
-                jnp.any(rejected), retry, lambda: (v_next, increment, theta))
+                jnp.any(rejected), lambda new: retry(v, rejected, new, phi_now, phi_next, step_dx),
+                lambda new: new, (v_next, increment, theta))
             fallback = rejected.astype(jnp.int32)
 
         w_old, w_new = step_dx * (1.0 - theta), step_dx * theta
-        b_old, b_new = v[:, 0], v_next[:, 0]
+        b_old, b_new = v[0], v_next[0]
         status = MarchStatus(
             fallback_steps=carry.status.fallback_steps + fallback,
             bound_violation=jnp.maximum(carry.status.bound_violation,
-                                        violation_all(v_next, physics.c0)),
+                                        _bound_violation(v_next, physics.c0)),
             newton_increment=jnp.maximum(carry.status.newton_increment, increment),
         )
         new_carry = _Carry(
@@ -266,7 +412,7 @@ def march(physics: Physics, column: Column, phi, dx, *, scheme, safeguard, itera
         return new_carry, (v_next, theta)
 
     zeros = jnp.zeros((batch,), dtype)
-    columns = jnp.zeros((batch,) + column.inflow_volume.shape, dtype)
+    columns = jnp.zeros(column.inflow_volume.shape[:1] + (batch,), dtype)
     start = _Carry(
         v=columns,
         v_previous=columns,

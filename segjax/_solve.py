@@ -102,12 +102,12 @@ def _solve_flat(lam, pe, c0, *, grid: Grid, output: str):
     intensity = intensity_from_moments(first, second, physics.c0)
     if output == "intensity":
         return intensity, full_status
-    values, theta = stacked  # (num_x, B[, N_z + 1]), (num_x, B)
+    values, theta = stacked  # (num_x[, N_z + 1], B), (num_x, B)
     weights = jax.vmap(quadrature_weights, in_axes=(None, 1))(dx, theta)
     if output == "deposit":
         bottom = values.T
     else:
-        field = jnp.moveaxis(values, 0, 1)  # (B, num_x, N_z + 1)
+        field = jnp.transpose(values, (2, 0, 1))  # (B, num_x, N_z + 1)
         field = physics.c0[:, None, None] + jnp.concatenate(
             [jnp.zeros((field.shape[0], 1, field.shape[2]), dtype), field], axis=1)
         bottom = field[:, 1:, 0] - physics.c0[:, None]
