@@ -36,16 +36,19 @@ At the end wall M' = 0 and the step is a steady 1D solve, regular since h = 0 th
 
 Each step runs a fixed number of Newton iterations from the previous column (no while loop,
 so reverse-mode gradients pass) with the exact tridiagonal Jacobian and a direct tridiagonal
-solve (cyclic reduction, which needs no pivoting here: see :func:`solve_tridiagonal`).
+solve: cyclic reduction for batches, LAPACK for single columns; neither needs pivoting
+here (see :func:`cyclic_reduction`).
 
 Layout. A batch of columns is one (N_z + 1, B) array, z first and the batch last, so that
-every operation of the step, the tridiagonal sweeps included, is a vector operation over the
-batch (on a CPU, ~2.5× faster than mapping a per-column solve over the batch). Why CN rings and what is done about it: where a sharp front moves, modes with
+every operation of the step, the tridiagonal solve included, is a vector operation over the
+batch (on the 2-core CPU ~2.7× faster at B = 1024 than a per-column LAPACK solve mapped over
+the batch).
+
+Why CN rings and what is done about it: where a sharp front moves, modes with
 Δx·(stiffness) ≫ 1 are amplified by ≈ −1 per step; with ``safeguard`` the step is redone with
 backward Euler whenever the CN column leaves [0, 1] (or Newton has not converged), which
-damps them, and the switch is counted in the status. Only the rejected columns are redone:
-up to ``B // 16`` of them are gathered into a small batch, more than that redo the whole
-batch, none costs nothing (a ``lax.switch``).
+damps them, and the switch is counted in the status. Only the rejected columns are redone,
+gathered in chunks (see :func:`march`); a step in which none is rejected pays nothing.
 """
 
 from __future__ import annotations
@@ -165,9 +168,8 @@ def cyclic_reduction(lower, diagonal, upper, rhs):
     which halves the system; the even unknowns follow from the odd ones on the way back,
     x_e = (d_e − a_e x_{e−1} − c_e x_{e+1}) / b_e. A system of even size gets one identity row.
     That is ⌈log₂ n⌉ levels of whole-array operations (vectorised over the batch and over z)
-    instead of the 2 n sequential row operations of the Thomas algorithm; on a CPU with
-    n ≈ 50 and B ≈ 10³ it is ~1.5× faster, and several times faster than a per-system
-    LAPACK call.
+    instead of the 2 n sequential row operations of the Thomas algorithm (on the 2-core CPU,
+    n = 49, B = 1024: 118 µs against 181 µs for a Thomas sweep in ``lax.scan``).
 
     No pivoting is needed for the march's matrices M' + Δx θ J: the monotone face flux gives
     ∂F/∂v_left ≥ 0 ≥ ∂F/∂v_right, so J has a non-negative diagonal, non-positive
@@ -218,8 +220,8 @@ def solve_tridiagonal(lower, diagonal, upper, rhs):
     (conventions of :func:`cyclic_reduction`); the method depends on B only.
 
     Derivatives are those of the solution, A ẋ = ḃ − Ȧ x, with the tangent system solved by
-    LAPACK: reverse mode then transposes one ``gtsv`` call instead of the reduction's
-    levels (≈ 4× faster to compile and 3× faster to run than differentiating through them).
+    LAPACK: reverse mode then transposes one ``gtsv`` call instead of differentiating
+    through the reduction's levels, which compiles several times slower.
     """
     if rhs.ndim == 2 and rhs.shape[1] >= CYCLIC_REDUCTION_MIN_BATCH:
         return cyclic_reduction(lower, diagonal, upper, rhs)
