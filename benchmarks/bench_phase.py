@@ -2,6 +2,8 @@
 
     python benchmarks/bench_phase.py                     # 100 × 100 map, default grid
     python benchmarks/bench_phase.py --host-devices 2    # shard over 2 CPU devices
+    python benchmarks/bench_phase.py --host-devices 2 --tuned   # and segjax.configure_cpu's
+                                                         # code generation
     python benchmarks/bench_phase.py --quick             # 30 × 30 map, fewer memory rows
 
 Table 1: a (v_r, L) map of d_s = 1 mm, d_l = 2 mm at the default grid, v_r = 0.01–100 mm/s,
@@ -17,7 +19,6 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import sys
 import time
 
 
@@ -28,6 +29,8 @@ def _parse():
                         help="chunk sizes to time")
     parser.add_argument("--host-devices", type=int, default=1,
                         help="number of CPU devices to shard over (sets XLA_FLAGS)")
+    parser.add_argument("--tuned", action="store_true",
+                        help="also set segjax.configure_cpu's XLA code-generation flags")
     parser.add_argument("--quick", action="store_true", help="30 × 30 map, three memory rows")
     parser.add_argument("--skip-memory", action="store_true", help="leave out table 2")
     return parser.parse_args()
@@ -115,12 +118,13 @@ def _total(analysis):
 
 def main():
     args = _parse()
-    if args.host_devices > 1:
-        # Must precede the first import of jax: the device count is fixed at start-up.
-        if "jax" in sys.modules:
-            raise RuntimeError("--host-devices must be set before jax is imported")
-        os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "")
-                                   + f" --xla_force_host_platform_device_count={args.host_devices}")
+    if args.host_devices > 1 or args.tuned:
+        # Must precede the first computation: the device count is fixed when JAX starts.
+        from segjax._cpu import cpu_flags
+
+        os.environ["XLA_FLAGS"] = cpu_flags(args.host_devices, codegen=args.tuned,
+                                            current=os.environ.get("XLA_FLAGS", ""))
+    print(f"XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}")
     size = 30 if args.quick else args.size
     _queries(_throughput(size, args.chunk))
     rows = [(48, True), (192, True), (768, True)] if args.quick else \

@@ -7,9 +7,10 @@ Prints a Markdown table: milliseconds per solve of (Λ, Pe) → I_d for
 - ``segjax.solve`` and ``segjax.intensity`` on one point (compiled; median of repeats);
 - ``segjax.intensity`` on a batch of 1024 points (one compiled, batched march), per solve;
 - the same batch in float32, with its largest |ΔI_d| against float64;
-- the same batch split over all cores: a child process with
-  ``XLA_FLAGS=--xla_force_host_platform_device_count=<cores>`` runs the sharded chunk solver
-  that ``segjax.phase_map`` uses (each CPU device marches its share of the columns);
+- the same batch in child processes whose ``XLA_FLAGS`` come from ``segjax.configure_cpu``:
+  one device with the tuned code generation, and all cores (one CPU device each, the sharded
+  chunk solver that ``segjax.phase_map`` uses) with JAX's default and with the tuned code
+  generation;
 
 plus the compile time of each path (first call minus a compiled call) and the ratio of the
 batched rate to the NumPy rate. The points are drawn from the paper's physical range (glass
@@ -76,7 +77,8 @@ def _time(call, repeats):
 
 
 def _sharded_worker(num_devices):
-    """Child process: time the batch on ``num_devices`` CPU devices; print JSON."""
+    """Child process: time the batch on ``num_devices`` CPU devices (flags set by the parent);
+    print JSON."""
     from segjax._phase import _chunk_solver, _to_devices
 
     devices = tuple(jax.devices())
@@ -90,11 +92,14 @@ def _sharded_worker(num_devices):
     print(json.dumps({"first": first, "times": times, "intensity": values.tolist()}))
 
 
-def run_sharded(num_devices):
-    """Run :func:`_sharded_worker` in a child with ``num_devices`` host devices."""
+def run_sharded(num_devices, codegen):
+    """Run :func:`_sharded_worker` in a child with ``num_devices`` CPU devices and, if
+    ``codegen``, the tuned XLA code generation (``segjax.configure_cpu``)."""
+    from segjax._cpu import cpu_flags
+
     env = dict(os.environ)
-    env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count="
-                        f"{num_devices}").strip()
+    env["XLA_FLAGS"] = cpu_flags(num_devices, codegen=codegen,
+                                 current=env.get("XLA_FLAGS", ""))
     done = subprocess.run([sys.executable, __file__, "--worker", str(num_devices)], env=env,
                           capture_output=True, text=True, check=True)
     result = json.loads(done.stdout.strip().splitlines()[-1])
@@ -115,7 +120,7 @@ def run(grid, num_devices):
     def pick(i):
         return float(lam[i % BATCH]), float(pe[i % BATCH])
 
-    steps = tqdm(total=6, desc="segjax", leave=False)
+    steps = tqdm(total=8, desc="segjax", leave=False)
     rows["solve_first"], rows["solve"] = _time(
         lambda i: segjax.solve(*pick(i), warn=False).intensity, SINGLE_REPEATS)
     steps.update()
@@ -133,8 +138,12 @@ def run(grid, num_devices):
     steps.update()
     batch64, status = segjax.intensity(lam, pe, warn=False, return_status=True)
     steps.update()
-    rows["sharded_first"], rows["sharded"], sharded = run_sharded(num_devices)
-    steps.update()
+    children = {"tuned1": (1, True), "sharded": (num_devices, False),
+                "tuned": (num_devices, True)}
+    child_values = {}
+    for key, (devices, codegen) in children.items():
+        rows[f"{key}_first"], rows[key], child_values[key] = run_sharded(devices, codegen)
+        steps.update()
     steps.close()
 
     batch64 = np.asarray(batch64, dtype=float)
@@ -143,7 +152,8 @@ def run(grid, num_devices):
     rows["f32_error"] = float(np.max(np.abs(np.asarray(batch32, dtype=float) - batch64)))
     rows["f32_error_median"] = float(np.median(np.abs(np.asarray(batch32, dtype=float)
                                                       - batch64)))
-    rows["sharded_error"] = float(np.max(np.abs(sharded - batch64)))
+    rows["child_error"] = max(float(np.max(np.abs(values - batch64)))
+                              for values in child_values.values())
     rows["devices"] = num_devices
     rows["unresolved"] = int(np.sum(~np.asarray(status.resolved)))
     rows["fallback"] = int(np.sum(np.asarray(status.fallback_steps) > 0))
@@ -153,15 +163,16 @@ def run(grid, num_devices):
 def table(grid, lam, pe, intensity, rows):
     ms = 1e3
     per_solve = {key: tuple(t / (BATCH if key.startswith("batch") else 1) for t in rows[key])
-                 for key in ("numpy", "solve", "intensity", "batch", "batch32", "sharded")}
-    per_solve["sharded"] = tuple(t / BATCH for t in rows["sharded"])
+                 for key in ("numpy", "solve", "intensity", "batch", "batch32")}
+    children = ("tuned1", "sharded", "tuned")
+    per_solve.update({key: tuple(t / BATCH for t in rows[key]) for key in children})
     compile_of = {key: rows[f"{key}_first"] - rows[key][0] for key in
-                  ("solve", "intensity", "batch", "batch32", "sharded")}
+                  ("solve", "intensity", "batch", "batch32") + children}
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
 
     def cells(key):
         median, best = per_solve[key]
-        digits = 3 if key.startswith(("batch", "sharded")) else 2
+        digits = 3 if key.startswith(("batch", "sharded", "tuned")) else 2
         return f"{median * ms:.{digits}f} | {best * ms:.{digits}f}"
 
     def ratio(key, which):
@@ -195,16 +206,24 @@ def table(grid, lam, pe, intensity, rows):
         f"| `segjax.intensity`, batch of {BATCH}, float32 | {cells('batch32')} | "
         f"{compile_of['batch32']:.1f} | {rows['batch32'][0]:.2f} s per batch; abs ΔI_d vs "
         f"float64: max {rows['f32_error']:.1e}, median {rows['f32_error_median']:.1e} |",
-        f"| batch of {BATCH}, float64, over {rows['devices']} CPU devices (all cores; "
-        f"the `phase_map` chunk solver) | {cells('sharded')} | {compile_of['sharded']:.1f} | "
-        f"{rows['sharded'][0]:.2f} s per batch; max abs ΔI_d vs one device "
-        f"{rows['sharded_error']:.1e} |",
+        f"| batch of {BATCH}, float64, 1 device, `configure_cpu(1)` code generation | "
+        f"{cells('tuned1')} | {compile_of['tuned1']:.1f} | {rows['tuned1'][0]:.2f} s per batch |",
+        f"| batch of {BATCH}, float64, {rows['devices']} CPU devices (all cores, the "
+        f"`phase_map` chunk solver), JAX's default code generation | {cells('sharded')} | "
+        f"{compile_of['sharded']:.1f} | {rows['sharded'][0]:.2f} s per batch |",
+        f"| batch of {BATCH}, float64, {rows['devices']} CPU devices, `configure_cpu()` "
+        f"(what the `segjax` command uses) | {cells('tuned')} | {compile_of['tuned']:.1f} | "
+        f"{rows['tuned'][0]:.2f} s per batch; the child rows' max abs ΔI_d vs the float64 "
+        f"batch above: {rows['child_error']:.1e} |",
         "",
-        f"Batched float64 rate / NumPy rate: **{ratio('batch', 0):.1f}×** on one device, "
-        f"**{ratio('sharded', 0):.1f}×** over {rows['devices']} devices, from the medians "
-        f"({ratio('batch', 1):.1f}× and {ratio('sharded', 1):.1f}× from the best times; "
-        f"target ≥ 100×). float32: {ratio('batch32', 0):.1f}×; single `segjax.intensity`: "
-        f"{ratio('intensity', 0):.1f}×. The NumPy reference uses one core (NumPy's small "
+        f"Batched float64 rate / NumPy rate, from the medians (best times in brackets; target "
+        f"≥ 100×): **{ratio('batch', 0):.1f}×** ({ratio('batch', 1):.1f}×) on one device with "
+        f"JAX's defaults, {ratio('tuned1', 0):.1f}× ({ratio('tuned1', 1):.1f}×) with the "
+        f"tuned code generation, {ratio('sharded', 0):.1f}× ({ratio('sharded', 1):.1f}×) on "
+        f"all {rows['devices']} cores, **{ratio('tuned', 0):.1f}×** "
+        f"({ratio('tuned', 1):.1f}×) on all cores with `segjax.configure_cpu()`. float32 "
+        f"(one device, defaults): {ratio('batch32', 0):.1f}×; single `segjax.intensity`: "
+        f"{ratio('intensity', 0):.1f}×. The NumPy reference runs on one core (NumPy's small "
         "array operations are single-threaded).",
         "Compile time is the first call minus a compiled call.",
     ]

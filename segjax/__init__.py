@@ -19,6 +19,7 @@ from ._constants import PAPER_CONSTANTS as PAPER_CONSTANTS
 from ._constants import ScalingConstants as ScalingConstants
 from ._contour import Contour as Contour
 from ._contour import intensity_contour as intensity_contour
+from ._cpu import configure_cpu as configure_cpu
 from ._critical import CriticalRate as CriticalRate
 from ._critical import critical_mass_feed as critical_mass_feed
 from ._critical import critical_rise_velocity as critical_rise_velocity

@@ -48,10 +48,11 @@ from ._solve import intensity as solve_intensity
 TRACE_COUNT = {"phase": 0}
 """Number of times a phase-map chunk has been traced (compiled), for tests and benchmarks."""
 
-DEFAULT_CHUNK_SIZE = 256
-"""Points solved per compiled call (rounded up to a multiple of the number of devices). On
-CPU, 256 ran faster than 1024 (benchmarks/bench_phase.py: fewer whole-chunk safeguard
-retries, columns stay in cache); on an accelerator, pass 10⁴ or more."""
+DEFAULT_CHUNK_SIZE = 1024
+"""Points solved per compiled call (rounded up to a multiple of the number of devices). On the
+2-core CPU a 10⁴-point map ran in 2.8 s with 1024 against 5.5 s with 256 on one device, and
+1.5 s against 1.6 s over two (benchmarks/bench_phase.py); on an accelerator, pass 10⁴ or
+more."""
 
 MIN_BATCH = 128
 """Smallest batch a small request is padded to when the chunk is larger (see _batch_size)."""
@@ -104,10 +105,9 @@ def solve_points(setup: Setup, lam: np.ndarray, pe: np.ndarray, *, progress=Fals
                  description="I_d"):
     """I_d and :class:`SolveStatus` (NumPy, flat) at flat arrays of (Λ, Pe), chunk by chunk.
 
-    The points are solved in order of Λ. The safeguard's backward-Euler retry of a step runs
-    for a whole chunk as soon as one of its columns needs it, and those columns are the
-    large-Λ ones: grouped together they make the retry rarer (≈ 20 % less CPU on the
-    benchmark map). Each column is marched on its own, so the order changes no result.
+    The points are solved in order of Λ: the columns that the safeguard redoes are the
+    large-Λ ones, and grouped into the same chunks they leave the others' chunks without
+    retries. Each column is marched on its own, so the order changes no result.
     """
     order = np.argsort(np.ravel(lam), kind="stable")
     lam, pe = np.ravel(lam)[order], np.ravel(pe)[order]

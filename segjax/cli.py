@@ -9,11 +9,14 @@
 Units are explicit: each option states its unit, and a value may carry its own (``1.5mm``,
 ``2e-3m``, ``3 mm/s``). Exit codes: 0 success; 1 an invalid value, a bad file or an output that
 exists; 2 a malformed command line. Errors are one line on stderr, ``segjax: error: ...``.
+On a CPU the command runs on all cores with the XLA code generation that suits the march
+(:func:`segjax.configure_cpu`); ``SEGJAX_CPU_DEFAULTS=0`` leaves JAX's defaults.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import sys
 import time
@@ -28,6 +31,7 @@ from ._cli_common import (
     UsageError,
     note,
 )
+from ._cpu import _backends_initialized, configure_cpu
 
 
 class _Parser(argparse.ArgumentParser):
@@ -132,6 +136,8 @@ def main(argv=None) -> int:
         return EXIT_USAGE
     except SystemExit as exit_:  # --help and --version
         return exit_.code if isinstance(exit_.code, int) else EXIT_OK
+    if os.environ.get("SEGJAX_CPU_DEFAULTS", "1") != "0" and not _backends_initialized():
+        configure_cpu()  # all cores and the faster CPU code generation (segjax._cpu)
     saved = warnings.showwarning
     warnings.showwarning = _show_warning
     _SHOWN_WARNINGS.clear()
