@@ -1,112 +1,118 @@
-"""A reference I_d for a sharp front, (Λ, Pe) = (10, 1000), by an independent method.
+"""Converged I_d for sharp fronts (Λ·Pe up to 10⁴) by grid refinement, and the presets' errors.
 
-At Λ·Pe = 10⁴ the small particles reach the bed within a short distance of the feed and
-the deposit switches from small-rich to large-rich across a thin front: the segjax march
-flags it unresolved on every preset grid but the finest, and its convergence there is of first order. This
-script computes I_d by the method of lines of ``tests/test_independent.py`` written again
-with an exact sparse Jacobian (so that it scales to 10⁴–10⁵ cells): cell-centred finite
-volumes in z with central fluxes, which are monotone because the grid is chosen with cell
-Péclet number < 2 everywhere (N ≥ 14 700 cells here), and Radau in s = −ln(1 − x). It shares
-the PDE with segjax and nothing of the discretisation. Two cell counts N and 2N give a
-Richardson extrapolation in z and its spread.
+At (Λ, Pe) = (10, 1000) the small particles reach the bed close to the feed and the deposit
+switches from small-rich to large-rich across a thin front. The preset grids do not resolve it
+(cell Péclet number > 2, backward-Euler fallback steps), so the solver converges at first
+order there, and a reference has to come from refinement far beyond the presets. Two facts
+make that affordable: the I_d-only march carries one column (memory independent of num_x),
+and once num_x is large enough that no step falls back (≈ 3·10⁴ here), Crank–Nicolson is
+second order in x again and the remaining error is that of z.
 
-Then it solves the same case with segjax on its preset grids and prints their errors against
-that reference.
+Table 1 refines (10, 1000): num_x from 8192 to 65 536 at num_z = 1024, then num_z from 1024 to
+8192 at num_x ≥ 32 768 (cell Péclet 29 → 3.6). The reference is the finest solve, with the
+spread of the finest three as its uncertainty.
+Table 2 checks the corners of the range Λ ≤ 10, Pe ≤ 1000 (the 'ask for more' claim): each
+preset against a 32 768 × 4096 solve.
+
+An independent method was tried and given up: the method of lines of
+``tests/test_independent.py`` needs > 14 700 cells for monotone central fluxes here, and its
+stiff integrator then has to follow the front cell by cell (steps of Δx ~ 10⁻⁷ near the
+feed: days of CPU). The reference is therefore segjax's own discretisation, converged.
 
 Usage:
-    python benchmarks/sharp_front_reference.py [--cells 16384] [--rtol 1e-9]
+    python benchmarks/sharp_front_reference.py [--quick]
         [--out benchmarks/results/sharp_front_reference.md [--overwrite]]
+(--quick stops table 1 at 32 768 × 2048 and leaves out table 2; ≈ 1 min instead of ≈ 8.)
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 
-import numpy as np
-import scipy.sparse as sparse
-from scipy.integrate import solve_ivp
+from tqdm import tqdm
 
-SHEAR_DECAY = 2.3
-AMPLITUDE = 1.0 / (2.0 * (1.0 - np.exp(-SHEAR_DECAY)))
-LAM, PE, C0 = 10.0, 1000.0, 0.5
+import segjax
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _fingerprint import solver_fingerprint  # noqa: E402
+
+STIFF = (10.0, 1000.0)
+REFINEMENT = [(8192, 1024), (16384, 1024), (32768, 1024), (65536, 1024), (32768, 2048),
+              (32768, 4096), (65536, 4096), (65536, 8192)]
+QUICK_REFINEMENT = REFINEMENT[:5]
+CORNERS = [(10.0, 1000.0), (10.0, 100.0), (3.0, 1000.0), (1.0, 1000.0), (10.0, 10.0)]
+CORNER_REFERENCE = segjax.Grid(num_x=32768, num_z=4096)
+PRESETS = {"default (96 × 48)": segjax.Grid(), "accurate (1024 × 384)": segjax.Grid.accurate(),
+           "sharp_fronts (8192 × 1024)": segjax.Grid.sharp_fronts()}
 
 
-def mol_intensity(lam, pe, num_cells, *, c0=0.5, s_end=40.0, rtol=1e-9, atol=1e-12):
-    """I_d, the mass defect ∫ c_b dx − c0, and the number of Radau steps."""
-    dz = 1.0 / num_cells
-    edges = -1.0 + dz * np.arange(num_cells + 1)
-    w_edges = AMPLITUDE * np.expm1(SHEAR_DECAY * edges)
-    volume = np.diff(w_edges)  # ∫ U dz over each cell = Δw: exact continuity
-    w_faces = w_edges[1:-1]
-    h_faces = AMPLITUDE * SHEAR_DECAY**2 * np.exp(SHEAR_DECAY * edges[1:-1])
-    h_bottom = AMPLITUDE * SHEAR_DECAY**2 * np.exp(-SHEAR_DECAY)
-    cell_peclet = pe * dz * np.max(np.abs(w_faces) + abs(lam) * h_faces)
-    if cell_peclet >= 2.0:
-        raise ValueError(f"num_cells={num_cells} gives cell Péclet {cell_peclet:.2f} >= 2; "
-                         "central fluxes need < 2")
-    conductance = 1.0 / (pe * dz)
-    n = num_cells
+def solve(lam, pe, grid):
+    start = time.perf_counter()
+    value, status = segjax.intensity(lam, pe, grid=grid, warn=False, return_status=True)
+    return (float(value), int(status.fallback_steps), float(status.cell_peclet),
+            time.perf_counter() - start)
 
-    def bottom(c, phi):
-        # c_b solves a c_b² + b c_b − g = 0 (zero segregation + diffusion flux at z = −1,
-        # one-sided second-order ∂z c), a = 3Δz Λ Pe h_b (1 − x), b = 8 − a, g = 9c_1 − c_2.
-        a = 3.0 * dz * lam * pe * phi * h_bottom
-        b = 8.0 - a
-        g = 9.0 * c[0] - c[1]
-        root = 2.0 * g / (b + np.sqrt(b * b + 4.0 * a * g))
-        return root, 1.0 / (2.0 * a * root + b)  # c_b and ∂c_b/∂g
 
-    def parts(c, phi):
-        c_face = 0.5 * (c[:-1] + c[1:])
-        lam_h = lam * phi * h_faces
-        flux = w_faces * c_face - lam_h * c_face * (1.0 - c_face) - conductance * (c[1:] - c[:-1])
-        speed = w_faces - lam_h * (1.0 - 2.0 * c_face)
-        return flux, 0.5 * speed + conductance, 0.5 * speed - conductance
+def refinement_table(grids):
+    rows = []
+    for num_x, num_z in tqdm(grids, desc="refinement", leave=False):
+        rows.append((num_x, num_z) + solve(*STIFF, segjax.Grid(num_x=num_x, num_z=num_z)))
+    finest = [row[2] for row in rows[-3:]]
+    reference = rows[-1][2]
+    spread = max(finest) - min(finest)
+    lines = [f"Table 1. I_d at (Λ, Pe) = {STIFF} under refinement.", "",
+             "| num_x | num_z | I_d | fallback steps | cell Péclet | s | I_d − reference |",
+             "|---:|---:|---:|---:|---:|---:|---:|"]
+    for num_x, num_z, value, fallback, peclet, seconds in rows:
+        lines.append(f"| {num_x} | {num_z} | {value:.7f} | {fallback} | {peclet:.1f} | "
+                     f"{seconds:.1f} | {value - reference:+.1e} |")
+    lines += ["", f"Reference: I_d = {reference:.6f} (the finest grid); the finest three "
+              f"span {spread:.1e}."]
+    return lines, reference, spread
 
-    def rhs(s, y):
-        c = y[:n]
-        phi = np.exp(-s)
-        flux, _, _ = parts(c, phi)
-        c_b, _ = bottom(c, phi)
-        net = np.zeros(n)
-        net[:-1] += flux
-        net[1:] -= flux
-        net[0] -= w_edges[0] * c_b
-        d = c_b - c0
-        return np.concatenate([c - net / volume, [phi * d, phi * d * d]])
 
-    def jacobian(s, y):
-        c = y[:n]
-        phi = np.exp(-s)
-        _, d_left, d_right = parts(c, phi)
-        c_b, dcb_dg = bottom(c, phi)
-        # ∂net_j/∂c: net_j = F_{j+1/2} − F_{j−1/2}
-        main = np.zeros(n)
-        main[:-1] += d_left
-        main[1:] -= d_right
-        upper = d_right  # ∂net_j/∂c_{j+1}
-        lower = -d_left  # ∂net_{j+1}/∂c_j
-        # the outflow −w(−1) c_b in net_0, c_b(c_1, c_2)
-        main[0] -= w_edges[0] * 9.0 * dcb_dg
-        upper = upper.copy()  # d_right is reused by nothing else, but keep parts() pure
-        upper[0] -= w_edges[0] * (-1.0) * dcb_dg
-        index = np.arange(n)
-        d = c_b - c0
-        rows = np.concatenate([index, index[1:], index[:-1], [n, n, n + 1, n + 1]])
-        cols = np.concatenate([index, index[:-1], index[1:], [0, 1, 0, 1]])
-        values = np.concatenate([
-            1.0 - main / volume, -lower / volume[1:], -upper / volume[:-1],
-            [phi * 9.0 * dcb_dg, -phi * dcb_dg,
-             2.0 * phi * d * 9.0 * dcb_dg, -2.0 * phi * d * dcb_dg]])
-        return sparse.csc_matrix((values, (rows, cols)), shape=(n + 2, n + 2))
+def preset_table():
+    lines = ["Table 2. The presets against a 32 768 × 4096 solve at the corners of Λ ≤ 10, "
+             "Pe ≤ 1000.", "",
+             "| Λ | Pe | reference I_d | " + " | ".join(PRESETS) + " |",
+             "|---:|---:|---:|" + "---:|" * len(PRESETS)]
+    worst = {name: 0.0 for name in PRESETS}
+    for lam, pe in tqdm(CORNERS, desc="corners", leave=False):
+        reference = solve(lam, pe, CORNER_REFERENCE)[0]
+        cells = []
+        for name, grid in PRESETS.items():
+            error = abs(solve(lam, pe, grid)[0] - reference)
+            worst[name] = max(worst[name], error)
+            cells.append(f"{error:.1e}")
+        lines.append(f"| {lam:g} | {pe:g} | {reference:.6f} | " + " | ".join(cells) + " |")
+    lines += ["", "Worst |ΔI_d|: " + ", ".join(f"{name} {value:.1e}"
+                                               for name, value in worst.items()) + "."]
+    return lines
 
-    start = np.concatenate([np.full(n, c0), [0.0, 0.0]])
-    result = solve_ivp(rhs, (0.0, s_end), start, method="Radau", rtol=rtol, atol=atol,
-                       jac=jacobian)
-    if not result.success:
-        raise RuntimeError(result.message)
-    first, second = result.y[n:, -1]
-    mean = c0 + first
-    return (second - first**2) / (mean * (1.0 - mean)), first, result.t.size - 1
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="short refinement, no table 2")
+    parser.add_argument("--out", type=Path, help="also write the tables to this Markdown file")
+    parser.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    args = parser.parse_args(argv)
+    if args.out is not None and args.out.exists() and not args.overwrite:
+        parser.error(f"--out {args.out} exists; pass --overwrite to replace it")
+    lines = [f"Solver fingerprint: {solver_fingerprint()}", ""]
+    table, _, _ = refinement_table(QUICK_REFINEMENT if args.quick else REFINEMENT)
+    lines += table
+    if not args.quick:
+        lines += [""] + preset_table()
+    text = "\n".join(lines) + "\n"
+    print(text)
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(text)
+        print(f"written to {args.out}")
+
+
+if __name__ == "__main__":
+    main()

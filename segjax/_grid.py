@@ -85,19 +85,20 @@ class Grid:
         Alone it is within ~1e-5 of converged on smooth cases; with
         ``segjax.intensity(..., richardson=True)`` within ~1e-8 (at (Λ, Pe) = (0.83, 19.4):
         0.479965046 against 0.479965047 on 2048 × 768). Sharp fronts (Λ·Pe ≳ 1000) converge
-        at first order only: at (10, 1000) this grid is ≈ 2e-3 below the converged I_d.
+        at first order only: at (10, 1000) this grid is 2.4e-3 below the converged I_d
+        (use :meth:`sharp_fronts`).
         """
         return cls(num_x=1024, num_z=384)
 
     @classmethod
     def sharp_fronts(cls) -> Grid:
-        """A grid for sharp fronts (Λ·Pe ~ 10³–10⁴), 8192 × 1024: a few seconds per solve.
+        """A grid for sharp fronts (Λ·Pe ~ 10³–10⁴), 8192 × 1024: ≈ 4 s per solve.
 
-        Unresolved fronts converge at first order, mostly through Δz. At (Λ, Pe) = (10, 1000)
-        it gives I_d = 0.99934 against 0.99892 on 8192 × 512 and 0.99718 on
-        ``accurate()``; a first-order extrapolation in Δz puts the converged value near
-        0.9998, so the error is ≈ 4e-4 (an estimate: no independent reference exists there).
-        At (10, 100) it agrees with 4096 × 512 to 2e-5.
+        Within 1e-3 of the converged I_d over Λ ≤ 10, Pe ≤ 1000. At the stiffest corner,
+        (Λ, Pe) = (10, 1000), it gives 0.99934 against 0.99959 converged: an error of 2.5e-4,
+        measured against refinement to 65 536 × 8192 (``benchmarks/sharp_front_reference.py``;
+        the error there is mostly in x, from the backward-Euler fallback steps, which vanish
+        beyond num_x ≈ 3·10⁴). At (10, 100) it agrees with 4096 × 512 to 2e-5.
         """
         return cls(num_x=8192, num_z=1024)
 
