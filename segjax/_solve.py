@@ -141,7 +141,9 @@ def _prepare(lam, pe, c0, species, grid):
 def _warn_if_unresolved(lam, pe, c0, species, grid, value, status, tolerance):
     """Warn, with a Richardson estimate, where an unresolved solve may miss ``tolerance``."""
     resolved = concrete(status.resolved)
-    if resolved is None or np.all(resolved):
+    # Under a transformation (grad, vmap, jit) the values are tracers even where the status
+    # is concrete: no estimate can be computed, and the status is the caller's to read.
+    if resolved is None or concrete(value) is None or np.all(resolved):
         return
     resolved = resolved.astype(bool)
     coarse = intensity(lam, pe, c0=c0, species=species, grid=grid.coarsened(), warn=False)

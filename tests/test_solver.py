@@ -152,6 +152,46 @@ def test_gradient_matches_finite_differences():
         np.testing.assert_allclose(grad[i], fd, rtol=1e-6)
 
 
+@pytest.mark.filterwarnings("ignore:the grid")
+def test_batched_gradient_matches_finite_differences():
+    # A batch of 24 columns takes the cyclic-reduction path, whose derivative is a custom
+    # JVP (the tangent system solved by LAPACK): it must be the derivative of the solution.
+    # Some of these cases are unresolved on SMALL: grad must pass the warning check too.
+    lam = jnp.linspace(0.2, 2.0, 24)
+    pe = jnp.linspace(3.0, 30.0, 24)
+
+    def f(lam, pe):
+        return segjax.intensity(lam, pe, grid=SMALL)
+
+    d_lam, d_pe = jax.grad(lambda a, b: jnp.sum(f(a, b) * jnp.arange(1.0, 25.0)),
+                           argnums=(0, 1))(lam, pe)
+    h_lam, h_pe = 1e-5 * lam, 1e-5 * pe
+    fd_lam = (f(lam + h_lam, pe) - f(lam - h_lam, pe)) / (2 * h_lam) * jnp.arange(1.0, 25.0)
+    fd_pe = (f(lam, pe + h_pe) - f(lam, pe - h_pe)) / (2 * h_pe) * jnp.arange(1.0, 25.0)
+    np.testing.assert_allclose(d_lam, fd_lam, rtol=1e-6)
+    np.testing.assert_allclose(d_pe, fd_pe, rtol=1e-6)
+    tangent = jax.jvp(lambda a: f(a, pe), (lam,), (jnp.ones_like(lam),))[1]
+    np.testing.assert_allclose(tangent, fd_lam / jnp.arange(1.0, 25.0), rtol=1e-6)
+
+
+def test_batch_with_safeguard_retries_equals_single_solves():
+    # 40 columns (retry chunks of 3): stiff ones, which the safeguard redoes on many steps,
+    # mixed with smooth ones. Each column must come out as if it were solved alone, and
+    # with the same number of fallback steps.
+    rng = np.random.default_rng(3)
+    stiff = np.arange(40) % 3 == 0
+    lam = np.where(stiff, rng.uniform(3.0, 30.0, 40), rng.uniform(0.1, 2.0, 40))
+    pe = np.where(stiff, rng.uniform(100.0, 3000.0, 40), rng.uniform(2.0, 20.0, 40))
+    batched, status = segjax.intensity(lam, pe, warn=False, return_status=True)
+    assert int(np.sum(np.asarray(status.fallback_steps) > 0)) >= 10
+    single = [segjax.intensity(a, b, warn=False, return_status=True)
+              for a, b in zip(lam, pe, strict=True)]
+    np.testing.assert_allclose(np.asarray(batched), [float(v) for v, _ in single],
+                               rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(np.asarray(status.fallback_steps),
+                                  [int(s.fallback_steps) for _, s in single])
+
+
 def test_one_compilation_for_a_sweep():
     grid = segjax.Grid(num_x=40, num_z=20)
     before = segjax._solve.TRACE_COUNT["solve"]
