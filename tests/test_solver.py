@@ -285,3 +285,20 @@ def test_sharp_fronts_preset_agrees_with_a_finer_x_march():
     preset = float(segjax.intensity(10.0, 100.0, grid=segjax.Grid.sharp_fronts()))
     other = float(segjax.intensity(10.0, 100.0, grid=segjax.Grid(num_x=4096, num_z=512)))
     assert abs(preset - other) < 1e-4
+
+
+@pytest.mark.slow
+def test_sharp_fronts_preset_within_1e3_at_the_stiff_corner():
+    # (10, 1000): refined until no step falls back, I_d converges (32 768 × 1024 and × 2048
+    # agree to 3e-5; benchmarks/sharp_front_reference.py goes on to 65 536 × 8192); the
+    # sharp_fronts preset must be within 1e-3 of it (measured 2.5e-4), accurate() is not.
+    fine, status = segjax.intensity(10.0, 1000.0, grid=segjax.Grid(num_x=32768, num_z=2048),
+                                    warn=False, return_status=True)
+    assert int(status.fallback_steps) == 0
+    finer_x = segjax.intensity(10.0, 1000.0, grid=segjax.Grid(num_x=32768, num_z=1024),
+                               warn=False)
+    assert abs(float(fine) - float(finer_x)) < 5e-5
+    preset = segjax.intensity(10.0, 1000.0, grid=segjax.Grid.sharp_fronts(), warn=False)
+    assert abs(float(preset) - float(fine)) < 1e-3
+    accurate = segjax.intensity(10.0, 1000.0, grid=segjax.Grid.accurate(), warn=False)
+    assert abs(float(accurate) - float(fine)) > 1e-3
