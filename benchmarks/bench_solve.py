@@ -46,7 +46,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from numpy_reference import solve_reference_on  # noqa: E402
 
 BATCH = 1024
-NUMPY_POINTS = 16
+NUMPY_POINTS = 48
 SINGLE_REPEATS = 30
 BATCH_REPEATS = 5
 
