@@ -64,3 +64,20 @@ def test_too_late_warns_and_changes_nothing(monkeypatch):
 def test_bad_device_count_names_the_parameter(devices):
     with pytest.raises(ValueError, match="devices must be a positive integer"):
         cpu_flags(devices)
+
+
+def test_command_line_runs_configured_and_agrees_with_the_library():
+    # The `segjax` command configures the CPU itself (a fresh process: the only place the
+    # flags can take effect); its I_d must be the library's.
+    env = {key: value for key, value in os.environ.items() if key != "XLA_FLAGS"}
+    code = ("import sys, jax; from segjax.cli import main; rc = main(sys.argv[1:]); "
+            "print('DEVICES', jax.device_count()); sys.exit(rc)")
+    run = subprocess.run([sys.executable, "-c", code, "solve", "--lam", "0.83", "--pe", "19.4",
+                          "--json"], env=env, cwd=ROOT, capture_output=True, text=True,
+                         timeout=300)
+    assert run.returncode == 0, run.stderr
+    body, devices = run.stdout.rsplit("DEVICES", 1)
+    assert int(devices) == (os.cpu_count() or 1)
+    result = json.loads(body)
+    expected = float(segjax.intensity(0.83, 19.4, warn=False))
+    assert abs(result["intensity"] - expected) < 1e-12
