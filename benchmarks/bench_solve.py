@@ -43,6 +43,7 @@ from tqdm import tqdm
 import segjax
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _output import add_out_options, emit, refuse_existing_out  # noqa: E402
 from numpy_reference import solve_reference_on  # noqa: E402
 
 BATCH = 1024
@@ -232,8 +233,7 @@ def table(grid, lam, pe, intensity, rows):
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, help="also write the table to this Markdown file")
-    parser.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    add_out_options(parser)
     parser.add_argument("--devices", type=int, default=os.cpu_count() or 1,
                         help="CPU devices for the all-cores row (default: number of cores)")
     parser.add_argument("--worker", type=int, help=argparse.SUPPRESS)
@@ -241,16 +241,11 @@ def main(argv=None):
     if args.worker is not None:
         _sharded_worker(args.worker)
         return
-    if args.out is not None and args.out.exists() and not args.overwrite:
-        parser.error(f"--out {args.out} exists; pass --overwrite to replace it")
+    refuse_existing_out(parser, args)
     grid = segjax.Grid()
     lam, pe, intensity, rows = run(grid, args.devices)
     text = table(grid, lam, pe, intensity, rows)
-    print(text)
-    if args.out is not None:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(text)
-        print(f"written to {args.out}")
+    emit(text, args.out)
 
 
 if __name__ == "__main__":

@@ -38,6 +38,7 @@ import segjax
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _fingerprint import solver_fingerprint  # noqa: E402
+from _output import emit, refuse_existing_out  # noqa: E402
 
 STIFF = (10.0, 1000.0)
 REFINEMENT = [(8192, 1024), (16384, 1024), (32768, 1024), (65536, 1024), (32768, 2048),
@@ -99,19 +100,14 @@ def main(argv=None):
     parser.add_argument("--out", type=Path, help="also write the tables to this Markdown file")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing --out")
     args = parser.parse_args(argv)
-    if args.out is not None and args.out.exists() and not args.overwrite:
-        parser.error(f"--out {args.out} exists; pass --overwrite to replace it")
+    refuse_existing_out(parser, args)
     lines = [f"Solver fingerprint: {solver_fingerprint()}", ""]
     table, _, _ = refinement_table(QUICK_REFINEMENT if args.quick else REFINEMENT)
     lines += table
     if not args.quick:
         lines += [""] + preset_table()
     text = "\n".join(lines) + "\n"
-    print(text)
-    if args.out is not None:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(text)
-        print(f"written to {args.out}")
+    emit(text, args.out)
 
 
 if __name__ == "__main__":
