@@ -7,9 +7,9 @@ before JAX starts its backend, change that:
 - ``--xla_force_host_platform_device_count=N`` gives N CPU devices; ``segjax.phase_map``
   then shards its chunks over them, one core each;
 - ``--xla_cpu_use_fusion_emitters=false --xla_cpu_prefer_vector_width=512`` selects XLA's
-  older loop emitters with wide vectors, which ran the march's fused element-wise loops
-  faster (``benchmarks/bench_solve.py``: ≈ 1.4× on a batch of 1024 over two devices on the
-  2-core AVX-512 CPU; results agree with the default code to ≤ 1e-15).
+  older loop emitters with wide vectors, which ran the batched march 1.2–1.9× faster
+  (``benchmarks/bench_solve.py``, a batch of 1024 on one and on two devices of the 2-core
+  AVX-512 CPU; results agree with the default code to ≤ 1e-15).
 
 :func:`configure_cpu` sets both, keeping whatever the user already put in ``XLA_FLAGS``. The
 flags are XLA's, checked against the jax versions that ``pyproject.toml`` allows (a test runs
