@@ -7,8 +7,8 @@ before JAX starts its backend, change that:
 - ``--xla_force_host_platform_device_count=N`` gives N CPU devices; ``segjax.phase_map``
   then shards its chunks over them, one core each;
 - ``--xla_cpu_use_fusion_emitters=false --xla_cpu_prefer_vector_width=512`` selects XLA's
-  older loop emitters with wide vectors, which ran the batched march 1.2–1.9× faster
-  (``benchmarks/bench_solve.py``, a batch of 1024 on one and on two devices of the 2-core
+  older loop emitters with wide vectors, which ran the batched march 1.2–1.7× faster on one
+  device and 1.1–2.6× on two (``benchmarks/bench_solve.py``, a batch of 1024, the 2-core
   AVX-512 CPU; results agree with the default code to ≤ 1e-15).
 
 :func:`configure_cpu` sets both, keeping whatever the user already put in ``XLA_FLAGS``. The
