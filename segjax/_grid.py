@@ -94,7 +94,8 @@ class Grid:
     def sharp_fronts(cls) -> Grid:
         """A grid for sharp fronts (Λ·Pe ~ 10³–10⁴), 8192 × 1024: ≈ 4 s per solve.
 
-        Within 1e-3 of the converged I_d over Λ ≤ 10, Pe ≤ 1000. At the stiffest corner,
+        Within 1e-3 of the converged I_d at the corners of Λ ≤ 10, Pe ≤ 1000 (worst 2.5e-4,
+        at (10, 100), (3, 1000), (1, 1000) and (10, 10) ≤ 3.2e-5). At the stiffest corner,
         (Λ, Pe) = (10, 1000), it gives 0.99934 against 0.99959 converged: an error of 2.5e-4,
         measured against refinement to 65 536 × 8192 (``benchmarks/sharp_front_reference.py``;
         the error there is mostly in x, from the backward-Euler fallback steps, which vanish

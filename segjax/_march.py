@@ -73,12 +73,13 @@ class Physics(NamedTuple):
 
 
 class Column(NamedTuple):
-    """The z-grid arrays of ``ColumnGeometry`` as JAX arrays of the solve's dtype.
+    """The z-grid arrays of ``ColumnGeometry`` as JAX arrays of the solve's dtype (Δz stays
+    a Python float, a compile-time constant: it is static with the grid).
 
     Shapes (N_z,) and (N_z + 1,) as built; :meth:`batch_last` gives them a trailing axis of
     length 1 so that they broadcast against (N_z, B) batches of columns."""
 
-    dz: jnp.ndarray
+    dz: float
     inflow_volume: jnp.ndarray
     w_faces: jnp.ndarray
     shear_faces: jnp.ndarray
@@ -86,7 +87,6 @@ class Column(NamedTuple):
 
     @classmethod
     def from_geometry(cls, geometry: ColumnGeometry, dtype) -> Column:
-        # Δz stays a Python float: a compile-time constant (it is static with the grid).
         return cls(*(getattr(geometry, name) if name == "dz"
                      else jnp.asarray(getattr(geometry, name), dtype) for name in cls._fields))
 
@@ -205,10 +205,12 @@ RETRY_CHUNKS = 16
 CYCLIC_REDUCTION_MIN_BATCH = 16
 """Batches of at least this many columns are solved by :func:`cyclic_reduction`, smaller ones
 by LAPACK's ``gtsv`` (``lax.linalg.tridiagonal_solve``), which compiles faster. On the
-2-core CPU the reduction was 1.6× (B = 16) to 2.7× (B = 1024) faster per column."""
+2-core CPU the whole batched march ran 1.6× (B = 16) to 2.7× (B = 1024) faster with the
+reduction than with ``gtsv``."""
 
 
 def _lapack_solve(lower, diagonal, upper, rhs):
+    """``lax.linalg.tridiagonal_solve`` (LAPACK ``gtsv``) on the z-first layout."""
     if rhs.ndim == 1:
         return tridiagonal_solve(lower, diagonal, upper, rhs[:, None])[:, 0]
     return tridiagonal_solve(lower.T, diagonal.T, upper.T, rhs.T[:, :, None])[:, :, 0].T
@@ -221,7 +223,8 @@ def solve_tridiagonal(lower, diagonal, upper, rhs):
 
     Derivatives are those of the solution, A ẋ = ḃ − Ȧ x, with the tangent system solved by
     LAPACK: reverse mode then transposes one ``gtsv`` call instead of differentiating
-    through the reduction's levels, which compiles several times slower.
+    through the reduction's levels (``grad`` over a batch of 64 at the default grid: 12 s to
+    compile and run once, against 20 s through the levels).
     """
     if rhs.ndim == 2 and rhs.shape[1] >= CYCLIC_REDUCTION_MIN_BATCH:
         return cyclic_reduction(lower, diagonal, upper, rhs)
@@ -253,7 +256,6 @@ def theta_step(guess, explicit, phi_next, dx, theta, physics: Physics, column: C
     implicit = dx * theta
     coefficients = face_coefficients(phi_next, physics, column)
     v_next = guess
-    increment = jnp.zeros(guess.shape[1:], guess.dtype)
     for iteration in range(iterations):
         value, (lower, diagonal, upper) = divergence(v_next, phi_next, physics, column,
                                                      coefficients)
@@ -269,8 +271,7 @@ def theta_step(guess, explicit, phi_next, dx, theta, physics: Physics, column: C
             # exactly; a projection would break it. Out-of-range results are left for the
             # safeguard to see.
             v_next = jnp.clip(v_next, -physics.c0, 1.0 - physics.c0)
-        increment = jnp.max(jnp.abs(delta), axis=0)
-    return v_next, increment
+    return v_next, jnp.max(jnp.abs(delta), axis=0)
 
 
 def column_step(v, guess, physics: Physics, column: Column, phi_now, phi_next, dx, theta,
