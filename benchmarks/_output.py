@@ -1,5 +1,7 @@
-"""The ``--out FILE [--overwrite]`` option of the table-printing benchmarks: print the table,
-and write it to FILE, which is replaced only with ``--overwrite``."""
+"""Where benchmarks write: nothing is replaced without ``--overwrite``.
+
+The table-printing benchmarks take ``--out FILE [--overwrite]`` (print the table, and write it
+to FILE); the ones with figures write a fixed set of files into ``--out-dir``."""
 
 from __future__ import annotations
 
@@ -12,10 +14,17 @@ def add_out_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--overwrite", action="store_true", help="replace an existing --out")
 
 
+def refuse_existing(parser: argparse.ArgumentParser, paths, overwrite: bool) -> None:
+    """Stop (a usage error) before any work if one of ``paths`` exists and may not be
+    replaced."""
+    existing = [str(path) for path in paths if path.exists()]
+    if existing and not overwrite:
+        parser.error(f"output exists: {', '.join(existing)}; pass --overwrite to replace it")
+
+
 def refuse_existing_out(parser: argparse.ArgumentParser, args) -> None:
-    """Stop (a usage error) before any work if ``--out`` exists and may not be replaced."""
-    if args.out is not None and args.out.exists() and not args.overwrite:
-        parser.error(f"--out {args.out} exists; pass --overwrite to replace it")
+    """:func:`refuse_existing` for the ``--out`` option."""
+    refuse_existing(parser, [] if args.out is None else [args.out], args.overwrite)
 
 
 def emit(text: str, out: Path | None) -> None:

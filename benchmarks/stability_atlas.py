@@ -40,6 +40,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from _fingerprint import solver_fingerprint
+from _output import refuse_existing
 from tqdm import tqdm
 
 import segjax
@@ -389,9 +390,7 @@ def main(argv=None):
         parser.error(f"--fine-factor must be at least 2; got {args.fine_factor}")
     suffix = "_quick" if args.quick else ""
     outputs = [args.out_dir / f"stability_atlas{suffix}.{ext}" for ext in ("png", "md", "npz")]
-    existing = [str(p) for p in outputs if p.exists()]
-    if existing and not args.overwrite:
-        parser.error(f"output exists: {', '.join(existing)}; pass --overwrite to replace it")
+    refuse_existing(parser, outputs, args.overwrite)
     args.out_dir.mkdir(parents=True, exist_ok=True)
 
     start = time.perf_counter()

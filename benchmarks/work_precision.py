@@ -42,6 +42,7 @@ from pathlib import Path
 import jax
 import numpy as np
 from _fingerprint import SOLVER_FILES, solver_fingerprint
+from _output import refuse_existing
 from tqdm import tqdm
 
 import segjax
@@ -448,9 +449,7 @@ def main(argv=None):
     settings = SETTINGS[mode]
     suffix = "_quick" if args.quick else ""
     outputs = [args.out_dir / f"work_precision{suffix}.{ext}" for ext in ("png", "md")]
-    existing = [str(p) for p in outputs if p.exists()]
-    if existing and not args.overwrite:
-        parser.error(f"output exists: {', '.join(existing)}; pass --overwrite to replace it")
+    refuse_existing(parser, outputs, args.overwrite)
     args.out_dir.mkdir(parents=True, exist_ok=True)
 
     start = time.perf_counter()
