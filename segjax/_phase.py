@@ -50,9 +50,9 @@ TRACE_COUNT = {"phase": 0}
 
 DEFAULT_CHUNK_SIZE = 1024
 """Points solved per compiled call (rounded up to a multiple of the number of devices). On the
-2-core CPU a 10⁴-point map ran in 2.8 s with 1024 against 5.5 s with 256 on one device, and
-1.5 s against 1.6 s over two (benchmarks/bench_phase.py); on an accelerator, pass 10⁴ or
-more."""
+2-core CPU a 10⁴-point map ran in 2.8–3.5 s with 1024 against 5.2–5.5 s with 256 on one
+device, and in 1.5–1.6 s against 1.6–2.0 s over two (benchmarks/bench_phase.py, two runs
+each); on an accelerator, pass 10⁴ or more."""
 
 MIN_BATCH = 128
 """Smallest batch a small request is padded to when the chunk is larger (see _batch_size)."""
