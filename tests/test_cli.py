@@ -231,7 +231,7 @@ def test_bench_runs_a_script_main_with_its_arguments(capsys, tmp_path):
 # -- paper ----------------------------------------------------------------------------------
 def test_paper_quick_end_to_end(capsys, tmp_path):
     """`segjax paper --quick`: the cases through the library, 7 figures, a refit, a report."""
-    from segjax._paper import PAPER_CASES, QUICK_GRID
+    from segjax._cli.paper import PAPER_CASES, QUICK_GRID
 
     out = tmp_path / "segjax-output"
     code, stdout, err = run(capsys, "paper", "--quick", "--out", out, "--no-progress")
@@ -267,7 +267,7 @@ def test_paper_quick_end_to_end(capsys, tmp_path):
 
 def test_paper_does_not_clobber_an_earlier_run(capsys, tmp_path, monkeypatch):
     """A second run goes to OUT-2 (and says so); --overwrite reuses OUT; the library refuses."""
-    import segjax._paper as paper
+    import segjax._cli.paper as paper
 
     out = tmp_path / "segjax-output"
     out.mkdir()
@@ -296,7 +296,7 @@ def test_paper_does_not_clobber_an_earlier_run(capsys, tmp_path, monkeypatch):
 
 
 def test_next_free_directory(tmp_path):
-    from segjax._paper import next_free_directory
+    from segjax._cli.paper import next_free_directory
 
     base = tmp_path / "out"
     assert next_free_directory(base) == base
@@ -493,8 +493,8 @@ def test_phase_help_scene_example_means_what_it_says(tmp_path):
     """The scene file shown in 'segjax phase --help' parses to its stated SI values."""
     import textwrap
 
-    from segjax._cli_phase import _SCENE_EXAMPLE, _settings
-    from segjax.cli import build_parser
+    from segjax._cli.main import build_parser
+    from segjax._cli.phase import _SCENE_EXAMPLE, _settings
 
     scene = tmp_path / "scene.toml"
     scene.write_text(textwrap.dedent(_SCENE_EXAMPLE))

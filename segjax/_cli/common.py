@@ -1,7 +1,7 @@
 """What the subcommands of ``segjax`` share: errors, exit codes, grid and constants options.
 
-The subcommand modules (``_cli_solve``, ``_cli_phase``, ``_cli_fit``, ``_cli_bench``) and the
-entry point (``segjax.cli``) import from here; nothing here computes.
+The subcommand modules (``solve``, ``phase``, ``fit``, ``bench``, ``paper``) and the
+entry point (``segjax._cli.main``) import from here; nothing here computes.
 """
 
 from __future__ import annotations

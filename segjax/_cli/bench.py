@@ -15,7 +15,7 @@ import sys
 import time
 from pathlib import Path
 
-from ._cli_common import EXIT_OK, CommandError
+from .common import EXIT_OK, CommandError
 
 
 def add_bench_parser(commands):
@@ -34,7 +34,7 @@ def add_bench_parser(commands):
 
 
 def _benchmark_dir(args) -> Path:
-    folder = Path(args.dir) if args.dir else Path(__file__).resolve().parents[1] / "benchmarks"
+    folder = Path(args.dir) if args.dir else Path(__file__).resolve().parents[2] / "benchmarks"
     if not folder.is_dir():
         raise CommandError(f"no benchmark folder at {folder} (pass --dir)")
     return folder
@@ -105,7 +105,7 @@ def _timing_table(*, quick, batch) -> str:
                      f"{float(value):.6f}"])
     header = ["grid", "compile (s)", "single (ms)", f"batch of {batch} (ms/solve)",
               f"I_d({lam}, {pe})"]
-    from ._report import markdown_table
+    from .paper_report import markdown_table
 
     return markdown_table(header, rows) + (
         f"\n\n{segjax.__version__}, {jax.default_backend()} backend, "

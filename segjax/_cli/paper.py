@@ -10,7 +10,7 @@ Fig. 3 and the percolation-length case of Fig. 4. Each goes through the paper's 
 with d̄ = (d_s + d_l)/2, R = d_l/d_s, Q = q / sqrt(g d̄³) (SI units throughout), and v_r =
 q / (L cos α) is reported beside q. :func:`reproduce_paper` adds Figs. 7–11
 (``segjax.plotting``), a refit of the constants to the data in ``fits/``
-(``segjax.fitting``) and a Markdown report (``segjax._report``).
+(``segjax.fitting``) and a Markdown report (``segjax._cli.paper_report``).
 """
 
 from __future__ import annotations
@@ -21,15 +21,15 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ._constants import PAPER_CONSTANTS, ScalingConstants
-from ._grid import Grid
-from ._kinematics import (
+from .._constants import PAPER_CONSTANTS, ScalingConstants
+from .._grid import Grid
+from .._kinematics import (
     DEFAULT_HEAP_ANGLE_DEG,
     dimensionless,
     kinematics,
     rise_velocity_from_flow_rate,
 )
-from ._solve import intensity
+from .._solve import intensity
 
 QUICK_GRID = Grid(num_x=48, num_z=24)
 """The reduced grid of ``quick`` runs (I_d within a few 1e-3 of the default grid's)."""
@@ -193,9 +193,9 @@ def reproduce_paper(out_dir, *, quick=False, overwrite=False, progress=True,
         ValueError: ``out_dir`` holds an earlier run and ``overwrite`` is False.
     """
     # Imported here: they pull in matplotlib and optax, which `segjax solve` does not need.
-    from ._report import write_cases_csv, write_report
-    from .fitting import refit_shipped_data
-    from .plotting import write_paper_figures
+    from ..fitting import refit_shipped_data
+    from ..plotting import write_paper_figures
+    from .paper_report import write_cases_csv, write_report
 
     say = log if log is not None else (lambda line: None)
     out_dir = Path(out_dir)

@@ -1,6 +1,6 @@
 """The Markdown report and CSV table of ``segjax paper``: numbers in, text files out.
 
-Nothing is computed here; the numbers come from ``segjax._paper`` (the cases), the figure
+Nothing is computed here; the numbers come from ``segjax._cli.paper`` (the cases), the figure
 writer and the fit. Units in the tables: diameters, |S| and δ in mm, q in m²/s, L in m, v_r in
 mm/s, D in mm²/s (the sizes the paper prints).
 """
@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ._constants import CONSTANT_NAMES, PAPER_CONSTANTS
-from ._grid import Grid
+from .._constants import CONSTANT_NAMES, PAPER_CONSTANTS
+from .._grid import Grid
 
 CASE_COLUMNS = (
     ("d_s (mm)", "d_s", 1e3), ("d_l (mm)", "d_l", 1e3), ("q (m²/s)", "q", 1.0),
@@ -139,8 +139,8 @@ def _fit_section(fit, out_dir: Path) -> list[str]:
 def write_report(path, *, cases, reference, figures, fit, grid, quick, seconds, out_dir,
                  overwrite=False, paper_cases=None) -> Path:
     """Write the Markdown report of a ``segjax paper`` run and return its path."""
-    from . import __version__
-    from ._paper import PAPER_CASES
+    from .. import __version__
+    from .paper import PAPER_CASES
 
     path = Path(path)
     _check_free(path, overwrite)

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ._cli_common import (
+from .common import (
     CommandError,
     add_constants_option,
     add_grid_options,
@@ -73,8 +73,8 @@ def _fixed(specs):
 
 
 def run_fit(args):
-    from . import fitting
-    from .fitting._report import check_writable, report_paths, write_report
+    from .. import fitting
+    from ..fitting._report import check_writable, report_paths, write_report
 
     out_dir = Path(args.out)
     if out_dir.exists() and not out_dir.is_dir():

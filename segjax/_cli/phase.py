@@ -29,7 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ._cli_common import (
+from .._units import parse_quantity, quantity
+from .common import (
     CommandError,
     UsageError,
     add_constants_option,
@@ -38,7 +39,6 @@ from ._cli_common import (
     constants_from,
     grid_from,
 )
-from ._units import parse_quantity, quantity
 
 AXIS_UNITS = {
     "v_r": ("velocity", "mm/s", 1e-3), "q": ("flow rate", "m^2/s", 1.0),
@@ -261,7 +261,7 @@ def _constants_text(table):
 
 # -- running ----------------------------------------------------------------------------------
 def run_phase(args):
-    from . import _contour, _phase
+    from .. import _contour, _phase
 
     settings = _settings(args)
     outputs = {k: check_output(settings[k], args.overwrite) if settings[k] else None

@@ -12,7 +12,8 @@ from __future__ import annotations
 
 import json
 
-from ._cli_common import (
+from .._units import quantity
+from .common import (
     EXIT_OK,
     INVERSE_E,
     UsageError,
@@ -22,7 +23,6 @@ from ._cli_common import (
     constants_from,
     grid_from,
 )
-from ._units import quantity
 
 
 def add_condition_options(parser):
