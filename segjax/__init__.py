@@ -13,6 +13,7 @@ if _os.environ.get("SEGJAX_ENABLE_X64", "1") != "0":
     _jax.config.update("jax_enable_x64", True)
 
 from . import fitting as fitting
+from ._cache import enable_compilation_cache as enable_compilation_cache
 from ._constants import CONSTANT_NAMES as CONSTANT_NAMES
 from ._constants import GRAVITY as GRAVITY
 from ._constants import PAPER_CONSTANTS as PAPER_CONSTANTS
@@ -25,6 +26,7 @@ from ._critical import critical_mass_feed as critical_mass_feed
 from ._critical import critical_rise_velocity as critical_rise_velocity
 from ._flow import column_geometry as column_geometry
 from ._grid import Grid as Grid
+from ._intensity import MIXED_THRESHOLD as MIXED_THRESHOLD
 from ._intensity import intensity_from_profile as intensity_from_profile
 from ._intensity import intensity_of_segregation as intensity_of_segregation
 from ._intensity import quadrature_weights as quadrature_weights

@@ -25,6 +25,7 @@ import numpy as np
 
 from ._constants import CONSTANT_NAMES, GRAVITY, PAPER_CONSTANTS, ScalingConstants
 from ._grid import Grid
+from ._intensity import MIXED_THRESHOLD
 from ._kinematics import DEFAULT_HEAP_ANGLE_DEG, dimensionless, flow_rate_from_rise_velocity
 from ._solve import intensity as solve_intensity
 from ._validate import check_positive, check_positive_int, check_range
@@ -92,7 +93,7 @@ def _check_covariance(covariance, space):
     return cov
 
 
-def critical_rise_velocity(d_s, d_l, L, level=1.0 / math.e, *, alpha_deg=DEFAULT_HEAP_ANGLE_DEG,
+def critical_rise_velocity(d_s, d_l, L, level=MIXED_THRESHOLD, *, alpha_deg=DEFAULT_HEAP_ANGLE_DEG,
                            constants: ScalingConstants | None = None, g=GRAVITY, c0=0.5,
                            grid: Grid | None = None, bracket=(1e-6, 1.0), tolerance=1e-9,
                            max_iterations=50, covariance=None,
@@ -200,7 +201,7 @@ def critical_rise_velocity(d_s, d_l, L, level=1.0 / math.e, *, alpha_deg=DEFAULT
                         resolved=resolved.reshape(shape), converged=converged.reshape(shape))
 
 
-def critical_mass_feed(d_s, d_l, L, level=1.0 / math.e, *, rho, f, T, W,
+def critical_mass_feed(d_s, d_l, L, level=MIXED_THRESHOLD, *, rho, f, T, W,
                        alpha_deg=DEFAULT_HEAP_ANGLE_DEG, bracket=None, **options) -> CriticalRate:
     """Mass feed ṁ* (kg/s) at which I_d crosses ``level``; ṁ = ρ f T W v_r (eq. 4).
 

@@ -8,7 +8,13 @@ deposited, so c̄ = c0: the solver's quadrature weights make that hold to roundi
 
 from __future__ import annotations
 
+import math
+
 import jax.numpy as jnp
+
+MIXED_THRESHOLD = 1.0 / math.e
+"""I_d = 1/e ≈ 0.3679, the paper's boundary between mixed (below) and segregated (above)
+final states, and the default level of contours and critical rates."""
 
 
 def quadrature_weights(dx, theta):

@@ -45,9 +45,6 @@ from ._kinematics import DEFAULT_HEAP_ANGLE_DEG
 from ._solve import SolveStatus
 from ._solve import intensity as solve_intensity
 
-TRACE_COUNT = {"phase": 0}
-"""Number of times a phase-map chunk has been traced (compiled), for tests and benchmarks."""
-
 DEFAULT_CHUNK_SIZE = 1024
 """Points solved per compiled call (rounded up to a multiple of the number of devices). On the
 2-core CPU a 10⁴-point map ran in 2.8–3.5 s with 1024 against 5.2–5.5 s with 256 on one
@@ -66,7 +63,6 @@ def _chunk_solver(grid: Grid, devices: tuple):
     spec = PartitionSpec("batch")
 
     def local(lam, pe, c0):
-        TRACE_COUNT["phase"] += 1
         return solve_intensity(lam, pe, c0=c0, grid=grid, return_status=True, warn=False)
 
     # check_vma=False: the march's lax.cond mixes per-device and replicated values (θ of the

@@ -11,15 +11,14 @@ Contours are refined by root finds on the solver (``segjax._contour``), not read
 from __future__ import annotations
 
 import math
-import pathlib
 
 import numpy as np
 from matplotlib.figure import Figure
-from tqdm.auto import tqdm
 
 from ._contour import intensity_contour
 from ._controls import axis_label
 from ._grid import Grid
+from ._intensity import MIXED_THRESHOLD
 from ._kinematics import DEFAULT_HEAP_ANGLE_DEG, dimensionless
 from ._phase import DEFAULT_CHUNK_SIZE, phase_map
 from ._solve import solve
@@ -27,17 +26,12 @@ from ._solve import solve
 QUICK_GRID = Grid(num_x=48, num_z=24)
 """The grid of ``quick=True`` figures (I_d to a few 1e-3 on the physical range)."""
 
-MIXED_THRESHOLD = 1.0 / math.e
-"""I_d = 1/e, the paper's boundary between mixed and segregated final states."""
-
 V_R_RANGE = (1e-5, 1e-1)
 """Rise velocities of the (v_r, ·) maps, m/s (0.01–100 mm/s)."""
 
 MM = 1e3  # m → mm, for the v_r axes
 V_R_LABEL = "rise velocity $v_r$ (mm/s)"
 I_D_LABEL = "intensity of segregation $I_d$ (–)"
-FIGURE_NAMES = ("figure7", "figure8", "figure9", "figure10a", "figure10b", "figure11",
-                "figure_lambda_pe")
 
 
 def _settings(quick, resolution, grid, full_samples, quick_samples):
@@ -290,26 +284,3 @@ def figure_lambda_pe(*, lam_range=(1e-2, 1e2), pe_range=(1.0, 1e3), quick=False,
     ax.legend(loc="lower left", fontsize="small")
     _regions(ax, (0.15, 0.3), (0.8, 0.85))
     return fig
-
-
-def write_paper_figures(out_dir, *, quick=False, overwrite=False,
-                        progress=True) -> list[pathlib.Path]:
-    """Write every figure of this module as ``<out_dir>/<name>.png``; return the paths.
-
-    Existing files are refused (``FileExistsError``, before anything is computed) unless
-    ``overwrite=True``. ``quick`` draws the coarse versions.
-    """
-    out = pathlib.Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"out_dir must be a directory; got the file {str(out)!r}")
-    paths = [out / f"{name}.png" for name in FIGURE_NAMES]
-    existing = [str(p) for p in paths if p.exists()]
-    if existing and not overwrite:
-        raise FileExistsError(f"refusing to overwrite {', '.join(existing)}; "
-                              "pass overwrite=True to replace them")
-    out.mkdir(parents=True, exist_ok=True)
-    for name, path in tqdm(list(zip(FIGURE_NAMES, paths, strict=True)), desc="figures",
-                           disable=not progress):
-        fig = globals()[name](quick=quick)
-        fig.savefig(path, dpi=150)
-    return paths

@@ -231,7 +231,8 @@ def test_bench_runs_a_script_main_with_its_arguments(capsys, tmp_path):
 # -- paper ----------------------------------------------------------------------------------
 def test_paper_quick_end_to_end(capsys, tmp_path):
     """`segjax paper --quick`: the cases through the library, 7 figures, a refit, a report."""
-    from segjax._cli.paper import PAPER_CASES, QUICK_GRID
+    from segjax._cli.paper import PAPER_CASES
+    from segjax.plotting import QUICK_GRID
 
     out = tmp_path / "segjax-output"
     code, stdout, err = run(capsys, "paper", "--quick", "--out", out, "--no-progress")

@@ -13,7 +13,6 @@ import pytest
 import segjax
 from segjax import ScalingConstants
 from segjax.fitting import (
-    TRACE_COUNT,
     IdentifiabilityWarning,
     fit,
     intensity_uncertainty,
@@ -22,7 +21,8 @@ from segjax.fitting import (
     synthetic_set,
     write_report,
 )
-from segjax.fitting._loss import build_problem, residual_jacobian
+from segjax.fitting._loss import build_problem, loss_and_gradient, residual_jacobian
+from segjax.fitting._optimize import _update
 
 GRID = segjax.Grid(num_x=48, num_z=24, safeguard=False)
 PAPER = np.array(segjax.PAPER_CONSTANTS)
@@ -35,6 +35,12 @@ DEPOSIT_CONDITIONS = [  # (d_s, d_l, q, L), SI: moderate segregation, few points
     (2.0e-3, 3.0e-3, 1.5e-3, 0.30),
 ]
 FLOW_RATES = np.geomspace(4e-4, 6e-3, 6)
+
+
+def compilations():
+    """Entries in the compilation caches of the fit's jitted functions (one per trace)."""
+    return {"jacobian": residual_jacobian._cache_size(),
+            "gradient": loss_and_gradient._cache_size(), "update": _update._cache_size()}
 
 
 def make_sets(seed, constants=TRUE, kinematic=True):
@@ -124,10 +130,10 @@ def test_gradients_at_the_default_grid_with_safeguard_match_central_differences(
 # -- recovery ---------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def recovery_fits():
-    before = TRACE_COUNT["jacobian"]
+    before = compilations()["jacobian"]
     results = [fit(make_sets(seed), initial=START, grid=GRID, progress=False)
                for seed in (11, 12, 13)]
-    assert TRACE_COUNT["jacobian"] - before <= 1  # three fits, one compilation
+    assert compilations()["jacobian"] - before <= 1  # three fits, one compilation
     return results
 
 
@@ -296,21 +302,21 @@ def test_delta_method_on_the_layer_depth_matches_the_closed_form(recovery_fits):
 
 # -- compilation ------------------------------------------------------------------------------
 def test_fifty_adam_steps_compile_once(recovery_fits):
-    counts = dict(TRACE_COUNT)
+    counts = compilations()
     solves = segjax._solve.TRACE_COUNT["solve"]
     with pytest.warns(RuntimeWarning, match="did not converge"):
         result = fit(make_sets(21), initial=START, grid=GRID, optimizer="adam", max_steps=50,
                      tolerance=1e-30, progress=False)
     assert result.steps == 50 and len(result.history["loss"]) == 51
     assert result.history["loss"][-1] < result.history["loss"][0]
-    assert TRACE_COUNT["update"] - counts["update"] == 1
-    assert TRACE_COUNT["jacobian"] - counts["jacobian"] <= 1
+    assert compilations()["update"] - counts["update"] == 1
+    assert compilations()["jacobian"] - counts["jacobian"] <= 1
     assert segjax._solve.TRACE_COUNT["solve"] - solves <= 1
-    counts = dict(TRACE_COUNT)
+    counts = compilations()
     with pytest.warns(RuntimeWarning, match="did not converge"):
         fit(make_sets(22), initial=START, grid=GRID, optimizer="adam", max_steps=50,
             tolerance=1e-30, progress=False)
-    assert TRACE_COUNT == counts  # new data, same shapes: nothing is compiled again
+    assert compilations() == counts  # new data, same shapes: nothing is compiled again
 
 
 # -- reports ----------------------------------------------------------------------------------
@@ -344,12 +350,12 @@ def test_report_is_written_once_and_replaced_only_when_told(tmp_path):
 
 def test_refit_refuses_an_existing_report_before_any_work(tmp_path):
     (tmp_path / "fit_report.png").write_bytes(b"not mine")
-    counts = dict(TRACE_COUNT)
+    counts = compilations()
     with pytest.raises(FileExistsError, match="fit_report.png exists"):
         refit_shipped_data(tmp_path, quick=True, progress=False)
     assert (tmp_path / "fit_report.png").read_bytes() == b"not mine"
     assert not (tmp_path / "fit_report.json").exists()
-    assert TRACE_COUNT == counts
+    assert compilations() == counts
 
 
 @pytest.mark.slow

@@ -15,7 +15,7 @@ import pytest
 import segjax
 from segjax._contour import intensity_contour
 from segjax._critical import critical_mass_feed, critical_rise_velocity
-from segjax._phase import TRACE_COUNT, phase_map
+from segjax._phase import _chunk_solver, phase_map
 
 GRID = segjax.Grid()  # the default grid: the claims are checked where it resolves them
 CHUNK = 64
@@ -70,15 +70,16 @@ def test_control_parameter_routes_give_the_same_points():
 def test_multi_chunk_map_compiles_once_and_equals_one_chunk():
     lengths = np.geomspace(0.2, 20.0, 7)
     one_chunk = phase_map("v_r", V_R[:8], "L", lengths, d_s=1e-3, d_l=2e-3, **MAP)
-    before = TRACE_COUNT["phase"]
+    solver, _ = _chunk_solver(GRID, tuple(jax.devices()))  # jit's cache counts compilations
+    before = solver._cache_size()
     chunked = phase_map("v_r", V_R[:8], "L", lengths, d_s=1e-3, d_l=2e-3, grid=GRID,
                         chunk_size=20, progress=False)  # 56 points: 3 chunks, the last padded
-    assert TRACE_COUNT["phase"] - before == 1
+    assert solver._cache_size() - before == 1
     np.testing.assert_allclose(chunked.intensity, one_chunk.intensity, rtol=1e-13, atol=1e-16)
     np.testing.assert_array_equal(chunked.resolved, one_chunk.resolved)
     phase_map("v_r", V_R[5:], "L", lengths * 1.5, d_s=1e-3, d_l=3e-3, grid=GRID, chunk_size=20,
               progress=False)  # another sweep: no new compilation
-    assert TRACE_COUNT["phase"] - before == 1
+    assert solver._cache_size() - before == 1
 
 
 _SHARDED = """

@@ -8,6 +8,7 @@ from matplotlib.collections import QuadMesh
 
 import segjax
 from segjax import plotting
+from segjax._cli import paper_figures
 
 GRID = plotting.QUICK_GRID
 FINE = segjax.Grid()  # tests/test_phase.py uses it with the same chunk: compiled once
@@ -127,17 +128,17 @@ def test_lambda_pe_map_shows_the_map():
 
 
 def test_write_paper_figures_refuses_to_overwrite(tmp_path, monkeypatch):
-    paths = plotting.write_paper_figures(tmp_path, quick=True, progress=False)
-    assert [p.name for p in paths] == [f"{n}.png" for n in plotting.FIGURE_NAMES]
+    paths = paper_figures.write_paper_figures(tmp_path, quick=True, progress=False)
+    assert [p.name for p in paths] == [f"{n}.png" for n in paper_figures.FIGURE_NAMES]
     for path in paths:
         assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     before = paths[1].stat().st_mtime_ns
     with pytest.raises(FileExistsError, match="overwrite"):
-        plotting.write_paper_figures(tmp_path, quick=True, progress=False)
+        paper_figures.write_paper_figures(tmp_path, quick=True, progress=False)
     assert paths[1].stat().st_mtime_ns == before
-    monkeypatch.setattr(plotting, "FIGURE_NAMES", ("figure8",))
-    (again,) = plotting.write_paper_figures(tmp_path, quick=True, overwrite=True,
-                                            progress=False)
+    monkeypatch.setattr(paper_figures, "FIGURE_NAMES", ("figure8",))
+    (again,) = paper_figures.write_paper_figures(tmp_path, quick=True, overwrite=True,
+                                                 progress=False)
     assert again == paths[1] and again.stat().st_mtime_ns > before
 
 

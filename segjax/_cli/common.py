@@ -12,8 +12,6 @@ import sys
 from pathlib import Path
 
 EXIT_OK, EXIT_INVALID, EXIT_USAGE = 0, 1, 2
-INVERSE_E = math.exp(-1.0)
-"""I_d = 1/e, the paper's boundary between mixed and segregated heaps."""
 
 
 class UsageError(Exception):

@@ -10,7 +10,10 @@ Units are explicit: each option states its unit, and a value may carry its own (
 ``2e-3m``, ``3 mm/s``). Exit codes: 0 success; 1 an invalid value, a bad file or an output that
 exists; 2 a malformed command line. Errors are one line on stderr, ``segjax: error: ...``.
 On a CPU the command runs on all cores with the XLA code generation that suits the march
-(:func:`segjax.configure_cpu`); ``SEGJAX_CPU_DEFAULTS=0`` leaves JAX's defaults.
+(:func:`segjax.configure_cpu`); ``SEGJAX_CPU_DEFAULTS=0`` leaves JAX's defaults. Compiled
+programs are kept in a per-user cache folder and reused by the next run
+(:func:`segjax.enable_compilation_cache`); ``--no-cache`` or ``SEGJAX_COMPILATION_CACHE=0``
+turns that off.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ import time
 import warnings
 from pathlib import Path
 
+from .._cache import CACHE_DIR_ENV, CACHE_SWITCH_ENV, default_cache_dir, enable_compilation_cache
 from .._cpu import _backends_initialized, configure_cpu
 from .common import (
     EXIT_INVALID,
@@ -70,10 +74,15 @@ def build_parser() -> argparse.ArgumentParser:
                      "in a quasi-2D bounded heap (Schlick et al., AIChE J. 2015).",
                      epilog="Units: each option states its unit; a value may carry its own "
                             "(1.5mm, 2e-3m, 3mm/s). Exit codes: 0 ok, 1 invalid value or "
-                            "file, 2 malformed command line.")
+                            "file, 2 malformed command line. Warm start: compiled programs "
+                            f"are kept in {default_cache_dir()} ({CACHE_DIR_ENV} picks "
+                            "another folder) and reused by the next run; --no-cache or "
+                            f"{CACHE_SWITCH_ENV}=0 turns this off (results are the same).")
     parser.add_argument("--version", action="version", version=f"segjax {__version__}")
     parser.add_argument("--traceback", action="store_true",
                         help="show the Python traceback of an unexpected error")
+    parser.add_argument("--no-cache", action="store_true",
+                        help="do not read or write the compilation cache (a cold start)")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
 
     paper = commands.add_parser(
@@ -138,6 +147,8 @@ def main(argv=None) -> int:
         return exit_.code if isinstance(exit_.code, int) else EXIT_OK
     if os.environ.get("SEGJAX_CPU_DEFAULTS", "1") != "0" and not _backends_initialized():
         configure_cpu()  # all cores and the faster CPU code generation (segjax._cpu)
+    if not args.no_cache:
+        enable_compilation_cache()  # a warm start from the second run on (segjax._cache)
     saved = warnings.showwarning
     warnings.showwarning = _show_warning
     _SHOWN_WARNINGS.clear()

@@ -1,7 +1,7 @@
 """The paper's cases, embedded, and the end-to-end reproduction behind ``segjax paper``.
 
 The conditions are the ones the text of Schlick et al. (AIChE J. 2015) states with numbers
-(MODEL.md, "Numbers the text gives"): the two heaps of Fig. 7, the two velocity profiles of
+(see ``docs/model.md``, "The paper's cases"): the two heaps of Fig. 7, the two velocity profiles of
 Fig. 3 and the percolation-length case of Fig. 4. Each goes through the paper's chain
 
     (d_s, d_l, q, L) → |S| = C_S d_s ln R,  δ = C_δ d̄ Q^{β_δ},  D = C_D sqrt(g d̄³)(d̄/δ)² Q^{β_D}
@@ -9,8 +9,9 @@ Fig. 3 and the percolation-length case of Fig. 4. Each goes through the paper's 
 
 with d̄ = (d_s + d_l)/2, R = d_l/d_s, Q = q / sqrt(g d̄³) (SI units throughout), and v_r =
 q / (L cos α) is reported beside q. :func:`reproduce_paper` adds Figs. 7–11
-(``segjax.plotting``), a refit of the constants to the data in ``fits/``
-(``segjax.fitting``) and a Markdown report (``segjax._cli.paper_report``).
+(``segjax.plotting``, written by ``segjax._cli.paper_figures``), a refit of the constants to
+the data in ``fits/`` (``segjax.fitting``) and a Markdown report
+(``segjax._cli.paper_report``, which is handed the cases and imports nothing from here).
 """
 
 from __future__ import annotations
@@ -30,9 +31,7 @@ from .._kinematics import (
     rise_velocity_from_flow_rate,
 )
 from .._solve import intensity
-
-QUICK_GRID = Grid(num_x=48, num_z=24)
-"""The reduced grid of ``quick`` runs (I_d within a few 1e-3 of the default grid's)."""
+from ..plotting import QUICK_GRID
 
 REPORT_NAME = "report.md"
 
@@ -65,7 +64,7 @@ PAPER_CASES = (
     # The text gives S_s = −0.1787 mm and S_l = 0.1768 mm measured in DEM: |S| ≈ 0.178 mm.
     PaperCase("Fig. 4", 1.25e-3, 2.25e-3, 4.02e-3, 0.41, stated_S=0.178e-3),
 )
-"""The paper's conditions with numbers in the text (MODEL.md)."""
+"""The paper's conditions with numbers in the text (``docs/model.md``)."""
 
 
 class Condition(NamedTuple):
@@ -194,7 +193,7 @@ def reproduce_paper(out_dir, *, quick=False, overwrite=False, progress=True,
     """
     # Imported here: they pull in matplotlib and optax, which `segjax solve` does not need.
     from ..fitting import refit_shipped_data
-    from ..plotting import write_paper_figures
+    from .paper_figures import write_paper_figures
     from .paper_report import write_cases_csv, write_report
 
     say = log if log is not None else (lambda line: None)
@@ -231,7 +230,8 @@ def reproduce_paper(out_dir, *, quick=False, overwrite=False, progress=True,
 
     say("[4/4] report")
     report = write_report(
-        out_dir / REPORT_NAME, cases=cases, reference=reference, figures=figures, fit=fit,
-        grid=grid, quick=quick, seconds=seconds, out_dir=out_dir, overwrite=overwrite,
+        out_dir / REPORT_NAME, paper_cases=PAPER_CASES, cases=cases, reference=reference,
+        figures=figures, fit=fit, grid=grid, quick=quick, seconds=seconds, out_dir=out_dir,
+        overwrite=overwrite,
     )
     return PaperRun(out_dir, report, cases, reference, list(figures), fit, seconds)

@@ -136,16 +136,19 @@ def _fit_section(fit, out_dir: Path) -> list[str]:
     return lines
 
 
-def write_report(path, *, cases, reference, figures, fit, grid, quick, seconds, out_dir,
-                 overwrite=False, paper_cases=None) -> Path:
-    """Write the Markdown report of a ``segjax paper`` run and return its path."""
+def write_report(path, *, paper_cases, cases, reference, figures, fit, grid, quick, seconds,
+                 out_dir, overwrite=False) -> Path:
+    """Write the Markdown report of a ``segjax paper`` run and return its path.
+
+    ``paper_cases`` are the conditions (``segjax._cli.paper.PAPER_CASES``) whose evaluation
+    ``cases`` (and ``reference``, on the fine grid) holds: passed in, so that this module
+    imports nothing of the reproduction.
+    """
     from .. import __version__
-    from .paper import PAPER_CASES
 
     path = Path(path)
     _check_free(path, overwrite)
     out_dir = Path(out_dir)
-    paper_cases = PAPER_CASES if paper_cases is None else paper_cases
     now = datetime.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M %Z")
     constants = ", ".join(f"{n} = {v:g}" for n, v in zip(CONSTANT_NAMES, PAPER_CONSTANTS,
                                                           strict=True))

@@ -12,10 +12,10 @@ from __future__ import annotations
 
 import json
 
+from .._intensity import MIXED_THRESHOLD
 from .._units import quantity
 from .common import (
     EXIT_OK,
-    INVERSE_E,
     UsageError,
     add_constants_option,
     add_grid_options,
@@ -159,7 +159,7 @@ def _format_solve(r) -> str:
         ]
     else:
         lines.append("|S|, δ, D: not defined (Λ and Pe given directly)")
-    state = "segregated" if r["intensity"] > INVERSE_E else "mixed"
+    state = "segregated" if r["intensity"] > MIXED_THRESHOLD else "mixed"
     lines += [
         row("Λ", f"{r['lam']:.6g}", "segregation number |S| L / δ²"),
         row("Pe", f"{r['pe']:.6g}", "Péclet number 2 q δ / (D L)"),

@@ -16,7 +16,6 @@ from ._identifiability import Identifiability as Identifiability
 from ._identifiability import describe_direction as describe_direction
 from ._identifiability import intensity_uncertainty as intensity_uncertainty
 from ._identifiability import propagate_uncertainty as propagate_uncertainty
-from ._loss import TRACE_COUNT as TRACE_COUNT
 from ._loss import Problem as Problem
 from ._loss import build_problem as build_problem
 from ._loss import predictions as predictions

@@ -48,9 +48,6 @@ from .._kinematics import dimensionless, kinematics
 from .._solve import solve
 from ._data import ObservationSet
 
-TRACE_COUNT = {"jacobian": 0, "gradient": 0, "update": 0}
-"""Traces (compilations) of the fit's jitted functions, for tests and benchmarks."""
-
 _KINEMATIC_KINDS = ("delta", "D", "S")
 
 
@@ -188,7 +185,6 @@ def residual_jacobian(theta, problem: Problem, *, grid: Grid):
     The fit drops the columns of held constants on the host, so that the choice of ``fixed``
     does not change what is compiled.
     """
-    TRACE_COUNT["jacobian"] += 1
 
     def r(t):
         model, resolved = _model(constants_from_log(t), problem, grid)
@@ -202,7 +198,6 @@ def residual_jacobian(theta, problem: Problem, *, grid: Grid):
 @functools.partial(jax.jit, static_argnames=("grid",))
 def loss_and_gradient(theta, problem: Problem, *, grid: Grid):
     """Reverse mode: (ℓ, ∂ℓ/∂θ) with ℓ = ½ Σ r², θ the five log-constants."""
-    TRACE_COUNT["gradient"] += 1
     return jax.value_and_grad(loss)(theta, problem, grid)
 
 

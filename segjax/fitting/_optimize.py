@@ -36,7 +36,7 @@ from .._constants import CONSTANT_NAMES, PAPER_CONSTANTS, ScalingConstants
 from .._grid import Grid
 from ._data import ObservationSet, load_observations
 from ._identifiability import LOG_NAMES, analyze, describe_direction
-from ._loss import TRACE_COUNT, build_problem, loss, loss_and_gradient, residual_jacobian
+from ._loss import build_problem, loss, loss_and_gradient, residual_jacobian
 from ._result import FitResult, build_result
 
 OPTIMIZERS = ("lbfgs", "adam")
@@ -67,7 +67,6 @@ def make_optimizer(name: str, learning_rate: float | None = None):
 @functools.partial(jax.jit, static_argnames=("grid", "optimizer"))
 def _update(theta, state, value, gradient, mask, problem, *, grid, optimizer):
     """One optax step on the log-constants; held ones (mask 0) get a zero gradient and step."""
-    TRACE_COUNT["update"] += 1
     held = theta
 
     def value_fn(t):
