@@ -82,7 +82,7 @@ def main():
             print(f"{label}: no cache {none[0]:.1f} s, cold {cold[0]:.1f} s, "
                   f"warm {warm[0]:.1f} s", file=sys.stderr, flush=True)
     lines = [
-        "# Cold and warm starts of the segjax command",
+        "Cold and warm starts of the `segjax` command.",
         "",
         f"`python benchmarks/bench_warm_start.py{' --quick' if args.quick else ''}`; "
         f"{os.cpu_count()} CPUs; one fresh process per run; wall (CPU) seconds of the whole "

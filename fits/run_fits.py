@@ -30,7 +30,7 @@ from segjax.fitting import (
     write_report,
 )
 from segjax.fitting._report import check_writable, report_paths
-from segjax.fitting._shipped import FIG7_CASES, QUICK_GRID
+from segjax.fitting._shipped import FIG7_CASES, QUICK_FIT_GRID
 
 HERE = Path(__file__).resolve().parent
 RUNS = ("all_data", "concentrations_only", "concentrations_fixed_C_delta")
@@ -48,7 +48,7 @@ def main(argv=None) -> int:
     except FileExistsError as error:
         print(error, file=sys.stderr)
         return 1
-    grid = QUICK_GRID if args.quick else segjax.Grid()
+    grid = QUICK_FIT_GRID if args.quick else segjax.Grid()
     steps = 40 if args.quick else 200
 
     result = refit_shipped_data(args.out / "all_data", quick=args.quick,

@@ -52,3 +52,4 @@ PAPER_CONSTANTS = ScalingConstants()
 """The paper's constants: C_S = 0.26, C_δ = 4.10, β_δ = 0.35, C_D = 0.055, β_D = 1.42."""
 
 CONSTANT_NAMES = ScalingConstants._fields
+"""The field names in order: ('C_S', 'C_delta', 'beta_delta', 'C_D', 'beta_D')."""

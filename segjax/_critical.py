@@ -121,6 +121,18 @@ def critical_rise_velocity(d_s, d_l, L, level=MIXED_THRESHOLD, *, alpha_deg=DEFA
 
     Returns:
         :class:`CriticalRate` in m/s.
+
+    Example:
+        The 1 mm / 2 mm heap with L = 0.5 m is mixed (I_d < 1/e) when filled faster than
+        about 3 mm/s:
+
+        >>> import segjax
+        >>> grid = segjax.Grid(num_x=48, num_z=24)
+        >>> critical = segjax.critical_rise_velocity(1e-3, 2e-3, 0.5, grid=grid)
+        >>> print(f"v_r* = {float(critical.value) * 1e3:.1f} mm/s")
+        v_r* = 3.1 mm/s
+        >>> abs(float(critical.intensity) - segjax.MIXED_THRESHOLD) < 1e-8
+        True
     """
     check_positive("d_s", d_s, "m")
     check_positive("d_l", d_l, "m")

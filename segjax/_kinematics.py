@@ -86,6 +86,15 @@ def kinematics(d_s, d_l, q, constants: ScalingConstants | None = None, g=GRAVITY
 
     Returns:
         :class:`Kinematics` ``(S, delta, D)`` in m, m, m²/s, broadcast over the inputs.
+
+    Example:
+        The heap of the paper's Fig. 7 (1 mm and 2 mm beads, q = 8.2e-4 m²/s): |S| ≈ 0.18 mm,
+        δ ≈ 10 mm, D ≈ 1.8 mm²/s.
+
+        >>> import segjax
+        >>> S, delta, D = segjax.kinematics(1e-3, 2e-3, 8.2e-4)
+        >>> print(f"{S * 1e3:.3f} mm, {delta * 1e3:.2f} mm, {D * 1e6:.2f} mm²/s")
+        0.180 mm, 10.42 mm, 1.76 mm²/s
     """
     _check_sizes(d_s, d_l)
     check_positive("q", q, "m^2/s")
@@ -114,6 +123,17 @@ def dimensionless(d_s, d_l, q, L, constants: ScalingConstants | None = None, g=G
     Returns:
         ``(lam, pe)``, dimensionless, broadcast over the inputs. Λ ≥ 0 (it uses |S|); the
         large-particle equation is selected in :func:`segjax.solve` by ``species``.
+
+    Example:
+        The Fig. 7 heap (L = 0.5 m), and three fill rates at once:
+
+        >>> import numpy as np, segjax
+        >>> lam, pe = segjax.dimensionless(1e-3, 2e-3, 8.2e-4, 0.5)
+        >>> print(f"Λ = {lam:.3f}, Pe = {pe:.2f}")
+        Λ = 0.830, Pe = 19.41
+        >>> lam, pe = segjax.dimensionless(1e-3, 2e-3, np.array([4e-4, 8e-4, 1.6e-3]), 0.5)
+        >>> bool(np.all(np.diff(lam) < 0) and np.all(np.diff(pe) > 0))  # faster: less Λ
+        True
     """
     check_positive("L", L, "m")
     S, delta, D = kinematics(d_s, d_l, q, constants, g)

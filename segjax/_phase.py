@@ -214,6 +214,21 @@ def phase_map(x_name: str, x_values, y_name: str, y_values, *, d_s=None, d_l=Non
 
     Returns:
         :class:`PhaseMap`; its ``status``/``resolved`` say where the grid is insufficient.
+
+    Example:
+        I_d of 1 mm / 2 mm beads over five rise velocities and two layer lengths (rows: y,
+        columns: x), on the coarse grid of quick figures; I_d falls as v_r rises:
+
+        >>> import numpy as np, segjax
+        >>> v_r = np.geomspace(1e-4, 1e-2, 5)                        # 0.1–10 mm/s
+        >>> m = segjax.phase_map("v_r", v_r, "L", [0.5, 2.0], d_s=1e-3, d_l=2e-3,
+        ...                      grid=segjax.Grid(num_x=48, num_z=24), progress=False)
+        >>> m.intensity.shape
+        (2, 5)
+        >>> bool(np.all(np.diff(m.intensity, axis=1) < 0))
+        True
+        >>> bool(m.resolved.all())
+        True
     """
     axes = (x_name, y_name)
     fixed = dict(d_s=d_s, d_l=d_l, d_mean=d_mean, R=R, v_r=v_r, q=q, m_dot=m_dot, L=L)

@@ -6,6 +6,7 @@ or ``resolution`` for the number of samples per map axis. Dimensional inputs are
 show v_r in mm/s. The heap angle α enters through q = v_r L cos α (eq. 4); its default is
 ``segjax._kinematics.DEFAULT_HEAP_ANGLE_DEG`` = 24°, the inclination of the paper's DEM wall.
 Contours are refined by root finds on the solver (``segjax._contour``), not read off the map.
+:func:`explore` gives live sliders over one heap in a notebook (``segjax._explore``).
 """
 
 from __future__ import annotations
@@ -17,11 +18,15 @@ from matplotlib.figure import Figure
 
 from ._contour import intensity_contour
 from ._controls import axis_label
+from ._explore import Explorer, in_kernel
 from ._grid import Grid
 from ._intensity import MIXED_THRESHOLD
 from ._kinematics import DEFAULT_HEAP_ANGLE_DEG, dimensionless
 from ._phase import DEFAULT_CHUNK_SIZE, phase_map
 from ._solve import solve
+
+__all__ = ["QUICK_GRID", "V_R_RANGE", "Explorer", "explore", "figure7", "figure8", "figure9",
+           "figure10a", "figure10b", "figure11", "figure_lambda_pe"]
 
 QUICK_GRID = Grid(num_x=48, num_z=24)
 """The grid of ``quick=True`` figures (I_d to a few 1e-3 on the physical range)."""
@@ -284,3 +289,55 @@ def figure_lambda_pe(*, lam_range=(1e-2, 1e2), pe_range=(1.0, 1e3), quick=False,
     ax.legend(loc="lower left", fontsize="small")
     _regions(ax, (0.15, 0.3), (0.8, 0.85))
     return fig
+
+
+# -- live exploration ---------------------------------------------------------------------
+def explore(*, d_s=1e-3, d_l=2e-3, v_r=2e-3, L=0.5, lam=None, pe=None, grid=None,
+            alpha_deg=DEFAULT_HEAP_ANGLE_DEG, constants=None, static=None) -> Explorer:
+    """Sliders for one heap: the field c(x, z), the deposit and I_d, redrawn live.
+
+    With ``lam`` and ``pe`` given, the sliders are Λ and Pe; otherwise they are d_s, d_l
+    (mm), v_r (mm/s) and L (m) over the validated range, and (Λ, Pe) follow from the scaling
+    laws (q = v_r L cos α, eqs. 4, 8–10).
+
+    Args:
+        d_s, d_l: initial diameters, m.
+        v_r: initial rise velocity, m/s.
+        L: initial flowing-layer length, m.
+        lam, pe: explore (Λ, Pe) directly instead, from these initial values.
+        grid: the discretisation (default: :data:`QUICK_GRID`, 48 × 24, which redraws in
+            milliseconds; I_d to a few 1e-3).
+        alpha_deg: heap angle α, degrees.
+        constants: scaling constants (the paper's by default).
+        static: True for no widgets (just the figure of the initial values); default: widgets
+            when ipywidgets is installed and a Jupyter kernel runs.
+
+    Returns:
+        :class:`Explorer`: display it (the last line of a cell) to get the sliders, or
+        the static figure as a PNG.
+
+    Example:
+        Outside a notebook the explorer is static; :meth:`Explorer.set` moves it:
+
+        >>> from segjax.plotting import explore
+        >>> heap = explore(v_r=2e-3, static=True)
+        >>> round(heap.intensity, 2)
+        0.46
+        >>> heap.set(v_r=20e-3).intensity < 0.2            # faster filling: better mixed
+        True
+    """
+    if (lam is None) != (pe is None):
+        raise ValueError("give both lam and pe (to explore Λ, Pe), or neither")
+    grid = QUICK_GRID if grid is None else grid
+    if static is None:
+        try:
+            import ipywidgets  # noqa: F401
+        except ImportError:
+            static = True
+        else:
+            static = not in_kernel()
+    if lam is not None:
+        return Explorer("dimensionless", {"lam": lam, "pe": pe}, grid=grid,
+                        alpha_deg=alpha_deg, constants=constants, static=static)
+    return Explorer("controls", {"d_s": d_s, "d_l": d_l, "v_r": v_r, "L": L}, grid=grid,
+                    alpha_deg=alpha_deg, constants=constants, static=static)

@@ -43,6 +43,7 @@ from ._units import (
 )
 
 KINDS = tuple(KIND_DIMENSIONS)
+"""The observation kinds a sidecar may name: deposit, intensity, delta, D, S."""
 _ALIASES = {"I_d": "intensity", "percolation_length": "S", "depth": "delta"}
 
 
@@ -248,7 +249,21 @@ def load_observation_set(path) -> ObservationSet:
 
 def load_observations(*paths) -> list[ObservationSet]:
     """Load observation sets from files or folders (a folder: every ``*.json`` sidecar in it,
-    and in its subfolders, sorted by path). A CSV without a sidecar is an error."""
+    and in its subfolders, sorted by path). A CSV without a sidecar is an error.
+
+    The file format is described in ``fits/README.md`` (and the docs' "Data format" page).
+
+    Example:
+        The data that ship with segjax (``fits/data``: the paper's Fig. 4 datum and synthetic
+        sets at the paper's conditions):
+
+        >>> import segjax
+        >>> sets = segjax.load_observations(segjax.fitting.shipped_data_dir())
+        >>> len(sets), sorted({s.kind for s in sets})
+        (14, ['D', 'S', 'delta', 'deposit', 'intensity'])
+        >>> sets[0].name, sets[0].kind
+        ('fig4_percolation_length', 'S')
+    """
     sets = []
     for path in paths:
         path = Path(path)

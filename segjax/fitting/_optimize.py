@@ -195,6 +195,20 @@ def fit(observations, *, initial: ScalingConstants | None = None, fixed=None,
 
     Returns:
         :class:`FitResult`.
+
+    Example:
+        The measured δ, D and |S| of the shipped data determine all five constants (these
+        kinds need no march, so this fit takes a second); with deposits or I_d alone the
+        result would warn about the (a² C_S, a C_δ, a³ C_D) ridge instead.
+
+        >>> import segjax
+        >>> sets = [s for s in segjax.load_observations(segjax.fitting.shipped_data_dir())
+        ...         if s.kind in ("delta", "D", "S")]
+        >>> result = segjax.fit(sets, progress=False)
+        >>> result.determined
+        True
+        >>> print(f"C_δ = {result.constants.C_delta:.2f}, β_δ = {result.constants.beta_delta:.2f}")
+        C_δ = 4.13, β_δ = 0.35
     """
     _check_arguments(optimizer, gradient, max_steps, tolerance, restarts, learning_rate,
                      on_ridge)

@@ -17,7 +17,7 @@ from ._optimize import fit
 from ._report import check_writable, report_paths, write_report
 from ._result import FitResult
 
-QUICK_GRID = Grid(num_x=48, num_z=24, safeguard=False)
+QUICK_FIT_GRID = Grid(num_x=48, num_z=24, safeguard=False)
 """The grid of ``quick=True``: ≈ 1e-3 in deposits on the shipped conditions, and it compiles in
 half the time (no safeguard branch: the shipped conditions need none)."""
 
@@ -54,7 +54,7 @@ def refit_shipped_data(out_dir, *, quick: bool = False, overwrite: bool = False,
         raise FileNotFoundError(f"no shipped data at {data_dir}: pass data_dir= (the fits/data "
                                 "folder of the segjax source tree)")
     sets = load_observations(data_dir)
-    grid = QUICK_GRID if quick else Grid()
+    grid = QUICK_FIT_GRID if quick else Grid()
     result = fit(sets, grid=grid, max_steps=40 if quick else 200, progress=progress)
     write_report(result, sets, out_dir, overwrite=overwrite, intensity_cases=FIG7_CASES,
                  extra={"data_dir": str(data_dir), "quick": quick})
