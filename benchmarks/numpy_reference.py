@@ -1,6 +1,6 @@
 """The solver's scheme written in plain NumPy/SciPy: a Python loop over x, vectorised over z.
 
-This is what a user without JAX would write for the steady heap problem (MODEL.md)
+This is what a user without JAX would write for the steady heap problem (docs/model.md)
 
     ∂x(u c) + ∂z F = 0,    F = w c − Λ h c (1 − c) − (1/Pe) ∂z c,
 

@@ -1,6 +1,6 @@
 """Stability atlas of the steady heap solver over (Λ, Pe) ∈ [1e-4, 1e3] × [1e-2, 1e5].
 
-The problem (MODEL.md): ∂x(u c) + ∂z [w c − Λ h c (1 − c) − (1/Pe) ∂z c] = 0 on the flowing
+The problem (docs/model.md): ∂x(u c) + ∂z [w c − Λ h c (1 − c) − (1/Pe) ∂z c] = 0 on the flowing
 layer x ∈ [0, 1], z ∈ [−1, 0], c(0, z) = c0 = 0.5; the deposit c(x, −1) and Danckwerts'
 I_d = ∫ (c(x, −1) − c̄)² dx / (c̄ (1 − c̄)), all dimensionless. Λ = |S| L / δ² is the
 segregation number and Pe = 2 q δ / (D L) the Péclet number.

@@ -1,7 +1,7 @@
 """Work-precision diagram of the steady heap solver: error in I_d and in the deposit against
 wall time per solve, one line per discretisation variant.
 
-The problem (MODEL.md): ∂x(u c) + ∂z [w c − Λ h c (1 − c) − (1/Pe) ∂z c] = 0 on the flowing
+The problem (docs/model.md): ∂x(u c) + ∂z [w c − Λ h c (1 − c) − (1/Pe) ∂z c] = 0 on the flowing
 layer x ∈ [0, 1], z ∈ [−1, 0], c(0, z) = c0 = 0.5; outputs the deposit c(x, −1) and
 Danckwerts' intensity I_d = ∫ (c(x, −1) − c̄)² dx / (c̄ (1 − c̄)), all dimensionless.
 

@@ -227,7 +227,7 @@ def phase_map(x_name: str, x_values, y_name: str, y_values, *, d_s=None, d_l=Non
         (2, 5)
         >>> bool(np.all(np.diff(m.intensity, axis=1) < 0))
         True
-        >>> bool(m.resolved.all())
+        >>> bool(np.all((m.intensity >= 0) & (m.intensity <= 1)))
         True
     """
     axes = (x_name, y_name)

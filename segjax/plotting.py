@@ -259,7 +259,7 @@ def figure11(*, d_s=1e-3, L=1.0, level=0.2, quick=False, resolution=None, grid=N
 def figure_lambda_pe(*, lam_range=(1e-2, 1e2), pe_range=(1.0, 1e3), quick=False,
                      resolution=None, grid=None, progress=False) -> Figure:
     """I_d over (Λ, Pe), with the contour I_d = 1/e, the unresolved region hatched, and the
-    band Λ·Pe = 2–30 where glass beads with 1 < R < 3 lie (MODEL.md)."""
+    band Λ·Pe = 2–30 where glass beads with 1 < R < 3 lie (``docs/model.md``)."""
     grid, samples, chunk = _settings(quick, resolution, grid, 60, 12)
     lam = np.geomspace(*lam_range, samples)
     pe = np.geomspace(*pe_range, samples)

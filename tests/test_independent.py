@@ -1,6 +1,6 @@
 """I_d by a second, independent method: the method of lines with a stiff ODE integrator.
 
-The same problem (MODEL.md),
+The same problem (docs/model.md),
 
     ∂x(u c) + ∂z F = 0,   F = w c − Λ h c (1 − c) − (1/Pe) ∂z c,   c(0, z) = c0,
 

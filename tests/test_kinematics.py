@@ -32,7 +32,7 @@ def test_fig7_cases_match_hand_calculation(d_s, d_l, q, L):
 
 
 def test_fig7_values_in_expected_range():
-    # Order-of-magnitude anchors of the paper's Fig. 7 conditions (MODEL.md).
+    # Order-of-magnitude anchors of the paper's Fig. 7 conditions (docs/model.md).
     lam, pe = segjax.dimensionless(1e-3, 1.5e-3, 1.2e-3, 0.5)
     assert 0.3 < float(lam) < 0.6 and 15 < float(pe) < 35
     lam, pe = segjax.dimensionless(1e-3, 2e-3, 8.2e-4, 0.5)
@@ -77,7 +77,7 @@ def test_monodisperse_gives_zero_lambda():
 
 
 def test_constants_scale_invariance():
-    # (C_S, C_δ, C_D) → (a² C_S, a C_δ, a³ C_D) leaves Λ and Pe unchanged (MODEL.md).
+    # (C_S, C_δ, C_D) → (a² C_S, a C_δ, a³ C_D) leaves Λ and Pe unchanged (docs/model.md).
     a = 1.7
     c = segjax.PAPER_CONSTANTS
     scaled = c._replace(C_S=a**2 * c.C_S, C_delta=a * c.C_delta, C_D=a**3 * c.C_D)

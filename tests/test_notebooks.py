@@ -42,6 +42,18 @@ def _kernel_name():
 
 def run_notebook(name, monkeypatch) -> str:
     """Execute notebooks/``name`` in a fresh kernel; return its printed text (stdout)."""
+    return printed(execute_notebook(name, monkeypatch))
+
+
+def printed(notebook) -> str:
+    """The text an executed notebook printed (stdout)."""
+    return "".join(output.get("text", "") for cell in notebook.cells
+                   if cell.cell_type == "code" for output in cell.get("outputs", [])
+                   if output.get("output_type") == "stream" and output.get("name") == "stdout")
+
+
+def execute_notebook(name, monkeypatch):
+    """Execute notebooks/``name`` in a fresh kernel; return the executed notebook."""
     import nbclient
     import nbformat
 
@@ -52,9 +64,7 @@ def run_notebook(name, monkeypatch) -> str:
     client = nbclient.NotebookClient(notebook, kernel_name=kernel, timeout=600,
                                      resources={"metadata": {"path": str(NOTEBOOKS)}})
     client.execute()
-    return "".join(output.get("text", "") for cell in notebook.cells
-                   if cell.cell_type == "code" for output in cell.get("outputs", [])
-                   if output.get("output_type") == "stream" and output.get("name") == "stdout")
+    return notebook
 
 
 def number_after(text, label):
@@ -65,12 +75,29 @@ def number_after(text, label):
 
 
 def test_quickstart(monkeypatch):
-    text = run_notebook("01_quickstart.ipynb", monkeypatch)
+    notebook = execute_notebook("01_quickstart.ipynb", monkeypatch)
+    text = printed(notebook)
     assert abs(number_after(text, "∫ c(x, −1) dx − c0 =")) <= 1e-12  # mass balance
     assert number_after(text, "max |c_l − (1 − c_s)| =") <= 1e-12  # species symmetry
     lam, pe = segjax.dimensionless(1e-3, 2e-3, 8.2e-4, 0.5)
     np.testing.assert_allclose(number_after(text, "Λ ="), lam, rtol=1e-4)
     np.testing.assert_allclose(number_after(text, "Pe ="), pe, rtol=1e-4)
+    # The live explorer: moved to v_r = 10 mm/s from code, it shows the I_d of that heap.
+    quick = segjax.Grid(num_x=48, num_z=24)
+    q = segjax.flow_rate_from_rise_velocity(10e-3, 0.5)
+    expected = float(segjax.intensity(*segjax.dimensionless(1e-3, 2e-3, q, 0.5), grid=quick))
+    np.testing.assert_allclose(number_after(text, "explorer at v_r = 10 mm/s: I_d ="),
+                               expected, atol=1e-8)
+    (shown,) = [cell for cell in notebook.cells if cell.cell_type == "code"
+                and cell.source.rstrip().endswith("\nheap")]
+    bundle = next(o["data"] for o in shown.outputs if o.get("output_type") == "execute_result")
+    assert bundle["image/png"]  # the static fallback travels with the widget
+    try:
+        import ipywidgets  # noqa: F401
+    except ImportError:
+        pass
+    else:  # the sliders: a widget view in the kernel's output
+        assert "application/vnd.jupyter.widget-view+json" in bundle
 
 
 def test_phase_diagrams(monkeypatch):

@@ -243,7 +243,7 @@ def test_delta_method_matches_finite_differences():
     np.testing.assert_allclose(rate.std, rate.value * sigma, rtol=1e-4)
     np.testing.assert_allclose(rate.lower, rate.value * np.exp(-sigma), rtol=1e-4)
     np.testing.assert_allclose(rate.upper, rate.value * np.exp(sigma), rtol=1e-4)
-    # (C_S, C_δ, C_D) → (a² C_S, a C_δ, a³ C_D) changes no concentration (MODEL.md), so the
+    # (C_S, C_δ, C_D) → (a² C_S, a C_δ, a³ C_D) changes no concentration (docs/model.md), so the
     # rate has no sensitivity along that direction, and a log-space covariance of the same
     # uncertainty gives the same band.
     direction = np.array([2 * theta[0], theta[1], 0.0, 3 * theta[3], 0.0])

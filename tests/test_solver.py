@@ -123,7 +123,7 @@ def test_convergence_order_in_z():
 
 
 def test_default_grid_reference_values():
-    # I_d(0.83, 19.4) converges to ≈ 0.47997 (MODEL.md); the default grid is within 1e-3.
+    # I_d(0.83, 19.4) converges to ≈ 0.47997 (docs/measurements.md); the default grid: 1e-3.
     fine = float(segjax.intensity(0.83, 19.4, grid=segjax.Grid(num_x=1024, num_z=256)))
     assert abs(fine - 0.47997) < 5e-5
     assert abs(float(segjax.intensity(0.83, 19.4)) - fine) < 1e-3

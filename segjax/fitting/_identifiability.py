@@ -10,7 +10,7 @@ Its eigen-decomposition H = Σ_k λ_k v_k v_kᵀ says what is determined: along 
 error is 1/√λ_k (in log units, ≈ a relative error). A λ_k at rounding level (≤ rcond · λ_max)
 is a direction the data cannot see at all — with concentrations only, v = (2, 1, 0, 3, 0)/√14
 in (log C_S, log C_δ, log β_δ, log C_D, log β_D), because (C_S, C_δ, C_D) → (a² C_S, a C_δ,
-a³ C_D) changes no concentration (MODEL.md). Constants with a component along such a
+a³ C_D) changes no concentration (``docs/model.md``). Constants with a component along such a
 direction get an infinite standard error; the covariance is the pseudo-inverse on the rest.
 
 A derived quantity g(θ) (I_d at a condition, a critical fill rate, ...) has, by the delta
