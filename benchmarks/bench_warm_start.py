@@ -12,13 +12,18 @@ cache folder (``SEGJAX_CACHE_DIR``) per command:
 - "warm": a second run with the same cache folder (reads it).
 
 Wall time of the whole process (import, compilation, computation, file output), the size of
-the cache folder after the cold run, and the CPU time of the process. Outputs go to a temporary
-folder that is removed afterwards.
+the cache folder after the cold run, and the CPU time of the process. A second table splits the
+time JAX reports through ``jax.monitoring`` for each run: XLA compilation, reading the cache,
+and lowering jaxprs to MLIR (done in every process: the cache key is a hash of the lowered
+program); the rest of the wall time is tracing, running, importing and writing files. Outputs
+go to a temporary folder that is removed afterwards.
 """
 
 from __future__ import annotations
 
 import argparse
+import collections
+import json
 import os
 import resource
 import subprocess
@@ -30,6 +35,29 @@ from pathlib import Path
 from _output import add_out_options, emit, refuse_existing_out
 
 ROOT = Path(__file__).resolve().parent.parent
+EVENTS = {"compile": "/jax/core/compile/backend_compile_duration",
+          "cache read": "/jax/compilation_cache/cache_retrieval_time_sec",
+          "lowering": "/jax/core/compile/jaxpr_to_mlir_module_duration"}
+
+
+def _child(record: str, argv):
+    """Run ``segjax ARGV`` in this process, summing JAX's compile-time events into RECORD."""
+    import jax.monitoring
+
+    sums = collections.Counter()
+    names = {event: name for name, event in EVENTS.items()}
+
+    def listener(event, duration, **_):
+        if event in names:
+            sums[names[event]] += duration
+
+    jax.monitoring.register_event_duration_secs_listener(listener)
+    sys.path.insert(0, str(ROOT))
+    from segjax._cli.main import main
+
+    code = main(argv)
+    Path(record).write_text(json.dumps(sums))
+    raise SystemExit(code)
 
 
 def _commands(quick: bool):
@@ -41,21 +69,22 @@ def _commands(quick: bool):
 
 
 def _run(argv, cache: Path, work: Path, enabled: bool):
-    """(wall s, CPU s) of one ``python -m segjax`` process."""
+    """(wall s, CPU s, JAX event sums) of one ``segjax`` process."""
     env = dict(os.environ, SEGJAX_CACHE_DIR=str(cache),
                SEGJAX_COMPILATION_CACHE="1" if enabled else "0",
                PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     out = work / f"out-{time.monotonic_ns()}"
+    record = work / f"events-{time.monotonic_ns()}.json"
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
-    result = subprocess.run([sys.executable, "-m", "segjax", *argv, "--out", str(out)],
-                            env=env, cwd=work, capture_output=True, text=True)
+    result = subprocess.run([sys.executable, __file__, "--child", str(record), *argv, "--out",
+                             str(out)], env=env, cwd=work, capture_output=True, text=True)
     wall = time.perf_counter() - start
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if result.returncode != 0:
         raise SystemExit(f"{' '.join(argv)} failed ({result.returncode}):\n{result.stderr}")
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    return wall, cpu
+    return wall, cpu, json.loads(record.read_text())
 
 
 def _size_mb(folder: Path) -> float:
@@ -63,6 +92,8 @@ def _size_mb(folder: Path) -> float:
 
 
 def main():
+    if len(sys.argv) > 2 and sys.argv[1] == "--child":
+        _child(sys.argv[2], sys.argv[3:])
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="leave out the full segjax paper")
     add_out_options(parser)
@@ -96,6 +127,17 @@ def main():
         lines.append(f"| `{label}` | {none[0]:.1f} ({none[1]:.0f}) | {cold[0]:.1f} "
                      f"({cold[1]:.0f}) | {warm[0]:.1f} ({warm[1]:.0f}) | {size:.0f} MB | "
                      f"{load:.1f} |")
+    lines += ["", "Where the time goes (s, summed over the process; the rest of the wall time is "
+              "tracing, running, imports and file output):", "",
+              "| command | run | wall | XLA compile | cache read | lowering | rest |",
+              "|---|---|---|---|---|---|---|"]
+    for label, *runs, _, _ in rows:
+        for name, (wall, _, events) in zip(("no cache", "cold", "warm"), runs, strict=True):
+            # JAX's compile event spans the cache lookup: XLA's own share is the difference.
+            read = events.get("cache read", 0.0)
+            spent = [events.get("compile", 0.0) - read, read, events.get("lowering", 0.0)]
+            lines.append(f"| `{label}` | {name} | {wall:.1f} | "
+                         + " | ".join(f"{v:.1f}" for v in spent) + f" | {wall - sum(spent):.1f} |")
     emit("\n".join(lines) + "\n", args.out)
 
 
