@@ -64,3 +64,8 @@ nav:
       - Fitting: api/fitting.md
       - Plotting and exploration: api/plotting.md
       - Runtime set-up: api/runtime.md
+validation:
+  omitted_files: warn
+  absolute_links: warn
+  unrecognized_links: warn
+  anchors: warn
