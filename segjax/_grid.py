@@ -21,6 +21,9 @@ from ._validate import check_choice, check_positive_int
 SCHEMES = ("crank_nicolson", "backward_euler")
 GRADINGS = ("quadratic", "cosine", "uniform")
 DTYPES = ("float64", "float32")
+MIN_SCHEME_STEPS = 2
+"""x steps a grid needs beyond its start-up steps; fewer leave I_d meaningless (one x step
+gives I_d = 0 at every condition)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -70,6 +73,11 @@ class Grid:
             raise ValueError(f"startup_steps must be an integer >= 0; got {self.startup_steps!r}")
         if not isinstance(self.safeguard, bool):
             raise ValueError(f"safeguard must be True or False; got {self.safeguard!r}")
+        if self.num_x < self.startup_steps + MIN_SCHEME_STEPS:
+            raise ValueError(
+                f"num_x must be an integer >= {self.startup_steps + MIN_SCHEME_STEPS} (the "
+                f"{self.startup_steps} backward-Euler start-up steps and {MIN_SCHEME_STEPS} of "
+                f"the scheme's own); got {self.num_x!r}")
 
     # -- presets ------------------------------------------------------------------------------
     @classmethod
@@ -119,9 +127,19 @@ class Grid:
         return cls(num_x=int(math.ceil(96 * refine)), num_z=int(math.ceil(48 * refine)))
 
     def coarsened(self) -> Grid:
-        """The same scheme on half the resolution (for Richardson error estimates)."""
-        return dataclasses.replace(
-            self, num_x=max(2, self.num_x // 2), num_z=max(2, self.num_z // 2))
+        """The same scheme on half the resolution (for Richardson error estimates).
+
+        Raises:
+            ValueError: the half grid would be below the scheme's minimum (then no error
+                estimate exists: the grid is too coarse to mean anything).
+        """
+        num_x, num_z = self.num_x // 2, self.num_z // 2
+        if num_x < self.startup_steps + MIN_SCHEME_STEPS or num_z < 2:
+            raise ValueError(
+                f"the grid {self.num_x} × {self.num_z} has no half grid for an error estimate "
+                f"(it needs num_x >= {2 * (self.startup_steps + MIN_SCHEME_STEPS)} and "
+                "num_z >= 4)")
+        return dataclasses.replace(self, num_x=num_x, num_z=num_z)
 
     # -- derived arrays (NumPy float64, made at trace time) -----------------------------------
     def x_stations(self) -> np.ndarray:

@@ -42,6 +42,7 @@ from ._constants import GRAVITY, ScalingConstants
 from ._controls import Setup, axis_label, axis_values, groups, make_setup
 from ._grid import Grid
 from ._kinematics import DEFAULT_HEAP_ANGLE_DEG
+from ._limits import check_map
 from ._solve import SolveStatus
 from ._solve import intensity as solve_intensity
 
@@ -226,6 +227,7 @@ def phase_map(x_name: str, x_values, y_name: str, y_values, *, d_s=None, d_l=Non
                        devices=devices)
     x = axis_values(x_name, x_values)
     y = axis_values(y_name, y_values)
+    check_map(x.size * y.size, setup.chunk_size, setup.grid.num_x, setup.grid.num_z)
     xx, yy = np.meshgrid(x, y)
     lam, pe = groups(setup, {x_name: xx, y_name: yy})
     intensity, status = solve_points(setup, lam, pe, progress=progress,

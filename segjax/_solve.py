@@ -19,6 +19,7 @@ import numpy as np
 from ._flow import column_geometry
 from ._grid import Grid
 from ._intensity import intensity_from_moments, quadrature_weights
+from ._limits import check_solve
 from ._march import Column, Physics, march
 from ._validate import check_choice, check_positive, check_range, concrete
 
@@ -125,9 +126,13 @@ def _batched(lam, pe, c0, *, grid: Grid, output: str):
     return jax.tree_util.tree_map(lambda a: a.reshape(shape + a.shape[1:]), out)
 
 
-def _prepare(lam, pe, c0, species, grid):
+def _prepare(lam, pe, c0, species, grid, output="intensity"):
     if not isinstance(grid, Grid):
         raise ValueError(f"grid must be a segjax.Grid; got {grid!r}")
+    batch = int(np.prod(np.broadcast_shapes(*(np.shape(a) for a in (lam, pe, c0)))))
+    check_solve(grid.num_x, grid.num_z, batch, output)  # before anything is allocated
+    if grid.dtype == "float64" and not jax.config.jax_enable_x64:
+        _warn_float32(grid)
     check_range("lam", lam, unit="(signed; negative = large-particle equation)")
     check_positive("pe", pe)
     check_range("c0", c0, low=0.0, high=1.0)
@@ -138,15 +143,42 @@ def _prepare(lam, pe, c0, species, grid):
     return lam, jnp.asarray(pe, dtype=float), jnp.asarray(c0, dtype=float)
 
 
+def _has_half_grid(grid) -> bool:
+    try:
+        grid.coarsened()
+    except ValueError:
+        return False
+    return True
+
+
+@functools.cache
+def _warn_float32(grid):
+    warnings.warn("Grid(dtype='float64') computes in float32: JAX's 64-bit mode is off "
+                  "(SEGJAX_ENABLE_X64=0 at import, or jax_enable_x64 disabled). Enable it with "
+                  "jax.config.update('jax_enable_x64', True), or ask for "
+                  "Grid(dtype='float32') to say what you get.", stacklevel=4)
+
+
 def _warn_if_unresolved(lam, pe, c0, species, grid, value, status, tolerance):
     """Warn, with a Richardson estimate, where an unresolved solve may miss ``tolerance``."""
     resolved = concrete(status.resolved)
+    if resolved is not None and not _has_half_grid(grid):
+        resolved = np.zeros_like(resolved)  # a grid without a half grid resolves nothing
     # Under a transformation (grad, vmap, jit) the values are tracers even where the status
     # is concrete: no estimate can be computed, and the status is the caller's to read.
     if resolved is None or concrete(value) is None or np.all(resolved):
         return
     resolved = resolved.astype(bool)
-    coarse = intensity(lam, pe, c0=c0, species=species, grid=grid.coarsened(), warn=False)
+    try:
+        half = grid.coarsened()
+    except ValueError:  # no half grid: the grid is too coarse for an estimate
+        half = None
+    if half is None:
+        warnings.warn(f"the grid (num_x={grid.num_x}, num_z={grid.num_z}) is too coarse to "
+                      "resolve or to estimate its error; use a finer grid, e.g. "
+                      "segjax.Grid()", stacklevel=3)
+        return
+    coarse = intensity(lam, pe, c0=c0, species=species, grid=half, warn=False)
     # Resolved and second order, I_h − I ≈ (I_2h − I_h) / 3. Unresolved cases converge at
     # first order at best, and the stability atlas shows the half grid still outside the
     # asymptotic range there (true errors up to ~3.5× |I_h − I_2h|), hence the factor 3.
@@ -195,8 +227,8 @@ def solve(lam, pe, *, c0=0.5, species="small", grid: Grid | None = None, return_
         :class:`Solution`; arrays carry the broadcast shape of (lam, pe, c0) in front.
     """
     grid = Grid() if grid is None else grid
-    lam_, pe_, c0_ = _prepare(lam, pe, c0, species, grid)
     output = "field" if return_field else "deposit"
+    lam_, pe_, c0_ = _prepare(lam, pe, c0, species, grid, output)
     intensity, status, weights, deposit, field = _batched(lam_, pe_, c0_, grid=grid, output=output)
     if warn:
         _warn_if_unresolved(lam, pe, c0, species, grid, intensity, status, tolerance)

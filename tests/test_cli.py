@@ -129,11 +129,11 @@ def test_solve_png_written_and_not_overwritten(capsys, tmp_path):
 
 BAD_INPUTS = [
     # (arguments, exit code, words the one-line message must contain)
-    (["solve", "--d-s", "abc", "--d-l", "2", "--v-r", "1", "--L", "1"], 2, ["--d-s", "abc"]),
-    (["solve", "--d-s", "1in", "--d-l", "2", "--v-r", "1", "--L", "1"], 2,
+    (["solve", "--d-s", "abc", "--d-l", "2", "--v-r", "1", "--L", "1"], 1, ["--d-s", "abc"]),
+    (["solve", "--d-s", "1in", "--d-l", "2", "--v-r", "1", "--L", "1"], 1,
      ["unknown unit", "'in'"]),
-    (["solve", "--d-s", "1", "--d-l", "2", "--v-r", "-1", "--L", "1"], 2, ["--v-r", "> 0"]),
-    (["solve", "--d-s", "1", "--d-l", "2", "--v-r", "1", "--L", "0"], 2, ["--L", "> 0"]),
+    (["solve", "--d-s", "1", "--d-l", "2", "--v-r", "-1", "--L", "1"], 1, ["--v-r", "> 0"]),
+    (["solve", "--d-s", "1", "--d-l", "2", "--v-r", "1", "--L", "0"], 1, ["--L", "> 0"]),
     (["solve", "--d-s", "2", "--d-l", "1", "--v-r", "1", "--L", "1"], 1, ["d_l", "d_s"]),
     (["solve", "--d-s", "1", "--d-l", "2", "--L", "1"], 2, ["--q", "--v-r"]),
     (["solve", "--d-s", "1", "--d-l", "2", "--v-r", "1", "--q", "1e-3", "--L", "1"], 2,
@@ -148,7 +148,7 @@ BAD_INPUTS = [
     (["solve", "--lam", "nan", "--pe", "3"], 1, ["lam", "finite"]),
     (["solve", "--lam", "1", "--pe", "3", "--c0", "1.5"], 1, ["c0", "1.5"]),
     (["solve", "--lam", "1", "--pe", "3", "--num-x", "0"], 1, ["num_x", "0"]),
-    (["solve", "--lam", "1", "--pe", "3", "--num-z", "x"], 2, ["--num-z"]),
+    (["solve", "--lam", "1", "--pe", "3", "--num-z", "x"], 1, ["--num-z"]),
     (["solve", "--d-s", "1", "--d-l", "2", "--v-r", "1", "--L", "1", "--constants", "C_X=1"], 1,
      ["C_X"]),
     (["solve", "--d-s", "1", "--d-l", "2", "--v-r", "1", "--L", "1", "--constants", "C_S=-1"],
@@ -371,7 +371,7 @@ def test_phase_scene_contour_points_are_on_the_level(capsys, tmp_path):
 
 PHASE_BAD = [
     (["phase", "--y", "L:0.1:1"], 2, ["x axis"]),
-    (["phase", "--x", "v_r:1", "--y", "L:0.1:1"], 2, ["NAME:MIN:MAX"]),
+    (["phase", "--x", "v_r:1", "--y", "L:0.1:1"], 1, ["NAME:MIN:MAX"]),
     (["phase", "--x", "speed:1:2", "--y", "L:0.1:1", "--d-s", "1", "--d-l", "2"], 1,
      ["axis name", "speed"]),
     (["phase", "--x", "v_r:2:1", "--y", "L:0.1:1", "--d-s", "1", "--d-l", "2"], 1,
@@ -494,12 +494,13 @@ def test_phase_help_scene_example_means_what_it_says(tmp_path):
     import textwrap
 
     from segjax._cli.main import build_parser
-    from segjax._cli.phase import _SCENE_EXAMPLE, _settings
+    from segjax._cli.phase import _SCENE_EXAMPLE, _axis_values, _settings
 
     scene = tmp_path / "scene.toml"
     scene.write_text(textwrap.dedent(_SCENE_EXAMPLE))
     settings = _settings(build_parser().parse_args(["phase", str(scene)]))
     (x_name, x), (y_name, y) = settings["axes"]
+    x, y = _axis_values(*x), _axis_values(*y)
     assert (x_name, y_name) == ("v_r", "L")
     np.testing.assert_allclose(x, np.geomspace(1e-4, 0.1, 24), rtol=1e-14)
     np.testing.assert_allclose(y, np.geomspace(0.1, 30.0, 24), rtol=1e-14)

@@ -15,6 +15,7 @@ import sys
 import time
 from pathlib import Path
 
+from .._units import integer
 from .common import EXIT_OK, CommandError
 
 
@@ -29,7 +30,7 @@ def add_bench_parser(commands):
     bench.add_argument("--list", action="store_true", help="list the benchmark scripts")
     bench.add_argument("--dir", help="benchmark folder (default: the repository's benchmarks/)")
     bench.add_argument("--quick", action="store_true", help="one small grid only")
-    bench.add_argument("--batch", type=int, default=256, help="batch size (default 256)")
+    bench.add_argument("--batch", type=integer, default=256, help="batch size (default 256)")
     bench.set_defaults(handler=run_bench)
 
 

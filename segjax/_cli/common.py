@@ -11,6 +11,8 @@ import math
 import sys
 from pathlib import Path
 
+from .._units import integer
+
 EXIT_OK, EXIT_INVALID, EXIT_USAGE = 0, 1, 2
 INVERSE_E = math.exp(-1.0)
 """I_d = 1/e, the paper's boundary between mixed and segregated heaps."""
@@ -31,8 +33,8 @@ def note(line):
 
 def add_grid_options(parser):
     group = parser.add_argument_group("discretisation")
-    group.add_argument("--num-x", type=int, metavar="N", help="x steps (default: Grid())")
-    group.add_argument("--num-z", type=int, metavar="N", help="z intervals (default: Grid())")
+    group.add_argument("--num-x", type=integer, metavar="N", help="x steps (default: Grid())")
+    group.add_argument("--num-z", type=integer, metavar="N", help="z intervals (default: Grid())")
     group.add_argument("--accurate", action="store_true", help="use Grid.accurate()")
     group.add_argument("--dtype", choices=("float64", "float32"), default="float64")
     group.add_argument("--no-safeguard", action="store_true",
@@ -62,53 +64,98 @@ def add_constants_option(parser, help=None):
     )
 
 
+FIT_REPORT_MARKS = {"fit", "observation_sets", "identifiability"}
+"""Keys that make a JSON file a fit report (``segjax.fitting``): its other keys are the
+report's, and only its 'constants' are read."""
+FIT_ENTRY_KEYS = {"value", "standard_error", "fixed", "paper"}
+
+
+def load_json(path, what):
+    """JSON from ``path``; duplicate keys and invalid JSON are errors naming the file."""
+
+    def no_duplicates(pairs):
+        keys = [key for key, _ in pairs]
+        for key in keys:
+            if keys.count(key) > 1:
+                raise CommandError(f"{what}: {path}: the key {key!r} appears twice")
+        return dict(pairs)
+
+    try:
+        return json.loads(Path(path).read_text(encoding="utf-8"), object_pairs_hook=no_duplicates)
+    except UnicodeDecodeError:
+        raise CommandError(f"{what}: {path}: not a UTF-8 text file") from None
+    except json.JSONDecodeError as error:
+        raise CommandError(f"{what}: {path}: not valid JSON ({error})") from None
+
+
 def constants_from(spec):
-    """``ScalingConstants`` from a --constants SPEC (NAME=VALUE list or JSON file)."""
+    """``ScalingConstants`` from a --constants SPEC (NAME=VALUE list or JSON file).
+
+    Every key is checked: a name that is not a constant (``"C_s"`` for ``"C_S"``) is an error
+    naming it and the known ones, never dropped for the paper's value.
+    """
     import segjax
+
+    from .._units import UnitError, parse_number
 
     if spec is None:
         return segjax.PAPER_CONSTANTS
+    known = ", ".join(segjax.CONSTANT_NAMES)
     path = Path(spec)
-    if path.suffix == ".json" or path.is_file():
-        try:
-            data = json.loads(path.read_text(encoding="utf-8"))
-        except json.JSONDecodeError as error:
-            raise CommandError(f"--constants: {spec}: not valid JSON ({error})") from None
-        data = data.get("constants", data) if isinstance(data, dict) else data
+    if path.suffix.lower() == ".json" or path.is_file():
+        data = load_json(path, "--constants")
         if not isinstance(data, dict):
             raise CommandError(f"--constants: {spec}: expected an object of constants")
-        items = {k: (v.get("value") if isinstance(v, dict) else v)  # a fit report's entry
-                 for k, v in data.items() if k in segjax.CONSTANT_NAMES}
+        report = "constants" in data and bool(FIT_REPORT_MARKS & set(data))
+        if "constants" in data:  # a fit report, or {"constants": {...}}
+            unknown = [] if report else sorted(set(data) - {"constants"})
+            data = data["constants"]
+            if not isinstance(data, dict):
+                raise CommandError(f"--constants: {spec}: 'constants' must be an object")
+            if unknown:
+                raise CommandError(f"--constants: {spec}: unknown key {unknown[0]!r} beside "
+                                   "'constants' (a fit report's keys, or 'constants' alone)")
+        items = {}
+        for name, value in data.items():
+            if isinstance(value, dict):  # a fit report's entry {"value": ..., ...}
+                extra = [] if report else sorted(set(value) - FIT_ENTRY_KEYS)
+                if "value" not in value or extra:
+                    raise CommandError(f"--constants: {spec}: {name}: an entry needs 'value' "
+                                       f"(and may hold {', '.join(sorted(FIT_ENTRY_KEYS))}); "
+                                       f"got keys {sorted(value)}")
+                value = value["value"]
+            items[name] = value
         if not items:
-            raise CommandError(
-                f"--constants: {spec}: none of {', '.join(segjax.CONSTANT_NAMES)} found")
+            raise CommandError(f"--constants: {spec}: no constants ({known}) found")
     else:
         items = {}
         for part in filter(None, (p.strip() for p in spec.split(","))):
             name, equals, value = part.partition("=")
             if not equals:
                 raise CommandError(f"--constants: {part!r} is not NAME=VALUE")
+            if name.strip() in items:
+                raise CommandError(f"--constants: {name.strip()} is given twice")
             items[name.strip()] = value
     values = {}
     for name, value in items.items():
         if name not in segjax.CONSTANT_NAMES:
-            raise CommandError(f"--constants: unknown constant {name!r} "
-                               f"(known: {', '.join(segjax.CONSTANT_NAMES)})")
+            raise CommandError(f"--constants: unknown constant {name!r} (known: {known})")
         try:
-            values[name] = float(value)
-        except (TypeError, ValueError):
+            values[name] = parse_number(value)
+        except UnitError:
             raise CommandError(f"--constants: {name} = {value!r} is not a number") from None
-        if not (math.isfinite(values[name]) and values[name] > 0):
+        if not values[name] > 0:
             raise CommandError(f"--constants: {name} must be a finite number > 0; "
                                f"got {values[name]!r}")
     return segjax.PAPER_CONSTANTS._replace(**values)
 
 
-def check_output(path, overwrite):
-    """``path`` as a Path, refused if it exists (without ``overwrite``) or has no folder."""
-    path = Path(path)
-    if path.exists() and not overwrite:
-        raise CommandError(f"{path} exists; pass --overwrite to replace it")
-    if not path.parent.is_dir():
-        raise CommandError(f"folder {path.parent} does not exist (for {path})")
+def check_output(path, overwrite, *, formats=None, default_suffix=None, option="output"):
+    """The path that will really be written for ``path`` (suffix included), checked before
+    any work: refused if it exists (without ``overwrite``), is a folder or a device, has no
+    folder, or is not one of ``formats`` (``segjax._atomic.output_path``)."""
+    from .._atomic import check_free, output_path
+
+    path = output_path(path, formats=formats, default_suffix=default_suffix, option=option)
+    check_free([path], overwrite)
     return path

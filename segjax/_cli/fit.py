@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from .._units import UnitError, integer, parse_number
 from .common import (
     CommandError,
     add_constants_option,
@@ -44,11 +45,11 @@ def add_fit_parser(commands):
     add_constants_option(fit, "initial guess of the constants (default: the paper's): "
                               "'C_S=0.3,beta_D=1.4' or a JSON file")
     fit.add_argument("--optimizer", choices=("lbfgs", "adam"), default="lbfgs")
-    fit.add_argument("--max-steps", type=int, default=200, metavar="N",
+    fit.add_argument("--max-steps", type=integer, default=200, metavar="N",
                      help="most optimizer steps (200)")
-    fit.add_argument("--restarts", type=int, default=0, metavar="N",
+    fit.add_argument("--restarts", type=integer, default=0, metavar="N",
                      help="extra random starts around the initial guess (0)")
-    fit.add_argument("--seed", type=int, default=0, help="seed of the restarts (0)")
+    fit.add_argument("--seed", type=integer, default=0, help="seed of the restarts (0)")
     add_grid_options(fit)
     fit.add_argument("--overwrite", action="store_true", help="replace an existing report")
     fit.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -66,8 +67,8 @@ def _fixed(specs):
             fixed[name] = None
             continue
         try:
-            fixed[name] = float(value)
-        except ValueError:
+            fixed[name] = parse_number(value)
+        except UnitError:
             raise CommandError(f"--fix {spec}: {value!r} is not a number") from None
     return fixed
 
@@ -79,7 +80,17 @@ def run_fit(args):
     out_dir = Path(args.out)
     if out_dir.exists() and not out_dir.is_dir():
         raise ValueError(f"--out {out_dir} exists and is not a folder")
-    check_writable(report_paths(out_dir, args.name), args.overwrite)  # before any work
+    try:
+        paths = report_paths(out_dir, args.name)
+    except ValueError as error:
+        raise CommandError(f"--name: {error}") from None
+    for data in map(Path, args.paths):  # a report among the data would be read as data
+        if data.is_dir() and (out_dir.resolve() == data.resolve()
+                              or data.resolve() in out_dir.resolve().parents):
+            raise CommandError(f"--out {out_dir} is inside the data folder {data}: the next "
+                               "fit of that folder would read the report as data; choose "
+                               "another --out")
+    check_writable(paths, args.overwrite)  # before any work
     sets = fitting.load_observations(*args.paths)
     print(f"{len(sets)} observation sets: "
           + ", ".join(f"{s.name} ({s.kind}, {s.num_points})" for s in sets))

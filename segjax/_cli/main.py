@@ -33,12 +33,24 @@ from .common import (
     note,
 )
 
+_BAD_VALUE = re.compile(r"^argument (?!COMMAND)[^:]+: (invalid choice|invalid \w+ value)")
+
 
 class _Parser(argparse.ArgumentParser):
-    """argparse with errors raised (one line, our format) instead of usage + exit."""
+    """argparse with errors raised (one line, our format) instead of usage + exit.
+
+    A value that does not parse (``--d-s abc``, ``--num-x 3.7``, ``--dtype float16``) is a bad
+    value, exit code 1 like every other invalid value; an unknown option or a missing
+    argument is a malformed command line, exit code 2.
+    """
 
     def error(self, message):
-        raise UsageError(f"{message} (see '{self.prog} --help')")
+        from .._units import BAD_VALUES
+
+        text = f"{message} (see '{self.prog} --help')"
+        if _BAD_VALUE.match(message) or any(message.endswith(f": {m}") for m in BAD_VALUES):
+            raise CommandError(text)
+        raise UsageError(text)
 
 
 # -- segjax paper -----------------------------------------------------------------------------
@@ -134,6 +146,9 @@ def main(argv=None) -> int:
     except UsageError as error:
         print(f"segjax: error: {_one_line(error)}", file=sys.stderr)
         return EXIT_USAGE
+    except CommandError as error:
+        print(f"segjax: error: {_one_line(error)}", file=sys.stderr)
+        return EXIT_INVALID
     except SystemExit as exit_:  # --help and --version
         return exit_.code if isinstance(exit_.code, int) else EXIT_OK
     if os.environ.get("SEGJAX_CPU_DEFAULTS", "1") != "0" and not _backends_initialized():
@@ -154,7 +169,14 @@ def main(argv=None) -> int:
         print(f"segjax: error: {message}", file=sys.stderr)
         return EXIT_INVALID
     except KeyboardInterrupt:
-        print("segjax: interrupted", file=sys.stderr)
+        # Every write is atomic (segjax._atomic): the temporary files are gone by now, and no
+        # final file was touched. A compiled computation may still run in the background:
+        # from the shell (argv None), leave at once instead of waiting for it at exit.
+        print("segjax: interrupted (files already complete are kept; none is left partial)",
+              file=sys.stderr, flush=True)
+        if argv is None:
+            sys.stdout.flush()
+            os._exit(130)
         return 130
     except Exception as error:
         if args.traceback:

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._units import parse_quantity, quantity
+from .._units import UnitError, number, parse_integer, parse_quantity, quantity
 from .common import (
     CommandError,
     UsageError,
@@ -60,6 +60,11 @@ FIXED = {  # scene key / option dest → (phase_map keyword, kind, unit)
 }
 DEFAULT_NUM = 24
 SCENE_TABLES = {"x", "y", "fixed", "contour", "output", "grid", "c0", "constants"}
+SCENE_KEYS = {  # the keys each table of a scene may hold
+    "x": {"name", "min", "max", "num", "scale"}, "y": {"name", "min", "max", "num", "scale"},
+    "contour": {"levels", "along"}, "output": {"png", "csv"},
+    "grid": {"num_x", "num_z", "dtype", "accurate", "safeguard"},
+}
 
 
 _SCENE_EXAMPLE = """\
@@ -118,8 +123,8 @@ def add_phase_parser(commands):
         metavar = unit.upper().replace("^", "") or "X"
         fixed.add_argument(flag, dest=dest, type=quantity(kind, unit, positive=dest != "alpha"),
                            metavar=metavar, help=f"{dest}{', ' + unit if unit else ''}")
-    phase.add_argument("--c0", type=float, help="feed fraction of small particles (0.5)")
-    phase.add_argument("--level", type=float, action="append", metavar="I_D",
+    phase.add_argument("--c0", type=number, help="feed fraction of small particles (0.5)")
+    phase.add_argument("--level", type=number, action="append", metavar="I_D",
                        help="draw the contour I_d = I_D, refined by root finds (repeatable; "
                             "1/e = 0.3679 separates mixed from segregated)")
     phase.add_argument("--along", choices=("x", "y"), help="axis the root finds move along (x)")
@@ -146,6 +151,19 @@ def _scene(path):
     if unknown:
         raise CommandError(f"{path}: unknown entry {unknown[0]!r} (known: "
                            f"{', '.join(sorted(SCENE_TABLES))})")
+    for table, known in SCENE_KEYS.items():
+        if table not in scene:
+            continue
+        if not isinstance(scene[table], dict):
+            raise CommandError(f"{path}: [{table}] must be a table ([{table}] then key = "
+                               "value lines)")
+        unknown = sorted(set(scene[table]) - known)
+        if unknown:
+            raise CommandError(f"{path} [{table}]: unknown key {unknown[0]!r} (known: "
+                               f"{', '.join(sorted(known))})")
+    for table in ("fixed", "constants"):
+        if table in scene and not isinstance(scene[table], dict):
+            raise CommandError(f"{path}: [{table}] must be a table of NAME = value")
     return scene
 
 
@@ -163,7 +181,7 @@ def _value(where, key, value, kind, unit):
 def _axis_from_text(text):
     parts = text.split(":")
     if len(parts) < 3 or len(parts) > 5:
-        raise UsageError(f"axis {text!r} is not NAME:MIN:MAX[:NUM[:log|lin]]")
+        raise CommandError(f"axis {text!r} is not NAME:MIN:MAX[:NUM[:log|lin]]")
     spec = {"name": parts[0], "min": parts[1], "max": parts[2]}
     if len(parts) > 3:
         spec["num"] = parts[3]
@@ -173,7 +191,7 @@ def _axis_from_text(text):
 
 
 def _axis(spec, where):
-    """(name, values in SI) of an axis spec {name, min, max, num, scale}."""
+    """(name, (min, max, num, scale) in SI) of an axis spec {name, min, max, num, scale}."""
     if not isinstance(spec, dict):
         raise CommandError(f"{where}: expected a table with name, min, max")
     unknown = sorted(set(spec) - {"name", "min", "max", "num", "scale"})
@@ -191,8 +209,8 @@ def _axis(spec, where):
     low = _value(where, "min", spec["min"], kind, unit)
     high = _value(where, "max", spec["max"], kind, unit)
     try:
-        num = int(spec.get("num", DEFAULT_NUM))
-    except (TypeError, ValueError):
+        num = parse_integer(spec.get("num", DEFAULT_NUM))
+    except UnitError:
         raise CommandError(f"{where}: num must be an integer >= 2; got {spec['num']!r}") from None
     if num < 2:
         raise CommandError(f"{where}: num must be an integer >= 2; got {num}")
@@ -204,8 +222,11 @@ def _axis(spec, where):
         raise CommandError(f"{where}: scale must be 'log' or 'lin'; got {scale!r}")
     if scale == "log" and low <= 0:
         raise CommandError(f"{where}: a log axis needs min > 0; got {spec['min']!r}")
-    values = np.geomspace(low, high, num) if scale == "log" else np.linspace(low, high, num)
-    return name, values
+    return name, (low, high, num, scale)
+
+
+def _axis_values(low, high, num, scale):
+    return np.geomspace(low, high, num) if scale == "log" else np.linspace(low, high, num)
 
 
 def _settings(args):
@@ -226,7 +247,7 @@ def _settings(args):
     table = scene.get("fixed", {})
     for key, value in table.items():
         if key not in FIXED:
-            raise UsageError(f"{where} [fixed]: unknown parameter {key!r} (known: "
+            raise CommandError(f"{where} [fixed]: unknown parameter {key!r} (known: "
                              f"{', '.join(FIXED)})")
         keyword, kind, unit = FIXED[key]
         fixed[keyword] = _value(f"{where} [fixed]", key, value, kind, unit)
@@ -237,18 +258,53 @@ def _settings(args):
     levels = args.level if args.level else contour.get("levels", [])
     if not isinstance(levels, list):
         levels = [levels]
+    levels = [_scene_number(f"{where} [contour]", "levels", v) for v in levels]
     output = scene.get("output", {})
-    grid = scene.get("grid", {})
-    for key in ("num_x", "num_z"):
-        if getattr(args, key) is None and key in grid:
-            setattr(args, key, grid[key])
-    c0 = args.c0 if args.c0 is not None else scene.get("c0", 0.5)
+    for key in ("png", "csv"):
+        if key in output and not isinstance(output[key], str):
+            raise CommandError(f"{where} [output]: {key} must be a file name (a string); "
+                               f"got {output[key]!r}")
+    _grid_from_scene(args, scene.get("grid", {}), f"{where} [grid]")
+    c0 = args.c0 if args.c0 is not None else _scene_number(where, "c0", scene.get("c0", 0.5))
+    along = args.along or contour.get("along", "x")
+    if along not in ("x", "y"):
+        raise CommandError(f"{where} [contour]: along must be 'x' or 'y'; got {along!r}")
     return dict(
-        axes=axes, fixed=fixed, levels=[float(v) for v in levels],
-        along=args.along or contour.get("along", "x"),
+        axes=axes, fixed=fixed, levels=levels,
+        along=along,
         png=args.png or output.get("png"), csv=args.csv or output.get("csv"), c0=c0,
         constants=args.constants or _constants_text(scene.get("constants")),
     )
+
+
+def _scene_number(where, key, value):
+    try:
+        return float(parse_quantity(value, "number"))
+    except UnitError as error:
+        raise CommandError(f"{where}: {key}: {error}") from None
+
+
+def _grid_from_scene(args, table, where):
+    """[grid] keys onto the grid options (an option given on the command line wins)."""
+    for key in ("num_x", "num_z"):
+        if key in table and getattr(args, key) is None:
+            try:
+                setattr(args, key, parse_integer(table[key]))
+            except UnitError as error:
+                raise CommandError(f"{where}: {key}: {error}") from None
+    for key in ("accurate", "safeguard"):
+        if key in table and not isinstance(table[key], bool):
+            raise CommandError(f"{where}: {key} must be true or false; got {table[key]!r}")
+    if table.get("accurate"):
+        args.accurate = True
+    if table.get("safeguard") is False:
+        args.no_safeguard = True
+    if "dtype" in table:
+        if table["dtype"] not in ("float64", "float32"):
+            raise CommandError(f"{where}: dtype must be 'float64' or 'float32'; got "
+                               f"{table['dtype']!r}")
+        if args.dtype == "float64":  # the option's default: the scene decides
+            args.dtype = table["dtype"]
 
 
 def _constants_text(table):
@@ -262,24 +318,41 @@ def _constants_text(table):
 # -- running ----------------------------------------------------------------------------------
 def run_phase(args):
     from .. import _contour, _phase
+    from .._atomic import Staged, check_free
+    from .._limits import check_map
 
     settings = _settings(args)
-    outputs = {k: check_output(settings[k], args.overwrite) if settings[k] else None
-               for k in ("png", "csv")}
-    (x_name, x), (y_name, y) = settings["axes"]
+    outputs = {  # the paths really written, checked before any work
+        "png": settings["png"] and check_output(settings["png"], args.overwrite,
+                                                formats=(".png",), default_suffix=".png",
+                                                option="--png"),
+        "csv": settings["csv"] and check_output(settings["csv"], args.overwrite,
+                                                option="--csv"),
+    }
+    written = [path for path in outputs.values() if path]
+    if len(set(written)) < len(written):
+        raise CommandError(f"--png and --csv name the same file {written[0]}")
+    check_free(written, args.overwrite)
+    (x_name, x_axis), (y_name, y_axis) = settings["axes"]
     grid = grid_from(args)
+    check_map(x_axis[2] * y_axis[2], _phase.DEFAULT_CHUNK_SIZE, grid.num_x, grid.num_z)
+    x, y = _axis_values(*x_axis), _axis_values(*y_axis)
     constants = constants_from(settings["constants"])
     result = _phase.phase_map(x_name, x, y_name, y, **settings["fixed"], constants=constants,
                               c0=settings["c0"], grid=grid, progress=not args.no_progress)
     contours = [_contour.intensity_contour(result, level, along=settings["along"])
                 for level in settings["levels"]]
     print(_summary(result, contours))
-    if outputs["csv"] is not None:
-        _write_csv(outputs["csv"], result, contours)
-        print(f"written: {outputs['csv']}")
-    if outputs["png"] is not None:
-        _write_png(outputs["png"], result, contours)
-        print(f"written: {outputs['png']}")
+    # Both files are complete in temporary files before either is renamed into place.
+    with Staged(args.overwrite) as stage:
+        if outputs["csv"]:
+            _write_csv(stage.path(outputs["csv"]), result, contours)
+        if outputs["png"]:
+            _write_png(stage.path(outputs["png"]), result, contours)
+        if written:
+            stage.commit()
+    for path in written:
+        print(f"written: {path}")
     return 0
 
 
@@ -358,5 +431,7 @@ def _write_png(path: Path, result, contours):
     ax.set_ylabel(y_label)
     if contours:
         ax.legend(loc="best", fontsize=8)
-    figure.savefig(path, dpi=120)
-    plt.close(figure)
+    try:
+        figure.savefig(path, format="png", dpi=120)
+    finally:
+        plt.close(figure)

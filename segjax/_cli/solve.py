@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import json
 
-from .._units import quantity
+from .._units import number, quantity
 from .common import (
     EXIT_OK,
     INVERSE_E,
@@ -44,7 +44,7 @@ def add_condition_options(parser):
                        metavar="DEG", help="heap angle α, degrees (default 24)")
     group.add_argument("--rho", type=quantity("density", "kg/m^3"), default=2500.0,
                        metavar="KG/M3", help="particle density for --m-dot, kg/m³ (2500)")
-    group.add_argument("--solid-fraction", type=float, metavar="F",
+    group.add_argument("--solid-fraction", type=number, metavar="F",
                        help="solid volume fraction of the bed for --m-dot (e.g. 0.6)")
     group.add_argument("--gap", type=quantity("length", "mm"), metavar="MM",
                        help="gap thickness T of the bin for --m-dot, mm")
@@ -78,9 +78,9 @@ def add_solve_parser(commands):
         epilog="Example: segjax solve --d-s 1 --d-l 2 --v-r 1.8 --L 0.5")
     add_condition_options(solve)
     direct = solve.add_argument_group("dimensionless condition")
-    direct.add_argument("--lam", type=float, metavar="X", help="segregation number Λ")
-    direct.add_argument("--pe", type=float, metavar="X", help="Péclet number Pe")
-    solve.add_argument("--c0", type=float, default=0.5,
+    direct.add_argument("--lam", type=number, metavar="X", help="segregation number Λ")
+    direct.add_argument("--pe", type=number, metavar="X", help="Péclet number Pe")
+    solve.add_argument("--c0", type=number, default=0.5,
                        help="feed fraction of small particles (default 0.5)")
     add_constants_option(solve)
     add_grid_options(solve)
@@ -96,7 +96,8 @@ def run_solve(args):
     import segjax
 
     grid = grid_from(args)
-    png = None if args.png is None else check_output(args.png, args.overwrite)  # before work
+    png = None if args.png is None else check_output(  # before any work: the path written
+        args.png, args.overwrite, formats=(".png",), default_suffix=".png", option="--png")
     direct = args.lam is not None or args.pe is not None
     physical = any(getattr(args, name) is not None
                    for name in ("d_s", "d_l", "q", "v_r", "m_dot", "L"))
@@ -128,10 +129,14 @@ def run_solve(args):
     result.update(
         c0=args.c0, intensity=float(solution.intensity),
         resolved=bool(np.asarray(solution.status.resolved)),
-        grid={"num_x": grid.num_x, "num_z": grid.num_z, "dtype": grid.dtype},
+        grid={"num_x": grid.num_x, "num_z": grid.num_z,
+              "dtype": str(np.asarray(solution.intensity).dtype)},  # the dtype computed in
+        status={"cell_peclet": float(solution.status.cell_peclet),
+                "fallback_steps": int(solution.status.fallback_steps),
+                "converged": bool(solution.status.converged)},
     )
     if png is not None:
-        _write_field_png(png, solution, result)
+        _write_field_png(png, solution, result, overwrite=args.overwrite)
         result["png"] = str(png)
     if args.json:
         print(json.dumps(result, indent=2))
@@ -166,20 +171,34 @@ def _format_solve(r) -> str:
         row("I_d", f"{r['intensity']:.6f}", f"intensity of segregation, c0 = {r['c0']:g}: "
             f"{state} (threshold 1/e)"),
         row("grid", f"{r['grid']['num_x']} × {r['grid']['num_z']}", r["grid"]["dtype"]
-            + ("" if r["resolved"] else ", not resolved: see the warning above")),
+            + ("" if r["resolved"] else ", NOT resolved: " + _why_unresolved(r["status"]))),
     ]
     if "png" in r:
         lines.append(f"field and deposit written to {r['png']}")
     return "\n".join(lines)
 
 
-def _write_field_png(path, solution, result):
+def _why_unresolved(status) -> str:
+    reasons = []
+    if status["cell_peclet"] > 2:
+        reasons.append(f"cell Péclet {status['cell_peclet']:.3g} > 2 (num_z too small)")
+    if status["fallback_steps"]:
+        reasons.append(f"{status['fallback_steps']} backward-Euler fallback steps (num_x too "
+                       "small for the front)")
+    if not status["converged"]:
+        reasons.append("Newton did not converge")
+    return "; ".join(reasons) + "; a finer grid (--accurate, --num-x, --num-z) resolves it"
+
+
+def _write_field_png(path, solution, result, *, overwrite=False):
     """Field c(x, z) and deposit c(x, −1), the layout of the paper's Fig. 7 (c–f)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
+
+    from .._atomic import save_figure
 
     x, z = np.asarray(solution.x), np.asarray(solution.z)
     field = np.asarray(solution.field)
@@ -194,5 +213,7 @@ def _write_field_png(path, solution, result):
     bottom.set_ylim(-0.02, 1.02)
     bottom.set_xlabel("$x/L$")
     bottom.set_ylabel("$c_s(x, z=-\\delta)$")
-    figure.savefig(path, dpi=120)
-    plt.close(figure)
+    try:
+        save_figure(figure, path, overwrite=overwrite, dpi=120)
+    finally:
+        plt.close(figure)

@@ -16,6 +16,7 @@ the line and the problem.
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +29,7 @@ from .._kinematics import (
 from ._files import (
     DataFormatError,
     check_rows,
+    is_fit_report,
     line_of,
     parse_csv,
     parse_field,
@@ -253,7 +255,19 @@ def load_observations(*paths) -> list[ObservationSet]:
     for path in paths:
         path = Path(path)
         if path.is_dir():
-            sidecars = sorted(path.rglob("*.json"))
+            for other in sorted(path.rglob("*")):
+                if other.suffix.lower() in (".json", ".csv") and other.suffix not in (".json",
+                                                                                      ".csv"):
+                    raise DataFormatError(other, 1, f"the suffix {other.suffix!r} is not read: "
+                                          "observation files end in lower-case .json and .csv "
+                                          "(rename it)")
+            sidecars = []
+            for sidecar in sorted(path.rglob("*.json")):
+                if is_fit_report(sidecar):  # a report written among the data: not data
+                    warnings.warn(f"{sidecar}: a fit report, not an observation sidecar; "
+                                  "skipped (keep reports out of data folders)", stacklevel=2)
+                else:
+                    sidecars.append(sidecar)
             orphans = sorted(p for p in path.rglob("*.csv") if not p.with_suffix(".json").exists())
             if orphans:
                 load_observation_set(orphans[0])  # raises: names the missing sidecar
@@ -263,6 +277,12 @@ def load_observations(*paths) -> list[ObservationSet]:
         elif path.suffix in (".csv", ".json") and (path.exists()
                                                    or path.with_suffix(".json").exists()):
             sets.append(load_observation_set(path))
+        elif path.suffix.lower() in (".csv", ".json") and path.exists():
+            raise DataFormatError(path, 1, f"the suffix {path.suffix!r} is not read: observation "
+                                  "files end in lower-case .json and .csv (rename it)")
+        elif path.exists():
+            raise DataFormatError(path, 1, "not an observation file (name.csv or name.json) or "
+                                  "a folder of them")
         else:
             raise DataFormatError(path, 1, "no such observation file or folder")
     names = [s.name for s in sets]

@@ -9,12 +9,11 @@ semicolon, tab or spaces; blank lines skipped) and keeps each row's line number;
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 import numpy as np
 
-from ._units import UnitError
+from .._units import UnitError, parse_number
 
 SIDECAR_KEYS = {"kind", "conditions", "sweep", "x_unit", "value_unit", "value", "uncertainty",
                 "species", "c0", "synthetic", "source", "note", "generator"}
@@ -37,15 +36,64 @@ def line_of(text: str, token: str) -> int:
     return 1
 
 
-def read_sidecar(path: Path):
+STRING_KEYS = ("kind", "sweep", "x_unit", "value_unit", "species", "source", "note")
+"""Sidecar keys whose value must be a JSON string."""
+
+
+def read_text(path: Path, what: str, encoding="utf-8") -> str:
+    """The text of ``path``; unreadable or non-UTF-8 bytes are an error at their line."""
     try:
-        text = path.read_text(encoding="utf-8")
+        data = path.read_bytes()
     except OSError as error:
-        raise DataFormatError(path, 1, f"cannot read the sidecar ({error.strerror})") from error
+        raise DataFormatError(path, 1, f"cannot read the {what} "
+                              f"({error.strerror or error})") from error
     try:
-        meta = json.loads(text)
+        return data.decode(encoding)
+    except UnicodeDecodeError as error:
+        line = data[:error.start].count(b"\n") + 1
+        raise DataFormatError(path, line, f"byte {data[error.start]:#04x} is not UTF-8 text: "
+                              "save the file as UTF-8") from None
+
+
+def _json_object(path, text):
+    """``json.loads`` that refuses duplicate keys and NaN/Infinity, at their line."""
+
+    def pairs(items):
+        seen = set()
+        for key, _ in items:
+            if key in seen:
+                raise DataFormatError(path, _line_of_second(text, key),
+                                      f"the key {key!r} appears twice")
+            seen.add(key)
+        return dict(items)
+
+    def constant(name):
+        raise DataFormatError(path, line_of_bare(text, name),
+                              f"{name} is not a number that JSON allows (give a finite one)")
+
+    try:
+        return json.loads(text, object_pairs_hook=pairs, parse_constant=constant)
     except json.JSONDecodeError as error:
         raise DataFormatError(path, error.lineno, f"not valid JSON: {error.msg}") from error
+    except RecursionError:
+        raise DataFormatError(path, 1, "not valid JSON: nested too deeply") from None
+
+
+def _line_of_second(text, key):
+    lines = [n for n, line in enumerate(text.splitlines(), 1) if f'"{key}"' in line]
+    return lines[1] if len(lines) > 1 else (lines[0] if lines else 1)
+
+
+def line_of_bare(text, token):
+    for number, line in enumerate(text.splitlines(), start=1):
+        if token in line:
+            return number
+    return 1
+
+
+def read_sidecar(path: Path):
+    text = read_text(path, "sidecar")
+    meta = _json_object(path, text)
     if not isinstance(meta, dict):
         raise DataFormatError(path, 1, "the sidecar must hold a JSON object {...}")
     for key in meta:
@@ -53,15 +101,29 @@ def read_sidecar(path: Path):
             known = ", ".join(sorted(SIDECAR_KEYS))
             raise DataFormatError(path, line_of(text, key),
                                   f"unknown key {key!r} (known: {known})")
+    for key in STRING_KEYS:
+        if key in meta and meta[key] is not None and not isinstance(meta[key], str):
+            raise DataFormatError(path, line_of(text, key),
+                                  f"{key} must be a string; got {meta[key]!r}")
+    if "synthetic" in meta and not isinstance(meta["synthetic"], bool):
+        raise DataFormatError(path, line_of(text, "synthetic"),
+                              f"synthetic must be true or false (no quotes); got "
+                              f"{meta['synthetic']!r}")
     return text, meta
+
+
+def is_fit_report(path: Path) -> bool:
+    """Whether ``path`` is a fit report (``segjax.fitting``'s JSON), not a sidecar."""
+    try:
+        meta = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError, RecursionError):
+        return False
+    return isinstance(meta, dict) and "constants" in meta and "observation_sets" in meta
 
 
 def parse_csv(csv_path: Path):
     """Two columns of numbers per line (comma, semicolon, tab or spaces); blank lines skipped."""
-    try:
-        lines = csv_path.read_text(encoding="utf-8-sig").splitlines()
-    except OSError as error:
-        raise DataFormatError(csv_path, 1, f"cannot read the data ({error.strerror})") from error
+    lines = read_text(csv_path, "data", encoding="utf-8-sig").splitlines()
     rows, numbers = [], []
     for number, line in enumerate(lines, start=1):
         if not line.strip():
@@ -78,12 +140,9 @@ def parse_csv(csv_path: Path):
         pair = []
         for column, field in enumerate(fields, start=1):
             try:
-                value = float(field)
-            except ValueError:
-                raise DataFormatError(csv_path, number,
-                                      f"column {column}: {field!r} is not a number") from None
-            if not math.isfinite(value):
-                raise DataFormatError(csv_path, number, f"column {column}: {field!r} is not finite")
+                value = parse_number(field)
+            except UnitError as error:
+                raise DataFormatError(csv_path, number, f"column {column}: {error}") from None
             pair.append(value)
         rows.append(pair)
         numbers.append(number)

@@ -251,13 +251,14 @@ def fit(observations, *, initial: ScalingConstants | None = None, fixed=None,
                    f"combinations of the constants; undetermined: {directions}. Returned: the "
                    "point of the ridge nearest the initial guess, with infinite standard errors "
                    "along it. Add delta, D or S observations, or hold constants fixed "
-                   "(fixed={'C_delta': 4.10}).")
+                   "(fixed={'C_delta': 4.10}; on the command line --fix C_delta=4.10).")
         if on_ridge == "raise":
             raise ValueError(message)
         warnings.warn(message, IdentifiabilityWarning, stacklevel=2)
     if not converged:
         warnings.warn(f"the fit did not converge in {max_steps} steps (loss "
-                      f"{history['loss'][-1]:.6g}); raise max_steps or try optimizer='lbfgs'",
+                      f"{history['loss'][-1]:.6g}); raise max_steps (--max-steps)"
+                      + ("" if optimizer == "lbfgs" else " or try optimizer='lbfgs'"),
                       RuntimeWarning, stacklevel=2)
     return build_result(theta, free, spec, J, r, ident, layout, problem, history,
                    initial=initial, optimizer=optimizer, gradient=gradient, steps=steps,

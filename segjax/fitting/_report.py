@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .._atomic import Staged, check_free
 from .._constants import CONSTANT_NAMES, PAPER_CONSTANTS
 from ._data import ObservationSet
 from ._identifiability import describe_direction, propagate_uncertainty
@@ -205,17 +206,24 @@ def plot_fit(result, sets: list[ObservationSet], curves: dict | None = None) -> 
 
 
 def report_paths(out_dir, name: str = "fit_report"):
-    """The two files a report writes: ``name.json`` and ``name.png`` in ``out_dir``."""
+    """The two files a report writes: ``name.json`` and ``name.png`` in ``out_dir``.
+
+    Raises:
+        ValueError: ``name`` is not a plain file stem (a path, or a hidden name), which would
+            put the report outside ``out_dir``.
+    """
+    if not isinstance(name, str) or not name or name != Path(name).name or name in (".", "..") \
+            or name.startswith(".") or "/" in name or "\\" in name:
+        raise ValueError(f"the report name must be a plain file stem like 'fit_report' "
+                         f"(no folder, not hidden); got {name!r}")
     out_dir = Path(out_dir)
     return out_dir / f"{name}.json", out_dir / f"{name}.png"
 
 
 def check_writable(paths, overwrite: bool):
-    """Raise ``FileExistsError`` naming the first existing path, unless ``overwrite``."""
-    for path in paths:
-        if Path(path).exists() and not overwrite:
-            raise FileExistsError(f"{path} exists; pass overwrite=True (--overwrite) to "
-                                  "replace it")
+    """Raise ``FileExistsError`` naming the first existing path (or an interrupted earlier
+    write of the same report), unless ``overwrite``."""
+    check_free(paths, overwrite)
 
 
 def write_report(result, sets: list[ObservationSet], out_dir, *, name: str = "fit_report",
@@ -232,10 +240,12 @@ def write_report(result, sets: list[ObservationSet], out_dir, *, name: str = "fi
 
     Raises:
         FileExistsError: when either file exists and ``overwrite`` is False (nothing is
-            written then).
+            written then). The two files are renamed into place only once both are
+            complete (``segjax._atomic.Staged``).
     """
     json_path, png_path = report_paths(out_dir, name)
     check_writable((json_path, png_path), overwrite)
+    json_path.parent.mkdir(parents=True, exist_ok=True)
     curves, cases = model_curves(result, sets, intensity_cases)
     extra = dict(extra or {})
     if intensity_cases:
@@ -245,8 +255,11 @@ def write_report(result, sets: list[ObservationSet], out_dir, *, name: str = "fi
             for name, (value, std) in cases.items()}
     record = report_dict(result, sets, extra)
     figure = plot_fit(result, sets, curves)
-    json_path.parent.mkdir(parents=True, exist_ok=True)
-    json_path.write_text(json.dumps(record, indent=1, ensure_ascii=False) + "\n",
-                         encoding="utf-8")
-    figure.savefig(png_path, dpi=110)
+    # Both files are complete in temporary files before either is renamed into place: a
+    # failure leaves no half report (and no old one damaged).
+    with Staged(overwrite) as stage:
+        stage.path(json_path).write_text(json.dumps(record, indent=1, ensure_ascii=False)
+                                         + "\n", encoding="utf-8")
+        figure.savefig(stage.path(png_path), format="png", dpi=110)
+        stage.commit()
     return json_path, png_path
