@@ -47,9 +47,11 @@ def output_path(path, *, formats=None, default_suffix=None, option="output") -> 
         ValueError: a folder, a non-regular file (a device, a pipe), a missing parent folder,
             or a format that is not one of ``formats``.
     """
-    path = Path(path)
-    if path.name in ("", ".", "..") or str(path).endswith(("/", os.sep)):
-        raise ValueError(f"{option} {str(path)!r} names a folder; give a file name")
+    raw, path = str(path), Path(path)
+    if path.name in ("", ".", "..") or raw.endswith(("/", os.sep)):
+        raise ValueError(f"{option} {raw!r} names a folder; give a file name")
+    if path.is_dir():
+        raise ValueError(f"{option} {raw!r} is a folder; give a file name")
     if default_suffix and not path.suffix:
         path = path.with_name(path.name + default_suffix)
     if formats is not None and path.suffix.lower() not in formats:

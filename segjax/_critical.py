@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import functools
 import math
+import warnings
 from typing import NamedTuple
 
 import jax
@@ -136,6 +137,10 @@ def critical_rise_velocity(d_s, d_l, L, level=1.0 / math.e, *, alpha_deg=DEFAULT
     shape = np.broadcast_shapes(*(np.shape(a) for a in (d_s, d_l, L, level)))
     d_s, d_l, L, level = (np.broadcast_to(np.asarray(a, float), shape).ravel()
                           for a in (d_s, d_l, L, level))
+    if np.any(d_l == d_s):
+        raise ValueError("critical_rise_velocity needs d_l > d_s: with R = d_l/d_s = 1 the "
+                         "grains do not segregate (|S| = C_S d_s ln R = 0, so I_d = 0 at every "
+                         "v_r) and no rise velocity gives I_d = level")
     # Concrete checks and the R > 3 warning happen here, once, outside the compiled loop.
     dimensionless(d_s, d_l, flow_rate_from_rise_velocity(low, L, alpha_deg), L, constants, g)
     theta = ScalingConstants(*(jnp.asarray(c, dtype=float) for c in constants))
@@ -156,6 +161,11 @@ def critical_rise_velocity(d_s, d_l, L, level=1.0 / math.e, *, alpha_deg=DEFAULT
     fa, _, _ = evaluate(a)
     fb, _, _ = evaluate(b)
     bracketed = np.isfinite(fa) & np.isfinite(fb) & ((fa > 0) != (fb > 0))
+    if not np.all(bracketed):
+        warnings.warn(f"I_d does not cross level within the bracket {bracket} m/s at "
+                      f"{int(np.sum(~bracketed))} of {bracketed.size} condition(s): v_r* is NaN "
+                      "there (widen bracket=, or check that the level lies between I_d at "
+                      "its ends)", RuntimeWarning, stacklevel=2)
     s = 0.5 * (a + b)
     root = np.full(d_s.shape, np.nan)  # the last point evaluated, where f was found
     f = np.full(d_s.shape, np.nan)

@@ -84,5 +84,5 @@ def check_map(num_points: int, chunk_size: int, num_x: int, num_z: int) -> None:
     """:func:`check_memory` for a phase map of ``num_points`` points."""
     nbytes = num_points * MAP_BYTES_PER_POINT + solve_bytes(num_x, num_z, chunk_size,
                                                             "intensity")
-    check_memory(f"a phase map of {num_points:.4g} points", nbytes,
+    check_memory(f"a phase map of {num_points:,} points", nbytes,
                  "use fewer points per axis, or split the map into several runs")

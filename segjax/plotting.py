@@ -17,6 +17,7 @@ import numpy as np
 from matplotlib.figure import Figure
 from tqdm.auto import tqdm
 
+from ._atomic import save_figure
 from ._contour import intensity_contour
 from ._controls import axis_label
 from ._grid import Grid
@@ -311,5 +312,5 @@ def write_paper_figures(out_dir, *, quick=False, overwrite=False,
     for name, path in tqdm(list(zip(FIGURE_NAMES, paths, strict=True)), desc="figures",
                            disable=not progress):
         fig = globals()[name](quick=quick)
-        fig.savefig(path, dpi=150)
+        save_figure(fig, path, overwrite=overwrite, dpi=150)  # atomic: never a partial PNG
     return paths

@@ -55,13 +55,16 @@ class _Parser(argparse.ArgumentParser):
 
 # -- segjax paper -----------------------------------------------------------------------------
 def run_paper(args):
-    from .paper import next_free_directory, reproduce_paper
+    from .paper import interrupted_run, next_free_directory, reproduce_paper
 
     requested = Path(args.out)
     target = requested if args.overwrite else next_free_directory(requested)
+    earlier = "an interrupted earlier run" if interrupted_run(requested) else "an earlier run"
     if target != requested:
-        note(f"{requested}/ holds an earlier run; writing to {target}/ instead "
+        note(f"{requested}/ holds {earlier}; writing to {target}/ instead "
              "(pass --overwrite to replace the earlier run)")
+    elif args.overwrite and interrupted_run(requested):
+        note(f"{requested}/ holds an interrupted earlier run; replacing it")
     note(f"reproducing the paper into {target}/" + (" (quick: reduced sizes)" if args.quick
                                                     else ""))
     start = time.perf_counter()

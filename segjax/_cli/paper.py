@@ -21,6 +21,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .._atomic import marker_of, write_text
 from .._constants import PAPER_CONSTANTS, ScalingConstants
 from .._grid import Grid
 from .._kinematics import (
@@ -130,6 +131,11 @@ def evaluate_cases(cases=PAPER_CASES, **options) -> Condition:
     return evaluate_condition(**columns, **options)
 
 
+def interrupted_run(folder) -> bool:
+    """Whether ``folder`` holds a ``segjax paper`` run that did not finish."""
+    return marker_of(Path(folder) / REPORT_NAME).exists()
+
+
 def next_free_directory(path) -> Path:
     """``path`` if it does not exist or is an empty folder, else the first free ``path-N``.
 
@@ -207,6 +213,11 @@ def reproduce_paper(out_dir, *, quick=False, overwrite=False, progress=True,
             "to replace its files, or choose another folder"
         )
     out_dir.mkdir(parents=True, exist_ok=True)
+    # The report is written last; until then a marker says the run is incomplete (an
+    # interrupted or failed run leaves it, and the next run says so).
+    marker = marker_of(out_dir / REPORT_NAME)
+    write_text(marker, "segjax paper did not finish in this folder: report.md is missing and "
+               "other files may be missing\n", overwrite=True)
     grid = QUICK_GRID if quick else Grid()
     seconds = {}
 
@@ -234,4 +245,5 @@ def reproduce_paper(out_dir, *, quick=False, overwrite=False, progress=True,
         out_dir / REPORT_NAME, cases=cases, reference=reference, figures=figures, fit=fit,
         grid=grid, quick=quick, seconds=seconds, out_dir=out_dir, overwrite=overwrite,
     )
+    marker.unlink()
     return PaperRun(out_dir, report, cases, reference, list(figures), fit, seconds)

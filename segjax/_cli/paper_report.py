@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._atomic import write_text
 from .._constants import CONSTANT_NAMES, PAPER_CONSTANTS
 from .._grid import Grid
 
@@ -71,8 +72,7 @@ def write_cases_csv(path, cases, condition, *, overwrite=False) -> Path:
     for i, case in enumerate(cases):
         values = [repr(float(getattr(condition, f)[i])) for f in fields]
         lines.append(",".join([f'"{case.label}"', *values, str(bool(condition.resolved[i]))]))
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    return path
+    return write_text(path, "\n".join(lines) + "\n", overwrite=overwrite)
 
 
 def _checks(cases, condition) -> list[str]:
@@ -181,5 +181,4 @@ def write_report(path, *, cases, reference, figures, fit, grid, quick, seconds, 
     lines += ["", "## Run time", "",
               markdown_table(["stage", "wall time (s)"],
                              [[k, f"{v:.1f}"] for k, v in seconds.items()]), ""]
-    path.write_text("\n".join(lines), encoding="utf-8")
-    return path
+    return write_text(path, "\n".join(lines), overwrite=overwrite)

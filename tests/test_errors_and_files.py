@@ -1,0 +1,351 @@
+"""Nothing silently wrong, nothing lost: one group of tests per way a run can mislead or lose.
+
+1. a grid too coarse to mean anything is refused, or flagged, never a confident answer;
+2. an unknown key in any table of any input file is an error naming it;
+3. the path checked and reported is the path written (suffix included), before any work;
+4. sizes are bounded by the machine's memory (refused with the estimate); Ctrl-C is prompt;
+5. every write is atomic, and a multi-file output is complete or marked incomplete.
+
+Plus the smaller holes: strict numbers, exit codes, names that escape their folder.
+"""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+import warnings
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+
+import segjax
+from segjax import _atomic
+from segjax.cli import main
+
+SMALL = ["--num-x", "48", "--num-z", "24"]
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run(capsys, *argv):
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def error_line(err):
+    lines = err.strip().splitlines()
+    assert lines and lines[-1].startswith("segjax: error: "), err
+    return lines[-1]
+
+
+# -- 1. coarse grids ---------------------------------------------------------------------------
+@pytest.mark.parametrize("num_x", [1, 2, 3])
+def test_grid_without_scheme_steps_is_refused(num_x):
+    """One x step gave I_d = 0 "resolved" at every condition; now the grid is refused."""
+    with pytest.raises(ValueError, match=r"num_x must be an integer >= 4.*start-up"):
+        segjax.Grid(num_x=num_x)
+
+
+def test_cli_coarse_grid_is_a_bad_value(capsys):
+    code, out, err = run(capsys, "solve", "--lam", 0.8, "--pe", 19, "--num-x", 1)
+    assert code == 1 and out == "" and "num_x" in error_line(err)
+
+
+def test_grid_without_half_grid_warns_and_refuses_richardson():
+    """The half grid of 4 × 48 has 2 steps, all start-up: no estimate exists, and it says so
+    (the old half grid was clamped to the grid itself: estimate 0, silence)."""
+    grid = segjax.Grid(num_x=4, num_z=48)
+    with pytest.warns(UserWarning, match="too coarse"):
+        segjax.solve(0.8, 19.0, grid=grid)
+    with pytest.raises(ValueError, match="half grid"):
+        segjax.intensity(0.8, 19.0, grid=grid, richardson=True)
+
+
+# -- 2. unknown keys ---------------------------------------------------------------------------
+def test_constants_json_with_a_typo_is_refused(capsys, tmp_path):
+    """"C_s" next to "C_S" was dropped and the paper's value used."""
+    spec = tmp_path / "constants.json"
+    spec.write_text(json.dumps({"C_S": 0.3, "C_s": 0.2}))
+    code, out, err = run(capsys, "solve", "--d-s", 1, "--d-l", 2, "--v-r", 1, "--L", 0.5,
+                         *SMALL, "--constants", spec)
+    assert code == 1 and "'C_s'" in error_line(err) and "C_S" in error_line(err)
+
+
+def test_constants_json_duplicate_key_is_refused(capsys, tmp_path):
+    spec = tmp_path / "constants.json"
+    spec.write_text('{"C_S": 0.3, "C_S": 0.2}')
+    code, _, err = run(capsys, "solve", "--d-s", 1, "--d-l", 2, "--v-r", 1, "--L", 0.5,
+                       *SMALL, "--constants", spec)
+    assert code == 1 and "twice" in error_line(err)
+
+
+SCENE = """\
+[x]
+name = "lam"
+min = 0.1
+max = 1
+num = 3
+[y]
+name = "pe"
+min = 1
+max = 10
+num = 3
+"""
+
+
+@pytest.mark.parametrize("table, line", [
+    ("output", 'cvs = "map.csv"'), ("grid", "nx = 12"), ("contour", "level = 0.3"),
+    ("x", "nmu = 4"),
+])
+def test_scene_unknown_key_in_any_table_is_refused(capsys, tmp_path, table, line):
+    """`cvs = "map.csv"` exited 0 and wrote nothing."""
+    text = SCENE + f"[{table}]\n{line}\n" if table != "x" else SCENE.replace(
+        "num = 3\n", f"num = 3\n{line}\n", 1)
+    scene = tmp_path / "scene.toml"
+    scene.write_text(text)
+    code, out, err = run(capsys, "phase", scene, "--no-progress")
+    key = line.split()[0]
+    assert code == 1 and out == "", err
+    assert f"'{key}'" in error_line(err) and f"[{table}]" in error_line(err)
+
+
+def test_scene_num_must_be_a_whole_number(capsys, tmp_path):
+    """`num = 3.7` became 3."""
+    scene = tmp_path / "scene.toml"
+    scene.write_text(SCENE.replace("num = 3\n", "num = 3.7\n", 1))
+    code, _, err = run(capsys, "phase", scene, "--no-progress")
+    assert code == 1 and "num" in error_line(err) and "3.7" in error_line(err)
+
+
+# -- 3. the path written -----------------------------------------------------------------------
+def test_png_without_suffix_checks_and_reports_the_file_written(capsys, tmp_path, monkeypatch):
+    """`--png noext` checked `noext`, wrote `noext.png` over an existing one, reported `noext`."""
+    monkeypatch.chdir(tmp_path)
+    Path("noext.png").write_bytes(b"an earlier figure")
+    code, _, err = run(capsys, "solve", "--lam", 0.8, "--pe", 19, *SMALL, "--png", "noext")
+    assert code == 1 and "noext.png" in error_line(err) and "exists" in error_line(err)
+    assert Path("noext.png").read_bytes() == b"an earlier figure"
+    Path("noext.png").unlink()
+    code, out, err = run(capsys, "solve", "--lam", 0.8, "--pe", 19, *SMALL, "--png", "noext")
+    assert code == 0, err
+    assert "written to noext.png" in out and not Path("noext").exists()
+    assert Path("noext.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize("target, words", [
+    ("map.pdf", ["--png", "format", ".pdf"]), ("folder/", ["folder"]), ("sub", ["folder"]),
+])
+def test_png_format_and_folder_are_checked_before_work(capsys, tmp_path, monkeypatch, target,
+                                                       words):
+    monkeypatch.chdir(tmp_path)
+    Path("sub").mkdir()
+    calls = []
+    monkeypatch.setattr(segjax, "solve", lambda *a, **k: calls.append(a))
+    code, _, err = run(capsys, "solve", "--lam", 0.8, "--pe", 19, "--png", target)
+    assert code == 1 and calls == []
+    assert all(w in error_line(err) for w in words), err
+
+
+def test_device_file_is_never_replaced(capsys, tmp_path):
+    code, _, err = run(capsys, "phase", "--x", "lam:0.1:1:3", "--y", "pe:1:10:3", *SMALL,
+                       "--csv", os.devnull, "--overwrite", "--no-progress")
+    assert code == 1 and "not a regular file" in error_line(err)
+    assert not Path(os.devnull).is_file()
+
+
+# -- 4. sizes and Ctrl-C -------------------------------------------------------------------------
+def test_map_larger_than_memory_is_refused_with_the_estimate(capsys, monkeypatch):
+    """A map that does not fit was accepted and grew until the machine swapped."""
+    monkeypatch.setenv("SEGJAX_MEMORY_LIMIT", "1e6")
+    code, out, err = run(capsys, "phase", "--x", "lam:0.1:1:100", "--y", "pe:1:10:100",
+                         *SMALL, "--no-progress")
+    assert code == 1 and out == ""
+    assert "10,000 points" in error_line(err) and "GB" in error_line(err)
+
+
+def test_library_refuses_a_field_larger_than_memory():
+    grid = segjax.Grid(num_x=10**9, num_z=48)  # 10⁹ × 49 doubles: 0.4 TB of field
+    with pytest.raises(ValueError, match="needs about .* GB"):
+        segjax.solve(0.8, 19.0, grid=grid, return_field=True)
+    with pytest.raises(ValueError, match="needs about"):
+        segjax.phase_map("lam", np.linspace(0.1, 1, 10**5), "pe", np.linspace(1, 10, 10**5),
+                         grid=segjax.Grid(num_x=48, num_z=24), progress=False)
+
+
+def test_ctrl_c_stops_a_long_solve_promptly():
+    """Ctrl-C during a long compiled march: exit 130 within seconds (it took ~11 s to leave
+    while the computation ran on)."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "SEGJAX_CPU_DEFAULTS": "0"}
+    process = subprocess.Popen(
+        [sys.executable, "-m", "segjax", "solve", "--lam", "0.8", "--pe", "19", "--num-x",
+         "3000000", "--no-safeguard"], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        # A shell's background job ignores SIGINT; the command must see it as a terminal would.
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    time.sleep(14.0)  # imported, compiled, marching (the march alone takes about a minute)
+    assert process.poll() is None, "the solve finished before Ctrl-C: make it longer"
+    start = time.perf_counter()
+    process.send_signal(signal.SIGINT)
+    try:
+        _, err = process.communicate(timeout=30)
+    finally:
+        process.kill()
+    waited = time.perf_counter() - start
+    assert process.returncode == 130, err
+    assert waited < 3.0, f"Ctrl-C took {waited:.1f} s"
+    assert b"interrupted" in err
+
+
+# -- 5. atomic writes --------------------------------------------------------------------------
+def _failing_savefig(self, target, *args, **kwargs):
+    Path(target).write_bytes(b"half a PNG")
+    raise OSError(28, "No space left on device")
+
+
+def test_failed_overwrite_keeps_the_old_file(capsys, tmp_path, monkeypatch):
+    """A failing --overwrite write truncated the old PNG to garbage."""
+    import matplotlib.figure
+
+    old = tmp_path / "field.png"
+    old.write_bytes(b"the old figure")
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", _failing_savefig)
+    code, _, err = run(capsys, "solve", "--lam", 0.8, "--pe", 19, *SMALL, "--png", old,
+                       "--overwrite")
+    assert code == 1 and "No space left" in error_line(err)
+    assert old.read_bytes() == b"the old figure"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["field.png"]  # no temporary left
+
+
+def test_phase_writes_both_outputs_or_neither(capsys, tmp_path, monkeypatch):
+    """`phase` wrote the CSV, then failed on the PNG."""
+    import matplotlib.figure
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", _failing_savefig)
+    code, _, err = run(capsys, "phase", "--x", "lam:0.1:1:3", "--y", "pe:1:10:3", *SMALL,
+                       "--csv", tmp_path / "map.csv", "--png", tmp_path / "map.png",
+                       "--no-progress")
+    assert code == 1 and list(tmp_path.iterdir()) == []
+
+
+def test_group_interrupted_between_renames_is_marked_and_reported(tmp_path, monkeypatch):
+    first, second = tmp_path / "report.json", tmp_path / "report.png"
+    renames = []
+    real = _atomic._rename
+
+    def rename_then_die(temporary, final, overwrite):
+        if renames:
+            raise KeyboardInterrupt
+        renames.append(final)
+        real(temporary, final, overwrite)
+
+    monkeypatch.setattr(_atomic, "_rename", rename_then_die)
+    with pytest.raises(KeyboardInterrupt), _atomic.Staged() as stage:
+        stage.path(first).write_text("{}")
+        stage.path(second).write_bytes(b"png")
+        stage.commit()
+    monkeypatch.setattr(_atomic, "_rename", real)
+    assert _atomic.marker_of(first).exists() and not second.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["report.json",
+                                                          "report.json.incomplete"]
+    with pytest.raises(FileExistsError, match="interrupted"):
+        _atomic.check_free([first, second], overwrite=False)
+
+
+def test_interrupted_paper_run_is_marked_and_the_next_run_says_so(capsys, tmp_path,
+                                                                   monkeypatch):
+    """An interrupted `segjax paper` left figures without a report and looked finished."""
+    import segjax.plotting
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(segjax.plotting, "write_paper_figures", interrupted)
+    out = tmp_path / "run"
+    code, _, err = run(capsys, "paper", "--quick", "--no-progress", "--out", out)
+    assert code == 130 and "interrupted" in err
+    assert (out / "report.md.incomplete").exists() and (out / "cases.csv").exists()
+    code, _, err = run(capsys, "paper", "--quick", "--no-progress", "--out", out)
+    assert "holds an interrupted earlier run" in err and f"{out}-2" in err
+
+
+# -- smaller holes ----------------------------------------------------------------------------
+@pytest.mark.parametrize("argv", [
+    ["solve", "--lam", "0.8", "--pe", "0.1_4"], ["solve", "--lam", "0.8", "--pe", "inf"],
+    ["solve", "--lam", "0.8", "--pe", "19", "--num-x", "3.7"],
+    ["solve", "--lam", "0.8", "--pe", "19", "--dtype", "float16"],
+    ["solve", "--d-s", "abc", "--d-l", "2", "--v-r", "1", "--L", "1"],
+])
+def test_a_bad_value_is_exit_code_1(capsys, argv):
+    """`0.1_4` was read as 0.14; a bad value gave 2 or 1 depending on where it was checked."""
+    code, out, err = run(capsys, *argv)
+    assert code == 1 and out == "", err
+    error_line(err)
+
+
+def test_malformed_command_line_is_exit_code_2(capsys):
+    code, _, err = run(capsys, "solve", "--no-such-option")
+    assert code == 2 and "unrecognized" in error_line(err)
+
+
+@pytest.mark.parametrize("name", ["../x", "sub/x", ".hidden", ""])
+def test_fit_report_name_cannot_leave_out(capsys, tmp_path, name):
+    code, _, err = run(capsys, "fit", ROOT / "fits" / "data" / "paper", "--out", tmp_path,
+                       "--name", name)
+    assert code == 1 and "--name" in error_line(err)
+
+
+def test_fit_report_is_not_written_into_the_data_folder(capsys, tmp_path):
+    """A report in the data folder made the folder unloadable."""
+    code, _, err = run(capsys, "fit", ROOT / "fits" / "data", "--out",
+                       ROOT / "fits" / "data" / "synthetic")
+    assert code == 1 and "inside the data folder" in error_line(err)
+
+
+def test_a_fit_report_among_data_is_skipped_with_a_warning(tmp_path):
+    import shutil
+
+    shutil.copytree(ROOT / "fits" / "data" / "paper", tmp_path / "data")
+    report = ROOT / "fits" / "reports" / "all_data" / "fit_report.json"
+    shutil.copy(report, tmp_path / "data" / "fit_report.json")
+    with pytest.warns(UserWarning, match="fit report"):
+        sets = segjax.load_observations(tmp_path / "data")
+    assert [s.name for s in sets] == ["fig4_percolation_length"]
+
+
+def test_critical_rise_velocity_of_equal_sizes_is_an_error():
+    """R = 1 returned NaN without a word."""
+    with pytest.raises(ValueError, match="R = d_l/d_s = 1"):
+        segjax.critical_rise_velocity(1e-3, 1e-3, 0.5)
+
+
+def test_float64_grid_without_x64_says_it_computes_in_float32():
+    grid = segjax.Grid(num_x=40, num_z=20)
+    jax.config.update("jax_enable_x64", False)
+    try:
+        with pytest.warns(UserWarning, match="computes in float32"):
+            segjax.intensity(0.8, 19.0, grid=grid, warn=False)
+    finally:
+        jax.config.update("jax_enable_x64", True)
+
+
+def test_readme_documents_errors_and_files():
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    section = text.split("## Errors and files", 1)[1].split("\n## ", 1)[0]
+    for words in ("atomic", "interrupted", ".incomplete", "exit code", "memory"):
+        assert words in section, words
+
+
+def test_scene_example_in_help_still_loads(tmp_path):
+    from segjax._cli.main import build_parser
+    from segjax._cli.phase import _SCENE_EXAMPLE, _settings
+
+    scene = tmp_path / "scene.toml"
+    scene.write_text(textwrap.dedent(_SCENE_EXAMPLE))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        settings = _settings(build_parser().parse_args(["phase", str(scene)]))
+    assert settings["csv"] == "fig9.csv"
