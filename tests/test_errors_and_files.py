@@ -300,9 +300,14 @@ def test_fit_report_name_cannot_leave_out(capsys, tmp_path, name):
 
 def test_fit_report_is_not_written_into_the_data_folder(capsys, tmp_path):
     """A report in the data folder made the folder unloadable."""
-    code, _, err = run(capsys, "fit", ROOT / "fits" / "data", "--out",
-                       ROOT / "fits" / "data" / "synthetic")
+    import shutil
+
+    shutil.copytree(ROOT / "fits" / "data" / "paper", tmp_path / "data")
+    code, _, err = run(capsys, "fit", tmp_path / "data", "--out", tmp_path / "data" / "fit",
+                       "--max-steps", 1)
     assert code == 1 and "inside the data folder" in error_line(err)
+    assert sorted(p.name for p in (tmp_path / "data").iterdir()) == [
+        "fig4_percolation_length.json"]
 
 
 def test_a_fit_report_among_data_is_skipped_with_a_warning(tmp_path):

@@ -102,7 +102,8 @@ def read_sidecar(path: Path):
             raise DataFormatError(path, line_of(text, key),
                                   f"unknown key {key!r} (known: {known})")
     for key in STRING_KEYS:
-        if key in meta and meta[key] is not None and not isinstance(meta[key], str):
+        if key in meta and not isinstance(meta[key], str) \
+                and not (key == "sweep" and meta[key] is None):
             raise DataFormatError(path, line_of(text, key),
                                   f"{key} must be a string; got {meta[key]!r}")
     if "synthetic" in meta and not isinstance(meta["synthetic"], bool):
