@@ -82,10 +82,10 @@ def check_free(paths, overwrite: bool) -> None:
     if marker.exists():
         raise FileExistsError(f"an earlier write of {', '.join(map(str, paths))} was "
                               f"interrupted ({marker} is left): its files may be incomplete; "
-                              "pass --overwrite (overwrite=True) to replace them")
+                              "pass --overwrite (overwrite=True in Python) to replace them")
     for path in paths:
         if path.exists():
-            raise FileExistsError(f"{path} exists; pass --overwrite (overwrite=True) to "
+            raise FileExistsError(f"{path} exists; pass --overwrite (overwrite=True in Python) to "
                                   "replace it")
 
 
@@ -161,13 +161,13 @@ def _rename(temporary: Path, final: Path, overwrite: bool) -> None:
     try:
         os.link(temporary, final)  # fails if final exists: no silent replacement
     except FileExistsError:
-        raise FileExistsError(f"{final} exists; pass --overwrite (overwrite=True) to "
+        raise FileExistsError(f"{final} exists; pass --overwrite (overwrite=True in Python) to "
                               "replace it") from None
     except OSError as error:  # a file system without hard links
         if error.errno not in (errno.EPERM, errno.ENOTSUP, errno.EXDEV, errno.EMLINK):
             raise
         if final.exists():
-            raise FileExistsError(f"{final} exists; pass --overwrite (overwrite=True) to "
+            raise FileExistsError(f"{final} exists; pass --overwrite (overwrite=True in Python) to "
                                   "replace it") from None
         os.replace(temporary, final)
         return

@@ -58,6 +58,9 @@ def run_bench(args):
         return _run_script(scripts[args.script], args.script_args)
     if args.batch < 1:
         raise CommandError(f"--batch must be an integer >= 1; got {args.batch}")
+    from .._limits import check_solve
+
+    check_solve(192, 96, args.batch, "intensity")  # the largest grid of the table
     print(_timing_table(quick=args.quick, batch=args.batch))
     return EXIT_OK
 

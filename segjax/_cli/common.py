@@ -102,6 +102,9 @@ def constants_from(spec):
         return segjax.PAPER_CONSTANTS
     known = ", ".join(segjax.CONSTANT_NAMES)
     path = Path(spec)
+    if path.is_dir():
+        raise CommandError(f"--constants: {spec} is a folder (give NAME=VALUE pairs or a JSON "
+                           "file)")
     if path.suffix.lower() == ".json" or path.is_file():
         data = load_json(path, "--constants")
         if not isinstance(data, dict):

@@ -171,6 +171,10 @@ def main(argv=None) -> int:
             message = _one_line(error)
         print(f"segjax: error: {message}", file=sys.stderr)
         return EXIT_INVALID
+    except MemoryError as error:
+        print(f"segjax: error: out of memory ({_one_line(error)}); ask for fewer points or a "
+              "smaller grid", file=sys.stderr)
+        return EXIT_INVALID
     except KeyboardInterrupt:
         # Every write is atomic (segjax._atomic): the temporary files are gone by now, and no
         # final file was touched. A compiled computation may still run in the background:

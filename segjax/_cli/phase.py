@@ -147,6 +147,8 @@ def _scene(path):
             scene = tomllib.load(file)
     except tomllib.TOMLDecodeError as error:
         raise CommandError(f"{path}: not valid TOML: {error}") from None
+    except UnicodeDecodeError:
+        raise CommandError(f"{path}: not a UTF-8 text file (a TOML scene is text)") from None
     unknown = sorted(set(scene) - SCENE_TABLES)
     if unknown:
         raise CommandError(f"{path}: unknown entry {unknown[0]!r} (known: "
