@@ -354,3 +354,24 @@ def test_scene_example_in_help_still_loads(tmp_path):
         warnings.simplefilter("error")
         settings = _settings(build_parser().parse_args(["phase", str(scene)]))
     assert settings["csv"] == "fig9.csv"
+
+
+def test_physical_condition_out_of_floating_point_names_the_condition(capsys):
+    """It said 'pe must be finite; got nan' to a user who gave diameters, v_r and L."""
+    code, _, err = run(capsys, "solve", "--d-s", 1, "--d-l", 2, "--v-r", 1, "--L", "1e300",
+                       *SMALL)
+    assert code == 1 and "d_s = 0.001 m" in error_line(err) and "scaling laws" in err
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["phase", "{binary}"], ["not a UTF-8 text file"]),
+    (["bench", "--quick", "--batch", "1000000000000"], ["needs about", "GB"]),
+    (["solve", "--d-s", 1, "--d-l", 2, "--v-r", 1, "--L", 1, "--constants", "{folder}"],
+     ["is a folder"]),
+])
+def test_more_hostile_inputs_are_one_line_errors(capsys, tmp_path, argv, words):
+    (tmp_path / "scene.toml").write_bytes(b"\xff\xfe\x00 binary")
+    argv = [str(a).format(binary=tmp_path / "scene.toml", folder=tmp_path) for a in argv]
+    code, out, err = run(capsys, *argv)
+    assert code == 1 and out == ""
+    assert all(w in error_line(err) for w in words), err

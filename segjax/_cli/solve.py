@@ -16,6 +16,7 @@ from .._units import number, quantity
 from .common import (
     EXIT_OK,
     INVERSE_E,
+    CommandError,
     UsageError,
     add_constants_option,
     add_grid_options,
@@ -122,6 +123,14 @@ def run_solve(args):
         S, delta, D = (float(v) for v in segjax.kinematics(args.d_s, args.d_l, q, constants))
         lam, pe = (float(v) for v in segjax.dimensionless(args.d_s, args.d_l, q, args.L,
                                                           constants))
+        if not (all(np.isfinite(v) for v in (S, lam)) and all(np.isfinite(v) and v > 0
+                                                              for v in (delta, D, pe))):
+            raise CommandError(
+                f"the condition d_s = {args.d_s:g} m, d_l = {args.d_l:g} m, q = {q:g} m²/s, "
+                f"L = {args.L:g} m is beyond what the scaling laws can evaluate in floating "
+                f"point (|S| = {S:g} m, δ = {delta:g} m, D = {D:g} m²/s, Λ = {lam:g}, Pe = "
+                f"{pe:g}); they were validated for d 0.5–4 mm, 1/3 < R < 3, v_r 0.1–100 mm/s, "
+                "L 0.1–30 m")
         v_r = float(segjax.rise_velocity_from_flow_rate(q, args.L, args.alpha))
         result = {"d_s": args.d_s, "d_l": args.d_l, "q": q, "L": args.L, "alpha_deg":
                   args.alpha, "v_r": v_r, "S": S, "delta": delta, "D": D, "lam": lam, "pe": pe}
