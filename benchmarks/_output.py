@@ -31,6 +31,8 @@ def emit(text: str, out: Path | None) -> None:
     """Print ``text``; also write it to ``out`` if given."""
     print(text)
     if out is not None:
+        from segjax._atomic import write_text
+
         out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(text)
+        write_text(out, text, overwrite=True)  # atomic; refuse_existing checked before work
         print(f"written to {out}")

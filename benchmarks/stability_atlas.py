@@ -45,6 +45,7 @@ from tqdm import tqdm
 
 import segjax
 from segjax import Grid
+from segjax._atomic import Staged, save_figure, write_text
 
 C0 = 0.5
 LAM_RANGE = (1e-4, 1e3)
@@ -302,7 +303,10 @@ def save_points(p, path: Path):
     arrays = {k: v for k, v in p.items() if isinstance(v, np.ndarray)}
     for grid in ("default", "fine"):
         arrays.update({f"{grid}_{k}": v for k, v in p[grid].items()})
-    np.savez_compressed(path, **arrays)
+    with Staged(overwrite=True) as stage:  # atomic (refuse_existing checked before work)
+        with open(stage.path(path), "wb") as file:
+            np.savez_compressed(file, **arrays)
+        stage.commit()
 
 
 def plot(p, path: Path):
@@ -367,7 +371,7 @@ def plot(p, path: Path):
     figure.suptitle("Stability atlas: default grid vs fine grid (× = unflagged error above "
                     f"{p['tolerance']:g}; dashed Λ·Pe = 10, 40; dotted Λ·Pe = 1e3)")
     figure.tight_layout(rect=(0, 0, 1, 0.97))
-    figure.savefig(path, dpi=80)
+    save_figure(figure, path, overwrite=True, dpi=80)
     plt.close(figure)
 
 
@@ -401,7 +405,7 @@ def main(argv=None):
     elapsed = time.perf_counter() - start
     text = markdown(points, "quick" if args.quick else "full", elapsed, args.worst)
     plot(points, outputs[0])
-    outputs[1].write_text(text)
+    write_text(outputs[1], text, overwrite=True)
     save_points(points, outputs[2])
     print(text.split("## Unflagged")[0])
     print(f"wrote {', '.join(map(str, outputs))} in {elapsed / 60:.1f} min")

@@ -47,6 +47,7 @@ from tqdm import tqdm
 
 import segjax
 from segjax import Grid
+from segjax._atomic import save_figure, write_text
 
 CASES = ((0.1, 10.0), (0.83, 19.4), (1.0, 1.0), (3.0, 50.0), (10.0, 100.0), (30.0, 1000.0))
 """(Λ, Pe) from mild to stiff; Λ·Pe from 1 to 3e4 (the paper's physical range is ≈ 10–40)."""
@@ -435,7 +436,7 @@ def plot(rows, references, path: Path):
     figure.suptitle("Work-precision (★ = segjax.Grid(), dotted = Pareto front, dash-dot = "
                     "reference error estimate)", fontsize=11)
     figure.tight_layout(rect=(0, 0, 1, 0.985))
-    figure.savefig(path, dpi=90)
+    save_figure(figure, path, overwrite=True, dpi=90)
     plt.close(figure)
 
 
@@ -467,7 +468,7 @@ def main(argv=None):
 
     text = markdown(rows, references, reference_seconds, settings, mode, elapsed)
     plot(rows, references, outputs[0])
-    outputs[1].write_text(text)
+    write_text(outputs[1], text, overwrite=True)
     summary = text.split("## Summary")[1].split("## float32")[0]
     print(summary)
     print(f"wrote {outputs[0]} and {outputs[1]} in {elapsed / 60:.1f} min")

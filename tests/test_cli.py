@@ -238,6 +238,8 @@ def test_paper_quick_end_to_end(capsys, tmp_path):
     assert code == 0, err
     report = out / "report.md"
     assert stdout.strip() == str(report)
+    assert not (out / "run.incomplete").exists()  # a finished run carries no marker
+    assert not list(out.rglob("*.tmp")) and not list(out.rglob("*.incomplete"))
     # The cases table: Λ, Pe from the scaling laws, I_d from the solver, SI units.
     rows = list(csv.reader((out / "cases.csv").read_text().splitlines()))[1:]
     assert [r[0] for r in rows] == [c.label for c in PAPER_CASES]

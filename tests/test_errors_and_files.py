@@ -267,7 +267,7 @@ def test_interrupted_paper_run_is_marked_and_the_next_run_says_so(capsys, tmp_pa
     out = tmp_path / "run"
     code, _, err = run(capsys, "paper", "--quick", "--no-progress", "--out", out)
     assert code == 130 and "interrupted" in err
-    assert (out / "report.md.incomplete").exists() and (out / "cases.csv").exists()
+    assert (out / "run.incomplete").exists() and (out / "cases.csv").exists()
     code, _, err = run(capsys, "paper", "--quick", "--no-progress", "--out", out)
     assert "holds an interrupted earlier run" in err and f"{out}-2" in err
 

@@ -21,7 +21,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._atomic import marker_of, write_text
+from .._atomic import write_text
 from .._constants import PAPER_CONSTANTS, ScalingConstants
 from .._grid import Grid
 from .._kinematics import (
@@ -36,6 +36,9 @@ QUICK_GRID = Grid(num_x=48, num_z=24)
 """The reduced grid of ``quick`` runs (I_d within a few 1e-3 of the default grid's)."""
 
 REPORT_NAME = "report.md"
+RUN_MARKER = "run.incomplete"
+"""Present in the output folder from the start of a run until its report, written last, is
+complete: a folder that holds it is an interrupted or failed run."""
 
 
 class PaperCase(NamedTuple):
@@ -133,7 +136,7 @@ def evaluate_cases(cases=PAPER_CASES, **options) -> Condition:
 
 def interrupted_run(folder) -> bool:
     """Whether ``folder`` holds a ``segjax paper`` run that did not finish."""
-    return marker_of(Path(folder) / REPORT_NAME).exists()
+    return (Path(folder) / RUN_MARKER).exists()
 
 
 def next_free_directory(path) -> Path:
@@ -215,7 +218,7 @@ def reproduce_paper(out_dir, *, quick=False, overwrite=False, progress=True,
     out_dir.mkdir(parents=True, exist_ok=True)
     # The report is written last; until then a marker says the run is incomplete (an
     # interrupted or failed run leaves it, and the next run says so).
-    marker = marker_of(out_dir / REPORT_NAME)
+    marker = out_dir / RUN_MARKER
     write_text(marker, "segjax paper did not finish in this folder: report.md is missing and "
                "other files may be missing\n", overwrite=True)
     grid = QUICK_GRID if quick else Grid()

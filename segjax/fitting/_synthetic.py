@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._atomic import Staged
 from .._constants import PAPER_CONSTANTS, ScalingConstants
 from .._grid import Grid
 from ._data import KINDS, ObservationSet
@@ -93,9 +94,12 @@ def write_observation_set(observation: ObservationSet, directory, *, overwrite=F
     if generator is not None:
         meta["generator"] = generator
     directory.mkdir(parents=True, exist_ok=True)
-    json_path.write_text(json.dumps(meta, indent=2, ensure_ascii=False) + "\n", encoding="utf-8")
-    if has_csv:
-        rows = "".join(f"{a:.10g},{b:.10g}\n" for a, b in zip(observation.x, observation.values,
-                                                              strict=True))
-        csv_path.write_text(rows, encoding="utf-8")
+    with Staged(overwrite=True) as stage:  # the pair is renamed into place complete
+        stage.path(json_path).write_text(json.dumps(meta, indent=2, ensure_ascii=False) + "\n",
+                                         encoding="utf-8")
+        if has_csv:
+            rows = "".join(f"{a:.10g},{b:.10g}\n"
+                           for a, b in zip(observation.x, observation.values, strict=True))
+            stage.path(csv_path).write_text(rows, encoding="utf-8")
+        stage.commit()
     return csv_path if has_csv else None, json_path
