@@ -26,6 +26,18 @@ import tempfile
 from pathlib import Path
 
 MARKER_SUFFIX = ".incomplete"
+_LIVE: set[Path] = set()
+"""Temporary files being written now (removed by :func:`remove_temporaries` on a hard exit)."""
+
+
+def remove_temporaries() -> None:
+    """Delete the temporary files of writes in progress (before a forced exit)."""
+    for temporary in list(_LIVE):
+        try:
+            temporary.unlink()
+        except OSError:
+            pass
+        _LIVE.discard(temporary)
 
 
 def marker_of(path) -> Path:
@@ -123,6 +135,7 @@ class Staged:
                                         dir=final.parent)
         os.close(handle)
         temporary = Path(name)
+        _LIVE.add(temporary)
         self._files.append((temporary, final))
         return temporary
 
@@ -133,6 +146,7 @@ class Staged:
         for temporary, _ in self._files:
             if temporary.exists():
                 temporary.unlink()
+            _LIVE.discard(temporary)
         return False
 
     def commit(self) -> list[Path]:

@@ -178,15 +178,15 @@ def test_library_refuses_a_field_larger_than_memory():
 
 
 def test_ctrl_c_stops_a_long_solve_promptly():
-    """Ctrl-C during a long compiled march: exit 130 within seconds (it took ~11 s to leave
-    while the computation ran on)."""
+    """Ctrl-C during a long compilation or compiled march: exit 130 within seconds (it took
+    ~11 s to leave while the computation ran on, or until a compilation finished)."""
     env = {**os.environ, "PYTHONPATH": str(ROOT), "SEGJAX_CPU_DEFAULTS": "0"}
     process = subprocess.Popen(
         [sys.executable, "-m", "segjax", "solve", "--lam", "0.8", "--pe", "19", "--num-x",
          "3000000", "--no-safeguard"], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
         # A shell's background job ignores SIGINT; the command must see it as a terminal would.
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-    time.sleep(14.0)  # imported, compiled, marching (the march alone takes about a minute)
+    time.sleep(8.0)  # importing, compiling or marching (the march alone takes about a minute)
     assert process.poll() is None, "the solve finished before Ctrl-C: make it longer"
     start = time.perf_counter()
     process.send_signal(signal.SIGINT)

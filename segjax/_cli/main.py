@@ -136,9 +136,47 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
         print(f"segjax: warning: {text}", file=sys.stderr, flush=True)
 
 
+_INTERRUPTED = "segjax: interrupted (files already complete are kept; none is left partial)"
+
+
+def _exit_promptly_on_ctrl_c(grace=1.0):
+    """From the shell, Ctrl-C ends the process within ``grace`` seconds, also while the main
+    thread is inside a compilation or a compiled computation (where Python cannot raise
+    KeyboardInterrupt until it returns): the signal's wake-up byte reaches a watcher thread at
+    once; the main thread gets ``grace`` to unwind (its writes remove their temporary files),
+    then the watcher removes what is left and exits with 130."""
+    import signal
+    import threading
+
+    from .._atomic import remove_temporaries
+
+    if threading.current_thread() is not threading.main_thread():
+        return
+    read, write = os.pipe()
+    os.set_blocking(write, False)
+    try:
+        signal.set_wakeup_fd(write)
+    except ValueError:
+        return
+
+    def watch():
+        while True:
+            received = os.read(read, 1)
+            if received and received[0] == signal.SIGINT:
+                time.sleep(grace)
+                remove_temporaries()
+                print(_INTERRUPTED, file=sys.stderr, flush=True)
+                os._exit(130)
+
+    threading.Thread(target=watch, name="segjax-ctrl-c", daemon=True).start()
+
+
 def main(argv=None) -> int:
     """Entry point of the ``segjax`` command; returns the exit code."""
     import tomllib
+
+    if argv is None:  # the command itself, not a call from Python
+        _exit_promptly_on_ctrl_c()
 
     try:
         parser = build_parser()
@@ -179,8 +217,7 @@ def main(argv=None) -> int:
         # Every write is atomic (segjax._atomic): the temporary files are gone by now, and no
         # final file was touched. A compiled computation may still run in the background:
         # from the shell (argv None), leave at once instead of waiting for it at exit.
-        print("segjax: interrupted (files already complete are kept; none is left partial)",
-              file=sys.stderr, flush=True)
+        print(_INTERRUPTED, file=sys.stderr, flush=True)
         if argv is None:
             sys.stdout.flush()
             os._exit(130)
