@@ -15,6 +15,7 @@ import sys
 import time
 from pathlib import Path
 
+from .._units import integer
 from .common import EXIT_OK, CommandError
 
 
@@ -29,7 +30,7 @@ def add_bench_parser(commands):
     bench.add_argument("--list", action="store_true", help="list the benchmark scripts")
     bench.add_argument("--dir", help="benchmark folder (default: the repository's benchmarks/)")
     bench.add_argument("--quick", action="store_true", help="one small grid only")
-    bench.add_argument("--batch", type=int, default=256, help="batch size (default 256)")
+    bench.add_argument("--batch", type=integer, default=256, help="batch size (default 256)")
     bench.set_defaults(handler=run_bench)
 
 
@@ -57,6 +58,9 @@ def run_bench(args):
         return _run_script(scripts[args.script], args.script_args)
     if args.batch < 1:
         raise CommandError(f"--batch must be an integer >= 1; got {args.batch}")
+    from .._limits import check_solve
+
+    check_solve(192, 96, args.batch, "intensity")  # the largest grid of the table
     print(_timing_table(quick=args.quick, batch=args.batch))
     return EXIT_OK
 

@@ -37,23 +37,38 @@ from .common import (
     note,
 )
 
+_BAD_VALUE = re.compile(r"^argument (?!COMMAND)[^:]+: (invalid choice|invalid \w+ value)")
+
 
 class _Parser(argparse.ArgumentParser):
-    """argparse with errors raised (one line, our format) instead of usage + exit."""
+    """argparse with errors raised (one line, our format) instead of usage + exit.
+
+    A value that does not parse (``--d-s abc``, ``--num-x 3.7``, ``--dtype float16``) is a bad
+    value, exit code 1 like every other invalid value; an unknown option or a missing
+    argument is a malformed command line, exit code 2.
+    """
 
     def error(self, message):
-        raise UsageError(f"{message} (see '{self.prog} --help')")
+        from .._units import BAD_VALUES
+
+        text = f"{message} (see '{self.prog} --help')"
+        if _BAD_VALUE.match(message) or any(message.endswith(f": {m}") for m in BAD_VALUES):
+            raise CommandError(text)
+        raise UsageError(text)
 
 
 # -- segjax paper -----------------------------------------------------------------------------
 def run_paper(args):
-    from .paper import next_free_directory, reproduce_paper
+    from .paper import interrupted_run, next_free_directory, reproduce_paper
 
     requested = Path(args.out)
     target = requested if args.overwrite else next_free_directory(requested)
+    earlier = "an interrupted earlier run" if interrupted_run(requested) else "an earlier run"
     if target != requested:
-        note(f"{requested}/ holds an earlier run; writing to {target}/ instead "
+        note(f"{requested}/ holds {earlier}; writing to {target}/ instead "
              "(pass --overwrite to replace the earlier run)")
+    elif args.overwrite and interrupted_run(requested):
+        note(f"{requested}/ holds an interrupted earlier run; replacing it")
     note(f"reproducing the paper into {target}/" + (" (quick: reduced sizes)" if args.quick
                                                     else ""))
     start = time.perf_counter()
@@ -130,9 +145,47 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
         print(f"segjax: warning: {text}", file=sys.stderr, flush=True)
 
 
+_INTERRUPTED = "segjax: interrupted (files already complete are kept; none is left partial)"
+
+
+def _exit_promptly_on_ctrl_c(grace=1.0):
+    """From the shell, Ctrl-C ends the process within ``grace`` seconds, also while the main
+    thread is inside a compilation or a compiled computation (where Python cannot raise
+    KeyboardInterrupt until it returns): the signal's wake-up byte reaches a watcher thread at
+    once; the main thread gets ``grace`` to unwind (its writes remove their temporary files),
+    then the watcher removes what is left and exits with 130."""
+    import signal
+    import threading
+
+    from .._atomic import remove_temporaries
+
+    if threading.current_thread() is not threading.main_thread():
+        return
+    read, write = os.pipe()
+    os.set_blocking(write, False)
+    try:
+        signal.set_wakeup_fd(write)
+    except ValueError:
+        return
+
+    def watch():
+        while True:
+            received = os.read(read, 1)
+            if received and received[0] == signal.SIGINT:
+                time.sleep(grace)
+                remove_temporaries()
+                print(_INTERRUPTED, file=sys.stderr, flush=True)
+                os._exit(130)
+
+    threading.Thread(target=watch, name="segjax-ctrl-c", daemon=True).start()
+
+
 def main(argv=None) -> int:
     """Entry point of the ``segjax`` command; returns the exit code."""
     import tomllib
+
+    if argv is None:  # the command itself, not a call from Python
+        _exit_promptly_on_ctrl_c()
 
     try:
         parser = build_parser()
@@ -143,6 +196,9 @@ def main(argv=None) -> int:
     except UsageError as error:
         print(f"segjax: error: {_one_line(error)}", file=sys.stderr)
         return EXIT_USAGE
+    except CommandError as error:
+        print(f"segjax: error: {_one_line(error)}", file=sys.stderr)
+        return EXIT_INVALID
     except SystemExit as exit_:  # --help and --version
         return exit_.code if isinstance(exit_.code, int) else EXIT_OK
     if os.environ.get("SEGJAX_CPU_DEFAULTS", "1") != "0" and not _backends_initialized():
@@ -164,8 +220,18 @@ def main(argv=None) -> int:
             message = _one_line(error)
         print(f"segjax: error: {message}", file=sys.stderr)
         return EXIT_INVALID
+    except MemoryError as error:
+        print(f"segjax: error: out of memory ({_one_line(error)}); ask for fewer points or a "
+              "smaller grid", file=sys.stderr)
+        return EXIT_INVALID
     except KeyboardInterrupt:
-        print("segjax: interrupted", file=sys.stderr)
+        # Every write is atomic (segjax._atomic): the temporary files are gone by now, and no
+        # final file was touched. A compiled computation may still run in the background:
+        # from the shell (argv None), leave at once instead of waiting for it at exit.
+        print(_INTERRUPTED, file=sys.stderr, flush=True)
+        if argv is None:
+            sys.stdout.flush()
+            os._exit(130)
         return 130
     except Exception as error:
         if args.traceback:

@@ -22,6 +22,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .._atomic import write_text
 from .._constants import PAPER_CONSTANTS, ScalingConstants
 from .._grid import Grid
 from .._kinematics import (
@@ -34,6 +35,9 @@ from .._solve import intensity
 from ..plotting import QUICK_GRID
 
 REPORT_NAME = "report.md"
+RUN_MARKER = "run.incomplete"
+"""Present in the output folder from the start of a run until its report, written last, is
+complete: a folder that holds it is an interrupted or failed run."""
 
 
 class PaperCase(NamedTuple):
@@ -129,6 +133,11 @@ def evaluate_cases(cases=PAPER_CASES, **options) -> Condition:
     return evaluate_condition(**columns, **options)
 
 
+def interrupted_run(folder) -> bool:
+    """Whether ``folder`` holds a ``segjax paper`` run that did not finish."""
+    return (Path(folder) / RUN_MARKER).exists()
+
+
 def next_free_directory(path) -> Path:
     """``path`` if it does not exist or is an empty folder, else the first free ``path-N``.
 
@@ -206,6 +215,11 @@ def reproduce_paper(out_dir, *, quick=False, overwrite=False, progress=True,
             "to replace its files, or choose another folder"
         )
     out_dir.mkdir(parents=True, exist_ok=True)
+    # The report is written last; until then a marker says the run is incomplete (an
+    # interrupted or failed run leaves it, and the next run says so).
+    marker = out_dir / RUN_MARKER
+    write_text(marker, "segjax paper did not finish in this folder: report.md is missing and "
+               "other files may be missing\n", overwrite=True)
     grid = QUICK_GRID if quick else Grid()
     seconds = {}
 
@@ -234,4 +248,5 @@ def reproduce_paper(out_dir, *, quick=False, overwrite=False, progress=True,
         figures=figures, fit=fit, grid=grid, quick=quick, seconds=seconds, out_dir=out_dir,
         overwrite=overwrite,
     )
+    marker.unlink()
     return PaperRun(out_dir, report, cases, reference, list(figures), fit, seconds)

@@ -11,6 +11,7 @@ import pathlib
 from tqdm.auto import tqdm
 
 from .. import plotting
+from .._atomic import save_figure
 
 FIGURE_NAMES = ("figure7", "figure8", "figure9", "figure10a", "figure10b", "figure11",
                 "figure_lambda_pe")
@@ -36,5 +37,5 @@ def write_paper_figures(out_dir, *, quick=False, overwrite=False,
     for name, path in tqdm(list(zip(FIGURE_NAMES, paths, strict=True)), desc="figures",
                            disable=not progress):
         fig = getattr(plotting, name)(quick=quick)
-        fig.savefig(path, dpi=150)
+        save_figure(fig, path, overwrite=overwrite, dpi=150)  # atomic: never a partial PNG
     return paths
