@@ -270,3 +270,13 @@ def load_observations(*paths) -> list[ObservationSet]:
     if duplicates:
         raise ValueError(f"observation sets must have distinct names; repeated: {duplicates}")
     return sets
+
+
+def gather_sets(observations) -> list[ObservationSet]:
+    """:class:`ObservationSet` objects as given, plus those loaded from paths (files or
+    folders) among ``observations`` (a single path may be given alone)."""
+    if isinstance(observations, (str, bytes)) or hasattr(observations, "__fspath__"):
+        observations = [observations]
+    sets = [s for s in observations if isinstance(s, ObservationSet)]
+    paths = [o for o in observations if not isinstance(o, ObservationSet)]
+    return sets + (load_observations(*paths) if paths else [])

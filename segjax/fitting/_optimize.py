@@ -34,7 +34,7 @@ from tqdm.auto import tqdm
 
 from .._constants import CONSTANT_NAMES, PAPER_CONSTANTS, ScalingConstants
 from .._grid import Grid
-from ._data import ObservationSet, load_observations
+from ._data import gather_sets
 from ._identifiability import LOG_NAMES, analyze, describe_direction
 from ._loss import TRACE_COUNT, build_problem, loss, loss_and_gradient, residual_jacobian
 from ._result import FitResult, build_result
@@ -202,11 +202,7 @@ def fit(observations, *, initial: ScalingConstants | None = None, fixed=None,
     grid = Grid() if grid is None else grid
     if not isinstance(grid, Grid):
         raise ValueError(f"grid must be a segjax.Grid; got {grid!r}")
-    if isinstance(observations, (str, bytes)) or hasattr(observations, "__fspath__"):
-        observations = [observations]
-    sets = [s if isinstance(s, ObservationSet) else None for s in observations]
-    paths = [o for o, s in zip(observations, sets, strict=True) if s is None]
-    sets = [s for s in sets if s is not None] + (load_observations(*paths) if paths else [])
+    sets = gather_sets(observations)
     initial = PAPER_CONSTANTS if initial is None else ScalingConstants(*map(float, initial))
     for name, value in zip(CONSTANT_NAMES, initial, strict=True):
         if not (np.isfinite(value) and value > 0):
