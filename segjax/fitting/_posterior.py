@@ -48,7 +48,7 @@ from .._grid import Grid
 from ._data import gather_sets
 from ._loss import build_problem, loss
 from ._optimize import IdentifiabilityWarning, fit
-from ._posterior_result import Posterior, diagnose
+from ._posterior_result import Posterior, blackjax_promotion, diagnose
 from ._priors import resolve_priors
 
 POSTERIOR_GRID = Grid(num_x=48, num_z=24, safeguard=False)
@@ -116,7 +116,8 @@ def _warmup(keys, z0, problem, w, *, grid, num_steps, max_doublings, target):
         (state, parameters), _ = adaptation.run(key, z, num_steps=num_steps)
         return state, parameters
 
-    return jax.vmap(one)(keys, z0)
+    with blackjax_promotion():
+        return jax.vmap(one)(keys, z0)
 
 
 @functools.partial(jax.jit, static_argnames=("grid", "num_steps", "max_doublings"))
@@ -139,7 +140,8 @@ def _sample_block(keys, states, parameters, problem, w, *, grid, num_steps, max_
 
         return jax.lax.scan(step, state, jax.random.split(key, num_steps))
 
-    return jax.vmap(one)(keys, states, parameters)
+    with blackjax_promotion():
+        return jax.vmap(one)(keys, states, parameters)
 
 
 def laplace(fit_result, prior):
@@ -230,8 +232,9 @@ def sample_posterior(observations, *, priors=None, num_chains: int = 4, num_samp
         states, parameters = _warmup(jax.random.split(warm_key, num_chains), z0, problem, w,
                                      num_steps=num_warmup, target=target_acceptance, **options)
     else:  # no adaptation: the Laplace metric and a unit step in z
-        states = jax.vmap(blackjax.nuts.init, in_axes=(0, None))(
-            z0, functools.partial(_log_density, problem=problem, w=w, grid=grid))
+        with blackjax_promotion():
+            logdensity = functools.partial(_log_density, problem=problem, w=w, grid=grid)
+            states = jax.vmap(lambda z: blackjax.nuts.init(z, logdensity))(z0)
         parameters = {"step_size": jnp.full((num_chains,), 0.5),
                       "inverse_mass_matrix": jnp.broadcast_to(jnp.eye(len(free)),
                                                               (num_chains,) + (len(free),) * 2)}

@@ -14,9 +14,11 @@ directions with the posterior's own standard deviation along them, for the repor
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 from typing import NamedTuple
 
+import jax
 import numpy as np
 
 from .._constants import CONSTANT_NAMES, ScalingConstants
@@ -33,6 +35,14 @@ ESS_PER_CHAIN = 100
 
 PRIOR_SHARE = 0.5
 """A direction whose prior share of the posterior precision exceeds this is prior-dominated."""
+
+
+@contextlib.contextmanager
+def blackjax_promotion():
+    """BlackJAX mixes Python ints with bools and ranks: trace it under JAX's standard
+    promotion rules even where the caller made them strict (segjax's own code is strict-safe)."""
+    with jax.numpy_dtype_promotion("standard"), jax.numpy_rank_promotion("allow"):
+        yield
 
 
 class Diagnostics(NamedTuple):
@@ -84,10 +94,11 @@ def diagnose(theta, free, divergent, steps, acceptance, step_size) -> Diagnostic
     chains, samples, n = theta.shape
     rhat, bulk, tail = (np.full(n, np.nan) for _ in range(3))
     x = theta[:, :, list(free)]
-    bulk[list(free)] = np.asarray(bd.ess_bulk(x))
-    tail[list(free)] = np.asarray(bd.ess_tail(x))
-    if chains >= 2:
-        rhat[list(free)] = np.asarray(bd.rhat(x))
+    with blackjax_promotion():
+        bulk[list(free)] = np.asarray(bd.ess_bulk(x))
+        tail[list(free)] = np.asarray(bd.ess_tail(x))
+        if chains >= 2:
+            rhat[list(free)] = np.asarray(bd.rhat(x))
     problems = []
     if chains < 2:
         problems.append("R-hat needs at least 2 chains")
