@@ -207,7 +207,7 @@ def sample_posterior(observations, *, priors=None, num_chains: int = 4, num_samp
     if fit_result is None:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", IdentifiabilityWarning)
-            fit_result = fit(sets, fixed=fixed, grid=grid, progress=progress, max_steps=100)
+            fit_result = fit(sets, fixed=fixed, grid=grid, progress=progress)
     elif fit_result.grid != grid:
         raise ValueError(f"fit_result was computed on {fit_result.grid}, not on the sampling "
                          f"grid {grid}: pass grid=fit_result.grid or refit")
