@@ -125,3 +125,20 @@ def test_readme_api_example_is_true():
     q = namespace["q"]
     np.testing.assert_allclose(q, namespace["v_r"] * 0.5 * math.cos(math.radians(24.0)),
                                rtol=1e-14)
+
+
+@pytest.mark.skipif(not (ROOT / "fits" / "data").is_dir(), reason="no fits/data")
+def test_posterior(monkeypatch):
+    pytest.importorskip("blackjax")
+    text = run_notebook("05_posterior.ipynb", monkeypatch)
+    ratios = [float(v) for v in re.findall(r"ratio ([0-9.]+)", text)]
+    assert len(ratios) == 5 and all(0.7 < r < 1.4 for r in ratios)  # posterior ≈ delta method
+    median = number_after(text, "v_r* posterior median")
+    low, high = (float(v) for v in re.search(
+        r"v_r\* delta method [0-9.]+ mm/s, 90% \[([0-9.]+), ([0-9.]+)\]", text).groups())
+    assert low < median < high
+    row = re.search(r"P\(mixed\) along v_r: \[([^\]]*)\]", text).group(1)
+    probability = np.array([float(v) for v in row.split()])
+    assert np.all((probability >= 0) & (probability <= 1))
+    assert probability[0] < 0.5 < probability[-1]  # slow filling segregates, fast mixes
+    assert 0.0 <= number_after(text, "P(mixed) =") <= 1.0
