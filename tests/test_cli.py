@@ -505,3 +505,52 @@ def test_phase_help_scene_example_means_what_it_says(tmp_path):
     np.testing.assert_allclose(y, np.geomspace(0.1, 30.0, 24), rtol=1e-14)
     assert settings["fixed"] == {"d_s": 1e-3, "d_l": 2e-3, "alpha_deg": 24.0}
     assert settings["levels"] == [0.3679, 0.2] and settings["png"] == "fig9.png"
+
+
+def _kinematic_data(folder):
+    """δ, D and |S| sweeps (no march: the sampler compiles in seconds), written as files."""
+    from segjax.fitting import synthetic_set, write_observation_set
+
+    rng = np.random.default_rng(4)
+    for kind, sigma in (("delta", "5%"), ("D", "10%"), ("S", "5%")):
+        write_observation_set(synthetic_set(kind, kind, {"d_s": 1e-3, "d_l": 2e-3}, sweep="q",
+                                            x=np.geomspace(4e-4, 6e-3, 5), uncertainty=sigma,
+                                            rng=rng), folder)
+    return folder
+
+
+POSTERIOR_SIZES = ["--chains", "2", "--draws", "40", "--warmup", "40", "--num-x", "16",
+                   "--num-z", "8", "--no-safeguard", "--no-progress"]
+
+
+@needs_fitting
+def test_fit_posterior_writes_report_corner_bands_and_diagnostics(capsys, tmp_path):
+    pytest.importorskip("blackjax")
+    data, out = _kinematic_data(tmp_path / "data"), tmp_path / "report"
+    code, stdout, err = run(capsys, "fit", data, "--out", out, "--posterior", *POSTERIOR_SIZES)
+    assert code == 0, err
+    record = json.loads((out / "posterior_report.json").read_text())
+    diagnostics = record["diagnostics"]
+    assert len(diagnostics["rhat"]) == 5 and diagnostics["divergences"] >= 0
+    # 2 × 40 draws cannot reach 100 effective draws per chain: the check fails, loudly.
+    assert not diagnostics["passed"] and "posterior draws fail their checks" in err
+    assert "R-hat" in stdout and "ESS bulk" in stdout  # the diagnostics table
+    for name in ("C_S", "C_delta", "beta_delta", "C_D", "beta_D"):
+        c = record["constants"][name]
+        assert c["interval_90"][0] <= c["median"] <= c["interval_90"][1]
+        assert c["interval_90"][0] <= c["fit"] <= c["interval_90"][1]  # near-Gaussian here
+    case = record["predictive"]["fig7_R2"]["critical_rise_velocity_m_per_s"]
+    assert case["interval_90"][0] < case["median"] < case["interval_90"][1]
+    for png in ("posterior_corner.png", "posterior_bands.png"):
+        assert (out / png).read_bytes()[:4] == b"\x89PNG"
+    code, _, err = run(capsys, "fit", data, "--out", out, "--posterior", *POSTERIOR_SIZES)
+    assert code == 1 and "exists" in err  # nothing replaced without --overwrite
+
+
+@needs_fitting
+def test_fit_posterior_without_blackjax_names_the_extra(capsys, tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "blackjax", None)
+    data = _kinematic_data(tmp_path / "data")
+    code, _, err = run(capsys, "fit", data, "--out", tmp_path / "out", "--posterior")
+    assert code == 1 and "segjax[bayes]" in err
+    assert not (tmp_path / "out").exists()  # refused before any work

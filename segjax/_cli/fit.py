@@ -50,6 +50,18 @@ def add_fit_parser(commands):
                      help="extra random starts around the initial guess (0)")
     fit.add_argument("--seed", type=int, default=0, help="seed of the restarts (0)")
     add_grid_options(fit)
+    bayes = fit.add_argument_group("posterior (needs segjax[bayes])")
+    bayes.add_argument("--posterior", action="store_true",
+                       help="also sample the posterior (NUTS) and write its report, corner plot "
+                            "and predictive bands")
+    bayes.add_argument("--chains", type=int, default=4, metavar="N", help="chains (4)")
+    bayes.add_argument("--draws", type=int, default=1000, metavar="N",
+                       help="draws per chain (1000)")
+    bayes.add_argument("--warmup", type=int, default=300, metavar="N",
+                       help="adaptation steps per chain (300)")
+    bayes.add_argument("--prior-width", type=float, default=1.0, metavar="S",
+                       help="log-width of the default log-normal prior, around the paper's "
+                            "constants (1.0: a factor e at one standard deviation)")
     fit.add_argument("--overwrite", action="store_true", help="replace an existing report")
     fit.add_argument("--no-progress", action="store_true", help="no progress bar")
     fit.set_defaults(handler=run_fit)
@@ -80,6 +92,15 @@ def run_fit(args):
     if out_dir.exists() and not out_dir.is_dir():
         raise ValueError(f"--out {out_dir} exists and is not a folder")
     check_writable(report_paths(out_dir, args.name), args.overwrite)  # before any work
+    if args.posterior:
+        from ..fitting._posterior import _blackjax
+        from ..fitting._posterior_report import posterior_paths
+
+        check_writable(posterior_paths(out_dir), args.overwrite)
+        try:  # the install command, before any work, when BlackJAX is missing
+            _blackjax()
+        except ImportError as error:
+            raise CommandError(str(error)) from None
     sets = fitting.load_observations(*args.paths)
     print(f"{len(sets)} observation sets: "
           + ", ".join(f"{s.name} ({s.kind}, {s.num_points})" for s in sets))
@@ -94,4 +115,26 @@ def run_fit(args):
     for path in paths:
         print(f"written: {path}")
     print(f"use them: segjax solve ... --constants {paths[0]}")
+    if args.posterior:
+        _posterior(args, sets, result, out_dir)
     return 0
+
+
+def _posterior(args, sets, result, out_dir):
+    from .. import fitting
+    from ..fitting._posterior_report import write_posterior_report
+    from ..fitting._shipped import FIG7_CASES
+
+    explicit_grid = args.num_x is not None or args.num_z is not None or args.accurate
+    grid = result.grid if explicit_grid else fitting.POSTERIOR_GRID
+    posterior = fitting.sample_posterior(
+        sets, priors=fitting.default_priors(args.prior_width), num_chains=args.chains,
+        num_samples=args.draws, num_warmup=args.warmup, fixed=_fixed(args.fix), grid=grid,
+        seed=args.seed, fit_result=result if explicit_grid else None,
+        progress=not args.no_progress)
+    paths = write_posterior_report(posterior, sets, out_dir, overwrite=args.overwrite,
+                                   intensity_cases=FIG7_CASES,
+                                   extra={"inputs": [str(p) for p in args.paths]})
+    print(posterior.summary())
+    for path in paths:
+        print(f"written: {path}")
