@@ -6,7 +6,9 @@ Prints one row per configuration: likelihood grid, NUTS tree-depth limit, chains
 draw, the divergences, the worst R̂ and the smallest bulk ESS, and bulk ESS per second of
 sampling. A row also gives the cost of one batched log-density gradient (4 chains, reverse
 mode), measured after compilation. Wall times are of this machine at this moment (the 2-core
-reference machine is shared: rerun, and compare rows of one run only).
+reference machine is shared: rerun, and compare rows of one run only); the process CPU time
+(all threads) of the whole call is given beside them, as a measure of the work that does not
+depend on what else the machine runs.
 
 Usage: ``python benchmarks/bench_posterior.py [--draws N] [--warmup N] [--chains N]
 [--depths 6,4] [--grids 48x24] [--out FILE [--overwrite]]``.
@@ -53,23 +55,25 @@ def main(argv=None) -> int:
     refuse_existing_out(parser, args)
     sets = load_observations(shipped_data_dir())
     header = ("| grid | max depth | chains × draws | warm-up | fit s | warm-up s | draws s | "
-              "total s | gradient ms | steps/draw | divergences | max R̂ | min ESS | ESS/s |")
-    rows = [header, "|" + "---|" * 14]
+              "total s | CPU s | gradient ms | steps/draw | divergences | max R̂ | min ESS | ESS/s |")
+    rows = [header, "|" + "---|" * 15]
     for grid_text in args.grids.split(","):
         nx, nz = (int(v) for v in grid_text.split("x"))
         grid = segjax.Grid(num_x=nx, num_z=nz, safeguard=False)
         cost = gradient_cost(sets, grid, args.chains)
         for depth in (int(v) for v in args.depths.split(",")):
+            cpu = time.process_time()
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", PosteriorWarning)
                 post = sample_posterior(sets, num_chains=args.chains, num_samples=args.draws,
                                         num_warmup=args.warmup, grid=grid, max_doublings=depth,
                                         progress=False)
+            cpu = time.process_time() - cpu
             d, s = post.diagnostics, post.seconds
             ess = float(np.nanmin(d.ess_bulk))
             rows.append(f"| {nx}×{nz} | {depth} | {args.chains} × {args.draws} | {args.warmup} "
                         f"| {s['fit']:.0f} | {s['warmup']:.0f} | {s['sampling']:.0f} | "
-                        f"{sum(s.values()):.0f} | {1e3 * cost:.0f} | {d.mean_steps:.2f} | "
+                        f"{sum(s.values()):.0f} | {cpu:.0f} | {1e3 * cost:.0f} | {d.mean_steps:.2f} | "
                         f"{d.divergences} | {np.nanmax(d.rhat):.4f} | {ess:.0f} | "
                         f"{ess / s['sampling']:.1f} |")
             print(rows[-1], flush=True)
