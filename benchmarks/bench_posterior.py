@@ -55,7 +55,8 @@ def main(argv=None) -> int:
     refuse_existing_out(parser, args)
     sets = load_observations(shipped_data_dir())
     header = ("| grid | max depth | chains × draws | warm-up | fit s | warm-up s | draws s | "
-              "total s | CPU s | gradient ms | steps/draw | divergences | max R̂ | min ESS | ESS/s |")
+              "total s | CPU s | gradient ms | steps/draw | divergences | max R̂ | min ESS | "
+              "ESS/s |")
     rows = [header, "|" + "---|" * 15]
     for grid_text in args.grids.split(","):
         nx, nz = (int(v) for v in grid_text.split("x"))
@@ -73,7 +74,8 @@ def main(argv=None) -> int:
             ess = float(np.nanmin(d.ess_bulk))
             rows.append(f"| {nx}×{nz} | {depth} | {args.chains} × {args.draws} | {args.warmup} "
                         f"| {s['fit']:.0f} | {s['warmup']:.0f} | {s['sampling']:.0f} | "
-                        f"{sum(s.values()):.0f} | {cpu:.0f} | {1e3 * cost:.0f} | {d.mean_steps:.2f} | "
+                        f"{sum(s.values()):.0f} | {cpu:.0f} | {1e3 * cost:.0f} | "
+                        f"{d.mean_steps:.2f} | "
                         f"{d.divergences} | {np.nanmax(d.rhat):.4f} | {ess:.0f} | "
                         f"{ess / s['sampling']:.1f} |")
             print(rows[-1], flush=True)
