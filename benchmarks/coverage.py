@@ -83,12 +83,15 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     refuse_existing_out(parser, args)
     covered, ranks, failed = [], [], 0
+    reasons = {"R-hat": 0, "ESS": 0, "divergent": 0}
     started = time.perf_counter()
     for seed in range(args.replicates):
         c, r, post = replicate(seed, draws=args.draws, warmup=args.warmup)
         covered.append(c)
         ranks.append(r)
         failed += not post.diagnostics.passed
+        for reason in reasons:
+            reasons[reason] += any(reason in p for p in post.diagnostics.problems)
         print(f"replicate {seed}: covered 50% {c[0].astype(int)}, 90% {c[1].astype(int)}, "
               f"diagnostics {'ok' if post.diagnostics.passed else 'FAILED'}", flush=True)
     seconds = time.perf_counter() - started
@@ -98,7 +101,10 @@ def main(argv=None) -> int:
              f"{PRIOR.sd_log[0]:g} around the paper's constants, grid {GRID.num_x}×{GRID.num_z}, "
              f"4 chains × {args.draws} draws after {args.warmup} warm-up; {seconds:.0f} s "
              f"wall ({seconds / n:.1f} s per replicate, 2-core machine shared with other work); "
-             f"replicates whose sampler diagnostics failed: {failed}.", "",
+             f"replicates whose sampler diagnostics failed: {failed} (R-hat > 1.01: "
+             f"{reasons['R-hat']}, bulk ESS < 100 per chain: {reasons['ESS']}, any divergence: "
+             f"{reasons['divergent']}; with 400 draws the ESS check needs an efficiency near "
+             "1, so it is the one that fails).", "",
              "| constant | 50 % coverage | 95 % band | 90 % coverage | 95 % band | "
              "mean rank (0.5 ideal) |", "|---|---|---|---|---|---|"]
     outside = 0
