@@ -103,8 +103,7 @@ def main(argv=None) -> int:
              f"wall ({seconds / n:.1f} s per replicate, 2-core machine shared with other work); "
              f"replicates whose sampler diagnostics failed: {failed} (R-hat > 1.01: "
              f"{reasons['R-hat']}, bulk ESS < 100 per chain: {reasons['ESS']}, any divergence: "
-             f"{reasons['divergent']}; with 400 draws the ESS check needs an efficiency near "
-             "1, so it is the one that fails).", "",
+             f"{reasons['divergent']}).", "",
              "| constant | 50 % coverage | 95 % band | 90 % coverage | 95 % band | "
              "mean rank (0.5 ideal) |", "|---|---|---|---|---|---|"]
     outside = 0
