@@ -71,7 +71,7 @@ def _blackjax():
         import blackjax
     except ImportError as error:
         raise ImportError("sample_posterior needs BlackJAX, an optional dependency of segjax: "
-                          "pip install 'segjax[bayes]' (or pip install 'blackjax>=1.7,<1.8')"
+                          "pip install 'segjax[bayes]' (or pip install 'blackjax>=1.7.1,<1.8')"
                           ) from error
     return blackjax
 
