@@ -14,15 +14,16 @@ the posterior is close to N(0, I) even where the constants are correlated by ord
 magnitude, so the window adaptation (dense mass matrix, step size by dual averaging) starts
 from a good metric and short trajectories suffice. Every chain adapts its own step size and
 mass matrix; the chains are ``vmap``-ed, so each log-density gradient is one batched march
-over chains × conditions. The gradient is reverse mode (``jax.grad``), which on the shipped
-data costs less than forward mode with five tangents (``benchmarks/bench_posterior.py``).
+over chains × conditions. The gradient is reverse mode (``jax.grad``): on the shipped data
+(21 solved conditions, 4 chains, 48 × 24) one batched gradient took 59 ms against 84 ms in
+forward mode with five tangents (2-core CPU, shared; one run each in one process).
 
 Grid. The likelihood is solved on ``POSTERIOR_GRID`` (48 × 24, no safeguard) by default: on
 the shipped data it changes χ² at the paper's constants by ≈ 3.5 against a 192 × 96 grid (the
-default 96 × 48 grid: ≈ 0.5), a shift well inside one posterior standard deviation, at a
-twentieth of the cost per gradient. Under ``vmap`` the safeguard's ``lax.cond`` becomes a
-select that always runs the backward-Euler branch; a grid with ``safeguard=True`` is correct
-but several times slower here.
+default 96 × 48 grid: ≈ 0.5; 32 × 16: ≈ 12), and a batched gradient costs 59 ms against
+1.2 s on the default grid with its safeguard (same run as above). Under ``vmap`` the
+safeguard's ``lax.cond`` becomes a select that always runs the backward-Euler branch: a grid
+with ``safeguard=True`` is correct but several times slower here.
 
 Diagnostics (``_posterior_result.Diagnostics``): rank-normalised split R̂ and bulk/tail ESS
 per constant (``blackjax.diagnostics``), divergent transitions, mean trajectory length. A
