@@ -21,9 +21,10 @@ forward mode with five tangents (2-core CPU, shared; one run each in one process
 Grid. The likelihood is solved on ``POSTERIOR_GRID`` (48 × 24, no safeguard) by default: on
 the shipped data it changes χ² at the paper's constants by ≈ 3.5 against a 192 × 96 grid (the
 default 96 × 48 grid: ≈ 0.5; 32 × 16: ≈ 12), and a batched gradient costs 59 ms against
-1.2 s on the default grid with its safeguard (same run as above). Under ``vmap`` the
-safeguard's ``lax.cond`` becomes a select that always runs the backward-Euler branch: a grid
-with ``safeguard=True`` is correct but several times slower here.
+1.2 s on the default grid with its safeguard (same run as above) — more than the 4× of its
+cells; not profiled, but under ``vmap`` a ``lax.cond`` becomes a select that runs both
+branches, which would make the safeguard's backward-Euler retry run at every step. A grid
+with ``safeguard=True`` is correct here, only slower.
 
 Diagnostics (``_posterior_result.Diagnostics``): rank-normalised split R̂ and bulk/tail ESS
 per constant (``blackjax.diagnostics``), divergent transitions, mean trajectory length. A
