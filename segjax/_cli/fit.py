@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .._units import UnitError, integer, parse_number
+from .._units import UnitError, integer, number, parse_number
 from .common import (
     CommandError,
     add_constants_option,
@@ -60,7 +60,7 @@ def add_fit_parser(commands):
                        help="draws per chain (1000)")
     bayes.add_argument("--warmup", type=integer, default=300, metavar="N",
                        help="adaptation steps per chain (300)")
-    bayes.add_argument("--prior-width", type=float, default=1.0, metavar="S",
+    bayes.add_argument("--prior-width", type=number, default=1.0, metavar="S",
                        help="log-width of the default log-normal prior, around the paper's "
                             "constants (1.0: a factor e at one standard deviation)")
     fit.add_argument("--overwrite", action="store_true", help="replace an existing report")

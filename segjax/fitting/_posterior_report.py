@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .._atomic import Staged
 from .._constants import CONSTANT_NAMES, PAPER_CONSTANTS
 from ._data import ObservationSet
 from ._identifiability import intensity_uncertainty
@@ -166,8 +167,10 @@ def write_posterior_report(posterior, sets: list[ObservationSet], out_dir, *,
     corner = plot_corner(posterior)
     bands = plot_bands(posterior, sets)
     paths[0].parent.mkdir(parents=True, exist_ok=True)
-    paths[0].write_text(json.dumps(_finite(record), indent=1, ensure_ascii=False) + "\n",
-                        encoding="utf-8")
-    corner.savefig(paths[1], dpi=110)
-    bands.savefig(paths[2], dpi=110)
+    with Staged(overwrite=overwrite) as stage:  # all three complete, or none replaced
+        stage.path(paths[0]).write_text(
+            json.dumps(_finite(record), indent=1, ensure_ascii=False) + "\n", encoding="utf-8")
+        corner.savefig(stage.path(paths[1]), dpi=110, format="png")
+        bands.savefig(stage.path(paths[2]), dpi=110, format="png")
+        stage.commit()
     return paths
