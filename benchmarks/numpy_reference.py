@@ -10,7 +10,7 @@ x ∈ [0, 1] (feed → end wall), z ∈ [−1, 0] (bed → free surface), c(0, z
     u = (1 − x) U(z),  U = A k e^{kz},  w = A (e^{kz} − 1),  h = (1 − x) H(z),  H = A k² e^{kz},
     k = 2.3,  A = 1 / (2 (1 − e^{−k})).
 
-It is the same discretisation as ``segjax._march`` (written again from that description, not
+It is the same discretisation as ``segjax._numerics`` (written again from that description, not
 imported), so the two must agree to rounding; the benchmark times both.
 
 - Unknown v = c − c0 on the vertex-centred nodes z_i = −1 + i Δz, i = 0 … N_z.

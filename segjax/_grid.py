@@ -19,6 +19,8 @@ import numpy as np
 from ._validate import check_choice, check_positive_int
 
 SCHEMES = ("crank_nicolson", "backward_euler")
+ADJOINTS = ("unrolled",)
+_TOLERANCES = {"float64": (5e-10, 1e-6), "float32": (1e-5, 1e-3)}  # (bound, Newton)
 GRADINGS = ("quadratic", "cosine", "uniform")
 DTYPES = ("float64", "float32")
 
@@ -45,6 +47,22 @@ class Grid:
             long, so the order is kept.
         grading: ``"quadratic"`` (x = ξ², fine near the feed) or ``"uniform"``.
         dtype: ``"float64"`` (default) or ``"float32"``.
+        bound_tolerance: the distance outside [0, 1] beyond which the safeguard rejects a
+            Crank–Nicolson column (None: 5e-10 in float64, 1e-5 in float32).
+        newton_tolerance: the last Newton increment beyond which a step counts as not
+            converged, and is redone by the safeguard (None: 1e-6 in float64, 1e-3 in
+            float32).
+        retry_iterations: Newton iterations of a step redone by the safeguard
+            (None: 2 · newton_iterations + 2).
+        retry_chunks: the safeguard redoes the rejected columns of a batch gathered in
+            chunks of ⌈B / retry_chunks⌉, only the chunks that hold one (16: the retry's
+            cost follows the number of rejected columns to within 1/16 of the batch).
+        cyclic_reduction_min_batch: batches of at least this many columns are solved by
+            cyclic reduction, smaller ones by LAPACK's ``gtsv``, which compiles faster. On
+            the 2-core CPU the whole batched march ran 1.6× (B = 16) to 2.7× (B = 1024)
+            faster with the reduction than with ``gtsv``.
+        adjoint: how derivatives of the march are computed: ``"unrolled"`` differentiates
+            through the Newton iterations and the safeguard's retry.
     """
 
     num_x: int = 96
@@ -55,6 +73,12 @@ class Grid:
     startup_steps: int = 2
     grading: str = "quadratic"
     dtype: str = "float64"
+    bound_tolerance: float | None = None
+    newton_tolerance: float | None = None
+    retry_iterations: int | None = None
+    retry_chunks: int = 16
+    cyclic_reduction_min_batch: int = 16
+    adjoint: str = "unrolled"
 
     def __post_init__(self):
         check_positive_int("num_x", self.num_x)
@@ -70,6 +94,28 @@ class Grid:
             raise ValueError(f"startup_steps must be an integer >= 0; got {self.startup_steps!r}")
         if not isinstance(self.safeguard, bool):
             raise ValueError(f"safeguard must be True or False; got {self.safeguard!r}")
+        for name in ("bound_tolerance", "newton_tolerance"):
+            value = getattr(self, name)
+            if value is not None and (isinstance(value, bool)
+                                      or not isinstance(value, (int, float)) or not value > 0):
+                raise ValueError(f"{name} must be None or a number > 0; got {value!r}")
+        if self.retry_iterations is not None:
+            check_positive_int("retry_iterations", self.retry_iterations)
+        check_positive_int("retry_chunks", self.retry_chunks)
+        check_positive_int("cyclic_reduction_min_batch", self.cyclic_reduction_min_batch)
+        check_choice("adjoint", self.adjoint, ADJOINTS)
+
+    def tolerances(self) -> tuple[float, float]:
+        """(bound_tolerance, newton_tolerance) with the dtype's defaults filled in."""
+        bound, newton = _TOLERANCES[self.dtype]
+        return (bound if self.bound_tolerance is None else float(self.bound_tolerance),
+                newton if self.newton_tolerance is None else float(self.newton_tolerance))
+
+    def retry_newton_iterations(self) -> int:
+        """Newton iterations of a step redone by the safeguard."""
+        if self.retry_iterations is None:
+            return 2 * self.newton_iterations + 2
+        return self.retry_iterations
 
     # -- presets ------------------------------------------------------------------------------
     @classmethod

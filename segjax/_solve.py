@@ -19,14 +19,12 @@ import numpy as np
 from ._flow import column_geometry
 from ._grid import Grid
 from ._intensity import intensity_from_moments, quadrature_weights
-from ._march import Column, Physics, march
+from ._numerics import Column, Physics, march
 from ._validate import check_choice, check_positive, check_range, concrete
 
 SPECIES = ("small", "large")
 TRACE_COUNT = {"solve": 0}
 """Number of times the solver has been traced (compiled), for tests and benchmarks."""
-
-_TOLERANCES = {"float64": (5e-10, 1e-6), "float32": (1e-5, 1e-3)}
 
 
 class SolveStatus(NamedTuple):
@@ -86,12 +84,8 @@ def _solve_flat(lam, pe, c0, *, grid: Grid, output: str):
     phi = jnp.asarray(grid.distance_to_wall(), dtype)
     dx = jnp.asarray(np.diff(grid.x_stations()), dtype)
     physics = Physics(lam=lam.astype(dtype), inv_pe=(1.0 / pe).astype(dtype), c0=c0.astype(dtype))
-    bound_tol, newton_tol = _TOLERANCES[grid.dtype]
-    first, second, status, stacked = march(
-        physics, column, phi, dx, scheme=grid.scheme, safeguard=grid.safeguard,
-        iterations=grid.newton_iterations, startup_steps=grid.startup_steps,
-        bound_tol=bound_tol, newton_tol=newton_tol, output=output,
-    )
+    _, newton_tol = grid.tolerances()
+    first, second, status, stacked = march(physics, column, phi, dx, grid, output)
     # |a_f| ≤ |w_f| + |Λ| h_f since |1 − 2c| ≤ 1; h is largest at the feed (1 − x = 1).
     cell_peclet = pe.astype(dtype) * geometry.dz * jnp.max(
         jnp.abs(column.w_faces)[None, :]
@@ -175,7 +169,7 @@ def solve(lam, pe, *, c0=0.5, species="small", grid: Grid | None = None, return_
 
     Solves ∂x(u c) + ∂z [w c ∓ Λ h c(1 − c) − (1/Pe) ∂z c] = 0 on x ∈ [0, 1], z ∈ [−1, 0]
     with c(0, z) = c0 and zero segregation + diffusion flux at z = 0, −1 (MODEL.md); the
-    method is described in ``segjax._march``.
+    method is described in ``segjax._numerics``.
 
     Args:
         lam: segregation number Λ = |S| L / δ² (dimensionless). Signed: a negative Λ solves

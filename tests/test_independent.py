@@ -5,7 +5,7 @@ The same problem (MODEL.md),
     ∂x(u c) + ∂z F = 0,   F = w c − Λ h c (1 − c) − (1/Pe) ∂z c,   c(0, z) = c0,
 
 zero segregation + diffusion flux at z = 0, −1 and the outflow w c at z = −1, is discretised
-here in a way that shares as little as possible with ``segjax._march``:
+here in a way that shares as little as possible with ``segjax._numerics``:
 
 - z: cell-centred finite volumes (N cells, unknowns at the cell centres, not on the nodes),
   central face fluxes without added diffusion, the primitive variable c (not c − c0). The

@@ -1,6 +1,6 @@
 """Two routes through the same scheme agree to rounding.
 
-``benchmarks/numpy_reference.py`` writes the method of ``segjax._march`` again in NumPy/SciPy
+``benchmarks/numpy_reference.py`` writes the method of ``segjax._numerics`` again in NumPy/SciPy
 (a Python loop over x, ``scipy.linalg.solve_banded`` for the Newton steps, its own grid and
 flow geometry). Every choice of the scheme (face flux and its numerical diffusion, the
 θ-weights, start-up steps, Newton count and projection, the safeguard's test and retry, the

@@ -1,6 +1,7 @@
 """The forward model against exact properties: conservation, Λ = 0, bounds, symmetry,
 the zero-flux column, convergence order, gradients, compile-once, bad input."""
 
+import dataclasses
 import warnings
 
 import jax
@@ -12,7 +13,7 @@ from scipy.optimize import brentq
 
 import segjax
 from segjax._flow import AMPLITUDE, SHEAR_DECAY, column_geometry, streamwise_profile
-from segjax._march import Column, Physics, face_flux
+from segjax._numerics import Column, Physics, face_flux
 
 SMALL = segjax.Grid(num_x=48, num_z=24)
 
@@ -69,15 +70,16 @@ def test_species_symmetry():
 def _zero_flux_profile(num_z, lam, pe, c_bottom):
     """March F_f(c_i, c_{i+1}) = 0 upwards with the solver's face flux, w switched off."""
     geometry = column_geometry(num_z)
-    column = Column.from_geometry(geometry, jnp.float64)._replace(
-        w_faces=jnp.zeros(num_z), w_bottom=jnp.zeros(()))
+    column = dataclasses.replace(Column.from_geometry(geometry, jnp.float64),
+                                 w_faces=jnp.zeros(num_z), w_bottom=jnp.zeros(()))
     physics = Physics(lam=jnp.asarray(lam), inv_pe=jnp.asarray(1 / pe), c0=jnp.asarray(0.0))
     c = [c_bottom]
     for i in range(num_z):
         def flux(c_next, c_now=c[-1], i=i):
             value, _, _ = face_flux(jnp.asarray([c_now]), jnp.asarray([c_next]), 1.0, physics,
-                                    column._replace(shear_faces=column.shear_faces[i:i + 1],
-                                                    w_faces=column.w_faces[i:i + 1]))
+                                    dataclasses.replace(
+                                        column, shear_faces=column.shear_faces[i:i + 1],
+                                        w_faces=column.w_faces[i:i + 1]))
             return float(value[0])
         c.append(brentq(flux, 0.0, 1.0, xtol=1e-15))
     return geometry.z_nodes, np.array(c)
@@ -236,11 +238,24 @@ def test_bad_solver_input(kwargs, name):
         (dict(num_z=True), "num_z"), (dict(newton_iterations=0), "newton_iterations"),
         (dict(scheme="rk4"), "scheme"), (dict(grading="log"), "grading"),
         (dict(dtype="float16"), "dtype"), (dict(startup_steps=-1), "startup_steps"),
+        (dict(newton_tolerance=0.0), "newton_tolerance"),
+        (dict(bound_tolerance="small"), "bound_tolerance"),
+        (dict(retry_iterations=0), "retry_iterations"), (dict(retry_chunks=2.0), "retry_chunks"),
+        (dict(cyclic_reduction_min_batch=0), "cyclic_reduction_min_batch"),
+        (dict(adjoint="backprop"), "adjoint"),
     ],
 )
 def test_bad_grid(kwargs, name):
     with pytest.raises(ValueError, match=name):
         segjax.Grid(**kwargs)
+
+
+def test_grid_tolerances_follow_the_dtype_unless_given():
+    assert segjax.Grid().tolerances() == (5e-10, 1e-6)
+    assert segjax.Grid(dtype="float32").tolerances() == (1e-5, 1e-3)
+    assert segjax.Grid(newton_tolerance=1e-8).tolerances() == (5e-10, 1e-8)
+    assert segjax.Grid(newton_iterations=4).retry_newton_iterations() == 10
+    assert segjax.Grid(retry_iterations=5).retry_newton_iterations() == 5
 
 
 def test_resolved_case_does_not_warn():

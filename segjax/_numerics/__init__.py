@@ -1,0 +1,30 @@
+"""The numerical method: finite volumes in z, an implicit θ-march in x, Newton per column.
+
+Equation (dimensionless, small particles, c = c_s):
+
+    ∂x(u c) + ∂z F = 0,    F = w c − Λ h c (1 − c) − (1/Pe) ∂z c
+
+with c(0, z) = c0, zero segregation + diffusion flux at z = 0 and z = −1, and the advective
+outflow w c through z = −1 (the deposit). A negative Λ gives the large-particle equation.
+
+Unknown. The departure v = c − c0. Continuity is exact on the grid (see ``segjax._flow``), so
+the c0 part of the advective flux cancels identically and never enters the arithmetic: small
+departures (Λ → 0) keep their relative precision, also in float32.
+
+The modules, in the order the data flows:
+
+- ``column``: the leaves of a solve (Λ, 1/Pe, c0) and the z-grid arrays;
+- ``flux``: the monotone face flux F_f, its derivatives, and the net flux G of each cell;
+- ``step``: the residual R(v'; v, p) = 0 that one x step solves, with ∂R/∂v' tridiagonal;
+- ``tridiagonal``: direct solves (cyclic reduction for batches, LAPACK for single columns);
+- ``newton``: a fixed number of Newton iterations on a residual with tridiagonal Jacobian;
+- ``march``: the ``lax.scan`` over x with the backward-Euler safeguard and the status.
+
+``segjax._solve`` is the only importer of this package.
+"""
+
+from .column import Column, Physics
+from .flux import face_flux
+from .march import MarchStatus, march
+
+__all__ = ["Column", "MarchStatus", "Physics", "face_flux", "march"]

@@ -1,0 +1,183 @@
+"""The march in x: a ``lax.scan`` of θ-steps over a batch of columns, with the safeguard
+that redoes rejected steps by backward Euler, and the status it accumulates.
+
+Each step runs a fixed number of Newton iterations (``newton``) on the step's residual
+(``step``) from the linear extrapolation of the last two columns.
+
+Layout. A batch of columns is one (N_z + 1, B) array, z first and the batch last, so that
+every operation of the step, the tridiagonal solve included, is a vector operation over the
+batch (on the 2-core CPU ~2.7× faster at B = 1024 than a per-column LAPACK solve mapped over
+the batch).
+
+Why CN rings and what is done about it: where a sharp front moves, modes with
+Δx·(stiffness) ≫ 1 are amplified by ≈ −1 per step; with ``Grid.safeguard`` the step is redone
+with backward Euler whenever the CN column leaves [0, 1] (or Newton has not converged), which
+damps them, and the switch is counted in the status. Only the rejected columns are redone,
+gathered in chunks (see :func:`march`); a step in which none is rejected pays nothing.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from .._grid import Grid
+from .column import Column, Physics
+from .newton import newton
+from .step import StepInputs, theta_residual
+
+
+class MarchStatus(NamedTuple):
+    """Diagnostics accumulated over the march, shape (B,) each.
+
+    Attributes:
+        fallback_steps: steps redone with backward Euler by the safeguard.
+        bound_violation: max over the field of the distance of c outside [0, 1].
+        newton_increment: largest last Newton increment over all steps (convergence).
+    """
+
+    fallback_steps: jnp.ndarray
+    bound_violation: jnp.ndarray
+    newton_increment: jnp.ndarray
+
+
+class _Carry(NamedTuple):
+    v: jnp.ndarray  # (N_z + 1, B) current columns
+    v_previous: jnp.ndarray  # (N_z + 1, B) columns one station back (for the predictor)
+    dx_previous: jnp.ndarray  # () length of the previous step
+    first_moment: jnp.ndarray  # (B,) Σ weight · v_bottom
+    second_moment: jnp.ndarray  # (B,) Σ weight · v_bottom²
+    status: MarchStatus  # (B,) each
+
+
+def bound_violation(v, c0):
+    """Distance of c = c0 + v outside [0, 1], per column of a (N_z + 1, B) batch."""
+    c = c0 + v
+    return jnp.maximum(jnp.max(-c, axis=0), jnp.max(c - 1.0, axis=0)).clip(min=0.0)
+
+
+def column_step(inputs: StepInputs, guess, column: Column, grid: Grid, iterations):
+    """Newton on one θ-step of a (N_z + 1, B) batch: the new columns and last increments."""
+    c0 = inputs.physics.c0
+    return newton(theta_residual(inputs, column), guess, iterations=iterations, low=-c0,
+                  high=1.0 - c0, min_batch=grid.cyclic_reduction_min_batch)
+
+
+def march(physics: Physics, column: Column, phi, dx, grid: Grid, output):
+    """March a batch of columns from the feed to the end wall with ``lax.scan``.
+
+    The batch is one (N_z + 1, B) array (z first). The safeguard's retry (backward Euler with
+    ``grid.retry_newton_iterations()`` Newton iterations) costs nothing when no column is
+    rejected; otherwise the rejected columns are gathered in chunks of
+    ⌈B / grid.retry_chunks⌉, and only the chunks that hold one are redone (a ``lax.cond``
+    per chunk in a ``lax.scan``: one trace).
+
+    Args:
+        physics: Λ, 1/Pe, c0, each of shape (B,).
+        column: z-grid arrays (as built by ``Column.from_geometry``).
+        phi: 1 − x at the num_x + 1 stations; dx: the num_x step lengths.
+        grid: the static configuration (scheme, safeguard, Newton iterations, start-up
+            steps, tolerances, retry chunks, tridiagonal method); see :class:`segjax.Grid`.
+        output: ``"intensity"`` (carry one column only), ``"deposit"`` (stack v at z = −1
+            and θ per step) or ``"field"`` (stack the whole column and θ per step).
+
+    Returns:
+        (first_moment, second_moment, status, stacked): the weighted sums of the deposit
+        departure and of its square, shape (B,); the status; and ``None``, or
+        ``(v_bottom, theta)`` of shapes (num_x, B), or ``(v, theta)`` of (num_x, N_z + 1, B).
+    """
+    dtype = phi.dtype
+    one = jnp.asarray(1.0, dtype)
+    base_theta = jnp.asarray(0.5 if grid.scheme == "crank_nicolson" else 1.0, dtype)
+    bound_tol, newton_tol = grid.tolerances()
+    batch = physics.lam.shape[0]
+    physics = Physics(*(leaf[None, :] for leaf in physics))  # (1, B)
+    column = column.batch_last()
+    gather_size = -(-batch // grid.retry_chunks)  # columns per retry chunk
+    num_chunks = -(-batch // gather_size)
+    retry_iterations = grid.retry_newton_iterations()
+
+    def retry(v, rejected, new, phi_now, phi_next, step_dx):
+        # The rejected columns' indices, in order, padded with `batch` (past the end: clipped
+        # when gathered, dropped when scattered back), in chunks of gather_size; a chunk is
+        # redone only if it holds a rejected column, so the cost follows their number.
+        (index,) = jnp.nonzero(rejected, size=num_chunks * gather_size, fill_value=batch)
+
+        def redo_chunk(state, chunk):
+            def redo(state):
+                v_next, increment, theta = state
+                subset = Physics(*(jnp.take(leaf, chunk, axis=1, mode="clip")
+                                   for leaf in physics))
+                v_sub = jnp.take(v, chunk, axis=1, mode="clip")
+                inputs = StepInputs(v_sub, subset, phi_now, phi_next, step_dx, one)
+                v_be, inc_be = column_step(inputs, v_sub, column, grid, retry_iterations)
+                return (v_next.at[:, chunk].set(v_be, mode="drop"),
+                        increment.at[chunk].set(inc_be, mode="drop"),
+                        theta.at[chunk].set(one, mode="drop"))
+
+            return jax.lax.cond(chunk[0] < batch, redo, lambda state: state, state), None
+
+        return jax.lax.scan(redo_chunk, new, index.reshape(num_chunks, gather_size))[0]
+
+    def step(carry: _Carry, coefficients):
+        phi_now, phi_next, step_dx, startup = coefficients
+        v = carry.v
+        # Newton starts from the linear extrapolation of the last two columns, kept in range.
+        ratio = step_dx / carry.dx_previous
+        guess = jnp.clip(v + ratio * (v - carry.v_previous), -physics.c0, 1.0 - physics.c0)
+        step_theta = jnp.where(startup, one, base_theta)  # the same for the whole batch
+        inputs = StepInputs(v, physics, phi_now, phi_next, step_dx, step_theta)
+        v_next, increment = column_step(inputs, guess, column, grid, grid.newton_iterations)
+        theta = jnp.broadcast_to(step_theta, (batch,))
+        fallback = jnp.zeros((batch,), jnp.int32)
+        if grid.safeguard:
+            # Crank–Nicolson steps are checked after the start-up, backward-Euler steps always
+            # (a stiff step can need more Newton iterations than the fixed count).
+            checked = ~startup if grid.scheme == "crank_nicolson" else True
+            rejected = checked & (
+                (bound_violation(v_next, physics.c0) > bound_tol)
+                | (increment > newton_tol)
+                | ~jnp.all(jnp.isfinite(v_next), axis=0)
+            )
+            v_next, increment, theta = jax.lax.cond(
+                jnp.any(rejected), lambda new: retry(v, rejected, new, phi_now, phi_next, step_dx),
+                lambda new: new, (v_next, increment, theta))
+            fallback = rejected.astype(jnp.int32)
+
+        w_old, w_new = step_dx * (1.0 - theta), step_dx * theta
+        b_old, b_new = v[0], v_next[0]
+        status = MarchStatus(
+            fallback_steps=carry.status.fallback_steps + fallback,
+            bound_violation=jnp.maximum(carry.status.bound_violation,
+                                        bound_violation(v_next, physics.c0)),
+            newton_increment=jnp.maximum(carry.status.newton_increment, increment),
+        )
+        new_carry = _Carry(
+            v=v_next,
+            v_previous=v,
+            dx_previous=step_dx,
+            first_moment=carry.first_moment + w_old * b_old + w_new * b_new,
+            second_moment=carry.second_moment + w_old * b_old**2 + w_new * b_new**2,
+            status=status,
+        )
+        if output == "intensity":
+            return new_carry, None
+        if output == "deposit":
+            return new_carry, (b_new, theta)
+        return new_carry, (v_next, theta)
+
+    zeros = jnp.zeros((batch,), dtype)
+    columns = jnp.zeros(column.inflow_volume.shape[:1] + (batch,), dtype)
+    start = _Carry(
+        v=columns,
+        v_previous=columns,
+        dx_previous=dx[0],
+        first_moment=zeros,
+        second_moment=zeros,
+        status=MarchStatus(jnp.zeros((batch,), jnp.int32), zeros, zeros),
+    )
+    startup = jnp.arange(dx.shape[0]) < grid.startup_steps
+    final, stacked = jax.lax.scan(step, start, (phi[:-1], phi[1:], dx, startup))
+    return final.first_moment, final.second_moment, final.status, stacked
