@@ -19,7 +19,7 @@ import numpy as np
 from ._validate import check_choice, check_positive_int
 
 SCHEMES = ("crank_nicolson", "backward_euler")
-ADJOINTS = ("unrolled",)
+ADJOINTS = ("implicit", "unrolled")
 _TOLERANCES = {"float64": (5e-10, 1e-6), "float32": (1e-5, 1e-3)}  # (bound, Newton)
 GRADINGS = ("quadratic", "cosine", "uniform")
 DTYPES = ("float64", "float32")
@@ -61,8 +61,13 @@ class Grid:
             cyclic reduction, smaller ones by LAPACK's ``gtsv``, which compiles faster. On
             the 2-core CPU the whole batched march ran 1.6× (B = 16) to 2.7× (B = 1024)
             faster with the reduction than with ``gtsv``.
-        adjoint: how derivatives of the march are computed: ``"unrolled"`` differentiates
-            through the Newton iterations and the safeguard's retry.
+        adjoint: how derivatives of the march are computed. ``"implicit"`` (default): each
+            step's new column is differentiated as the root of the residual it satisfies
+            (implicit function theorem: one tridiagonal solve per step and direction); the
+            exact derivative of the discrete solution, whatever the Newton iterations did.
+            ``"unrolled"``: through the Newton iterations and the safeguard's retry, as
+            computed (a cross-check; slower, more memory, and under ``jax.vmap`` its
+            safeguard runs for every column at every step).
     """
 
     num_x: int = 96
@@ -78,7 +83,7 @@ class Grid:
     retry_iterations: int | None = None
     retry_chunks: int = 16
     cyclic_reduction_min_batch: int = 16
-    adjoint: str = "unrolled"
+    adjoint: str = "implicit"
 
     def __post_init__(self):
         check_positive_int("num_x", self.num_x)

@@ -14,6 +14,13 @@ Why CN rings and what is done about it: where a sharp front moves, modes with
 with backward Euler whenever the CN column leaves [0, 1] (or Newton has not converged), which
 damps them, and the switch is counted in the status. Only the rejected columns are redone,
 gathered in chunks (see :func:`march`); a step in which none is rejected pays nothing.
+
+Derivatives (``Grid.adjoint``). ``"implicit"``: each step's forward solve (Newton and
+safeguard, :func:`advance`) is evaluated only, and the new column is differentiated as the
+root of the residual it satisfies (``adjoint``); that forward solve also carries a ``vmap``
+rule that folds a user's mapped axis into the batch (``batching``). ``"unrolled"``:
+derivatives through the Newton iterations and the retry, as written (a cross-check; slower,
+and its ``vmap`` turns the safeguard's conds into selects).
 """
 
 from __future__ import annotations
@@ -24,6 +31,8 @@ import jax
 import jax.numpy as jnp
 
 from .._grid import Grid
+from .adjoint import implicit_solve
+from .batching import fold_vmap
 from .column import Column, Physics
 from .newton import newton
 from .step import StepInputs, theta_residual
@@ -65,21 +74,92 @@ def column_step(inputs: StepInputs, guess, column: Column, grid: Grid, iteration
                   high=1.0 - c0, min_batch=grid.cyclic_reduction_min_batch)
 
 
-def march(physics: Physics, column: Column, phi, dx, grid: Grid, output):
-    """March a batch of columns from the feed to the end wall with ``lax.scan``.
+def advance(guess, step_inputs, grid: Grid):
+    """One x step of a (N_z + 1, B) batch: θ-step Newton from ``guess``, then the safeguard.
 
-    The batch is one (N_z + 1, B) array (z first). The safeguard's retry (backward Euler with
-    ``grid.retry_newton_iterations()`` Newton iterations) costs nothing when no column is
+    The safeguard redoes the rejected columns by backward Euler with
+    ``grid.retry_newton_iterations()`` Newton iterations; it costs nothing when no column is
     rejected; otherwise the rejected columns are gathered in chunks of
     ⌈B / grid.retry_chunks⌉, and only the chunks that hold one are redone (a ``lax.cond``
     per chunk in a ``lax.scan``: one trace).
+
+    Args:
+        guess: the first Newton iterate, (N_z + 1, B).
+        step_inputs: ``(StepInputs, startup, column)``, startup True for the start-up
+            steps, column the z-grid arrays (batch-last).
+
+    Returns:
+        ``(v', (increment, theta, rejected))``: the new columns, and per column the last
+        Newton increment, the θ of the step taken, and whether the safeguard redid it.
+    """
+    inputs, startup, column = step_inputs
+    physics = inputs.physics
+    batch = guess.shape[1]
+    one = jnp.ones((), guess.dtype)
+    v_next, increment = column_step(inputs, guess, column, grid, grid.newton_iterations)
+    theta = jnp.broadcast_to(inputs.theta, (batch,))
+    rejected = jnp.zeros((batch,), bool)
+    if not grid.safeguard:
+        return v_next, (increment, theta, rejected)
+    bound_tol, newton_tol = grid.tolerances()
+    # Crank–Nicolson steps are checked after the start-up, backward-Euler steps always
+    # (a stiff step can need more Newton iterations than the fixed count).
+    checked = ~startup if grid.scheme == "crank_nicolson" else True
+    rejected = checked & (
+        (bound_violation(v_next, physics.c0) > bound_tol)
+        | (increment > newton_tol)
+        | ~jnp.all(jnp.isfinite(v_next), axis=0)
+    )
+    gather_size = -(-batch // grid.retry_chunks)  # columns per retry chunk
+    num_chunks = -(-batch // gather_size)
+    retry_iterations = grid.retry_newton_iterations()
+
+    def retry(new):
+        # The rejected columns' indices, in order, padded with `batch` (past the end: clipped
+        # when gathered, dropped when scattered back), in chunks of gather_size; a chunk is
+        # redone only if it holds a rejected column, so the cost follows their number.
+        (index,) = jnp.nonzero(rejected, size=num_chunks * gather_size, fill_value=batch)
+
+        def redo_chunk(state, chunk):
+            def redo(state):
+                v_new, increment, theta = state
+                subset = Physics(*(jnp.take(leaf, chunk, axis=1, mode="clip")
+                                   for leaf in physics))
+                v_sub = jnp.take(inputs.v, chunk, axis=1, mode="clip")
+                sub_inputs = inputs._replace(v=v_sub, physics=subset, theta=one)
+                v_be, inc_be = column_step(sub_inputs, v_sub, column, grid, retry_iterations)
+                return (v_new.at[:, chunk].set(v_be, mode="drop"),
+                        increment.at[chunk].set(inc_be, mode="drop"),
+                        theta.at[chunk].set(one, mode="drop"))
+
+            return jax.lax.cond(chunk[0] < batch, redo, lambda state: state, state), None
+
+        return jax.lax.scan(redo_chunk, new, index.reshape(num_chunks, gather_size))[0]
+
+    v_next, increment, theta = jax.lax.cond(jnp.any(rejected), retry, lambda new: new,
+                                            (v_next, increment, theta))
+    return v_next, (increment, theta, rejected)
+
+
+def _column_leaves(args):
+    """Which leaves of ``advance``'s (guess, (inputs, startup, column)) carry the batch axis."""
+    _, (_, _, column) = args
+    return (True, (StepInputs(True, Physics(True, True, True), False, False, False, False),
+                   False, jax.tree_util.tree_map(lambda _: False, column)))
+
+
+def march(physics: Physics, column: Column, phi, dx, grid: Grid, output):
+    """March a batch of columns from the feed to the end wall with ``lax.scan``.
+
+    The batch is one (N_z + 1, B) array (z first); each step is :func:`advance`.
 
     Args:
         physics: Λ, 1/Pe, c0, each of shape (B,).
         column: z-grid arrays (as built by ``Column.from_geometry``).
         phi: 1 − x at the num_x + 1 stations; dx: the num_x step lengths.
         grid: the static configuration (scheme, safeguard, Newton iterations, start-up
-            steps, tolerances, retry chunks, tridiagonal method); see :class:`segjax.Grid`.
+            steps, tolerances, retry chunks, tridiagonal method, adjoint); see
+            :class:`segjax.Grid`.
         output: ``"intensity"`` (carry one column only), ``"deposit"`` (stack v at z = −1
             and θ per step) or ``"field"`` (stack the whole column and θ per step).
 
@@ -91,35 +171,28 @@ def march(physics: Physics, column: Column, phi, dx, grid: Grid, output):
     dtype = phi.dtype
     one = jnp.asarray(1.0, dtype)
     base_theta = jnp.asarray(0.5 if grid.scheme == "crank_nicolson" else 1.0, dtype)
-    bound_tol, newton_tol = grid.tolerances()
     batch = physics.lam.shape[0]
     physics = Physics(*(leaf[None, :] for leaf in physics))  # (1, B)
     column = column.batch_last()
-    gather_size = -(-batch // grid.retry_chunks)  # columns per retry chunk
-    num_chunks = -(-batch // gather_size)
-    retry_iterations = grid.retry_newton_iterations()
 
-    def retry(v, rejected, new, phi_now, phi_next, step_dx):
-        # The rejected columns' indices, in order, padded with `batch` (past the end: clipped
-        # when gathered, dropped when scattered back), in chunks of gather_size; a chunk is
-        # redone only if it holds a rejected column, so the cost follows their number.
-        (index,) = jnp.nonzero(rejected, size=num_chunks * gather_size, fill_value=batch)
+    def forward(guess, step_inputs):
+        return advance(guess, step_inputs, grid)
 
-        def redo_chunk(state, chunk):
-            def redo(state):
-                v_next, increment, theta = state
-                subset = Physics(*(jnp.take(leaf, chunk, axis=1, mode="clip")
-                                   for leaf in physics))
-                v_sub = jnp.take(v, chunk, axis=1, mode="clip")
-                inputs = StepInputs(v_sub, subset, phi_now, phi_next, step_dx, one)
-                v_be, inc_be = column_step(inputs, v_sub, column, grid, retry_iterations)
-                return (v_next.at[:, chunk].set(v_be, mode="drop"),
-                        increment.at[chunk].set(inc_be, mode="drop"),
-                        theta.at[chunk].set(one, mode="drop"))
+    def residual(step_inputs, aux):
+        # The residual the accepted column satisfies: θ per column, 1 where it was redone.
+        # (Everything traced reaches the custom derivative as an argument, the column too.)
+        inputs, _, step_column = step_inputs
+        _, theta, _ = aux
+        return theta_residual(inputs._replace(theta=theta[None, :]), step_column)
 
-            return jax.lax.cond(chunk[0] < batch, redo, lambda state: state, state), None
+    if grid.adjoint == "implicit":
+        folded = fold_vmap(forward, _column_leaves)
 
-        return jax.lax.scan(redo_chunk, new, index.reshape(num_chunks, gather_size))[0]
+        def solve_step(guess, step_inputs):
+            return implicit_solve(folded, residual, guess, step_inputs,
+                                  min_batch=grid.cyclic_reduction_min_batch)
+    else:
+        solve_step = forward
 
     def step(carry: _Carry, coefficients):
         phi_now, phi_next, step_dx, startup = coefficients
@@ -129,22 +202,8 @@ def march(physics: Physics, column: Column, phi, dx, grid: Grid, output):
         guess = jnp.clip(v + ratio * (v - carry.v_previous), -physics.c0, 1.0 - physics.c0)
         step_theta = jnp.where(startup, one, base_theta)  # the same for the whole batch
         inputs = StepInputs(v, physics, phi_now, phi_next, step_dx, step_theta)
-        v_next, increment = column_step(inputs, guess, column, grid, grid.newton_iterations)
-        theta = jnp.broadcast_to(step_theta, (batch,))
-        fallback = jnp.zeros((batch,), jnp.int32)
-        if grid.safeguard:
-            # Crank–Nicolson steps are checked after the start-up, backward-Euler steps always
-            # (a stiff step can need more Newton iterations than the fixed count).
-            checked = ~startup if grid.scheme == "crank_nicolson" else True
-            rejected = checked & (
-                (bound_violation(v_next, physics.c0) > bound_tol)
-                | (increment > newton_tol)
-                | ~jnp.all(jnp.isfinite(v_next), axis=0)
-            )
-            v_next, increment, theta = jax.lax.cond(
-                jnp.any(rejected), lambda new: retry(v, rejected, new, phi_now, phi_next, step_dx),
-                lambda new: new, (v_next, increment, theta))
-            fallback = rejected.astype(jnp.int32)
+        v_next, (increment, theta, rejected) = solve_step(guess, (inputs, startup, column))
+        fallback = rejected.astype(jnp.int32)
 
         w_old, w_new = step_dx * (1.0 - theta), step_dx * theta
         b_old, b_new = v[0], v_next[0]

@@ -1,0 +1,127 @@
+"""Derivatives of the march: implicit (default) against unrolled and against central
+differences, jax.vmap against the batched call, and the reverse-mode storage per x step."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from jax._src.ad_checkpoint import saved_residuals
+
+import segjax
+
+IMPLICIT = segjax.Grid(num_x=48, num_z=24)
+UNROLLED = dataclasses.replace(IMPLICIT, adjoint="unrolled")
+SMOOTH = [(0.83, 19.4, 0.5), (3.0, 20.0, 0.3)]
+STIFF = [(3.0, 50.0, 0.4), (30.0, 1000.0, 0.5)]  # both need backward-Euler fallback steps
+
+
+def _intensity(x, grid):
+    """I_d of the cases in the rows of x = (Λ, Pe, c0)."""
+    return segjax.intensity(x[..., 0], x[..., 1], c0=x[..., 2], grid=grid, warn=False)
+
+
+def _central_jacobian(function, x, relative_step=1e-5):
+    """∂f/∂x by central differences with steps h_i = relative_step · |x_i|."""
+    x = np.asarray(x, dtype=float)
+    columns = []
+    for i in np.ndindex(x.shape):
+        step = np.zeros_like(x)
+        step[i] = relative_step * abs(x[i])
+        columns.append((function(x + step) - function(x - step)) / (2 * step[i]))
+    return np.stack([np.asarray(c) for c in columns], axis=-1).reshape(
+        np.shape(columns[0]) + x.shape)
+
+
+def _assert_close(derivative, reference, rtol):
+    scale = np.max(np.abs(reference))
+    np.testing.assert_allclose(derivative, reference, rtol=0, atol=rtol * scale)
+
+
+def test_stiff_cases_use_the_safeguard():
+    _, status = segjax.intensity(*np.array(STIFF).T[:2], c0=np.array(STIFF)[:, 2],
+                                 grid=IMPLICIT, warn=False, return_status=True)
+    assert np.all(np.asarray(status.fallback_steps) > 0)
+
+
+@pytest.mark.parametrize("case", SMOOTH + STIFF)
+def test_grad_single_matches_central_differences_and_unrolled(case):
+    x = jnp.asarray(case)
+    implicit = np.asarray(jax.grad(_intensity)(x, IMPLICIT))
+    unrolled = np.asarray(jax.grad(_intensity)(x, UNROLLED))
+    _assert_close(implicit, _central_jacobian(lambda y: _intensity(y, IMPLICIT), case), 1e-6)
+    # Unrolled Newton differs from the converged root's derivative by ~ the Newton residual.
+    _assert_close(implicit, unrolled, 1e-8)
+
+
+def test_batched_grad_jacfwd_jvp_match_central_differences():
+    x = jnp.asarray(SMOOTH + STIFF)
+    reference = _central_jacobian(lambda y: _intensity(y, IMPLICIT), x)  # (4, 4, 3)
+    per_case = np.einsum("iij->ij", reference)  # each I_d depends on its own row only
+    grad = np.asarray(jax.grad(lambda y: jnp.sum(_intensity(y, IMPLICIT)))(x))
+    jacobian = np.asarray(jax.jacfwd(_intensity)(x, IMPLICIT))
+    direction = jnp.asarray(np.random.default_rng(0).normal(size=x.shape)) * x
+    _, tangent = jax.jvp(lambda y: _intensity(y, IMPLICIT), (x,), (direction,))
+    for i in range(x.shape[0]):
+        _assert_close(grad[i], per_case[i], 1e-6)
+        _assert_close(jacobian[i], reference[i], 1e-6)
+        _assert_close(np.asarray(tangent)[i], per_case[i] @ np.asarray(direction)[i], 1e-6)
+    unrolled = np.asarray(jax.jacfwd(_intensity)(x, UNROLLED))
+    _assert_close(jacobian, unrolled, 1e-8)
+
+
+def test_deposit_jacobian_in_the_constants_matches_central_differences():
+    heaps = (jnp.asarray([1e-3, 1e-3]), jnp.asarray([2e-3, 3e-3]), jnp.asarray([2e-3, 6e-3]),
+             jnp.asarray([0.5, 0.8]))
+
+    def deposit(a):
+        lam, pe = segjax.dimensionless(*heaps, segjax.ScalingConstants.from_array(a))
+        return segjax.solve(lam, pe, grid=IMPLICIT, warn=False).deposit
+
+    a = np.array(segjax.PAPER_CONSTANTS)
+    jacobian = np.asarray(jax.jacfwd(deposit)(jnp.asarray(a)))
+    _assert_close(jacobian, _central_jacobian(deposit, a), 1e-6)
+    reverse = np.asarray(jax.jacrev(deposit)(jnp.asarray(a)))
+    _assert_close(reverse, jacobian, 1e-12)
+
+
+def test_vmap_equals_batched_call_and_keeps_derivatives():
+    x = jnp.asarray(SMOOTH + STIFF + [(0.1, 5.0, 0.7), (10.0, 300.0, 0.5)])
+    batched = _intensity(x, IMPLICIT)
+    mapped = jax.vmap(lambda y: _intensity(y, IMPLICIT))(x)
+    np.testing.assert_allclose(mapped, batched, rtol=0, atol=1e-13)
+    deposit = segjax.solve(x[:, 0], x[:, 1], c0=x[:, 2], grid=IMPLICIT, warn=False).deposit
+    mapped_deposit = jax.vmap(lambda y: segjax.solve(y[0], y[1], c0=y[2], grid=IMPLICIT,
+                                                     warn=False).deposit)(x)
+    np.testing.assert_allclose(mapped_deposit, deposit, rtol=0, atol=1e-13)
+    # vmap of a batched call (mapped axis folded in front of the batch) and of grad.
+    nested = jax.vmap(lambda y: _intensity(y, IMPLICIT))(x.reshape(3, 2, 3))
+    np.testing.assert_allclose(nested.ravel(), batched, rtol=0, atol=1e-13)
+    grad = jax.grad(lambda y: jnp.sum(_intensity(y, IMPLICIT)))(x)
+    np.testing.assert_allclose(jax.vmap(jax.grad(lambda y: _intensity(y, IMPLICIT)))(x), grad,
+                               rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(
+        jax.grad(lambda y: jnp.sum(jax.vmap(lambda z: _intensity(z, IMPLICIT))(y)))(x), grad,
+        rtol=1e-12, atol=1e-15)
+
+
+def _columns_stored_per_step(grid, batch):
+    """Bytes that reverse mode stores for the backward pass ÷ (bytes of one column array of
+    the batch × num_x); traced only, never compiled."""
+    lam = jnp.linspace(0.5, 20.0, batch)
+
+    def loss(lam):
+        return jnp.sum(segjax.intensity(lam, 10 * lam, grid=grid, warn=False) ** 2)
+
+    stored = sum(int(np.prod(aval.shape)) * aval.dtype.itemsize
+                 for aval, _ in saved_residuals(loss, lam))
+    return stored / (grid.num_x * (grid.num_z + 1) * batch * 8)
+
+
+@pytest.mark.parametrize("batch", [1, 32])
+def test_reverse_mode_stores_at_most_30_column_arrays_per_step(batch):
+    implicit = _columns_stored_per_step(IMPLICIT, batch)
+    unrolled = _columns_stored_per_step(UNROLLED, batch)
+    assert implicit <= 30, implicit
+    assert unrolled > 3 * implicit, (unrolled, implicit)  # what the implicit rule removed
