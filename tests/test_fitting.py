@@ -342,6 +342,27 @@ def test_report_is_written_once_and_replaced_only_when_told(tmp_path):
     assert json.loads(json_path.read_text())["note"] == "second"
 
 
+def test_report_curves_reuse_the_fits_compiled_jacobian(recovery_fits):
+    from segjax.fitting._curves import model_with_uncertainty
+    from segjax.fitting._report import _curve
+
+    result, sets = recovery_fits[0], make_sets(11)
+    templates = [_curve(s) for s in sets]
+    counts, solves = dict(TRACE_COUNT), segjax._solve.TRACE_COUNT["solve"]
+    value, std, _ = model_with_uncertainty(result, sets, templates)
+    assert TRACE_COUNT == counts and segjax._solve.TRACE_COUNT["solve"] == solves
+    # The same numbers as one problem of the templates' own shapes (compiled anew).
+    problem, _ = build_problem(templates, GRID)
+    problem = problem._replace(observed=jnp.zeros_like(problem.observed),
+                               sigma=jnp.ones_like(problem.sigma))
+    J, r, _ = residual_jacobian(jnp.asarray(result.theta), problem, grid=GRID)
+    np.testing.assert_allclose(value, np.asarray(r), rtol=1e-12, atol=1e-15)
+    reference = propagate_uncertainty(
+        result, lambda c, p: segjax.fitting.predictions(c, p, GRID), problem)[1]
+    np.testing.assert_allclose(std, reference, rtol=1e-9)
+    assert value.size > sum(s.num_points for s in sets)  # dense curves, more than the data
+
+
 def test_refit_refuses_an_existing_report_before_any_work(tmp_path):
     (tmp_path / "fit_report.png").write_bytes(b"not mine")
     counts = dict(TRACE_COUNT)

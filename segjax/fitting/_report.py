@@ -19,9 +19,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .._constants import CONSTANT_NAMES, PAPER_CONSTANTS
+from ._curves import model_with_uncertainty
 from ._data import ObservationSet
-from ._identifiability import describe_direction, propagate_uncertainty
-from ._loss import build_problem, predictions
+from ._identifiability import describe_direction
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -96,20 +96,6 @@ def report_dict(result, sets: list[ObservationSet], extra: dict | None = None) -
     return _finite(record)
 
 
-class _Predictors(dict):
-    """One hashable model function per grid, so that repeated reports compile once."""
-
-    def __missing__(self, grid):
-        def function(constants, problem):
-            return predictions(constants, problem, grid)
-
-        self[grid] = function
-        return function
-
-
-_PREDICT = _Predictors()
-
-
 def _curve(s: ObservationSet):
     """A template of ``s`` on a dense set of points, for the model line."""
     if s.kind == "deposit":
@@ -131,7 +117,8 @@ def _intensity_template(name, d_s, d_l, q, L, c0=0.5):
 def model_curves(result, sets: list[ObservationSet], intensity_cases: dict | None = None):
     """Model ± 1σ (delta method) on dense curves for each set, and I_d ± σ at extra cases.
 
-    One forward-mode Jacobian over all curves and cases (one compilation).
+    Evaluated by the fit's own compiled Jacobian, in chunks of the fit's shapes (no new
+    compilation of the model; see ``_curves``).
 
     Returns:
         ``(curves, cases)``: name → (x, value, std) for each set (x is None for a single
@@ -141,8 +128,7 @@ def model_curves(result, sets: list[ObservationSet], intensity_cases: dict | Non
     templates = [_curve(s) for s in sets]
     extra = [_intensity_template(f"case:{name}", *map(float, condition))
              for name, condition in cases.items()]
-    problem, layout = build_problem(templates + extra, result.grid)
-    value, std = propagate_uncertainty(result, _PREDICT[result.grid], problem)
+    value, std, layout = model_with_uncertainty(result, sets, templates + extra)
     where = dict(zip(layout.names, layout.slices, strict=True))
     curves = {t.name: (t.x, value[where[t.name]], std[where[t.name]]) for t in templates}
     found = {name: (float(value[where[f"case:{name}"]][0]), float(std[where[f"case:{name}"]][0]))
