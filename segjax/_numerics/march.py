@@ -71,7 +71,8 @@ def column_step(inputs: StepInputs, guess, column: Column, grid: Grid, iteration
     """Newton on one θ-step of a (N_z + 1, B) batch: the new columns and last increments."""
     c0 = inputs.physics.c0
     return newton(theta_residual(inputs, column), guess, iterations=iterations, low=-c0,
-                  high=1.0 - c0, min_batch=grid.cyclic_reduction_min_batch)
+                  high=1.0 - c0, min_batch=grid.cyclic_reduction_min_batch,
+                  rolled=grid.adjoint == "implicit")
 
 
 def advance(guess, step_inputs, grid: Grid):

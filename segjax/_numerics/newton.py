@@ -1,17 +1,21 @@
 """Newton's method for a column residual with a tridiagonal Jacobian, fixed iteration count.
 
 A fixed count (no while loop) keeps every transformation available, reverse mode included;
-the last increment is returned so that the caller can judge convergence.
+the last increment is returned so that the caller can judge convergence. ``rolled=True`` runs
+the iterations in a ``lax.fori_loop`` (one copy of the step in the compiled program instead
+of one per iteration: less to compile); meant for a solve that is not differentiated through
+its iterations (the implicit adjoint), although it stays differentiable.
 """
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
 from .tridiagonal import solve_tridiagonal
 
 
-def newton(residual, guess, *, iterations, low, high, min_batch):
+def newton(residual, guess, *, iterations, low, high, min_batch, rolled=False):
     """Solve residual(v) = 0 from ``guess`` by ``iterations`` Newton steps.
 
     Args:
@@ -20,10 +24,23 @@ def newton(residual, guess, *, iterations, low, high, min_batch):
         iterations: number of Newton steps (static).
         low, high: the range every intermediate iterate is projected into.
         min_batch: the batch size from which the tridiagonal solve uses cyclic reduction.
+        rolled: iterate in a ``lax.fori_loop`` instead of unrolled Python.
 
     Returns:
         The last iterate and the max-norm over z of each column's last increment.
     """
+    if rolled:
+        def body(iteration, state):
+            v, _ = state
+            value, (lower, diagonal, upper) = residual(v)
+            delta = solve_tridiagonal(lower, diagonal, upper, -value, min_batch)
+            v = v + delta
+            # The projection of intermediate iterates, as below.
+            v = jnp.where(iteration < iterations - 1, jnp.clip(v, low, high), v)
+            return v, delta
+
+        v, delta = jax.lax.fori_loop(0, iterations, body, (guess, jnp.zeros_like(guess)))
+        return v, jnp.max(jnp.abs(delta), axis=0)
     v = guess
     for iteration in range(iterations):
         value, (lower, diagonal, upper) = residual(v)
