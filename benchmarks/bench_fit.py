@@ -13,12 +13,15 @@ Prints two tables (wall times on this machine; compile times separate):
    (``compiled.memory_analysis()``). Reverse mode stores the march's per-step state; at
    B = 64 on the default grid it must fit in memory without ``jax.checkpoint``.
 
-Usage: ``python benchmarks/bench_fit.py [--grid default|small] [--repeats N]``.
+Usage: ``python benchmarks/bench_fit.py [--grid default|small] [--repeats N]
+[--adjoint implicit|unrolled] [--tables cost,fit]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import os
 import statistics
 import time
 import warnings
@@ -144,12 +147,18 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description="time to fit and gradient cost")
     parser.add_argument("--grid", choices=("default", "small"), default="default")
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--adjoint", choices=("implicit", "unrolled"), default="implicit",
+                        help="Grid.adjoint: how the march is differentiated")
+    parser.add_argument("--tables", default="cost,fit", help="which tables, in this order")
     args = parser.parse_args(argv)
     grid = segjax.Grid() if args.grid == "default" else segjax.Grid(num_x=48, num_z=24)
+    grid = dataclasses.replace(grid, adjoint=args.adjoint)
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"segjax {segjax.__version__}, jax {jax.__version__}, {jax.devices()[0].platform}, "
-          f"{jax.device_count()} device(s)")
-    cost_table(grid, args.repeats)
-    fit_table(grid)
+          f"{jax.device_count()} device(s), {os.cpu_count()} cores, load average {load:.1f} "
+          f"at the start; adjoint = {grid.adjoint}")
+    for name in args.tables.split(","):
+        (cost_table if name == "cost" else lambda g, _: fit_table(g))(grid, args.repeats)
 
 
 if __name__ == "__main__":

@@ -65,6 +65,9 @@ class Grid:
             step's new column is differentiated as the root of the residual it satisfies
             (implicit function theorem: one tridiagonal solve per step and direction); the
             exact derivative of the discrete solution, whatever the Newton iterations did.
+            Where Newton has not converged (``status.converged`` False: only with
+            ``safeguard=False`` on stiff cases, or if a retry fails too) it is the derivative
+            of the root the iterate has not reached, not of the iterate.
             ``"unrolled"``: through the Newton iterations and the safeguard's retry, as
             computed (a cross-check; slower, more memory, and under ``jax.vmap`` its
             safeguard runs for every column at every step).

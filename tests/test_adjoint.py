@@ -86,8 +86,11 @@ def test_deposit_jacobian_in_the_constants_matches_central_differences():
     _assert_close(reverse, jacobian, 1e-12)
 
 
-def test_vmap_equals_batched_call_and_keeps_derivatives():
-    x = jnp.asarray(SMOOTH + STIFF + [(0.1, 5.0, 0.7), (10.0, 300.0, 0.5)])
+MAPPED = jnp.asarray(SMOOTH + STIFF + [(0.1, 5.0, 0.7), (10.0, 300.0, 0.5)])
+
+
+def test_vmap_equals_batched_call():
+    x = MAPPED
     batched = _intensity(x, IMPLICIT)
     mapped = jax.vmap(lambda y: _intensity(y, IMPLICIT))(x)
     np.testing.assert_allclose(mapped, batched, rtol=0, atol=1e-13)
@@ -95,6 +98,12 @@ def test_vmap_equals_batched_call_and_keeps_derivatives():
     mapped_deposit = jax.vmap(lambda y: segjax.solve(y[0], y[1], c0=y[2], grid=IMPLICIT,
                                                      warn=False).deposit)(x)
     np.testing.assert_allclose(mapped_deposit, deposit, rtol=0, atol=1e-13)
+
+
+@pytest.mark.slow
+def test_vmap_of_batched_calls_and_of_gradients():
+    x = MAPPED
+    batched = _intensity(x, IMPLICIT)
     # vmap of a batched call (mapped axis folded in front of the batch) and of grad.
     nested = jax.vmap(lambda y: _intensity(y, IMPLICIT))(x.reshape(3, 2, 3))
     np.testing.assert_allclose(nested.ravel(), batched, rtol=0, atol=1e-13)

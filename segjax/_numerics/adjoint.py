@@ -81,11 +81,11 @@ def implicit_solve(solve, residual, guess, inputs, *, min_batch):
             merged = list(leaves)
             for i, value in zip(live, values, strict=True):
                 merged[i] = value
-            return residual(jax.tree_util.tree_unflatten(tree, merged), aux)(v)[0]
+            return residual(jax.tree_util.tree_unflatten(tree, merged), aux)(v)
 
-        _, residual_dot = jax.jvp(residual_of_live, [leaves[i] for i in live],
-                                  [leaves_dot[i] for i in live])
-        _, (lower, diagonal, upper) = residual(inputs, aux)(v)
+        # One evaluation gives ∂R/∂a · ȧ and, as its primal output, ∂R/∂v' at the solution.
+        (_, (lower, diagonal, upper)), (residual_dot, _) = jax.jvp(
+            residual_of_live, [leaves[i] for i in live], [leaves_dot[i] for i in live])
         v_dot = solve_direct(lower, diagonal, upper, -residual_dot, min_batch)
         return (v, aux), (v_dot, aux_dot)
 
