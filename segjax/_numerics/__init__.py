@@ -18,7 +18,10 @@ The modules, in the order the data flows:
 - ``step``: the residual R(v'; v, p) = 0 that one x step solves, with ∂R/∂v' tridiagonal;
 - ``tridiagonal``: direct solves (cyclic reduction for batches, LAPACK for single columns);
 - ``newton``: a fixed number of Newton iterations on a residual with tridiagonal Jacobian;
-- ``march``: the ``lax.scan`` over x with the backward-Euler safeguard and the status.
+- ``march``: the ``lax.scan`` over x with the backward-Euler safeguard and the status;
+- ``adjoint``: exact derivatives of a step as the root of its residual (implicit function
+  theorem), whatever solver found it;
+- ``batching``: a ``vmap`` rule that folds a mapped axis into the batch of columns.
 
 ``segjax._solve`` is the only importer of this package.
 """

@@ -21,16 +21,15 @@ in the solution and costs nothing to differentiate). δ, D and |S| come from
 :func:`segjax.kinematics` and need no solve.
 
 Derivatives (``benchmarks/bench_fit.py``, default grid 96 × 48, 2-core CPU shared with other
-work, CPU-time ratios to one forward solve of the same batch):
+work at load average ≈ 8–10, CPU-time ratios to one forward solve of the same batch). Each
+march step is differentiated by the implicit function theorem (``Grid.adjoint``):
 
-- forward mode, J = ∂r/∂θ by ``jax.jacfwd`` (5 tangents carried through the march): 4–9× a
-  forward solve for B = 12–64 conditions; no tape, XLA temporaries 2.5 MB at B = 64 (forward
-  alone: 0.4 MB). J gives both the gradient Jᵀr and the Gauss–Newton matrix JᵀJ, so the fit
+- forward mode, J = ∂r/∂θ by ``jax.jacfwd`` (5 tangents, one tridiagonal solve per step):
+  2.8–3.6× a forward solve for B = 12–64 conditions (with the unrolled Newton derivative:
+  5.7× at B = 12); J gives both the gradient Jᵀr and the Gauss–Newton matrix JᵀJ, so the fit
   uses it by default;
-- reverse mode, ∇ℓ by ``jax.grad``: 10–15× a forward solve; the scan stores every step's
-  Newton iterates, 83 MB at B = 12 and 438 MB at B = 64 (≈ 7 MB per condition, linear in B and
-  in num_x · num_z), which fits without ``jax.checkpoint``; for batches of thousands, chunk the
-  conditions or use forward mode.
+- reverse mode, ∇ℓ by ``jax.grad``: 4.7–5.4× a forward solve; XLA temporaries 6.7 MB at
+  B = 12 and 40 MB at B = 64 (unrolled: 75 MB at B = 12, 10.7×).
 """
 
 from __future__ import annotations
