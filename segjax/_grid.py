@@ -35,7 +35,7 @@ class Grid:
         newton_iterations: fixed Newton iterations per step (3 leave ≲ 1e-12 in I_d).
         scheme: ``"crank_nicolson"`` (second order) or ``"backward_euler"`` (first order,
             L-stable; bounded wherever its Newton iteration converges).
-        safeguard: redo a step with backward Euler (and 2·newton_iterations + 2 Newton
+        safeguard: redo a step with backward Euler (and ``retry_iterations`` Newton
             iterations) when its column leaves [0, 1] by more than 5e-10 or its Newton
             iteration has not converged. This is what keeps sharp moving fronts (Λ·Pe ≳ 100)
             bounded; on smooth cases no step is redone. Each redone step is first order, and
