@@ -53,6 +53,9 @@ class ColumnGeometry(NamedTuple):
             mass flux is (1 − x) · inflow_volume · c.
         w_faces: w at the N_z interior faces (midpoints between nodes).
         shear_faces: H at the interior faces.
+        shear_intervals: the mean of H over each interval [z_i, z_{i+1}], exactly
+            (1/Δz) ∫ H dz = A k (e^{k z_{i+1}} − e^{k z_i}) / Δz; the fitted flux uses it, so
+            that the discrete zero-flux state is the exact logit c = −Λ Pe ∫ h dz + const.
         w_bottom: w(−1) = −1/2, the outflow velocity into the bed.
     """
 
@@ -61,6 +64,7 @@ class ColumnGeometry(NamedTuple):
     inflow_volume: np.ndarray
     w_faces: np.ndarray
     shear_faces: np.ndarray
+    shear_intervals: np.ndarray
     w_bottom: float
 
 
@@ -77,5 +81,6 @@ def column_geometry(num_z: int) -> ColumnGeometry:
         inflow_volume=np.diff(w_boundaries),  # ∫ A k e^{kz} dz = Δw, exactly
         w_faces=w_boundaries[1:-1],
         shear_faces=shear_profile(z_faces),
+        shear_intervals=np.diff(streamwise_profile(z_nodes)) / dz,  # ∫ H dz = ΔU, exactly
         w_bottom=float(w_boundaries[0]),
     )

@@ -18,7 +18,8 @@ import numpy as np
 
 from ._validate import check_choice, check_positive_int
 
-SCHEMES = ("crank_nicolson", "backward_euler")
+SCHEMES = ("crank_nicolson", "backward_euler", "tr_bdf2")
+FLUXES = ("capped", "fitted")
 ADJOINTS = ("unrolled",)
 _TOLERANCES = {"float64": (5e-10, 1e-6), "float32": (1e-5, 1e-3)}  # (bound, Newton)
 GRADINGS = ("quadratic", "cosine", "uniform")
@@ -33,8 +34,15 @@ class Grid:
         num_x: number of steps in x (x stations: num_x + 1).
         num_z: number of intervals in z (nodes: num_z + 1).
         newton_iterations: fixed Newton iterations per step (3 leave ≲ 1e-12 in I_d).
-        scheme: ``"crank_nicolson"`` (second order) or ``"backward_euler"`` (first order,
-            L-stable; bounded wherever its Newton iteration converges).
+        scheme: ``"crank_nicolson"`` (second order), ``"backward_euler"`` (first order,
+            L-stable; bounded wherever its Newton iteration converges) or ``"tr_bdf2"``
+            (second order and L-stable, two implicit stages per step; only with
+            ``flux="fitted"``).
+        flux: the z flux. ``"capped"``: central, with numerical diffusion where the cell
+            Péclet number exceeds 2 (it then replaces 1/Pe). ``"fitted"``: the exact two-point
+            flux of the segregation–diffusion part (exact for the zero-flux state at any cell
+            Péclet number, 1/Pe kept everywhere), face fluxes carried as unknowns; see
+            ``segjax._numerics.fitted_flux``.
         safeguard: redo a step with backward Euler (and 2·newton_iterations + 2 Newton
             iterations) when its column leaves [0, 1] by more than 5e-10 or its Newton
             iteration has not converged. This is what keeps sharp moving fronts (Λ·Pe ≳ 100)
@@ -69,6 +77,7 @@ class Grid:
     num_z: int = 48
     newton_iterations: int = 3
     scheme: str = "crank_nicolson"
+    flux: str = "capped"
     safeguard: bool = True
     startup_steps: int = 2
     grading: str = "quadratic"
@@ -87,6 +96,10 @@ class Grid:
             raise ValueError(f"num_z must be an integer >= 2; got {self.num_z!r}")
         check_positive_int("newton_iterations", self.newton_iterations)
         check_choice("scheme", self.scheme, SCHEMES)
+        check_choice("flux", self.flux, FLUXES)
+        if self.scheme == "tr_bdf2" and self.flux != "fitted":
+            raise ValueError("scheme 'tr_bdf2' needs flux='fitted'; got "
+                             f"flux={self.flux!r}")
         check_choice("grading", self.grading, GRADINGS)
         check_choice("dtype", self.dtype, DTYPES)
         if isinstance(self.startup_steps, bool) or not isinstance(self.startup_steps, int) \
@@ -178,6 +191,15 @@ class Grid:
         if self.grading == "cosine":
             return 1.0 - np.cos(0.5 * np.pi * xi)
         return xi
+
+    def deposit_stations(self) -> np.ndarray:
+        """The points at which the deposit is returned: the stations, and for ``tr_bdf2``
+        also each step's stage point x + γΔx between them (2 num_x + 1 points)."""
+        x = self.x_stations()
+        if self.scheme != "tr_bdf2":
+            return x
+        stage = x[:-1] + (2.0 - np.sqrt(2.0)) * np.diff(x)
+        return np.insert(x, np.arange(1, x.size), stage)
 
     def distance_to_wall(self) -> np.ndarray:
         """1 − x at the stations, computed without cancellation near x = 1."""

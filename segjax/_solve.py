@@ -19,7 +19,7 @@ import numpy as np
 from ._flow import column_geometry
 from ._grid import Grid
 from ._intensity import intensity_from_moments, quadrature_weights
-from ._numerics import Column, Physics, march
+from ._numerics import Column, Physics, fitted_march, march
 from ._validate import check_choice, check_positive, check_range, concrete
 
 SPECIES = ("small", "large")
@@ -85,23 +85,30 @@ def _solve_flat(lam, pe, c0, *, grid: Grid, output: str):
     dx = jnp.asarray(np.diff(grid.x_stations()), dtype)
     physics = Physics(lam=lam.astype(dtype), inv_pe=(1.0 / pe).astype(dtype), c0=c0.astype(dtype))
     _, newton_tol = grid.tolerances()
-    first, second, status, stacked = march(physics, column, phi, dx, grid, output)
+    fitted = grid.flux == "fitted"
+    marcher = fitted_march if fitted else march
+    first, second, status, stacked = marcher(physics, column, phi, dx, grid, output)
     # |a_f| ≤ |w_f| + |Λ| h_f since |1 − 2c| ≤ 1; h is largest at the feed (1 − x = 1).
+    # The fitted flux is exact for segregation at any cell Péclet number: only its central
+    # advection part, w, counts.
+    lam_speed = 0.0 if fitted else jnp.abs(physics.lam)[:, None] * column.shear_faces[None, :]
     cell_peclet = pe.astype(dtype) * geometry.dz * jnp.max(
-        jnp.abs(column.w_faces)[None, :]
-        + jnp.abs(physics.lam)[:, None] * column.shear_faces[None, :], axis=1
-    )
+        jnp.abs(column.w_faces)[None, :] + lam_speed, axis=1)
     full_status = SolveStatus(*status, cell_peclet=cell_peclet,
                               converged=status.newton_increment <= newton_tol)
     intensity = intensity_from_moments(first, second, physics.c0)
     if output == "intensity":
         return intensity, full_status
-    values, theta = stacked  # (num_x[, N_z + 1], B), (num_x, B)
-    weights = jax.vmap(quadrature_weights, in_axes=(None, 1))(dx, theta)
+    if fitted:
+        values, weights = stacked  # (P − 1[, N_z + 1], B), (P, B)
+        weights = weights.T
+    else:
+        values, theta = stacked  # (num_x[, N_z + 1], B), (num_x, B)
+        weights = jax.vmap(quadrature_weights, in_axes=(None, 1))(dx, theta)
     if output == "deposit":
         bottom = values.T
     else:
-        field = jnp.transpose(values, (2, 0, 1))  # (B, num_x, N_z + 1)
+        field = jnp.transpose(values, (2, 0, 1))  # (B, P − 1, N_z + 1)
         field = physics.c0[:, None, None] + jnp.concatenate(
             [jnp.zeros((field.shape[0], 1, field.shape[2]), dtype), field], axis=1)
         bottom = field[:, 1:, 0] - physics.c0[:, None]
@@ -197,7 +204,7 @@ def solve(lam, pe, *, c0=0.5, species="small", grid: Grid | None = None, return_
     geometry = column_geometry(grid.num_z)
     dtype = jnp.dtype(grid.dtype)
     return Solution(
-        x=jnp.asarray(grid.x_stations(), dtype),
+        x=jnp.asarray(grid.deposit_stations(), dtype),
         z=jnp.asarray(geometry.z_nodes, dtype),
         weights=weights,
         deposit=deposit,

@@ -14,17 +14,21 @@ departures (Λ → 0) keep their relative precision, also in float32.
 The modules, in the order the data flows:
 
 - ``column``: the leaves of a solve (Λ, 1/Pe, c0) and the z-grid arrays;
-- ``flux``: the monotone face flux F_f, its derivatives, and the net flux G of each cell;
+- ``flux``: the capped face flux F_f, its derivatives, and the net flux G of each cell;
+- ``fitted_flux``: the exact two-point (Riccati-fitted) face relation R(F, v_l, v_r) = 0;
 - ``step``: the residual R(v'; v, p) = 0 that one x step solves, with ∂R/∂v' tridiagonal;
 - ``tridiagonal``: direct solves (cyclic reduction for batches, LAPACK for single columns);
 - ``newton``: a fixed number of Newton iterations on a residual with tridiagonal Jacobian;
-- ``march``: the ``lax.scan`` over x with the backward-Euler safeguard and the status.
+- ``march``: the ``lax.scan`` over x with the backward-Euler safeguard and the status;
+- ``fitted_march``: the march with the fitted flux (node values and face fluxes as
+  unknowns), TR-BDF2 or θ-stages, and the same safeguard.
 
 ``segjax._solve`` is the only importer of this package.
 """
 
 from .column import Column, Physics
+from .fitted_march import march as fitted_march
 from .flux import face_flux
 from .march import MarchStatus, march
 
-__all__ = ["Column", "MarchStatus", "Physics", "face_flux", "march"]
+__all__ = ["Column", "MarchStatus", "Physics", "face_flux", "fitted_march", "march"]

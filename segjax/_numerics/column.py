@@ -39,6 +39,7 @@ class Column:
         inflow_volume: ∫ U dz over each dual cell.
         w_faces: w at the interior faces.
         shear_faces: H at the interior faces.
+        shear_intervals: the mean of H over each interval (for the fitted flux).
         w_bottom: w(−1) = −1/2, the outflow velocity into the bed.
     """
 
@@ -46,6 +47,7 @@ class Column:
     inflow_volume: jnp.ndarray
     w_faces: jnp.ndarray
     shear_faces: jnp.ndarray
+    shear_intervals: jnp.ndarray
     w_bottom: jnp.ndarray
 
     @classmethod
@@ -57,9 +59,11 @@ class Column:
     def batch_last(self) -> Column:
         return dataclasses.replace(self, inflow_volume=self.inflow_volume[:, None],
                                    w_faces=self.w_faces[:, None],
-                                   shear_faces=self.shear_faces[:, None])
+                                   shear_faces=self.shear_faces[:, None],
+                                   shear_intervals=self.shear_intervals[:, None])
 
 
 jax.tree_util.register_dataclass(
-    Column, data_fields=["inflow_volume", "w_faces", "shear_faces", "w_bottom"],
+    Column, data_fields=["inflow_volume", "w_faces", "shear_faces", "shear_intervals",
+                         "w_bottom"],
     meta_fields=["dz"])
