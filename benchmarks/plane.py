@@ -1,0 +1,152 @@
+"""Accuracy, resolution and cost of the solver over the (Λ, Pe) plane the users explore.
+
+The problem (dimensionless): ∂x(u c) + ∂z [w c − Λ h c (1 − c) − (1/Pe) ∂z c] = 0 on
+x ∈ [0, 1], z ∈ [−1, 0], c(0, z) = c0 = 0.5; output Danckwerts' I_d of the deposit c(x, −1).
+The plane: Λ ∈ [1e-2, 1e2] × Pe ∈ [1, 1e3], log-spaced, ``--size`` points per axis.
+
+A converged reference map is computed once and stored in
+``benchmarks/results/plane_reference[_N].npz`` with the solver fingerprint and the command that
+made it (``--reference-only`` computes only that; an existing reference is reused as long as
+its size matches):
+
+- I_d: Richardson extrapolation (4 I_h − I_2h)/3 of today's Crank–Nicolson scheme on
+  ``Grid.accurate()`` (1024 × 384) and its half; the difference |I_h − I_2h| is stored as the
+  reference's own uncertainty (it is large only where fronts are sharp);
+- ∂I_d/∂Λ and ∂I_d/∂Pe: central differences (relative step 1e-3) on ``Grid.accurate()``.
+
+Then, for each variant in one run (today's default scheme beside the fitted-flux TR-BDF2
+scheme): the resolved fraction (``status.resolved``), the worst and median |ΔI_d| over the
+plane, the worst relative error of each derivative (``jax.grad`` through the solver) and the
+number of points where it is below 1e-3 of the reference (a lost derivative), and the wall time
+per solve of the whole plane in one batch (minimum of 3; the machine is shared, so only the
+ratio between variants measured in the same run means much).
+
+    python benchmarks/plane.py                  # 12 × 12 (reference ≈ 5 min on 2 cores)
+    python benchmarks/plane.py --size 40        # the 40 × 40 map (reference ≈ 1 h)
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from _fingerprint import solver_fingerprint
+from _output import refuse_existing
+
+import segjax
+from segjax import Grid
+
+jax.config.update("jax_enable_x64", True)
+
+C0 = 0.5
+LAM_RANGE = (1e-2, 1e2)
+PE_RANGE = (1.0, 1e3)
+FD_STEP = 1e-3
+RESULTS = Path(__file__).resolve().parent / "results"
+FINGERPRINT = solver_fingerprint()
+
+VARIANTS = {
+    "today: capped flux, CN + safeguard, 96 × 48": Grid(),
+    "fitted flux, TR-BDF2, 96 × 48": Grid(flux="fitted", scheme="tr_bdf2"),
+}
+
+
+def plane(size):
+    lam, pe = np.meshgrid(np.geomspace(*LAM_RANGE, size), np.geomspace(*PE_RANGE, size),
+                          indexing="ij")
+    return lam.ravel(), pe.ravel()
+
+
+def intensity(lam, pe, grid):
+    return np.asarray(segjax.intensity(lam, pe, c0=C0, grid=grid, warn=False))
+
+
+def compute_reference(size, path):
+    lam, pe = plane(size)
+    fine = Grid.accurate()
+    start = time.perf_counter()
+    value_fine = intensity(lam, pe, fine)
+    value_half = intensity(lam, pe, fine.coarsened())
+    d_lam = (intensity(lam * (1 + FD_STEP), pe, fine)
+             - intensity(lam * (1 - FD_STEP), pe, fine)) / (2 * FD_STEP * lam)
+    d_pe = (intensity(lam, pe * (1 + FD_STEP), fine)
+            - intensity(lam, pe * (1 - FD_STEP), fine)) / (2 * FD_STEP * pe)
+    np.savez(path, lam=lam, pe=pe, intensity=(4 * value_fine - value_half) / 3,
+             uncertainty=np.abs(value_fine - value_half), d_lam=d_lam, d_pe=d_pe,
+             fingerprint=FINGERPRINT, command=" ".join(["python"] + sys.argv),
+             seconds=time.perf_counter() - start)
+    print(f"reference stored in {path} ({time.perf_counter() - start:.0f} s)")
+
+
+def measure(grid, lam, pe, reference):
+    lam_j, pe_j = jnp.asarray(lam), jnp.asarray(pe)
+    value, status = segjax.intensity(lam_j, pe_j, c0=C0, grid=grid, warn=False,
+                                     return_status=True)
+    times = []
+    for _ in range(3):
+        start = time.perf_counter()
+        segjax.intensity(lam_j, pe_j, c0=C0, grid=grid, warn=False).block_until_ready()
+        times.append(time.perf_counter() - start)
+    total = lambda a, b: jnp.sum(segjax.intensity(a, b, c0=C0, grid=grid, warn=False))  # noqa: E731
+    d_lam, d_pe = (np.asarray(d) for d in jax.grad(total, argnums=(0, 1))(lam_j, pe_j))
+    error = np.abs(np.asarray(value) - reference["intensity"])
+    row = dict(resolved=float(np.mean(np.asarray(status.resolved))),
+               worst=float(np.max(error)), median=float(np.median(error)),
+               ms=1e3 * min(times) / lam.size)
+    for name, mine in (("d_lam", d_lam), ("d_pe", d_pe)):
+        true = reference[name]
+        relative = np.abs(mine - true) / np.maximum(np.abs(true), 1e-12)
+        row[name] = float(np.max(relative))
+        row[name + "_lost"] = int(np.sum(np.abs(mine) < 1e-3 * np.abs(true)))
+        row[name + "_within2"] = float(np.mean(relative <= 0.02))
+    silent = np.asarray(status.resolved) & (error > 1e-3)
+    row["silent"] = int(np.sum(silent))
+    return row
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--size", type=int, default=12)
+    parser.add_argument("--reference-only", action="store_true")
+    parser.add_argument("--overwrite", action="store_true")
+    args = parser.parse_args()
+    RESULTS.mkdir(exist_ok=True)
+    ref_path = RESULTS / f"plane_reference_{args.size}.npz"
+    if not args.reference_only:
+        refuse_existing(parser, [RESULTS / f"plane_{args.size}.md"], args.overwrite)
+    if not ref_path.exists():
+        compute_reference(args.size, ref_path)
+    if args.reference_only:
+        return
+    out = RESULTS / f"plane_{args.size}.md"
+    refuse_existing(parser, [out], args.overwrite)
+    reference = dict(np.load(ref_path))
+    lam, pe = reference["lam"], reference["pe"]
+    lines = [f"# The (Λ, Pe) plane, {args.size} × {args.size}, c0 = {C0}", "",
+             f"Solver fingerprint {FINGERPRINT}; reference made by `{reference['command']}` "
+             f"(fingerprint {reference['fingerprint']}); reference uncertainty "
+             f"|I_h − I_2h| on 1024 × 384: worst {reference['uncertainty'].max():.1e}, "
+             f"median {np.median(reference['uncertainty']):.1e}. Shared 2-core CPU: times "
+             "are comparable within this table only.", "",
+             "| variant | resolved | worst ΔI_d | median ΔI_d | silent (resolved, ΔI_d > 1e-3) "
+             "| worst rel. err ∂/∂Λ | within 2 % | lost | worst rel. err ∂/∂Pe | within 2 % "
+             "| lost | ms / solve (batch) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for label, grid in VARIANTS.items():
+        r = measure(grid, lam, pe, reference)
+        lines.append(
+            f"| {label} | {r['resolved']:.0%} | {r['worst']:.1e} | {r['median']:.1e} | "
+            f"{r['silent']} | {r['d_lam']:.2g} | {r['d_lam_within2']:.0%} | {r['d_lam_lost']} | "
+            f"{r['d_pe']:.2g} | {r['d_pe_within2']:.0%} | {r['d_pe_lost']} | {r['ms']:.2f} |")
+        print(lines[-1], flush=True)
+    out.write_text("\n".join(lines) + "\n")
+    print(f"written {out}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,132 @@
+"""The fitted flux and the TR-BDF2 march: exactness, order, mass, bounds, derivatives."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import segjax
+from segjax import Grid
+from segjax._flow import column_geometry, streamwise_profile
+from segjax._numerics import Column, Physics
+from segjax._numerics.fitted_flux import face_relation
+from segjax._numerics.flux import face_flux
+
+FITTED = Grid(flux="fitted", scheme="tr_bdf2")
+
+
+def _equilibrium_column(num_z, lam, pe, c_bottom=1 - 1e-9):
+    """logit c = −Λ Pe ∫ h dz + const at the nodes (1 − x = 1), and the column arrays."""
+    geometry = column_geometry(num_z)
+    column = Column.from_geometry(geometry, jnp.float64)
+    shear_integral = streamwise_profile(geometry.z_nodes)  # ∫ H dz up to a constant
+    logit = np.log(c_bottom / (1 - c_bottom)) - lam * pe * (shear_integral - shear_integral[0])
+    c = 1.0 / (1.0 + np.exp(-logit))
+    return geometry, column, c
+
+
+def test_fitted_flux_exact_for_zero_flux_state_at_cell_peclet_50():
+    num_z = 8
+    lam, pe = 40.0, 4.0
+    geometry, column, c = _equilibrium_column(num_z, lam, pe)
+    cell_peclet = lam * pe * np.max(geometry.shear_intervals) * geometry.dz
+    assert cell_peclet > 50
+    c0 = 0.5
+    physics = Physics(jnp.asarray(lam), jnp.asarray(1.0 / pe), jnp.asarray(c0))
+    v = jnp.asarray(c - c0)
+    # zero segregation–diffusion flux: the face flux is the advective part w_f v_f alone
+    advective = column.w_faces * 0.5 * (v[:-1] + v[1:])
+    relation, *_ = face_relation(v, advective, 1.0, physics, column)
+    scale = lam * np.max(geometry.shear_intervals) / 4  # the largest segregation flux
+    assert np.max(np.abs(np.asarray(relation))) < 1e-12 * scale
+    # the capped flux at the same state is far from the zero-flux value (the test can fail)
+    capped, _, _ = face_flux(v[:-1], v[1:], 1.0, physics, column)
+    assert np.max(np.abs(np.asarray(capped - advective))) > 1e-2 * scale
+
+
+def test_fitted_flux_is_central_where_resolved():
+    """At small cell Péclet number the root of the relation is the central flux to O(Δz²)."""
+    num_z = 400
+    geometry = column_geometry(num_z)
+    column = Column.from_geometry(geometry, jnp.float64)
+    z = geometry.z_nodes
+    c = 0.5 + 0.3 * np.sin(2 * z)
+    lam, pe, c0 = 0.7, 3.0, 0.5
+    physics = Physics(jnp.asarray(lam), jnp.asarray(1.0 / pe), jnp.asarray(c0))
+    v = jnp.asarray(c - c0)
+    flux = jnp.zeros(num_z)
+    for _ in range(20):  # the scalar relations, solved by Newton
+        relation, d_flux, _, _ = face_relation(v, flux, 1.0, physics, column)
+        flux = flux - relation / d_flux
+    z_face = 0.5 * (z[:-1] + z[1:])
+    c_face = 0.5 + 0.3 * np.sin(2 * z_face)
+    exact = (column.w_faces * (c_face - c0) - lam * geometry.shear_intervals * c_face * (1 - c_face)
+             - (1 / pe) * 0.6 * np.cos(2 * z_face))
+    assert np.max(np.abs(np.asarray(flux) - exact)) < 5e-5
+
+
+@pytest.mark.parametrize("lam, pe", [(0.1, 10.0), (0.83, 19.4), (1.0, 1.0), (2.0, 5.0)])
+def test_tr_bdf2_mass_to_rounding_and_bounds_on_smooth_cases(lam, pe):
+    s = segjax.solve(lam, pe, grid=FITTED, return_field=True, warn=False)
+    assert s.x.shape == (2 * FITTED.num_x + 1,)
+    assert abs(float(jnp.sum(s.weights * s.deposit)) - 0.5) < 1e-13
+    assert abs(float(jnp.sum(s.weights)) - 1.0) < 1e-13
+    field = np.asarray(s.field)
+    assert field.min() > -1e-9 and field.max() < 1 + 1e-9
+    assert int(s.status.fallback_steps) == 0
+
+
+def _order(values, reference):
+    errors = np.abs(np.asarray(values) - reference)
+    return np.log2(errors[:-1] / errors[1:])
+
+
+def test_tr_bdf2_second_order_in_x():
+    lam, pe, num_z = 0.83, 19.4, 24
+    values = [float(segjax.intensity(lam, pe, grid=Grid(num_x=n, num_z=num_z, flux="fitted",
+                                                         scheme="tr_bdf2"), warn=False))
+              for n in (16, 32, 64, 512)]
+    order = _order(values[:-1], values[-1])
+    assert np.all(order > 1.8), order
+
+
+def test_tr_bdf2_second_order_in_z():
+    lam, pe, num_x = 0.83, 19.4, 256
+    values = [float(segjax.intensity(lam, pe, grid=Grid(num_x=num_x, num_z=n, flux="fitted",
+                                                         scheme="tr_bdf2"), warn=False))
+              for n in (8, 16, 32, 256)]
+    order = _order(values[:-1], values[-1])
+    assert np.all(order > 1.8), order
+
+
+def test_fitted_bounds_and_mass_at_the_stiff_corner():
+    s = segjax.solve(100.0, 1e4, grid=FITTED, return_field=True, warn=False)
+    field = np.asarray(s.field)
+    assert np.all(np.isfinite(field))
+    assert abs(float(jnp.sum(s.weights * s.deposit)) - 0.5) < 1e-12
+    assert field.min() > -1e-9 and field.max() < 1 + 1e-9
+    assert 0.9 < float(s.intensity) <= 1.0
+
+
+@pytest.mark.slow
+def test_fitted_pe_derivative_is_physical_at_high_cell_peclet():
+    """∂I_d/∂Pe at (1, 300), where the capped flux loses it (cell Péclet > 2): forward mode
+    through the unsafeguarded fitted march against central differences on a refined grid."""
+    grid = Grid(flux="fitted", scheme="tr_bdf2", safeguard=False, newton_iterations=8)
+    fine = Grid(num_x=384, num_z=192, flux="fitted", scheme="tr_bdf2", safeguard=False,
+                newton_iterations=8)
+    lam, pe, step = 1.0, 300.0, 0.3
+    _, derivative = jax.jvp(lambda p: segjax.intensity(lam, p, grid=grid, warn=False),
+                            (300.0,), (1.0,))
+    difference = (float(segjax.intensity(lam, pe + step, grid=fine, warn=False))
+                  - float(segjax.intensity(lam, pe - step, grid=fine, warn=False))) / (2 * step)
+    capped = jax.jvp(lambda p: segjax.intensity(lam, p, warn=False), (300.0,), (1.0,))[1]
+    assert abs(float(capped)) < 1e-3 * abs(difference)  # what the capped flux gives
+    assert abs(float(derivative) - difference) < 0.2 * abs(difference)
+
+
+def test_tr_bdf2_needs_the_fitted_flux():
+    with pytest.raises(ValueError, match="tr_bdf2"):
+        Grid(scheme="tr_bdf2")
+    with pytest.raises(ValueError, match="flux"):
+        Grid(flux="upwind")
