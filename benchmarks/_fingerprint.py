@@ -10,7 +10,8 @@ import segjax
 
 SOLVER_FILES = ("_numerics/column.py", "_numerics/flux.py", "_numerics/step.py",
                 "_numerics/tridiagonal.py", "_numerics/newton.py", "_numerics/march.py",
-                "_numerics/adjoint.py", "_solve.py", "_grid.py", "_flow.py")
+                "_numerics/adjoint.py", "_numerics/fitted_flux.py", "_numerics/fitted_march.py",
+                "_solve.py", "_grid.py", "_flow.py")
 
 
 def solver_fingerprint() -> str:

@@ -71,8 +71,8 @@ class Variant:
         return grid == self.grid(grid.num_z) and grid.num_x == self.aspect * grid.num_z
 
 
-BASE_FIELDS = dict(scheme="crank_nicolson", safeguard=True, grading="quadratic",
-                   dtype="float64")
+BASE_FIELDS = dict(scheme="crank_nicolson", flux="capped", safeguard=True,
+                   grading="quadratic", dtype="float64")
 """Fields every variant sets explicitly; the others (Newton iterations unless changed,
 start-up steps) are those of ``Grid()``."""
 
@@ -87,6 +87,7 @@ VARIANTS = {v.label: v for v in (
     Variant("CN+safeguard, aspect 8", aspect=8),
     Variant("CN+safeguard, 2 Newton", (("newton_iterations", 2),)),
     Variant("CN+safeguard, 5 Newton", (("newton_iterations", 5),)),
+    Variant("fitted flux, TR-BDF2", (("flux", "fitted"), ("scheme", "tr_bdf2"))),
 )}
 
 SETTINGS = {
@@ -94,7 +95,7 @@ SETTINGS = {
     "quick": dict(
         ladder={"CN+safeguard": (24, 48), "CN, no safeguard": (24, 48), "BE": (24, 48),
                 "CN+safeguard, cosine": (24, 48), "CN+safeguard, uniform": (24, 48),
-                "CN+safeguard, float32": (24, 48)},
+                "CN+safeguard, float32": (24, 48), "fitted flux, TR-BDF2": (24, 48)},
         reference=(512, 64), batch=32, cells_cap=32 * 96 * 48, min_time=0.05, repeats=5,
     ),
     "full": dict(
@@ -107,7 +108,8 @@ SETTINGS = {
                 "BE, float32": (48, 96),
                 "CN+safeguard, aspect 8": (24, 48, 96),
                 "CN+safeguard, 2 Newton": (48, 96),
-                "CN+safeguard, 5 Newton": (48, 96)},
+                "CN+safeguard, 5 Newton": (48, 96),
+                "fitted flux, TR-BDF2": (24, 48, 96, 192)},
         reference=(2048, 256), batch=256, cells_cap=256 * 96 * 48, min_time=0.3, repeats=7,
     ),
 }

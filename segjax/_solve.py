@@ -36,8 +36,10 @@ class SolveStatus(NamedTuple):
         bound_violation: max distance of the field outside [0, 1]; CN steps beyond 5e-10
             are redone by the safeguard.
         newton_increment: largest final Newton increment of any step (convergence).
-        cell_peclet: max cell Péclet number Pe (|w| + |Λ| h) Δz; above 2 the flux adds
-            numerical diffusion where the grid cannot resolve the layer.
+        cell_peclet: max cell Péclet number of the flux's central part: Pe (|w| + |Λ| h) Δz
+            for the capped flux (above 2 it adds numerical diffusion where the grid cannot
+            resolve the layer), Pe |w| Δz for the fitted flux (exact for segregation at any
+            cell Péclet number; its advection is central).
         converged: every step's Newton iteration met its tolerance.
     """
 
@@ -58,13 +60,14 @@ class Solution(NamedTuple):
     """Result of :func:`solve`. Arrays broadcast over the input shape ``...``.
 
     Attributes:
-        x: stations x_n / L, shape (num_x + 1,).
+        x: deposit points x_n / L: the stations, shape (num_x + 1,), and for
+            ``scheme="tr_bdf2"`` each step's stage point too, shape (2 num_x + 1,).
         z: nodes z / δ, shape (num_z + 1,).
-        weights: quadrature weights of the stations (Σ = 1) for ``...`` × (num_x + 1,).
+        weights: quadrature weights of the deposit points (Σ = 1), ``...`` × (len(x),).
         deposit: c(x_n, −1), the concentration frozen into the bed.
         intensity: Danckwerts' I_d, shape ``...``.
         status: :class:`SolveStatus`.
-        field: c(x_n, z_i), shape ``...`` × (num_x + 1, num_z + 1), or None.
+        field: c(x_n, z_i), shape ``...`` × (len(x), num_z + 1), or None.
     """
 
     x: jnp.ndarray
