@@ -85,16 +85,16 @@ def test_tr_bdf2_second_order_in_x():
     lam, pe, num_z = 0.83, 19.4, 24
     values = [float(segjax.intensity(lam, pe, grid=Grid(num_x=n, num_z=num_z, flux="fitted",
                                                          scheme="tr_bdf2"), warn=False))
-              for n in (16, 32, 64, 512)]
+              for n in (16, 32, 64, 256)]
     order = _order(values[:-1], values[-1])
     assert np.all(order > 1.8), order
 
 
 def test_tr_bdf2_second_order_in_z():
-    lam, pe, num_x = 0.83, 19.4, 256
+    lam, pe, num_x = 0.83, 19.4, 128
     values = [float(segjax.intensity(lam, pe, grid=Grid(num_x=num_x, num_z=n, flux="fitted",
                                                          scheme="tr_bdf2"), warn=False))
-              for n in (8, 16, 32, 256)]
+              for n in (8, 16, 32, 128)]
     order = _order(values[:-1], values[-1])
     assert np.all(order > 1.8), order
 
