@@ -31,9 +31,12 @@ points of their own (``Grid.deposit_stations``). ``scheme="crank_nicolson"`` and
 ``"backward_euler"`` take one θ-stage per step instead.
 
 Safeguard. A column whose step leaves [0, 1] by more than the bound tolerance, whose Newton
-increment stays above the Newton tolerance or that is not finite is redone over the whole
-step by backward Euler with the capped flux (``flux``), which is bounded, and counted in
-``fallback_steps``; its face fluxes restart from the capped flux of the new column.
+increment stays above the Newton tolerance or that is not finite is first redone with
+``Grid.retry_newton_iterations()`` iterations from the attempt. If it is still rejected, the
+whole step is redone by backward Euler with the fitted flux (first order in x, but 1/Pe kept,
+so the derivative in Pe stays physical), and where that too is rejected by backward Euler
+with the capped flux (``flux``), which is bounded (its face fluxes restart from the capped
+flux of the new column). Both backward-Euler redos count in ``fallback_steps``.
 """
 
 from __future__ import annotations
@@ -182,8 +185,20 @@ def march(physics: Physics, column: Column, phi, dx, grid: Grid, output):
                 violation_b = jnp.maximum(stage_violation_b, bound_violation(v_b, c0))
                 still = ((violation_b > bound_tol) | (inc_b > newton_tol)
                          | ~jnp.all(jnp.isfinite(v_b) & jnp.isfinite(v_stage_b), axis=0))
-                v_be, flux_be, inc_be = fallback(v, phi_now, phi_next, step_dx)
                 pick = lambda mask, a, b: jnp.where(mask, a, b)  # noqa: E731
+                # backward Euler with the fitted flux (first order, 1/Pe kept), then with the
+                # capped flux (bounded) for the columns still rejected
+                v_fe, flux_fe, inc_fe = stage_solve(
+                    v, flux, -(phi_now * column.inflow_volume) * v,
+                    phi_next * column.inflow_volume, step_dx, phi_next, physics=physics,
+                    column=column, iterations=retry_iterations,
+                    min_batch=grid.cyclic_reduction_min_batch)
+                bad_fe = ((bound_violation(v_fe, c0) > bound_tol) | (inc_fe > newton_tol)
+                          | ~jnp.all(jnp.isfinite(v_fe), axis=0))
+                v_cb, flux_cb, inc_cb = fallback(v, phi_now, phi_next, step_dx)
+                v_be = pick(bad_fe, v_cb, v_fe)
+                flux_be = pick(bad_fe, flux_cb, flux_fe)
+                inc_be = pick(bad_fe, inc_cb, inc_fe)
                 v_b = pick(still, v_be, v_b)
                 return (pick(rejected, pick(still, 0.5 * (v + v_b), v_stage_b), v_stage_a),
                         pick(rejected, v_b, v_new),
