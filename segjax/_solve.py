@@ -210,7 +210,7 @@ def solve(lam, pe, *, c0=0.5, species="small", grid: Grid | None = None, return_
     """Solve the steady segregation problem of the bounded heap for given (Λ, Pe).
 
     Solves ∂x(u c) + ∂z [w c ∓ Λ h c(1 − c) − (1/Pe) ∂z c] = 0 on x ∈ [0, 1], z ∈ [−1, 0]
-    with c(0, z) = c0 and zero segregation + diffusion flux at z = 0, −1 (MODEL.md); the
+    with c(0, z) = c0 and zero segregation + diffusion flux at z = 0, −1 (docs/model.md); the
     method is described in ``segjax._numerics``.
 
     Args:
