@@ -20,16 +20,17 @@ stations to the measured x/L (the weights are fixed on the host, so the interpol
 in the solution and costs nothing to differentiate). δ, D and |S| come from
 :func:`segjax.kinematics` and need no solve.
 
-Derivatives (``benchmarks/bench_fit.py``, default grid 96 × 48, 2-core CPU shared with other
-work at load average ≈ 8–10, CPU-time ratios to one forward solve of the same batch). Each
-march step is differentiated by the implicit function theorem (``Grid.adjoint``):
+Derivatives (``benchmarks/bench_fit.py``, ``benchmarks/results/fit.md``; default grid
+96 × 48, 2-core CPU shared with other work, ratios to one forward solve of the same batch).
+Each march step is differentiated by the implicit function theorem (``Grid.adjoint``):
 
 - forward mode, J = ∂r/∂θ by ``jax.jacfwd`` (5 tangents, one tridiagonal solve per step):
-  2.8–3.6× a forward solve for B = 12–64 conditions (with the unrolled Newton derivative:
-  5.7× at B = 12); J gives both the gradient Jᵀr and the Gauss–Newton matrix JᵀJ, so the fit
-  uses it by default;
-- reverse mode, ∇ℓ by ``jax.grad``: 4.7–5.4× a forward solve; XLA temporaries 6.7 MB at
-  B = 12 and 40 MB at B = 64 (unrolled: 75 MB at B = 12, 10.7×).
+  2.0–2.9× a forward solve in wall time for B = 12–64 conditions (2.4–3.8× in CPU time; with
+  the unrolled Newton derivative 5.7–12.7× CPU); J gives both the gradient Jᵀr and the
+  Gauss–Newton matrix JᵀJ, so the fit uses it by default;
+- reverse mode, ∇ℓ by ``jax.grad``: 3.0–3.4× a forward solve in wall time (4.2× CPU; unrolled
+  10.7–21.9× CPU); it keeps one column per x step, XLA temporaries 1.4 MB at B = 12 and
+  7.4 MB at B = 64 (unrolled: 75 and 388 MB).
 """
 
 from __future__ import annotations
