@@ -94,6 +94,7 @@ def fit_table(grid):
 
 
 def conditions(batch, seed=0):
+    """(d_s, d_l, q, L) of ``batch`` heaps: R = 1.3–3, q = 3e-4–8e-3 m²/s, L = 0.3–1 m."""
     rng = np.random.default_rng(seed)
     d_s = np.full(batch, 1e-3)
     d_l = d_s * rng.uniform(1.3, 3.0, batch)

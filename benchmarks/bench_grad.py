@@ -41,18 +41,9 @@ import segjax
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _fingerprint import solver_fingerprint  # noqa: E402
 from _output import add_out_options, emit, refuse_existing_out  # noqa: E402
+from bench_fit import conditions  # noqa: E402  (the same heaps as the fit benchmark)
 
 CONSTANTS = jnp.asarray(np.array(segjax.PAPER_CONSTANTS))
-
-
-def conditions(batch, seed=0):
-    """(d_s, d_l, q, L) of ``batch`` heaps: R = 1.3–3, q = 3e-4–8e-3 m²/s, L = 0.3–1 m."""
-    rng = np.random.default_rng(seed)
-    d_s = np.full(batch, 1e-3)
-    d_l = d_s * rng.uniform(1.3, 3.0, batch)
-    q = np.exp(rng.uniform(np.log(3e-4), np.log(8e-3), batch))
-    length = rng.uniform(0.3, 1.0, batch)
-    return tuple(jnp.asarray(a) for a in (d_s, d_l, q, length))
 
 
 def measure(program, args, repeats):
