@@ -81,20 +81,16 @@ def _order(values, reference):
     return np.log2(errors[:-1] / errors[1:])
 
 
-def test_tr_bdf2_second_order_in_x():
-    lam, pe, num_z = 0.83, 19.4, 24
-    values = [float(segjax.intensity(lam, pe, grid=Grid(num_x=n, num_z=num_z, flux="fitted",
-                                                         scheme="tr_bdf2"), warn=False))
-              for n in (16, 32, 64, 256)]
-    order = _order(values[:-1], values[-1])
-    assert np.all(order > 1.8), order
+@pytest.mark.parametrize("axis, sizes", [("x", (16, 32, 64, 256)), ("z", (8, 16, 32, 128))])
+def test_tr_bdf2_second_order(axis, sizes):
+    """Second order in x (at num_z = 24) and in z (at num_x = 128) on a smooth case."""
+    lam, pe = 0.83, 19.4
 
+    def grid(n):
+        shape = {"num_x": n, "num_z": 24} if axis == "x" else {"num_x": 128, "num_z": n}
+        return Grid(**shape, flux="fitted", scheme="tr_bdf2")
 
-def test_tr_bdf2_second_order_in_z():
-    lam, pe, num_x = 0.83, 19.4, 128
-    values = [float(segjax.intensity(lam, pe, grid=Grid(num_x=num_x, num_z=n, flux="fitted",
-                                                         scheme="tr_bdf2"), warn=False))
-              for n in (8, 16, 32, 128)]
+    values = [float(segjax.intensity(lam, pe, grid=grid(n), warn=False)) for n in sizes]
     order = _order(values[:-1], values[-1])
     assert np.all(order > 1.8), order
 
