@@ -229,6 +229,18 @@ def solve(lam, pe, *, c0=0.5, species="small", grid: Grid | None = None, return_
 
     Returns:
         :class:`Solution`; arrays carry the broadcast shape of (lam, pe, c0) in front.
+
+    Example:
+        The heap of the paper's Fig. 7 (1 mm and 2 mm beads, Λ ≈ 0.83, Pe ≈ 19.4); the
+        deposit carries all the fed mass, c0 = 0.5:
+
+        >>> import numpy as np
+        >>> import segjax
+        >>> solution = segjax.solve(0.83, 19.4)
+        >>> round(float(solution.intensity), 2)
+        0.48
+        >>> round(float(np.sum(solution.weights * solution.deposit)), 12)
+        0.5
     """
     grid = Grid() if grid is None else grid
     output = "field" if return_field else "deposit"
@@ -268,6 +280,15 @@ def intensity(lam, pe, *, c0=0.5, species="small", grid: Grid | None = None, ret
 
     Returns:
         I_d with the broadcast shape of the inputs (and the status if asked).
+
+    Example:
+        Arrays are one batched solve; I_d grows with Λ and vanishes without segregation:
+
+        >>> import numpy as np
+        >>> import segjax
+        >>> values = segjax.intensity(np.array([0.0, 0.5, 0.83]), 19.4)
+        >>> tuple(round(float(v), 2) for v in values)
+        (0.0, 0.26, 0.48)
     """
     grid = Grid() if grid is None else grid
     lam_, pe_, c0_ = _prepare(lam, pe, c0, species, grid)

@@ -5,7 +5,7 @@
   (``docs/hooks.py``). Skipped, saying so, where mkdocs is not installed (the ``test`` extra
   installs it).
 - The ``>>>`` examples of the public docstrings and of the documentation pages run as
-  doctests; the pages carry those of ``solve`` and ``intensity`` (``docs/api/solver.md``).
+  doctests; ``docs/api/solver.md`` carries more examples of ``solve`` and ``intensity``.
 """
 
 import doctest
@@ -21,6 +21,8 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 DOCTESTED = [  # (module, function) whose docstring examples run here
+    ("segjax._solve", "solve"),
+    ("segjax._solve", "intensity"),
     ("segjax._kinematics", "kinematics"),
     ("segjax._kinematics", "dimensionless"),
     ("segjax._phase", "phase_map"),
