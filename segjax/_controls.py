@@ -49,6 +49,19 @@ def axis_label(name: str) -> str:
     return f"{description} ({unit})"
 
 
+class MapAxes:
+    """``x_label`` and ``y_label`` of a map whose ``x_name``, ``y_name`` name parameters of
+    :data:`AXES` ('description (unit)', for plot axes)."""
+
+    @property
+    def x_label(self) -> str:
+        return axis_label(self.x_name)
+
+    @property
+    def y_label(self) -> str:
+        return axis_label(self.y_name)
+
+
 @dataclasses.dataclass(frozen=True)
 class Setup:
     """Everything but the two axes: fixed parameters, constants, grid, chunking, devices."""

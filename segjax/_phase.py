@@ -39,7 +39,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from tqdm.auto import tqdm
 
 from ._constants import GRAVITY, ScalingConstants
-from ._controls import Setup, axis_label, axis_values, groups, make_setup
+from ._controls import MapAxes, Setup, axis_values, groups, make_setup
 from ._grid import Grid
 from ._kinematics import DEFAULT_HEAP_ANGLE_DEG
 from ._limits import check_map
@@ -143,7 +143,7 @@ def solve_points(setup: Setup, lam: np.ndarray, pe: np.ndarray, *, progress=Fals
 
 # -- the public map --------------------------------------------------------------------------
 @dataclasses.dataclass(frozen=True)
-class PhaseMap:
+class PhaseMap(MapAxes):
     """I_d over a grid of two parameters. Arrays have shape (len(y), len(x)) (row = y).
 
     Attributes:
@@ -175,14 +175,6 @@ class PhaseMap:
     def valid(self) -> np.ndarray:
         """True where I_d is finite and resolved."""
         return self.resolved & np.isfinite(self.intensity)
-
-    @property
-    def x_label(self) -> str:
-        return axis_label(self.x_name)
-
-    @property
-    def y_label(self) -> str:
-        return axis_label(self.y_name)
 
 
 def phase_map(x_name: str, x_values, y_name: str, y_values, *, d_s=None, d_l=None, d_mean=None,

@@ -29,7 +29,7 @@ from .._constants import CONSTANT_NAMES, PAPER_CONSTANTS
 from ._data import ObservationSet
 from ._identifiability import intensity_uncertainty
 from ._predictive import critical_rate_distribution, predictive_curves
-from ._report import _UNITS, _finite, check_writable
+from ._report import _UNITS, _finite, check_writable, draw_data, draw_point
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -105,14 +105,9 @@ def plot_bands(posterior, sets: list[ObservationSet], curves: dict | None = None
             axes.plot(xs, median, color="C0", label="median")
             axes.set_xlabel("x / L" if s.kind == "deposit" else _UNITS[s.sweep][1])
         else:
-            x_data = np.zeros(1)
-            axes.errorbar([0.1], median, yerr=[median - low, high - median], fmt="s",
-                          color="C0", capsize=4, label="median, 90 %")
-            axes.set_xlim(-0.5, 0.6)
-            axes.set_xticks([])
-        axes.errorbar(x_data, s.values * scale, yerr=s.sigma * scale, fmt="o", ms=3,
-                      color="k", ecolor="0.5", capsize=2, label="data ±σ")
-        axes.set_ylabel(label)
+            x_data = draw_point(axes, median, [median - low, high - median], color="C0",
+                                label="median, 90 %")
+        draw_data(axes, s, x_data, scale, label)
         axes.set_title(s.name + (" — SYNTHETIC" if s.synthetic else ""), fontsize=8)
         axes.legend(fontsize=6)
     figure.suptitle("posterior predictive (model values; observation noise not added)",

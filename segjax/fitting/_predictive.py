@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import math
 from typing import NamedTuple
 
 import jax
@@ -31,9 +30,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._constants import GRAVITY, ScalingConstants
-from .._controls import axis_label, axis_values, groups, make_setup
+from .._controls import MapAxes, axis_values, groups, make_setup
 from .._critical import critical_rise_velocity
 from .._grid import Grid
+from .._intensity import MIXED_THRESHOLD
 from .._kinematics import DEFAULT_HEAP_ANGLE_DEG, dimensionless
 from .._phase import DEFAULT_CHUNK_SIZE, solve_points
 from .._solve import intensity as solve_intensity
@@ -47,19 +47,13 @@ DRAW_CHUNK = 32
 BAND = (0.05, 0.5, 0.95)
 """Default quantiles of a predictive band: the median and the central 90 %."""
 
-TRACE_COUNT = {"curves": 0, "intensity": 0}
-"""Traces (compilations) of the predictive functions, for tests."""
-
-
 @functools.partial(jax.jit, static_argnames=("grid",))
 def _curves_chunk(thetas, problem, *, grid):
-    TRACE_COUNT["curves"] += 1
     return jax.vmap(lambda t: predictions(constants_from_log(t), problem, grid))(thetas)
 
 
 @functools.partial(jax.jit, static_argnames=("grid",))
 def _intensity_chunk(thetas, d_s, d_l, q, L, c0, *, grid):
-    TRACE_COUNT["intensity"] += 1
 
     def one(theta):
         lam, pe = dimensionless(d_s, d_l, q, L, constants_from_log(theta))
@@ -137,7 +131,7 @@ class CriticalRateDistribution(NamedTuple):
     delta_upper: np.ndarray
 
 
-def critical_rate_distribution(posterior, d_s, d_l, L, level=1.0 / math.e, *, draws: int = 200,
+def critical_rate_distribution(posterior, d_s, d_l, L, level=MIXED_THRESHOLD, *, draws: int = 200,
                                grid: Grid | None = None, **options) -> CriticalRateDistribution:
     """Distribution of :func:`segjax.critical_rise_velocity` over posterior draws.
 
@@ -171,7 +165,7 @@ def critical_rate_distribution(posterior, d_s, d_l, L, level=1.0 / math.e, *, dr
 
 
 @dataclasses.dataclass(frozen=True)
-class MixingMap:
+class MixingMap(MapAxes):
     """P(I_d < level) over two control parameters. Arrays have shape (len(y), len(x)).
 
     Attributes:
@@ -192,17 +186,10 @@ class MixingMap:
     level: float
     num_draws: int
 
-    @property
-    def x_label(self) -> str:
-        return axis_label(self.x_name)
-
-    @property
-    def y_label(self) -> str:
-        return axis_label(self.y_name)
 
 
 def mixing_probability_map(posterior, x_name: str, x_values, y_name: str, y_values, *,
-                           level=1.0 / math.e, draws: int = 100, d_s=None, d_l=None,
+                           level=MIXED_THRESHOLD, draws: int = 100, d_s=None, d_l=None,
                            d_mean=None, R=None, v_r=None, q=None, m_dot=None, L=None, rho=None,
                            f=None, T=None, W=None, alpha_deg=DEFAULT_HEAP_ANGLE_DEG, g=GRAVITY,
                            c0=0.5, grid: Grid | None = None, chunk_size=DEFAULT_CHUNK_SIZE,

@@ -137,6 +137,22 @@ def model_curves(result, sets: list[ObservationSet], intensity_cases: dict | Non
     return curves, found
 
 
+def draw_point(axes, value, yerr, *, color, label):
+    """A single model value (an I_d or a kinematic number) with its error bar, drawn beside
+    the data at x = 0; returns the x of the data point (0)."""
+    axes.errorbar([0.1], value, yerr=yerr, fmt="s", color=color, capsize=4, label=label)
+    axes.set_xlim(-0.5, 0.6)
+    axes.set_xticks([])
+    return np.zeros(1)
+
+
+def draw_data(axes, s: ObservationSet, x_data, scale: float, label: str):
+    """The observations of one set ±σ (in display units: ``scale``) and the y label."""
+    axes.errorbar(x_data, s.values * scale, yerr=s.sigma * scale, fmt="o", ms=3,
+                  color="k", ecolor="0.5", capsize=2, label="data ±σ")
+    axes.set_ylabel(label)
+
+
 def plot_fit(result, sets: list[ObservationSet], curves: dict | None = None) -> Figure:
     """Data (±σ) against the fitted model (±1σ band) for every observation set.
 
@@ -169,14 +185,9 @@ def plot_fit(result, sets: list[ObservationSet], curves: dict | None = None) -> 
             if s.kind != "deposit" and np.max(xs) > 20 * np.min(xs):
                 axes.set_xscale("log")
         else:
-            x_data = np.zeros(1)
-            axes.errorbar([0.1], model, yerr=np.where(np.isfinite(band), band, 0.0), fmt="s",
-                          color="C3", capsize=4, label="model (fit)")
-            axes.set_xlim(-0.5, 0.6)
-            axes.set_xticks([])
-        axes.errorbar(x_data, s.values * scale, yerr=s.sigma * scale, fmt="o", ms=3,
-                      color="k", ecolor="0.5", capsize=2, label="data ±σ")
-        axes.set_ylabel(label)
+            x_data = draw_point(axes, model, np.where(np.isfinite(band), band, 0.0),
+                                color="C3", label="model (fit)")
+        draw_data(axes, s, x_data, scale, label)
         tag = " — SYNTHETIC" if s.synthetic else ""
         r = result.residuals[s.name]
         axes.set_title(f"{s.name}{tag}\nχ²/n = {float(r @ r) / r.size:.2f}", fontsize=8)
