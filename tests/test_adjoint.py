@@ -134,3 +134,30 @@ def test_reverse_mode_stores_at_most_30_column_arrays_per_step(batch):
     unrolled = _columns_stored_per_step(UNROLLED, batch)
     assert implicit <= 30, implicit
     assert unrolled > 3 * implicit, (unrolled, implicit)  # what the implicit rule removed
+
+
+def _count_primitive(jaxpr, name):
+    """How often the primitive ``name`` occurs in a jaxpr, sub-jaxprs included."""
+    count = 0
+    for eqn in jaxpr.eqns:
+        count += eqn.primitive.name == name
+        for value in eqn.params.values():
+            for item in value if isinstance(value, (tuple, list)) else (value,):
+                inner = getattr(item, "jaxpr", item)
+                if hasattr(inner, "eqns"):
+                    count += _count_primitive(inner, name)
+    return count
+
+
+def test_backward_pass_does_not_rerun_the_forward_solve():
+    """grad's backward pass rebuilds each step's linearisation from the saved column and θ;
+    the forward solve (Newton and safeguard, one ``custom_vmap_call``) appears once in the
+    whole program, in the forward scan, not again in the rematerialised backward scan."""
+    lam = jnp.linspace(0.5, 3.0, 4)
+
+    def loss(lam):
+        return jnp.sum(segjax.intensity(lam, 10 * lam, grid=IMPLICIT, warn=False) ** 2)
+
+    forward = _count_primitive(jax.make_jaxpr(loss)(lam).jaxpr, "custom_vmap_call")
+    gradient = _count_primitive(jax.make_jaxpr(jax.grad(loss))(lam).jaxpr, "custom_vmap_call")
+    assert forward == 1 and gradient == 1, (forward, gradient)

@@ -348,6 +348,16 @@ def test_report_is_written_once_and_replaced_only_when_told(tmp_path):
     assert json.loads(json_path.read_text())["note"] == "second"
 
 
+def test_lbfgs_fit_traces_the_model_once():
+    """The L-BFGS line search evaluates its trials with the fit's compiled Jacobian: a fit of
+    new shapes traces the march once (optax's own line search traced it a second time)."""
+    sets = make_sets(31, kinematic=False)[:3]  # shapes no other test fits
+    solves = segjax._solve.TRACE_COUNT["solve"]
+    result = fit(sets, initial=START, grid=GRID, fixed=("C_delta", "C_D"), progress=False)
+    assert segjax._solve.TRACE_COUNT["solve"] - solves == 1
+    assert result.converged and result.history["loss"][-1] < 0.05 * result.history["loss"][0]
+
+
 def test_report_curves_reuse_the_fits_compiled_jacobian(recovery_fits):
     from segjax.fitting._curves import model_with_uncertainty
     from segjax.fitting._report import _curve

@@ -32,9 +32,16 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.ad_checkpoint import checkpoint_name
 from jax.custom_derivatives import SymbolicZero
 
 from .tridiagonal import solve_direct
+
+
+ROOT_NAME = "segjax_implicit_root"
+AUX_NAME = "segjax_implicit_aux"
+SAVED_NAMES = (ROOT_NAME, AUX_NAME)
+"""Checkpoint names of what :func:`implicit_solve`'s derivative needs of the forward solve."""
 
 
 def _zero_tangent(x):
@@ -69,6 +76,11 @@ def implicit_solve(solve, residual, guess, inputs, *, min_batch):
         guess, inputs = primals
         _, inputs_dot = tangents
         v, aux = solve(guess, inputs)
+        # Named, so that a ``jax.checkpoint`` around the caller can keep the solution and the
+        # solver's choices (policy ``save_only_these_names(*SAVED_NAMES)``): the backward
+        # pass then rebuilds the linearisation from them and never reruns the solver.
+        v = checkpoint_name(v, ROOT_NAME)
+        aux = jax.tree_util.tree_map(lambda leaf: checkpoint_name(leaf, AUX_NAME), aux)
         aux_dot = jax.tree_util.tree_map(_zero_tangent, aux)
         leaves, tree = jax.tree_util.tree_flatten(inputs)
         leaves_dot = jax.tree_util.tree_leaves(

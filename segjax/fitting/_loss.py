@@ -21,16 +21,16 @@ in the solution and costs nothing to differentiate). δ, D and |S| come from
 :func:`segjax.kinematics` and need no solve.
 
 Derivatives (``benchmarks/bench_fit.py``, ``benchmarks/results/fit.md``; default grid
-96 × 48, 2-core CPU shared with other work, ratios to one forward solve of the same batch).
+96 × 48, idle 2-core CPU, ratios to one forward solve of the same batch).
 Each march step is differentiated by the implicit function theorem (``Grid.adjoint``):
 
 - forward mode, J = ∂r/∂θ by ``jax.jacfwd`` (5 tangents, one tridiagonal solve per step):
-  2.0–2.9× a forward solve in wall time for B = 12–64 conditions (2.4–3.8× in CPU time; with
-  the unrolled Newton derivative 5.7–12.7× CPU); J gives both the gradient Jᵀr and the
+  2.3–3.0× a forward solve in wall time for B = 12–64 conditions (1.8–3.2× in CPU time; with
+  the unrolled Newton derivative 5.9–11.9× CPU); J gives both the gradient Jᵀr and the
   Gauss–Newton matrix JᵀJ, so the fit uses it by default;
-- reverse mode, ∇ℓ by ``jax.grad``: 3.0–3.4× a forward solve in wall time (4.2× CPU; unrolled
-  10.7–21.9× CPU); it keeps one column per x step, XLA temporaries 1.4 MB at B = 12 and
-  7.4 MB at B = 64 (unrolled: 75 and 388 MB).
+- reverse mode, ∇ℓ by ``jax.grad``: 1.9–2.5× a forward solve in wall time (1.3–2.8× CPU;
+  unrolled 11.3–17.7× CPU); it keeps the new column and the step's discrete choices per x
+  step, XLA temporaries 0.9 MB at B = 12 and 5.1 MB at B = 64 (unrolled: 75 and 388 MB).
 """
 
 from __future__ import annotations

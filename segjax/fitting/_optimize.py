@@ -5,8 +5,11 @@
 The optimiser is optax's Adam or L-BFGS (L-BFGS direction, a step clipped to ``MAX_STEP`` in
 log units, and a backtracking Armijo line search on ℓ). Each step evaluates the residual
 Jacobian J in forward mode (or ∇ℓ in reverse mode): ℓ = ½ rᵀr and ∇ℓ = Jᵀr. The loop runs on
-the host (progress bar, history, stopping rule) over two jitted functions that compile once
-per grid and data shapes, not once per step, per fit or per value of the data.
+the host (progress bar, history, stopping rule, line search) over two jitted functions that
+compile once per grid and data shapes, not once per step, per fit or per value of the data:
+the model's J (or ∇ℓ), and optax's update, which holds no model. The line search evaluates
+its trials with the same compiled J, so the model is compiled once per fit, and an accepted
+trial is the next step's evaluation.
 
 Stopping rule: the Gauss–Newton decrement ½ ∇ℓᵀ H⁺ ∇ℓ (H = JᵀJ) — the decrease still
 available, in units of χ² — falls below ``tolerance``; the estimate is then within
@@ -51,30 +54,55 @@ class IdentifiabilityWarning(UserWarning):
 
 @functools.cache
 def make_optimizer(name: str, learning_rate: float | None = None):
-    """The optax transformation for ``name`` (cached, so that it compiles once)."""
+    """The optax transformation for ``name`` (cached, so that it compiles once).
+
+    For L-BFGS it gives the search direction only (L-BFGS, clipped to ``MAX_STEP``, scaled by
+    −learning_rate); the step along it is chosen by :func:`_line_search` on the host.
+    """
     if name == "adam":
-        return optax.with_extra_args_support(optax.adam(0.05 if learning_rate is None
-                                                        else learning_rate))
+        return optax.adam(0.05 if learning_rate is None else learning_rate)
     return optax.chain(
         optax.scale_by_lbfgs(memory_size=10),
         optax.clip_by_global_norm(MAX_STEP),
         optax.scale(-1.0 if learning_rate is None else -learning_rate),
-        optax.scale_by_backtracking_linesearch(max_backtracking_steps=30, decrease_factor=0.5,
-                                               max_learning_rate=1.0),
     )
 
 
-@functools.partial(jax.jit, static_argnames=("grid", "optimizer"))
-def _update(theta, state, value, gradient, mask, problem, *, grid, optimizer):
-    """One optax step on the log-constants; held ones (mask 0) get a zero gradient and step."""
-    held = theta
+@functools.partial(jax.jit, static_argnames=("optimizer",))
+def _update(theta, state, gradient, mask, *, optimizer):
+    """One optax update on the log-constants: the proposed step (held ones, mask 0, get a
+    zero gradient and a zero step) and the new state. It holds no model: nothing here
+    compiles the march."""
+    updates, state = optimizer.update(mask * gradient, state, theta)
+    return mask * updates, state
 
-    def value_fn(t):
-        return loss(held + mask * (t - held), problem, grid)
 
-    updates, state = optimizer.update(mask * gradient, state, theta, value=value,
-                                      grad=mask * gradient, value_fn=value_fn)
-    return optax.apply_updates(theta, mask * updates), state
+ARMIJO = 1e-4
+"""Sufficient decrease of the line search: accept α when ℓ(θ + α d) ≤ ℓ(θ) + ARMIJO α ∇ℓ·d."""
+MAX_BACKTRACKS = 30
+
+
+def _line_search(theta, value, g, direction, evaluate):
+    """Backtracking Armijo search along ``direction`` from α = 1, halving α.
+
+    Each trial is evaluated by ``evaluate`` (the fit's own compiled ℓ, ∇ℓ and J), and the
+    accepted trial's evaluation is returned with it, so the next step needs none: the line
+    search neither compiles a second copy of the model nor costs an extra solve when the
+    full step is accepted (the usual case). A non-finite trial counts as too long a step.
+    Returns ``(θ_new, evaluation)``; after ``MAX_BACKTRACKS`` halvings the last trial.
+    """
+    slope = float(np.dot(g, direction))
+    if not slope < 0.0:  # not a descent direction (a stale curvature pair): use −∇ℓ
+        direction = -g * (MAX_STEP / max(float(np.linalg.norm(g)), MAX_STEP))
+        slope = float(np.dot(g, direction))
+    alpha = 1.0
+    for _ in range(MAX_BACKTRACKS):
+        trial = theta + alpha * direction
+        evaluation = evaluate(trial)
+        if np.isfinite(evaluation[0]) and evaluation[0] <= value + ARMIJO * alpha * slope:
+            break
+        alpha *= 0.5
+    return trial, evaluation
 
 
 def _fixed_spec(fixed, initial):
@@ -129,24 +157,31 @@ def _evaluate(theta, problem, grid, gradient, free):
     return float(value), np.asarray(g), None
 
 
-def _run(theta, mask, problem, *, grid, free, optimizer, gradient, max_steps, tolerance, bar):
+def _run(theta, mask, problem, *, grid, free, optimizer, line_search, gradient, max_steps,
+         tolerance, bar):
     """One optimisation from log-constants ``theta``; returns the point, history and flags."""
     # Strong dtypes: optax's initial state holds a weakly typed counter that its update
     # returns strongly typed, which would compile the jitted update a second time.
     state = jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype=jnp.asarray(a).dtype),
-                                   optimizer.init(theta))
+                                   optimizer.init(jnp.asarray(theta)))
+    theta = np.asarray(theta, float)
+    mask_np = np.asarray(mask)
+
+    def evaluate(point):
+        return _evaluate(jnp.asarray(point), problem, grid, gradient, free)
+
     history = {"loss": [], "gradient_norm": [], "theta": []}
     converged = False
+    value, g, J = evaluate(theta)
     for step in range(max_steps + 1):
-        value, g, J = _evaluate(theta, problem, grid, gradient, free)
-        g = g * np.asarray(mask)
+        g = g * mask_np
         if not np.isfinite(value):
             raise FloatingPointError(f"the misfit is not finite at step {step} (constants "
-                                     f"{np.exp(np.asarray(theta))}); try another initial "
+                                     f"{np.exp(theta)}); try another initial "
                                      "guess or optimizer")
         history["loss"].append(value)
         history["gradient_norm"].append(float(np.linalg.norm(g)))
-        history["theta"].append(np.asarray(theta))
+        history["theta"].append(theta)
         previous = history["loss"][-4:-1]
         if J is not None:
             converged = _decrement(J, g[list(free)]) <= tolerance
@@ -156,8 +191,14 @@ def _run(theta, mask, problem, *, grid, free, optimizer, gradient, max_steps, to
             break
         # optax's L-BFGS adds int32 and int64 indices, which strict promotion refuses.
         with jax.numpy_dtype_promotion("standard"):
-            theta, state = _update(theta, state, jnp.asarray(value), jnp.asarray(g), mask,
-                                   problem, grid=grid, optimizer=optimizer)
+            direction, state = _update(jnp.asarray(theta), state, jnp.asarray(g), mask,
+                                       optimizer=optimizer)
+        direction = np.asarray(direction)
+        if line_search:
+            theta, (value, g, J) = _line_search(theta, value, g, direction, evaluate)
+        else:
+            theta = theta + direction
+            value, g, J = evaluate(theta)
         bar.update(1)
         bar.set_postfix(loss=f"{value:.6g}")
     return theta, history, converged, step
@@ -236,8 +277,8 @@ def fit(observations, *, initial: ScalingConstants | None = None, fixed=None,
     with tqdm(total=max_steps * len(starts), desc=f"fit ({optimizer})", disable=not progress,
               leave=False) as bar:
         for guess in starts:
-            run = _run(jnp.asarray(guess), mask, problem, grid=grid, free=free,
-                       optimizer=transform, gradient=gradient, max_steps=max_steps,
+            run = _run(guess, mask, problem, grid=grid, free=free, optimizer=transform,
+                       line_search=optimizer == "lbfgs", gradient=gradient, max_steps=max_steps,
                        tolerance=tolerance, bar=bar)
             if best is None or run[1]["loss"][-1] < best[1]["loss"][-1]:
                 best = run
