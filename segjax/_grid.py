@@ -82,8 +82,9 @@ class Grid:
             ``"unrolled"``: through the Newton iterations and the safeguard's retry, as
             computed (a cross-check; slower, more memory, and under ``jax.vmap`` its
             safeguard runs for every column at every step).
-            The fitted flux (``flux="fitted"``) is always differentiated through its
-            iterations, as ``"unrolled"``.
+            With the fitted flux (``flux="fitted"``) each stage's root (v, F) is
+            differentiated the same way, the face relations eliminated as in its Newton
+            iteration.
     """
 
     num_x: int = 96

@@ -126,3 +126,56 @@ def test_tr_bdf2_needs_the_fitted_flux():
         Grid(scheme="tr_bdf2")
     with pytest.raises(ValueError, match="flux"):
         Grid(flux="upwind")
+
+
+# -- derivatives of the fitted march (implicit function theorem per stage) --------------------
+SMALL_FITTED = Grid(num_x=48, num_z=24, flux="fitted", scheme="tr_bdf2")
+# smooth, moderate, and stiff cases whose steps the safeguard redoes by backward Euler
+DERIVATIVE_CASES = ((0.83, 19.4), (3.0, 50.0), (1.0, 300.0), (0.1, 1000.0), (30.0, 10.0))
+
+
+def _fitted_intensity(lam, pe, grid=SMALL_FITTED):
+    return segjax.intensity(lam, pe, grid=grid, warn=False)
+
+
+def test_fitted_gradient_matches_central_differences_with_safeguard_redos():
+    lam, pe = (jnp.asarray(a) for a in zip(*DERIVATIVE_CASES, strict=True))
+    fallbacks = np.asarray(segjax.solve(lam, pe, grid=SMALL_FITTED, warn=False)
+                           .status.fallback_steps)
+    assert np.sum(fallbacks > 0) >= 3, fallbacks  # the redos' derivatives are exercised
+    d_lam, d_pe = jax.grad(lambda a, b: jnp.sum(_fitted_intensity(a, b)), argnums=(0, 1))(
+        lam, pe)
+    h = 1e-6
+    for derivative, shift, scale in ((d_lam, lambda s: (lam * (1 + s), pe), lam),
+                                     (d_pe, lambda s: (lam, pe * (1 + s)), pe)):
+        difference = (np.asarray(_fitted_intensity(*shift(h)))
+                      - np.asarray(_fitted_intensity(*shift(-h)))) / (2 * h * np.asarray(scale))
+        np.testing.assert_allclose(np.asarray(derivative), difference, rtol=1e-5, atol=0)
+    assert np.all(np.asarray(d_pe) > 0)  # 1/Pe is felt at every cell Péclet number
+
+
+def test_fitted_jvp_equals_grad_and_vmap_equals_the_batched_call():
+    lam, pe = (jnp.asarray(a) for a in zip(*DERIVATIVE_CASES, strict=True))
+    _, forward = jax.jvp(lambda p: _fitted_intensity(lam, p), (pe,), (jnp.ones_like(pe),))
+    reverse = jax.grad(lambda p: jnp.sum(_fitted_intensity(lam, p)))(pe)
+    np.testing.assert_allclose(np.asarray(forward), np.asarray(reverse), rtol=1e-10)
+    mapped = jax.vmap(_fitted_intensity)(lam, pe)
+    np.testing.assert_allclose(np.asarray(mapped), np.asarray(_fitted_intensity(lam, pe)),
+                               rtol=0, atol=1e-13)
+
+
+def test_fitted_reverse_mode_keeps_the_step_outputs_only():
+    """A trace-only count: reverse mode stores a few column arrays per x step (the stage and
+    new columns and face fluxes, the safeguard's choice), not the Newton iterations."""
+    from jax._src.ad_checkpoint import saved_residuals
+
+    batch = 8
+    lam = jnp.linspace(0.5, 3.0, batch)
+
+    def loss(lam):
+        return jnp.sum(_fitted_intensity(lam, 10 * lam) ** 2)
+
+    stored = sum(int(np.prod(aval.shape)) * aval.dtype.itemsize
+                 for aval, _ in saved_residuals(loss, lam))
+    per_step = stored / (SMALL_FITTED.num_x * (SMALL_FITTED.num_z + 1) * batch * 8)
+    assert per_step <= 8, per_step

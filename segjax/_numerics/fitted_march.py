@@ -37,6 +37,17 @@ whole step is redone by backward Euler with the fitted flux (first order in x, b
 so the derivative in Pe stays physical), and where that too is rejected by backward Euler
 with the capped flux (``flux``), which is bounded (its face fluxes restart from the capped
 flux of the new column). Both backward-Euler redos count in ``fallback_steps``.
+
+Derivatives (``Grid.adjoint="implicit"``, the default). The step is evaluated, never
+differentiated through its iterations: each stage's root u = (v, F) of
+S(u; a) = (M v + known + weight G(v, F), R(F, v; Λ, 1/Pe, c0)) is differentiated by the
+implicit function theorem, u̇ = −(∂S/∂u)⁻¹ ∂S/∂a · ȧ, with the same elimination of the face
+relations as Newton's (:func:`eliminate`). The TR-BDF2 chain is followed stage by stage (the
+BDF2 stage's known part holds v_γ), and a column the safeguard redid is differentiated as the
+root of the residual it satisfies (fitted or capped backward Euler), the choice held fixed.
+Reverse mode keeps the step's outputs and that choice, and rebuilds the linearisations from
+them. ``"unrolled"`` differentiates through the iterations (a cross-check, far slower to
+compile).
 """
 
 from __future__ import annotations
@@ -47,14 +58,17 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.ad_checkpoint import checkpoint_name
 
 from .._grid import Grid
 from .column import Column, Physics
 from .fitted_flux import face_relation, feed_flux, net_flux
 from .flux import face_flux
+from .adjoint import AUX_NAME, ROOT_NAME, SAVED_NAMES
+from .batching import fold_vmap
 from .march import MarchStatus, bound_violation, column_step
-from .step import StepInputs
-from .tridiagonal import solve_tridiagonal
+from .step import StepInputs, theta_residual
+from .tridiagonal import solve_direct, solve_tridiagonal
 
 GAMMA = 2.0 - np.sqrt(2.0)
 """TR-BDF2's stage fraction γ = 2 − √2 (the value for which both stages share one Jacobian
@@ -67,26 +81,57 @@ STAGE_WEIGHTS = (0.5 / (2.0 - GAMMA), 0.5 / (2.0 - GAMMA), BDF2_WEIGHT)
 """Deposit quadrature of one TR-BDF2 step at x, x + γΔx, x + Δx, in units of Δx."""
 
 
+def eliminate(balance, relation, derivatives, mass, weight, column: Column, min_batch):
+    """Solve one stage's linearisation for (δv, δF): the balances
+    (mass + weight ∂G/∂v) δv + weight ∂G/∂F δF = −balance and the face relations
+    R_F δF + R_l δv_l + R_r δv_r = −relation, with ``derivatives`` = (R_F, R_l, R_r).
+
+    Each face relation gives δF = −(relation + R_l δv_l + R_r δv_r)/R_F; substituted into
+    the balances (G is linear in (v, F)) it leaves a tridiagonal system in δv. Newton's
+    iteration and the implicit derivative (``stage_tangent``) both solve this system.
+    """
+    d_flux, d_left, d_right = derivatives
+    zero = jnp.zeros_like(balance[:1])
+    offset, slope_left, slope_right = -relation / d_flux, -d_left / d_flux, -d_right / d_flux
+    rhs = -balance - weight * (jnp.concatenate([offset, zero])
+                               - jnp.concatenate([zero, offset]))
+    diagonal = mass + weight * (jnp.concatenate([slope_left, zero])
+                                - jnp.concatenate([zero + column.w_bottom, slope_right]))
+    upper = weight * jnp.concatenate([slope_right, zero])
+    lower = -weight * jnp.concatenate([zero, slope_left])
+    delta = solve_tridiagonal(lower, diagonal, upper, rhs, min_batch)
+    return delta, offset + slope_left * delta[:-1] + slope_right * delta[1:]
+
+
 def stage_solve(v, flux, known, mass, weight, phi, *, physics: Physics, column: Column,
                 iterations, min_batch):
     """Newton on M v + known + weight · G(v, F) = 0 with the face relations, from (v, F).
 
     Returns the new (v, F) and the max-norm over z of each column's last node increment."""
-    zero = jnp.zeros_like(v[:1])
+    delta = jnp.zeros_like(v)
     for _ in range(iterations):
-        relation, d_flux, d_left, d_right = face_relation(v, flux, phi, physics, column)
-        offset, slope_left, slope_right = -relation / d_flux, -d_left / d_flux, -d_right / d_flux
+        relation, *derivatives = face_relation(v, flux, phi, physics, column)
         balance = mass * v + known + weight * net_flux(v, flux, column)
-        rhs = -balance - weight * (jnp.concatenate([offset, zero])
-                                   - jnp.concatenate([zero, offset]))
-        diagonal = mass + weight * (jnp.concatenate([slope_left, zero])
-                                    - jnp.concatenate([zero + column.w_bottom, slope_right]))
-        upper = weight * jnp.concatenate([slope_right, zero])
-        lower = -weight * jnp.concatenate([zero, slope_left])
-        delta = solve_tridiagonal(lower, diagonal, upper, rhs, min_batch)
-        flux = flux + offset + slope_left * delta[:-1] + slope_right * delta[1:]
+        delta, flux_delta = eliminate(balance, relation, derivatives, mass, weight, column,
+                                      min_batch)
+        flux = flux + flux_delta
         v = v + delta
     return v, flux, jnp.max(jnp.abs(delta), axis=0)
+
+
+def stage_tangent(v, flux, known_dot, physics, physics_dot, mass, weight, phi, column,
+                  min_batch):
+    """The implicit derivative of a stage's root (v, F) (the solution of ``stage_solve``):
+
+        J (v̇, Ḟ) = −(∂S/∂a · ȧ),   S = (M v + known + weight G(v, F),  R(F, v; Λ, 1/Pe, c0)),
+
+    with ∂S/∂a · ȧ = (knowṅ, ∂R/∂p · ṗ) at the fixed root and J its Jacobian in (v, F), solved
+    by :func:`eliminate` (module ``adjoint`` explains why this is the exact derivative)."""
+    def relation_of(p):
+        return face_relation(v, flux, phi, p, column)
+
+    (_, *derivatives), (relation_dot, *_) = jax.jvp(relation_of, (physics,), (physics_dot,))
+    return eliminate(known_dot, relation_dot, derivatives, mass, weight, column, min_batch)
 
 
 class _Carry(NamedTuple):
@@ -100,35 +145,66 @@ class _Carry(NamedTuple):
     status: MarchStatus
 
 
+class _StepInputs(NamedTuple):
+    """What one step of the fitted march depends on (everything traced that reaches its
+    implicit derivative; the predictor's columns travel separately, as the guess)."""
+
+    v: jnp.ndarray  # (N_z + 1, B) node departures at x
+    flux: jnp.ndarray  # (N_z, B) face fluxes at x
+    physics: Physics  # (1, B) each
+    column: Column  # batch-last
+    phi_now: jnp.ndarray  # 1 − x
+    phi_next: jnp.ndarray  # 1 − x'
+    dx: jnp.ndarray  # x' − x
+    startup: jnp.ndarray  # bool: a start-up (backward-Euler) step
+
+
+REGULAR, FITTED_EULER, CAPPED_EULER = 0, 1, 2
+"""How a column's step was taken (``mode``): the scheme's stages, or a safeguard redo by
+backward Euler with the fitted flux, or with the capped flux."""
+
+
 def _predict(now, previous, ratio, c0=None):
     guess = now + ratio * (now - previous)
     return guess if c0 is None else jnp.clip(guess, -c0, 1.0 - c0)
 
 
-def march(physics: Physics, column: Column, phi, dx, grid: Grid, output):
-    """March a batch with the fitted flux (module docstring); the interface of
-    ``march.march``, except that ``stacked`` holds the deposit (or field) at every deposit
-    point after the feed and the quadrature weight of every deposit point:
-    ``(values, weights)`` of shapes (P − 1, B) or (P − 1, N_z + 1, B), and (P, B)."""
-    dtype = phi.dtype
+def _is_column(args):
+    """Which leaves of ``advance``'s (guess, inputs) carry the batch axis (for ``fold_vmap``)."""
+    guess, inputs = args
+    physics = Physics(True, True, True)
+    return ((True, True, False),
+            _StepInputs(True, True, physics, jax.tree_util.tree_map(lambda _: False,
+                                                                     inputs.column),
+                        False, False, False, False))
+
+
+def _advance(guess, inputs: _StepInputs, grid: Grid):
+    """One step of the batch (stages, then the safeguard), evaluated only.
+
+    Returns ``((v_stage, v', F_stage, F'), (increment, violation, mode))``: the stage and
+    new columns and face fluxes (for a one-stage scheme the stage is the new column; for a
+    column redone by backward Euler the stage is (v + v')/2, F_stage = F'), and per column
+    the last Newton increment, the bound violation and the ``mode`` of the step.
+    """
+    v_previous, flux_previous, ratio = guess
+    v, flux, physics, column, phi_now, phi_next, step_dx, startup = inputs
+    dtype = v.dtype
+    batch = v.shape[1]
     bound_tol, newton_tol = grid.tolerances()
-    batch = physics.lam.shape[0]
-    physics = Physics(*(leaf[None, :] for leaf in physics))
-    column = column.batch_last()
     c0 = physics.c0
     two_stage = grid.scheme == "tr_bdf2"
     theta = 0.5 if grid.scheme == "crank_nicolson" else 1.0
     retry_iterations = grid.retry_newton_iterations()
     one = jnp.asarray(1.0, dtype)
 
-    def fallback(v, phi_now, phi_next, step_dx):
-        inputs = StepInputs(v, physics, phi_now, phi_next, step_dx, one)
-        v_next, increment = column_step(inputs, v, column, grid, retry_iterations)
+    def fallback():
+        step_inputs = StepInputs(v, physics, phi_now, phi_next, step_dx, one)
+        v_next, increment = column_step(step_inputs, v, column, grid, retry_iterations)
         flux_next = face_flux(v_next[:-1], v_next[1:], phi_next, physics, column)[0]
         return v_next, flux_next, increment
 
-    def stages(v, flux, carry, phi_now, phi_next, step_dx, startup, ratio, iterations,
-               guesses=None):
+    def stages(iterations, guesses=None):
         """One step's stage solves; ``guesses``: (v, F) of each stage to start from."""
         mass_now = phi_now * column.inflow_volume
         g_now = net_flux(v, flux, column)
@@ -139,8 +215,8 @@ def march(physics: Physics, column: Column, phi, dx, grid: Grid, output):
             mass_stage = phi_stage * column.inflow_volume
             half = 0.5 * GAMMA * step_dx
             first = guesses[0] if guesses else (
-                _predict(v, carry.v_previous, GAMMA * ratio, c0),
-                _predict(flux, carry.flux_previous, GAMMA * ratio))
+                _predict(v, v_previous, GAMMA * ratio, c0),
+                _predict(flux, flux_previous, GAMMA * ratio))
             v_stage, flux_stage, inc_stage = solve(
                 *first, -mass_now * v + half * g_now, mass_stage, half, phi_stage)
             extend = (1.0 - GAMMA) / GAMMA
@@ -149,67 +225,188 @@ def march(physics: Physics, column: Column, phi, dx, grid: Grid, output):
             v_next, flux_next, inc_next = solve(
                 *second, -BDF2_STAGE * mass_stage * v_stage + BDF2_START * mass_now * v,
                 phi_next * column.inflow_volume, BDF2_WEIGHT * step_dx, phi_next)
-            return (v_stage, v_next, flux_next, jnp.maximum(inc_stage, inc_next),
-                    bound_violation(v_stage, c0), flux_stage)
+            return (v_stage, v_next, flux_stage, flux_next, jnp.maximum(inc_stage, inc_next),
+                    bound_violation(v_stage, c0))
         step_theta = jnp.where(startup, one, theta)
-        first = guesses[0] if guesses else (_predict(v, carry.v_previous, ratio, c0),
-                                            _predict(flux, carry.flux_previous, ratio))
+        first = guesses[0] if guesses else (_predict(v, v_previous, ratio, c0),
+                                            _predict(flux, flux_previous, ratio))
         v_next, flux_next, increment = solve(
             *first, -mass_now * v + step_dx * (1.0 - step_theta) * g_now,
             phi_next * column.inflow_volume, step_dx * step_theta, phi_next)
-        return v_next, v_next, flux_next, increment, jnp.zeros((batch,), dtype), flux_next
+        return v_next, v_next, flux_next, flux_next, increment, jnp.zeros((batch,), dtype)
+
+    def rejects(attempt):
+        v_stage, v_next, _, _, increment, stage_violation = attempt
+        violation = jnp.maximum(stage_violation, bound_violation(v_next, c0))
+        bad = ((violation > bound_tol) | (increment > newton_tol)
+               | ~jnp.all(jnp.isfinite(v_next) & jnp.isfinite(v_stage), axis=0))
+        return bad, violation
+
+    v_stage, v_next, flux_stage, flux_next, increment, _ = attempt = stages(
+        grid.newton_iterations)
+    rejected, violation = rejects(attempt)
+    mode = jnp.zeros((batch,), jnp.int32)
+    if not grid.safeguard:
+        return (v_stage, v_next, flux_stage, flux_next), (increment, violation, mode)
+
+    def redo(state):
+        # first more Newton iterations from the attempt; for the columns still rejected,
+        # backward Euler with the fitted flux (first order, 1/Pe kept), and where that too
+        # is rejected, backward Euler with the capped flux (bounded)
+        v_stage_a, v_new, flux_stage_a, flux_new, inc_new, violation_a, _ = state
+        finite = lambda a, b: jnp.where(jnp.isfinite(a), a, b)  # noqa: E731
+        guesses = ((finite(v_stage_a, v), finite(flux_stage_a, flux)),
+                   (finite(v_new, v), finite(flux_new, flux)))
+        again = stages(retry_iterations, guesses)
+        still, violation_b = rejects(again)
+        v_stage_b, v_b, flux_stage_b, flux_b, inc_b, _ = again
+        pick = lambda mask, a, b: jnp.where(mask, a, b)  # noqa: E731
+        v_fe, flux_fe, inc_fe = stage_solve(
+            v, flux, -(phi_now * column.inflow_volume) * v, phi_next * column.inflow_volume,
+            step_dx, phi_next, physics=physics, column=column, iterations=retry_iterations,
+            min_batch=grid.cyclic_reduction_min_batch)
+        bad_fe = ((bound_violation(v_fe, c0) > bound_tol) | (inc_fe > newton_tol)
+                  | ~jnp.all(jnp.isfinite(v_fe), axis=0))
+        v_cb, flux_cb, inc_cb = fallback()
+        v_be, flux_be, inc_be = (pick(bad_fe, a, b) for a, b in
+                                 ((v_cb, v_fe), (flux_cb, flux_fe), (inc_cb, inc_fe)))
+        fell_back = rejected & still
+        v_b, flux_b = pick(still, v_be, v_b), pick(still, flux_be, flux_b)
+        v_stage_b = pick(still, 0.5 * (v + v_b) if two_stage else v_b, v_stage_b)
+        flux_stage_b = pick(still, flux_b, flux_stage_b)
+        mode = jnp.where(fell_back, jnp.where(bad_fe, CAPPED_EULER, FITTED_EULER), REGULAR)
+        return (pick(rejected, v_stage_b, v_stage_a), pick(rejected, v_b, v_new),
+                pick(rejected, flux_stage_b, flux_stage_a), pick(rejected, flux_b, flux_new),
+                pick(rejected, pick(still, inc_be, inc_b), inc_new),
+                pick(rejected, pick(still, bound_violation(v_b, c0), violation_b),
+                     violation_a), mode.astype(jnp.int32))
+
+    state = (v_stage, v_next, flux_stage, flux_next, increment, violation, mode)
+    state = jax.lax.cond(jnp.any(rejected), redo, lambda state: state, state)
+    v_stage, v_next, flux_stage, flux_next, increment, violation, mode = state
+    return (v_stage, v_next, flux_stage, flux_next), (increment, violation, mode)
+
+
+def _tangent(inputs: _StepInputs, dot: _StepInputs, outputs, mode, grid: Grid):
+    """The derivative of a step's outputs (v_stage, v', F_stage, F') in the direction ``dot``
+    of its inputs, by the implicit function theorem at the roots the step found: each stage
+    is differentiated as the root of its residual (``stage_tangent``), the capped
+    backward-Euler redo as the root of ``step.theta_residual``. Linear in ``dot``."""
+    v, flux, physics, column, phi_now, phi_next, step_dx, startup = inputs
+    v_dot, flux_dot, physics_dot = dot.v, dot.flux, dot.physics
+    v_stage, v_next, flux_stage, flux_next = outputs
+    min_batch = grid.cyclic_reduction_min_batch
+    mass_now = phi_now * column.inflow_volume
+    mass_next = phi_next * column.inflow_volume
+    tangent = functools.partial(stage_tangent, physics=physics, physics_dot=physics_dot,
+                                column=column, min_batch=min_batch)
+    if grid.scheme == "tr_bdf2":
+        phi_stage = phi_now + GAMMA * (phi_next - phi_now)
+        mass_stage = phi_stage * column.inflow_volume
+        half = 0.5 * GAMMA * step_dx
+        known = -mass_now * v_dot + half * net_flux(v_dot, flux_dot, column)
+        stage_dot = tangent(v_stage, flux_stage, known, mass=mass_stage, weight=half,
+                            phi=phi_stage)
+        known = -BDF2_STAGE * mass_stage * stage_dot[0] + BDF2_START * mass_now * v_dot
+        next_dot = tangent(v_next, flux_next, known, mass=mass_next,
+                           weight=BDF2_WEIGHT * step_dx, phi=phi_next)
+    else:
+        step_theta = jnp.where(startup, 1.0, 0.5 if grid.scheme == "crank_nicolson" else 1.0)
+        known = -mass_now * v_dot + step_dx * (1.0 - step_theta) * net_flux(v_dot, flux_dot,
+                                                                           column)
+        next_dot = tangent(v_next, flux_next, known, mass=mass_next,
+                           weight=step_dx * step_theta, phi=phi_next)
+        stage_dot = next_dot
+    regular = (stage_dot[0], next_dot[0], stage_dot[1], next_dot[1])
+    if not grid.safeguard:
+        return regular
+
+    def redone(regular):
+        fitted_v, fitted_flux = tangent(v_next, flux_next, -mass_now * v_dot, mass=mass_next,
+                                        weight=step_dx, phi=phi_next)
+        one = jnp.ones((), v.dtype)
+
+        def capped_residual(v_now, p):
+            residual = theta_residual(StepInputs(v_now, p, phi_now, phi_next, step_dx, one),
+                                      column)
+            return residual(v_next)
+
+        (_, (lower, diagonal, upper)), (residual_dot, _) = jax.jvp(
+            capped_residual, (v, physics), (v_dot, physics_dot))
+        capped_v = solve_direct(lower, diagonal, upper, -residual_dot, min_batch)
+        _, capped_flux = jax.jvp(
+            lambda u, p: face_flux(u[:-1], u[1:], phi_next, p, column)[0],
+            (v_next, physics), (capped_v, physics_dot))
+        stage_v, new_v, stage_flux, new_flux = regular
+        fitted, capped = mode == FITTED_EULER, mode == CAPPED_EULER
+        new_v = jnp.where(capped, capped_v, jnp.where(fitted, fitted_v, new_v))
+        new_flux = jnp.where(capped, capped_flux, jnp.where(fitted, fitted_flux, new_flux))
+        fell_back = mode != REGULAR
+        if grid.scheme == "tr_bdf2":
+            stage_v = jnp.where(fell_back, 0.5 * (v_dot + new_v), stage_v)
+        else:
+            stage_v = new_v
+        stage_flux = jnp.where(fell_back, new_flux, stage_flux)
+        return stage_v, new_v, stage_flux, new_flux
+
+    return jax.lax.cond(jnp.any(mode != REGULAR), redone, lambda regular: regular, regular)
+
+
+def _implicit_advance(grid: Grid):
+    """``_advance`` with the implicit derivative (``_tangent``) and the ``vmap`` rule that
+    folds a mapped axis into the batch (``batching``)."""
+    forward = fold_vmap(functools.partial(_advance, grid=grid), _is_column)
+
+    @jax.custom_jvp
+    def advance(guess, inputs):
+        return forward(guess, inputs)
+
+    @advance.defjvp
+    def advance_jvp(primals, tangents):
+        guess, inputs = primals
+        _, dot = tangents
+        outputs, (increment, violation, mode) = forward(guess, inputs)
+        # Named, so that the march's checkpoint keeps them and the backward pass rebuilds
+        # the linearisation from them without rerunning the stages (``adjoint``).
+        outputs = tuple(checkpoint_name(a, ROOT_NAME) for a in outputs)
+        mode = checkpoint_name(mode, AUX_NAME)
+        dot = dot._replace(physics=Physics(*(jnp.zeros_like(p) if _is_float0(t) else t
+                                              for p, t in zip(inputs.physics, dot.physics,
+                                                              strict=True))))
+        outputs_dot = _tangent(inputs, dot, outputs, mode, grid)
+        aux = (increment, violation, mode)
+        aux_dot = (jnp.zeros_like(increment), jnp.zeros_like(violation),
+                   np.zeros(mode.shape, dtype=jax.dtypes.float0))
+        return (outputs, aux), (outputs_dot, aux_dot)
+
+    return advance
+
+
+def _is_float0(t):
+    return getattr(t, "dtype", None) == jax.dtypes.float0
+
+
+def march(physics: Physics, column: Column, phi, dx, grid: Grid, output):
+    """March a batch with the fitted flux (module docstring); the interface of
+    ``march.march``, except that ``stacked`` holds the deposit (or field) at every deposit
+    point after the feed and the quadrature weight of every deposit point:
+    ``(values, weights)`` of shapes (P − 1, B) or (P − 1, N_z + 1, B), and (P, B)."""
+    dtype = phi.dtype
+    batch = physics.lam.shape[0]
+    physics = Physics(*(leaf[None, :] for leaf in physics))
+    column = column.batch_last()
+    two_stage = grid.scheme == "tr_bdf2"
+    theta = 0.5 if grid.scheme == "crank_nicolson" else 1.0
+    implicit = grid.adjoint == "implicit"
+    advance = _implicit_advance(grid) if implicit else functools.partial(_advance, grid=grid)
 
     def step(carry: _Carry, coefficients):
         phi_now, phi_next, step_dx, startup = coefficients
         v, flux = carry.v, carry.flux
-        ratio = step_dx / carry.dx_previous
-        attempt = stages(v, flux, carry, phi_now, phi_next, step_dx, startup, ratio,
-                         grid.newton_iterations)
-        v_stage, v_next, flux_next, increment, stage_violation, flux_stage = attempt
-        violation = jnp.maximum(stage_violation, bound_violation(v_next, c0))
-        rejected = jnp.zeros((batch,), bool)
-        if grid.safeguard:
-            rejected = ((violation > bound_tol) | (increment > newton_tol)
-                        | ~jnp.all(jnp.isfinite(v_next) & jnp.isfinite(v_stage), axis=0))
-
-            def redo(state):
-                # first more Newton iterations from the attempt, then backward Euler with the
-                # capped flux for the columns still rejected
-                v_stage_a, v_new, flux_new, inc_new, violation_a = state
-                finite = lambda a, b: jnp.where(jnp.isfinite(a), a, b)  # noqa: E731
-                guesses = ((finite(v_stage_a, v), finite(flux_stage, flux)),
-                           (finite(v_new, v), finite(flux_new, flux)))
-                again = stages(v, flux, carry, phi_now, phi_next, step_dx, startup, ratio,
-                               retry_iterations, guesses)
-                v_stage_b, v_b, flux_b, inc_b, stage_violation_b, _ = again
-                violation_b = jnp.maximum(stage_violation_b, bound_violation(v_b, c0))
-                still = ((violation_b > bound_tol) | (inc_b > newton_tol)
-                         | ~jnp.all(jnp.isfinite(v_b) & jnp.isfinite(v_stage_b), axis=0))
-                pick = lambda mask, a, b: jnp.where(mask, a, b)  # noqa: E731
-                # backward Euler with the fitted flux (first order, 1/Pe kept), then with the
-                # capped flux (bounded) for the columns still rejected
-                v_fe, flux_fe, inc_fe = stage_solve(
-                    v, flux, -(phi_now * column.inflow_volume) * v,
-                    phi_next * column.inflow_volume, step_dx, phi_next, physics=physics,
-                    column=column, iterations=retry_iterations,
-                    min_batch=grid.cyclic_reduction_min_batch)
-                bad_fe = ((bound_violation(v_fe, c0) > bound_tol) | (inc_fe > newton_tol)
-                          | ~jnp.all(jnp.isfinite(v_fe), axis=0))
-                v_cb, flux_cb, inc_cb = fallback(v, phi_now, phi_next, step_dx)
-                v_be = pick(bad_fe, v_cb, v_fe)
-                flux_be = pick(bad_fe, flux_cb, flux_fe)
-                inc_be = pick(bad_fe, inc_cb, inc_fe)
-                v_b = pick(still, v_be, v_b)
-                return (pick(rejected, pick(still, 0.5 * (v + v_b), v_stage_b), v_stage_a),
-                        pick(rejected, v_b, v_new),
-                        pick(rejected, pick(still, flux_be, flux_b), flux_new),
-                        pick(rejected, pick(still, inc_be, inc_b), inc_new),
-                        pick(rejected, pick(still, bound_violation(v_b, c0), violation_b),
-                             violation_a)), rejected & still
-
-            (v_stage, v_next, flux_next, increment, violation), rejected = jax.lax.cond(
-                jnp.any(rejected), redo, lambda state: (state, jnp.zeros_like(rejected)),
-                (v_stage, v_next, flux_next, increment, violation))
+        guess = (carry.v_previous, carry.flux_previous, step_dx / carry.dx_previous)
+        inputs = _StepInputs(v, flux, physics, column, phi_now, phi_next, step_dx, startup)
+        (v_stage, v_next, _, flux_next), (increment, violation, mode) = advance(guess, inputs)
+        rejected = mode != REGULAR
         # deposit points of the step and their weights (a fallen-back step is right-point)
         if two_stage:
             weights = [jnp.where(rejected, 0.0, step_dx * w) for w in STAGE_WEIGHTS[:2]]
@@ -233,6 +430,9 @@ def march(physics: Physics, column: Column, phi, dx, grid: Grid, output):
         values = jnp.stack([a[0] if output == "deposit" else a for a in later])
         return new_carry, (values, jnp.stack(weights))
 
+    if implicit:
+        step = jax.checkpoint(step, policy=jax.checkpoint_policies.save_only_these_names(
+            *SAVED_NAMES))
     zeros = jnp.zeros((batch,), dtype)
     columns = jnp.zeros(column.inflow_volume.shape[:1] + (batch,), dtype)
     faces = feed_flux(phi[0], physics, column, columns[:-1])
