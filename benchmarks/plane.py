@@ -99,10 +99,14 @@ def measure(grid, lam, pe, reference):
                worst=float(np.max(error)), median=float(np.median(error)),
                ms=1e3 * min(times) / lam.size)
     for name, mine in (("d_lam", d_lam), ("d_pe", d_pe)):
+        # Where the reference's own derivative is exactly 0 (its capped flux loses ∂/∂Pe at
+        # cell Péclet > 2 even on 1024 × 384) there is nothing to compare with: those
+        # points are left out of the derivative columns and counted in the header.
         true = reference[name]
-        relative = np.abs(mine - true) / np.maximum(np.abs(true), 1e-12)
+        known = true != 0.0
+        relative = np.abs(mine - true)[known] / np.abs(true[known])
         row[name] = float(np.max(relative))
-        row[name + "_lost"] = int(np.sum(np.abs(mine) < 1e-3 * np.abs(true)))
+        row[name + "_lost"] = int(np.sum(np.abs(mine[known]) < 1e-3 * np.abs(true[known])))
         row[name + "_within2"] = float(np.mean(relative <= 0.02))
     silent = np.asarray(status.resolved) & (error > 1e-3)
     row["silent"] = int(np.sum(silent))
@@ -132,7 +136,11 @@ def main():
              f"(fingerprint {reference['fingerprint']}); reference uncertainty "
              f"|I_h − I_2h| on 1024 × 384: worst {reference['uncertainty'].max():.1e}, "
              f"median {np.median(reference['uncertainty']):.1e}. Shared 2-core CPU: times "
-             "are comparable within this table only.", "",
+             "are comparable within this table only. Derivative columns: over the "
+             f"{int(np.sum(reference['d_pe'] != 0))} points where the reference's ∂/∂Pe is "
+             f"not exactly 0 (its capped flux loses it at {int(np.sum(reference['d_pe'] == 0))} "
+             "stiff points) and all points for ∂/∂Λ; 'lost': below 1e-3 of the reference.",
+             "",
              "| variant | resolved | worst ΔI_d | median ΔI_d | silent (resolved, ΔI_d > 1e-3) "
              "| worst rel. err ∂/∂Λ | within 2 % | lost | worst rel. err ∂/∂Pe | within 2 % "
              "| lost | ms / solve (batch) |",

@@ -104,7 +104,6 @@ def test_fitted_bounds_and_mass_at_the_stiff_corner():
     assert 0.9 < float(s.intensity) <= 1.0
 
 
-@pytest.mark.slow
 def test_fitted_pe_derivative_is_physical_at_high_cell_peclet():
     """∂I_d/∂Pe at (1, 300), where the capped flux loses it (cell Péclet > 2): forward mode
     through the unsafeguarded fitted march against central differences on a refined grid."""
@@ -179,3 +178,24 @@ def test_fitted_reverse_mode_keeps_the_step_outputs_only():
                  for aval, _ in saved_residuals(loss, lam))
     per_step = stored / (SMALL_FITTED.num_x * (SMALL_FITTED.num_z + 1) * batch * 8)
     assert per_step <= 8, per_step
+
+
+@pytest.mark.parametrize("scheme", ["tr_bdf2", "crank_nicolson", "backward_euler"])
+def test_fitted_safeguard_redoes_only_the_rejected_columns(scheme):
+    """A batch that mixes smooth and stiff heaps: the stiff columns are redone (in chunks), the
+    smooth ones are not, each column's result is the one it gets alone, and every column keeps
+    mass to rounding and bounds to 1e-9."""
+    grid = Grid(num_x=48, num_z=24, flux="fitted", scheme=scheme)
+    lam = np.array([0.83, 3.0, 0.1, 1.0, 30.0, 2.0])
+    pe = np.array([19.4, 50.0, 10.0, 300.0, 10.0, 5.0])
+    batch = segjax.solve(lam, pe, grid=grid, return_field=True, warn=False)
+    fallbacks = np.asarray(batch.status.fallback_steps)
+    assert fallbacks[[0, 2, 5]].max() == 0 and fallbacks[[1, 3, 4]].min() > 0, fallbacks
+    mass = np.asarray(jnp.sum(batch.weights * batch.deposit, axis=-1))
+    np.testing.assert_allclose(mass, 0.5, rtol=0, atol=1e-12)
+    field = np.asarray(batch.field)
+    assert field.min() > -1e-9 and field.max() < 1 + 1e-9
+    for k in (1, 2, 4):
+        alone = segjax.solve(lam[k], pe[k], grid=grid, warn=False)
+        np.testing.assert_allclose(float(alone.intensity), float(batch.intensity[k]),
+                                   rtol=0, atol=1e-13)

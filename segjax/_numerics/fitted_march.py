@@ -32,7 +32,8 @@ points of their own (``Grid.deposit_stations``). ``scheme="crank_nicolson"`` and
 
 Safeguard. A column whose step leaves [0, 1] by more than the bound tolerance, whose Newton
 increment stays above the Newton tolerance or that is not finite is first redone with
-``Grid.retry_newton_iterations()`` iterations from the attempt. If it is still rejected, the
+``Grid.retry_newton_iterations()`` iterations from the attempt (only the rejected columns,
+gathered in chunks of ⌈B / ``Grid.retry_chunks``⌉, as in ``march``). If it is still rejected, the
 whole step is redone by backward Euler with the fitted flux (first order in x, but 1/Pe kept,
 so the derivative in Pe stays physical), and where that too is rejected by backward Euler
 with the capped flux (``flux``), which is bounded (its face fluxes restart from the capped
@@ -66,7 +67,7 @@ from .fitted_flux import face_relation, feed_flux, net_flux
 from .flux import face_flux
 from .adjoint import AUX_NAME, ROOT_NAME, SAVED_NAMES
 from .batching import fold_vmap
-from .march import MarchStatus, bound_violation, column_step
+from .march import MarchStatus, bound_violation, column_step, redo_rejected
 from .step import StepInputs, theta_residual
 from .tridiagonal import solve_direct, solve_tridiagonal
 
@@ -198,14 +199,15 @@ def _advance(guess, inputs: _StepInputs, grid: Grid):
     retry_iterations = grid.retry_newton_iterations()
     one = jnp.asarray(1.0, dtype)
 
-    def fallback():
+    def fallback(v, physics):
         step_inputs = StepInputs(v, physics, phi_now, phi_next, step_dx, one)
         v_next, increment = column_step(step_inputs, v, column, grid, retry_iterations)
         flux_next = face_flux(v_next[:-1], v_next[1:], phi_next, physics, column)[0]
         return v_next, flux_next, increment
 
-    def stages(iterations, guesses=None):
+    def stages(v, flux, physics, iterations, guesses=None):
         """One step's stage solves; ``guesses``: (v, F) of each stage to start from."""
+        c0 = physics.c0
         mass_now = phi_now * column.inflow_volume
         g_now = net_flux(v, flux, column)
         solve = functools.partial(stage_solve, physics=physics, column=column,
@@ -233,9 +235,9 @@ def _advance(guess, inputs: _StepInputs, grid: Grid):
         v_next, flux_next, increment = solve(
             *first, -mass_now * v + step_dx * (1.0 - step_theta) * g_now,
             phi_next * column.inflow_volume, step_dx * step_theta, phi_next)
-        return v_next, v_next, flux_next, flux_next, increment, jnp.zeros((batch,), dtype)
+        return v_next, v_next, flux_next, flux_next, increment, jnp.zeros_like(increment)
 
-    def rejects(attempt):
+    def rejects(attempt, c0=c0):
         v_stage, v_next, _, _, increment, stage_violation = attempt
         violation = jnp.maximum(stage_violation, bound_violation(v_next, c0))
         bad = ((violation > bound_tol) | (increment > newton_tol)
@@ -243,22 +245,26 @@ def _advance(guess, inputs: _StepInputs, grid: Grid):
         return bad, violation
 
     v_stage, v_next, flux_stage, flux_next, increment, _ = attempt = stages(
-        grid.newton_iterations)
+        v, flux, physics, grid.newton_iterations)
     rejected, violation = rejects(attempt)
     mode = jnp.zeros((batch,), jnp.int32)
     if not grid.safeguard:
         return (v_stage, v_next, flux_stage, flux_next), (increment, violation, mode)
 
-    def redo(state):
-        # first more Newton iterations from the attempt; for the columns still rejected,
-        # backward Euler with the fitted flux (first order, 1/Pe kept), and where that too
-        # is rejected, backward Euler with the capped flux (bounded)
-        v_stage_a, v_new, flux_stage_a, flux_new, inc_new, violation_a, _ = state
+    def redo(columns, state):
+        # The rejected columns only (``redo_rejected``): first more Newton iterations from
+        # the attempt; for the columns still rejected, backward Euler with the fitted flux
+        # (first order, 1/Pe kept), and where that too is rejected, backward Euler with the
+        # capped flux (bounded).
+        v, flux, *physics = columns
+        physics = Physics(*physics)
+        c0 = physics.c0
+        v_stage_a, v_new, flux_stage_a, flux_new, _, _, _ = state
         finite = lambda a, b: jnp.where(jnp.isfinite(a), a, b)  # noqa: E731
         guesses = ((finite(v_stage_a, v), finite(flux_stage_a, flux)),
                    (finite(v_new, v), finite(flux_new, flux)))
-        again = stages(retry_iterations, guesses)
-        still, violation_b = rejects(again)
+        again = stages(v, flux, physics, retry_iterations, guesses)
+        still, violation_b = rejects(again, c0)
         v_stage_b, v_b, flux_stage_b, flux_b, inc_b, _ = again
         pick = lambda mask, a, b: jnp.where(mask, a, b)  # noqa: E731
         v_fe, flux_fe, inc_fe = stage_solve(
@@ -267,22 +273,22 @@ def _advance(guess, inputs: _StepInputs, grid: Grid):
             min_batch=grid.cyclic_reduction_min_batch)
         bad_fe = ((bound_violation(v_fe, c0) > bound_tol) | (inc_fe > newton_tol)
                   | ~jnp.all(jnp.isfinite(v_fe), axis=0))
-        v_cb, flux_cb, inc_cb = fallback()
+        v_cb, flux_cb, inc_cb = fallback(v, physics)
         v_be, flux_be, inc_be = (pick(bad_fe, a, b) for a, b in
                                  ((v_cb, v_fe), (flux_cb, flux_fe), (inc_cb, inc_fe)))
-        fell_back = rejected & still
         v_b, flux_b = pick(still, v_be, v_b), pick(still, flux_be, flux_b)
         v_stage_b = pick(still, 0.5 * (v + v_b) if two_stage else v_b, v_stage_b)
         flux_stage_b = pick(still, flux_b, flux_stage_b)
-        mode = jnp.where(fell_back, jnp.where(bad_fe, CAPPED_EULER, FITTED_EULER), REGULAR)
-        return (pick(rejected, v_stage_b, v_stage_a), pick(rejected, v_b, v_new),
-                pick(rejected, flux_stage_b, flux_stage_a), pick(rejected, flux_b, flux_new),
-                pick(rejected, pick(still, inc_be, inc_b), inc_new),
-                pick(rejected, pick(still, bound_violation(v_b, c0), violation_b),
-                     violation_a), mode.astype(jnp.int32))
+        mode = jnp.where(still, jnp.where(bad_fe, CAPPED_EULER, FITTED_EULER), REGULAR)
+        return (v_stage_b, v_b, flux_stage_b, flux_b, pick(still, inc_be, inc_b),
+                pick(still, bound_violation(v_b, c0), violation_b), mode.astype(jnp.int32))
 
     state = (v_stage, v_next, flux_stage, flux_next, increment, violation, mode)
-    state = jax.lax.cond(jnp.any(rejected), redo, lambda state: state, state)
+    state = jax.lax.cond(
+        jnp.any(rejected),
+        lambda state: redo_rejected(redo, rejected, (v, flux, *physics), state,
+                                    chunks=grid.retry_chunks),
+        lambda state: state, state)
     v_stage, v_next, flux_stage, flux_next, increment, violation, mode = state
     return (v_stage, v_next, flux_stage, flux_next), (increment, violation, mode)
 

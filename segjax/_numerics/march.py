@@ -111,35 +111,49 @@ def advance(guess, step_inputs, grid: Grid):
         | (increment > newton_tol)
         | ~jnp.all(jnp.isfinite(v_next), axis=0)
     )
-    gather_size = -(-batch // grid.retry_chunks)  # columns per retry chunk
-    num_chunks = -(-batch // gather_size)
     retry_iterations = grid.retry_newton_iterations()
 
+    def redo(columns, state):
+        v_sub, *physics_sub = columns
+        sub_inputs = inputs._replace(v=v_sub, physics=Physics(*physics_sub), theta=one)
+        v_be, inc_be = column_step(sub_inputs, v_sub, column, grid, retry_iterations)
+        return v_be, inc_be, jnp.ones_like(state[2])
+
     def retry(new):
-        # The rejected columns' indices, in order, padded with `batch` (past the end: clipped
-        # when gathered, dropped when scattered back), in chunks of gather_size; a chunk is
-        # redone only if it holds a rejected column, so the cost follows their number.
-        (index,) = jnp.nonzero(rejected, size=num_chunks * gather_size, fill_value=batch)
-
-        def redo_chunk(state, chunk):
-            def redo(state):
-                v_new, increment, theta = state
-                subset = Physics(*(jnp.take(leaf, chunk, axis=1, mode="clip")
-                                   for leaf in physics))
-                v_sub = jnp.take(inputs.v, chunk, axis=1, mode="clip")
-                sub_inputs = inputs._replace(v=v_sub, physics=subset, theta=one)
-                v_be, inc_be = column_step(sub_inputs, v_sub, column, grid, retry_iterations)
-                return (v_new.at[:, chunk].set(v_be, mode="drop"),
-                        increment.at[chunk].set(inc_be, mode="drop"),
-                        theta.at[chunk].set(one, mode="drop"))
-
-            return jax.lax.cond(chunk[0] < batch, redo, lambda state: state, state), None
-
-        return jax.lax.scan(redo_chunk, new, index.reshape(num_chunks, gather_size))[0]
+        return redo_rejected(redo, rejected, (inputs.v, *physics), new,
+                             chunks=grid.retry_chunks)
 
     v_next, increment, theta = jax.lax.cond(jnp.any(rejected), retry, lambda new: new,
                                             (v_next, increment, theta))
     return v_next, (increment, theta, rejected)
+
+
+def redo_rejected(redo, rejected, columns, state, *, chunks):
+    """Redo the rejected columns of a batch only, in chunks: ``state`` with the columns where
+    ``rejected`` replaced by ``redo(columns[rejected], state[rejected])``.
+
+    ``columns`` and ``state`` are pytrees of arrays whose last axis is the batch (B,). The
+    rejected columns' indices, in order, are padded with B (past the end: clipped when
+    gathered, dropped when scattered back) into chunks of ⌈B / chunks⌉; a chunk is redone
+    only if it holds a rejected column (a ``lax.cond`` per chunk in a ``lax.scan``: one
+    trace), so the cost follows their number.
+    """
+    batch = rejected.shape[0]
+    gather_size = -(-batch // chunks)  # columns per chunk
+    num_chunks = -(-batch // gather_size)
+    (index,) = jnp.nonzero(rejected, size=num_chunks * gather_size, fill_value=batch)
+
+    def redo_chunk(state, chunk):
+        def redo_here(state):
+            take = lambda a: jnp.take(a, chunk, axis=-1, mode="clip")  # noqa: E731
+            new = redo(jax.tree_util.tree_map(take, columns),
+                       jax.tree_util.tree_map(take, state))
+            return jax.tree_util.tree_map(lambda a, b: a.at[..., chunk].set(b, mode="drop"),
+                                          state, new)
+
+        return jax.lax.cond(chunk[0] < batch, redo_here, lambda state: state, state), None
+
+    return jax.lax.scan(redo_chunk, state, index.reshape(num_chunks, gather_size))[0]
 
 
 def _column_leaves(args):
