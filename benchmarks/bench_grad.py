@@ -17,7 +17,8 @@ through ``segjax.dimensionless``. Timings are wall clock on whatever else the ma
 the time (its load is printed); they are evidence, not assertions.
 
 Usage: ``python benchmarks/bench_grad.py [--batch 64] [--points 1024] [--repeats 5]
-[--grid default|small] [--out benchmarks/results/grad.md [--overwrite]]``.
+[--grid default|small] [--flux capped|fitted] [--adjoints unrolled,implicit]
+[--out benchmarks/results/grad.md [--overwrite]]``.
 """
 
 from __future__ import annotations
@@ -108,7 +109,8 @@ def table(grid, batch, points, repeats, rows, wall):
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     per_step = batch * grid.num_x * (grid.num_z + 1) * 8
     lines = [
-        f"Derivatives of the march, grid {grid.num_x} × {grid.num_z}, batch of {batch} heaps "
+        f"Derivatives of the march ({grid.flux} flux, {grid.scheme}), grid {grid.num_x} × "
+        f"{grid.num_z}, batch of {batch} heaps "
         f"for the derivative rows, {points} points for the vmap rows; median of {repeats} "
         "runs (best in brackets).",
         "",
@@ -154,12 +156,16 @@ def main(argv=None):
     parser.add_argument("--points", type=int, default=1024)
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--grid", choices=("default", "small"), default="default")
+    parser.add_argument("--flux", choices=("capped", "fitted"), default="capped",
+                        help="the default scheme, or the fitted flux with TR-BDF2")
     parser.add_argument("--adjoints", default="unrolled,implicit",
                         help="comma-separated Grid.adjoint values, measured in this order")
     args = parser.parse_args(argv)
     refuse_existing_out(parser, args)
     start = time.perf_counter()
     base = segjax.Grid() if args.grid == "default" else segjax.Grid(num_x=48, num_z=24)
+    if args.flux == "fitted":
+        base = dataclasses.replace(base, flux="fitted", scheme="tr_bdf2")
     rows = {}
     for adjoint in args.adjoints.split(","):
         grid = dataclasses.replace(base, adjoint=adjoint)

@@ -9,10 +9,14 @@ A converged reference map is computed once and stored in
 made it (``--reference-only`` computes only that; an existing reference is reused as long as
 its size matches):
 
-- I_d: Richardson extrapolation (4 I_h − I_2h)/3 of today's Crank–Nicolson scheme on
-  ``Grid.accurate()`` (1024 × 384) and its half; the difference |I_h − I_2h| is stored as the
-  reference's own uncertainty (it is large only where fronts are sharp);
-- ∂I_d/∂Λ and ∂I_d/∂Pe: central differences (relative step 1e-3) on ``Grid.accurate()``.
+- I_d: today's Crank–Nicolson scheme on ``Grid.sharp_fronts()`` (8192 × 1024); the
+  difference |I_h − I_2h| to its half grid (4096 × 512) is stored as the reference's own
+  uncertainty (a bound on the error of I_h wherever the scheme converges at first order or
+  better; it exceeds 1e-4 only where fronts are sharp). A reference of Richardson-extrapolated
+  ``Grid.accurate()`` (1024 × 384) solves was off by up to 3e-3 there;
+- ∂I_d/∂Λ and ∂I_d/∂Pe: central differences (relative step 1e-3) on ``Grid.sharp_fronts()``,
+  stored as NaN (unknown) where that grid's cell Péclet number exceeds 2: its capped flux then
+  replaces 1/Pe, and its derivatives are not those of the converged solution.
 
 Then, for each variant in one run (today's default scheme beside the fitted-flux TR-BDF2
 scheme): the resolved fraction (``status.resolved``), the worst and median |ΔI_d| over the
@@ -21,8 +25,8 @@ number of points where it is below 1e-3 of the reference (a lost derivative), an
 per solve of the whole plane in one batch (minimum of 3; the machine is shared, so only the
 ratio between variants measured in the same run means much).
 
-    python benchmarks/plane.py                  # 12 × 12 (reference ≈ 5 min on 2 cores)
-    python benchmarks/plane.py --size 40        # the 40 × 40 map (reference ≈ 1 h)
+    python benchmarks/plane.py                  # 12 × 12 (reference ≈ 8 min on 2 cores)
+    python benchmarks/plane.py --size 40        # the 40 × 40 map (reference ≈ 1.5 h)
 """
 
 from __future__ import annotations
@@ -68,15 +72,29 @@ def intensity(lam, pe, grid):
 
 def compute_reference(size, path):
     lam, pe = plane(size)
-    fine = Grid.accurate()
+    fine = Grid.sharp_fronts()
     start = time.perf_counter()
-    value_fine = intensity(lam, pe, fine)
-    value_half = intensity(lam, pe, fine.coarsened())
-    d_lam = (intensity(lam * (1 + FD_STEP), pe, fine)
-             - intensity(lam * (1 - FD_STEP), pe, fine)) / (2 * FD_STEP * lam)
-    d_pe = (intensity(lam, pe * (1 + FD_STEP), fine)
-            - intensity(lam, pe * (1 - FD_STEP), fine)) / (2 * FD_STEP * pe)
-    np.savez(path, lam=lam, pe=pe, intensity=(4 * value_fine - value_half) / 3,
+
+    def solve(lam, pe, grid=fine):
+        # in slices, so that the batch of a larger plane stays within memory
+        values, peclet = [], []
+        for k in range(0, lam.size, 64):
+            value, status = segjax.intensity(lam[k:k + 64], pe[k:k + 64], c0=C0, grid=grid,
+                                             warn=False, return_status=True)
+            values.append(np.asarray(value))
+            peclet.append(np.asarray(status.cell_peclet))
+        return np.concatenate(values), np.concatenate(peclet)
+
+    value_fine, cell_peclet = solve(lam, pe)
+    value_half, _ = solve(lam, pe, fine.coarsened())
+    d_lam = (solve(lam * (1 + FD_STEP), pe)[0]
+             - solve(lam * (1 - FD_STEP), pe)[0]) / (2 * FD_STEP * lam)
+    d_pe = (solve(lam, pe * (1 + FD_STEP))[0]
+            - solve(lam, pe * (1 - FD_STEP))[0]) / (2 * FD_STEP * pe)
+    unknown = cell_peclet > 2.0
+    d_lam[unknown] = np.nan
+    d_pe[unknown] = np.nan
+    np.savez(path, lam=lam, pe=pe, intensity=value_fine,
              uncertainty=np.abs(value_fine - value_half), d_lam=d_lam, d_pe=d_pe,
              fingerprint=FINGERPRINT, command=" ".join(["python"] + sys.argv),
              seconds=time.perf_counter() - start)
@@ -96,19 +114,20 @@ def measure(grid, lam, pe, reference):
     d_lam, d_pe = (np.asarray(d) for d in jax.grad(total, argnums=(0, 1))(lam_j, pe_j))
     error = np.abs(np.asarray(value) - reference["intensity"])
     row = dict(resolved=float(np.mean(np.asarray(status.resolved))),
+               within=float(np.mean(error <= 1e-3)),
                worst=float(np.max(error)), median=float(np.median(error)),
                ms=1e3 * min(times) / lam.size)
     for name, mine in (("d_lam", d_lam), ("d_pe", d_pe)):
-        # Where the reference's own derivative is exactly 0 (its capped flux loses ∂/∂Pe at
-        # cell Péclet > 2 even on 1024 × 384) there is nothing to compare with: those
-        # points are left out of the derivative columns and counted in the header.
+        # Where the reference's derivative is unknown (NaN: its grid's cell Péclet number
+        # exceeds 2) there is nothing to compare with: those points are left out of the
+        # derivative columns and counted in the header.
         true = reference[name]
-        known = true != 0.0
+        known = np.isfinite(true)
         relative = np.abs(mine - true)[known] / np.abs(true[known])
         row[name] = float(np.max(relative))
         row[name + "_lost"] = int(np.sum(np.abs(mine[known]) < 1e-3 * np.abs(true[known])))
         row[name + "_within2"] = float(np.mean(relative <= 0.02))
-    silent = np.asarray(status.resolved) & (error > 1e-3)
+    silent = np.asarray(status.resolved) & (error > 1e-3 + reference["uncertainty"])
     row["silent"] = int(np.sum(silent))
     return row
 
@@ -134,21 +153,21 @@ def main():
     lines = [f"# The (Λ, Pe) plane, {args.size} × {args.size}, c0 = {C0}", "",
              f"Solver fingerprint {FINGERPRINT}; reference made by `{reference['command']}` "
              f"(fingerprint {reference['fingerprint']}); reference uncertainty "
-             f"|I_h − I_2h| on 1024 × 384: worst {reference['uncertainty'].max():.1e}, "
+             f"|I_h − I_2h| on 8192 × 1024: worst {reference['uncertainty'].max():.1e}, "
              f"median {np.median(reference['uncertainty']):.1e}. Shared 2-core CPU: times "
              "are comparable within this table only. Derivative columns: over the "
-             f"{int(np.sum(reference['d_pe'] != 0))} points where the reference's ∂/∂Pe is "
-             f"not exactly 0 (its capped flux loses it at {int(np.sum(reference['d_pe'] == 0))} "
-             "stiff points) and all points for ∂/∂Λ; 'lost': below 1e-3 of the reference.",
+             f"{int(np.sum(np.isfinite(reference['d_pe'])))} points where the reference "
+             "derivatives are known (cell Péclet ≤ 2 on its grid); 'lost': below 1e-3 of the "
+             "reference. 'silent': resolved, yet ΔI_d > 1e-3 + the reference's uncertainty.",
              "",
-             "| variant | resolved | worst ΔI_d | median ΔI_d | silent (resolved, ΔI_d > 1e-3) "
+             "| variant | resolved | ΔI_d ≤ 1e-3 | worst ΔI_d | median ΔI_d | silent "
              "| worst rel. err ∂/∂Λ | within 2 % | lost | worst rel. err ∂/∂Pe | within 2 % "
              "| lost | ms / solve (batch) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for label, grid in VARIANTS.items():
         r = measure(grid, lam, pe, reference)
         lines.append(
-            f"| {label} | {r['resolved']:.0%} | {r['worst']:.1e} | {r['median']:.1e} | "
+            f"| {label} | {r['resolved']:.0%} | {r['within']:.0%} | {r['worst']:.1e} | {r['median']:.1e} | "
             f"{r['silent']} | {r['d_lam']:.2g} | {r['d_lam_within2']:.0%} | {r['d_lam_lost']} | "
             f"{r['d_pe']:.2g} | {r['d_pe_within2']:.0%} | {r['d_pe_lost']} | {r['ms']:.2f} |")
         print(lines[-1], flush=True)
