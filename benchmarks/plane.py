@@ -167,7 +167,8 @@ def main():
     for label, grid in VARIANTS.items():
         r = measure(grid, lam, pe, reference)
         lines.append(
-            f"| {label} | {r['resolved']:.0%} | {r['within']:.0%} | {r['worst']:.1e} | {r['median']:.1e} | "
+            f"| {label} | {r['resolved']:.0%} | {r['within']:.0%} | {r['worst']:.1e} | "
+            f"{r['median']:.1e} | "
             f"{r['silent']} | {r['d_lam']:.2g} | {r['d_lam_within2']:.0%} | {r['d_lam_lost']} | "
             f"{r['d_pe']:.2g} | {r['d_pe_within2']:.0%} | {r['d_pe_lost']} | {r['ms']:.2f} |")
         print(lines[-1], flush=True)

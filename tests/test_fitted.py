@@ -1,5 +1,7 @@
 """The fitted flux and the TR-BDF2 march: exactness, order, mass, bounds, derivatives."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -137,18 +139,21 @@ def _fitted_intensity(lam, pe, grid=SMALL_FITTED):
     return segjax.intensity(lam, pe, grid=grid, warn=False)
 
 
-def test_fitted_gradient_matches_central_differences_with_safeguard_redos():
+@pytest.mark.parametrize("scheme", ["tr_bdf2", "crank_nicolson"])
+def test_fitted_gradient_matches_central_differences_with_safeguard_redos(scheme):
+    grid = dataclasses.replace(SMALL_FITTED, scheme=scheme)
     lam, pe = (jnp.asarray(a) for a in zip(*DERIVATIVE_CASES, strict=True))
-    fallbacks = np.asarray(segjax.solve(lam, pe, grid=SMALL_FITTED, warn=False)
+    fallbacks = np.asarray(segjax.solve(lam, pe, grid=grid, warn=False)
                            .status.fallback_steps)
     assert np.sum(fallbacks > 0) >= 3, fallbacks  # the redos' derivatives are exercised
-    d_lam, d_pe = jax.grad(lambda a, b: jnp.sum(_fitted_intensity(a, b)), argnums=(0, 1))(
-        lam, pe)
+    d_lam, d_pe = jax.grad(lambda a, b: jnp.sum(_fitted_intensity(a, b, grid)),
+                           argnums=(0, 1))(lam, pe)
     h = 1e-6
     for derivative, shift, scale in ((d_lam, lambda s: (lam * (1 + s), pe), lam),
                                      (d_pe, lambda s: (lam, pe * (1 + s)), pe)):
-        difference = (np.asarray(_fitted_intensity(*shift(h)))
-                      - np.asarray(_fitted_intensity(*shift(-h)))) / (2 * h * np.asarray(scale))
+        difference = (np.asarray(_fitted_intensity(*shift(h), grid))
+                      - np.asarray(_fitted_intensity(*shift(-h), grid)))
+        difference = difference / (2 * h * np.asarray(scale))
         np.testing.assert_allclose(np.asarray(derivative), difference, rtol=1e-5, atol=0)
     assert np.all(np.asarray(d_pe) > 0)  # 1/Pe is felt at every cell Péclet number
 

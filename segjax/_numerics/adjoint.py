@@ -37,7 +37,6 @@ from jax.custom_derivatives import SymbolicZero
 
 from .tridiagonal import solve_direct
 
-
 ROOT_NAME = "segjax_implicit_root"
 AUX_NAME = "segjax_implicit_aux"
 SAVED_NAMES = (ROOT_NAME, AUX_NAME)

@@ -62,11 +62,11 @@ import numpy as np
 from jax.ad_checkpoint import checkpoint_name
 
 from .._grid import Grid
+from .adjoint import AUX_NAME, ROOT_NAME, SAVED_NAMES
+from .batching import fold_vmap
 from .column import Column, Physics
 from .fitted_flux import face_relation, feed_flux, net_flux
 from .flux import face_flux
-from .adjoint import AUX_NAME, ROOT_NAME, SAVED_NAMES
-from .batching import fold_vmap
 from .march import MarchStatus, bound_violation, column_step, redo_rejected
 from .step import StepInputs, theta_residual
 from .tridiagonal import solve_direct, solve_tridiagonal

@@ -39,7 +39,7 @@ from .._constants import CONSTANT_NAMES, PAPER_CONSTANTS, ScalingConstants
 from .._grid import Grid
 from ._data import gather_sets
 from ._identifiability import LOG_NAMES, analyze, describe_direction
-from ._loss import build_problem, loss, loss_and_gradient, residual_jacobian
+from ._loss import build_problem, loss_and_gradient, residual_jacobian
 from ._result import FitResult, build_result
 
 OPTIMIZERS = ("lbfgs", "adam")
