@@ -558,3 +558,31 @@ def test_fit_posterior_without_blackjax_names_the_extra(capsys, tmp_path, monkey
     code, _, err = run(capsys, "fit", data, "--out", tmp_path / "out", "--posterior")
     assert code == 1 and "segjax[bayes]" in err
     assert not (tmp_path / "out").exists()  # refused before any work
+
+
+@needs_fitting
+def test_fit_posterior_refits_from_the_fit_not_from_the_paper(capsys, tmp_path, monkeypatch):
+    """Without a grid option the posterior is sampled on its own grid, after a refit there:
+    that refit starts from the fit just made (itself started from --constants)."""
+    pytest.importorskip("blackjax")
+    from segjax import fitting
+
+    starts, real_fit = [], fitting.fit
+
+    def spy(*args, **kwargs):
+        starts.append(kwargs.get("initial"))
+        return real_fit(*args, **kwargs)
+
+    monkeypatch.setattr(fitting, "fit", spy)
+    monkeypatch.setattr(fitting, "POSTERIOR_GRID", segjax.Grid(num_x=16, num_z=8,
+                                                               safeguard=False))
+    data, out = _kinematic_data(tmp_path / "data"), tmp_path / "report"
+    guess = "C_S=0.3,C_delta=3.5,beta_delta=0.4,C_D=0.05,beta_D=1.3"
+    code, _, err = run(capsys, "fit", data, "--out", out, "--posterior", "--constants", guess,
+                       "--chains", "2", "--draws", "20", "--warmup", "20", "--no-progress")
+    assert code == 0, err
+    assert len(starts) == 2, starts  # the fit, then the refit on the posterior's grid
+    assert starts[0].C_delta == 3.5
+    fitted = json.loads((out / "fit_report.json").read_text())["constants"]
+    np.testing.assert_allclose(np.array(starts[1]), [fitted[n]["value"] for n in
+                                                     segjax.CONSTANT_NAMES], rtol=1e-12)

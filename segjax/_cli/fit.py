@@ -138,11 +138,16 @@ def _posterior(args, sets, result, out_dir):
 
     explicit_grid = args.num_x is not None or args.num_z is not None or args.accurate
     grid = result.grid if explicit_grid else fitting.POSTERIOR_GRID
+    if not explicit_grid:
+        # The sampler starts at the optimum on its own grid: refit there from the fit just
+        # made (itself started from --constants), not from the paper's constants.
+        result = fitting.fit(sets, initial=result.constants, fixed=_fixed(args.fix),
+                             optimizer=args.optimizer, max_steps=args.max_steps, grid=grid,
+                             progress=not args.no_progress)
     posterior = fitting.sample_posterior(
         sets, priors=fitting.default_priors(args.prior_width), num_chains=args.chains,
         num_samples=args.draws, num_warmup=args.warmup, fixed=_fixed(args.fix), grid=grid,
-        seed=args.seed, fit_result=result if explicit_grid else None,
-        progress=not args.no_progress)
+        seed=args.seed, fit_result=result, progress=not args.no_progress)
     paths = write_posterior_report(posterior, sets, out_dir, overwrite=args.overwrite,
                                    intensity_cases=FIG7_CASES,
                                    extra={"inputs": [str(p) for p in args.paths]})

@@ -9,6 +9,7 @@ data fix C_S/C_δ², β_δ, C_δ³/C_D and β_D − 3β_δ, and δ, D and |S| br
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 from .._grid import Grid
@@ -56,6 +57,9 @@ def refit_shipped_data(out_dir, *, quick: bool = False, overwrite: bool = False,
     sets = load_observations(data_dir)
     grid = QUICK_FIT_GRID if quick else Grid()
     result = fit(sets, grid=grid, max_steps=40 if quick else 200, progress=progress)
+    # The data folder relative to the report's (a report names no absolute path of the
+    # machine that wrote it; the pair moves together with the source tree).
+    data_relative = os.path.relpath(data_dir.resolve(), Path(out_dir).resolve())
     write_report(result, sets, out_dir, overwrite=overwrite, intensity_cases=FIG7_CASES,
-                 extra={"data_dir": str(data_dir), "quick": quick})
+                 extra={"data_dir": Path(data_relative).as_posix(), "quick": quick})
     return result
