@@ -26,7 +26,8 @@ per solve of the whole plane in one batch (minimum of 3; the machine is shared, 
 ratio between variants measured in the same run means much).
 
     python benchmarks/plane.py                  # 12 × 12 (reference ≈ 8 min on 2 cores)
-    python benchmarks/plane.py --size 40        # the 40 × 40 map (reference ≈ 1.5 h)
+    python benchmarks/plane.py --size 40        # the 40 × 40 map (reference ≈ 1.1 h)
+    python benchmarks/plane.py --size 40 --no-derivatives   # I_d only (reference ≈ 20 min)
 """
 
 from __future__ import annotations
@@ -70,7 +71,7 @@ def intensity(lam, pe, grid):
     return np.asarray(segjax.intensity(lam, pe, c0=C0, grid=grid, warn=False))
 
 
-def compute_reference(size, path):
+def compute_reference(size, path, derivatives=True):
     lam, pe = plane(size)
     fine = Grid.sharp_fronts()
     start = time.perf_counter()
@@ -87,11 +88,15 @@ def compute_reference(size, path):
 
     value_fine, cell_peclet = solve(lam, pe)
     value_half, _ = solve(lam, pe, fine.coarsened())
-    d_lam = (solve(lam * (1 + FD_STEP), pe)[0]
-             - solve(lam * (1 - FD_STEP), pe)[0]) / (2 * FD_STEP * lam)
-    d_pe = (solve(lam, pe * (1 + FD_STEP))[0]
-            - solve(lam, pe * (1 - FD_STEP))[0]) / (2 * FD_STEP * pe)
-    unknown = cell_peclet > 2.0
+    if derivatives:
+        d_lam = (solve(lam * (1 + FD_STEP), pe)[0]
+                 - solve(lam * (1 - FD_STEP), pe)[0]) / (2 * FD_STEP * lam)
+        d_pe = (solve(lam, pe * (1 + FD_STEP))[0]
+                - solve(lam, pe * (1 - FD_STEP))[0]) / (2 * FD_STEP * pe)
+        unknown = cell_peclet > 2.0
+    else:  # --no-derivatives: I_d only (a third of the cost)
+        d_lam, d_pe = np.zeros_like(lam), np.zeros_like(lam)
+        unknown = np.ones(lam.shape, bool)
     d_lam[unknown] = np.nan
     d_pe[unknown] = np.nan
     np.savez(path, lam=lam, pe=pe, intensity=value_fine,
@@ -111,7 +116,10 @@ def measure(grid, lam, pe, reference):
         segjax.intensity(lam_j, pe_j, c0=C0, grid=grid, warn=False).block_until_ready()
         times.append(time.perf_counter() - start)
     total = lambda a, b: jnp.sum(segjax.intensity(a, b, c0=C0, grid=grid, warn=False))  # noqa: E731
-    d_lam, d_pe = (np.asarray(d) for d in jax.grad(total, argnums=(0, 1))(lam_j, pe_j))
+    if np.any(np.isfinite(reference["d_pe"])):
+        d_lam, d_pe = (np.asarray(d) for d in jax.grad(total, argnums=(0, 1))(lam_j, pe_j))
+    else:  # a reference without derivatives
+        d_lam = d_pe = np.full(lam.shape, np.nan)
     error = np.abs(np.asarray(value) - reference["intensity"])
     row = dict(resolved=float(np.mean(np.asarray(status.resolved))),
                within=float(np.mean(error <= 1e-3)),
@@ -124,30 +132,64 @@ def measure(grid, lam, pe, reference):
         true = reference[name]
         known = np.isfinite(true)
         relative = np.abs(mine - true)[known] / np.abs(true[known])
-        row[name] = float(np.max(relative))
+        row[name] = float(np.max(relative)) if relative.size else float("nan")
         row[name + "_lost"] = int(np.sum(np.abs(mine[known]) < 1e-3 * np.abs(true[known])))
-        row[name + "_within2"] = float(np.mean(relative <= 0.02))
+        row[name + "_within2"] = (float(np.mean(relative <= 0.02)) if relative.size
+                                  else float("nan"))
     silent = np.asarray(status.resolved) & (error > 1e-3 + reference["uncertainty"])
     row["silent"] = int(np.sum(silent))
+    row["error_map"], row["resolved_map"] = error, np.asarray(status.resolved)
     return row
+
+
+def draw_maps(rows, lam, pe, size, path):
+    """One panel per variant: log10 |ΔI_d| over the plane, the 1e-3 contour, and a cross on
+    every point the solver itself reports as not resolved."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    lam_axis, pe_axis = lam.reshape(size, size)[:, 0], pe.reshape(size, size)[0]
+    fig, axes = plt.subplots(1, len(rows), figsize=(5.2 * len(rows), 4.4), sharey=True,
+                             constrained_layout=True)
+    for ax, (label, row) in zip(np.atleast_1d(axes), rows.items(), strict=True):
+        error = np.log10(np.maximum(row["error_map"], 1e-7)).reshape(size, size)
+        mesh = ax.pcolormesh(lam_axis, pe_axis, error.T, cmap="magma_r", vmin=-7, vmax=-1,
+                             shading="nearest")
+        ax.contour(lam_axis, pe_axis, error.T, levels=[-3], colors="w", linewidths=1.5)
+        unresolved = ~row["resolved_map"]
+        ax.scatter(lam[unresolved], pe[unresolved], marker="x", s=12, c="c", lw=0.8,
+                   label="status.resolved false")
+        ax.set(xscale="log", yscale="log", xlabel="Λ", title=label)
+        ax.legend(loc="lower left", fontsize=8)
+    np.atleast_1d(axes)[0].set_ylabel("Pe")
+    fig.colorbar(mesh, ax=axes, label="log10 |I_d − reference| (white: 1e-3)")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--size", type=int, default=12)
     parser.add_argument("--reference-only", action="store_true")
+    parser.add_argument("--no-derivatives", action="store_true",
+                        help="a reference of I_d only (no central differences): a third of "
+                             "the cost, and no derivative columns")
     parser.add_argument("--overwrite", action="store_true")
     args = parser.parse_args()
     RESULTS.mkdir(exist_ok=True)
     ref_path = RESULTS / f"plane_reference_{args.size}.npz"
     if not args.reference_only:
-        refuse_existing(parser, [RESULTS / f"plane_{args.size}.md"], args.overwrite)
+        refuse_existing(parser, [RESULTS / f"plane_{args.size}.md",
+                                 RESULTS / f"plane_{args.size}.png"], args.overwrite)
     if not ref_path.exists():
-        compute_reference(args.size, ref_path)
+        compute_reference(args.size, ref_path, derivatives=not args.no_derivatives)
     if args.reference_only:
         return
     out = RESULTS / f"plane_{args.size}.md"
-    refuse_existing(parser, [out], args.overwrite)
+    figure = RESULTS / f"plane_{args.size}.png"
+    refuse_existing(parser, [out, figure], args.overwrite)
     reference = dict(np.load(ref_path))
     lam, pe = reference["lam"], reference["pe"]
     lines = [f"# The (Λ, Pe) plane, {args.size} × {args.size}, c0 = {C0}", "",
@@ -164,8 +206,9 @@ def main():
              "| worst rel. err ∂/∂Λ | within 2 % | lost | worst rel. err ∂/∂Pe | within 2 % "
              "| lost | ms / solve (batch) |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    rows = {}
     for label, grid in VARIANTS.items():
-        r = measure(grid, lam, pe, reference)
+        r = rows[label] = measure(grid, lam, pe, reference)
         lines.append(
             f"| {label} | {r['resolved']:.0%} | {r['within']:.0%} | {r['worst']:.1e} | "
             f"{r['median']:.1e} | "
@@ -173,7 +216,8 @@ def main():
             f"{r['d_pe']:.2g} | {r['d_pe_within2']:.0%} | {r['d_pe_lost']} | {r['ms']:.2f} |")
         print(lines[-1], flush=True)
     out.write_text("\n".join(lines) + "\n")
-    print(f"written {out}")
+    draw_maps(rows, lam, pe, args.size, figure)
+    print(f"written {out} and {figure}")
 
 
 if __name__ == "__main__":

@@ -402,7 +402,8 @@ def plot(rows, references, path: Path):
     import matplotlib.pyplot as plt
 
     variants = list(dict.fromkeys(r["variant"] for r in rows))
-    colours = dict(zip(variants, plt.cm.tab10(np.linspace(0, 1, 10)), strict=False))
+    palette = plt.cm.tab20(np.arange(len(variants)) % 20)  # one colour per variant
+    colours = dict(zip(variants, palette, strict=True))
     columns = (("error", "single", "I_d error, single solve"),
                ("error", "batched", "I_d error, batched (per solve)"),
                ("deposit_error", "single", "deposit max error, single"),

@@ -376,9 +376,6 @@ def _implicit_advance(grid: Grid):
         # the linearisation from them without rerunning the stages (``adjoint``).
         outputs = tuple(checkpoint_name(a, ROOT_NAME) for a in outputs)
         mode = checkpoint_name(mode, AUX_NAME)
-        dot = dot._replace(physics=Physics(*(jnp.zeros_like(p) if _is_float0(t) else t
-                                              for p, t in zip(inputs.physics, dot.physics,
-                                                              strict=True))))
         outputs_dot = _tangent(inputs, dot, outputs, mode, grid)
         aux = (increment, violation, mode)
         aux_dot = (jnp.zeros_like(increment), jnp.zeros_like(violation),
@@ -386,10 +383,6 @@ def _implicit_advance(grid: Grid):
         return (outputs, aux), (outputs_dot, aux_dot)
 
     return advance
-
-
-def _is_float0(t):
-    return getattr(t, "dtype", None) == jax.dtypes.float0
 
 
 def march(physics: Physics, column: Column, phi, dx, grid: Grid, output):
