@@ -157,7 +157,8 @@ def draw_maps(rows, lam, pe, size, path):
         error = np.log10(np.maximum(row["error_map"], 1e-7)).reshape(size, size)
         mesh = ax.pcolormesh(lam_axis, pe_axis, error.T, cmap="magma_r", vmin=-7, vmax=-1,
                              shading="nearest")
-        ax.contour(lam_axis, pe_axis, error.T, levels=[-3], colors="w", linewidths=1.5)
+        ax.contour(lam_axis, pe_axis, error.T, levels=[-3], colors="w", linewidths=1.5,
+                   linestyles="solid")
         unresolved = ~row["resolved_map"]
         ax.scatter(lam[unresolved], pe[unresolved], marker="x", s=12, c="c", lw=0.8,
                    label="status.resolved false")
@@ -209,11 +210,14 @@ def main():
     rows = {}
     for label, grid in VARIANTS.items():
         r = rows[label] = measure(grid, lam, pe, reference)
+        def cell(value, spec):  # "–" where the reference has no derivatives
+            return "–" if np.isnan(value) else format(value, spec)
+
         lines.append(
             f"| {label} | {r['resolved']:.0%} | {r['within']:.0%} | {r['worst']:.1e} | "
-            f"{r['median']:.1e} | "
-            f"{r['silent']} | {r['d_lam']:.2g} | {r['d_lam_within2']:.0%} | {r['d_lam_lost']} | "
-            f"{r['d_pe']:.2g} | {r['d_pe_within2']:.0%} | {r['d_pe_lost']} | {r['ms']:.2f} |")
+            f"{r['median']:.1e} | {r['silent']} | {cell(r['d_lam'], '.2g')} | "
+            f"{cell(r['d_lam_within2'], '.0%')} | {r['d_lam_lost']} | {cell(r['d_pe'], '.2g')} | "
+            f"{cell(r['d_pe_within2'], '.0%')} | {r['d_pe_lost']} | {r['ms']:.2f} |")
         print(lines[-1], flush=True)
     out.write_text("\n".join(lines) + "\n")
     draw_maps(rows, lam, pe, args.size, figure)
