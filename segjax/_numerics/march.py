@@ -257,8 +257,8 @@ def march(physics: Physics, column: Column, phi, dx, grid: Grid, output):
         # Reverse mode keeps only each step's new column and the solver's choices (θ per
         # column), named by ``implicit_solve``, and the carry: the backward pass rebuilds the
         # step's linearisation (∂R/∂v', ∂R/∂a) from them and never reruns Newton. Measured
-        # (bench_grad, B = 64): 2 column arrays per x step instead of 17 with nothing
-        # saved, grad 22 ms instead of 31 ms when the Newton solve was recomputed.
+        # (bench_grad, B = 64): 2 column arrays per x step instead of 17 without the
+        # checkpoint, grad 22 ms instead of 31 ms when the Newton solve was recomputed.
         step = jax.checkpoint(step, policy=jax.checkpoint_policies.save_only_these_names(
             *SAVED_NAMES))
     final, stacked = jax.lax.scan(step, start, (phi[:-1], phi[1:], dx, startup))
