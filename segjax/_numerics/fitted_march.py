@@ -105,18 +105,28 @@ def eliminate(balance, relation, derivatives, mass, weight, column: Column, min_
 
 
 def stage_solve(v, flux, known, mass, weight, phi, *, physics: Physics, column: Column,
-                iterations, min_batch):
+                iterations, min_batch, rolled=False):
     """Newton on M v + known + weight · G(v, F) = 0 with the face relations, from (v, F).
 
-    Returns the new (v, F) and the max-norm over z of each column's last node increment."""
-    delta = jnp.zeros_like(v)
-    for _ in range(iterations):
+    ``rolled=True`` iterates in a ``lax.fori_loop`` (one copy of the iteration in the
+    compiled program; for a solve that is not differentiated through its iterations, as
+    under the implicit derivative). Returns the new (v, F) and the max-norm over z of each
+    column's last node increment."""
+    def iterate(state):
+        v, flux, _ = state
         relation, *derivatives = face_relation(v, flux, phi, physics, column)
         balance = mass * v + known + weight * net_flux(v, flux, column)
         delta, flux_delta = eliminate(balance, relation, derivatives, mass, weight, column,
                                       min_batch)
-        flux = flux + flux_delta
-        v = v + delta
+        return v + delta, flux + flux_delta, delta
+
+    state = (v, flux, jnp.zeros_like(v))
+    if rolled:
+        state = jax.lax.fori_loop(0, iterations, lambda _, state: iterate(state), state)
+    else:
+        for _ in range(iterations):
+            state = iterate(state)
+    v, flux, delta = state
     return v, flux, jnp.max(jnp.abs(delta), axis=0)
 
 
@@ -198,6 +208,7 @@ def _advance(guess, inputs: _StepInputs, grid: Grid):
     theta = 0.5 if grid.scheme == "crank_nicolson" else 1.0
     retry_iterations = grid.retry_newton_iterations()
     one = jnp.asarray(1.0, dtype)
+    rolled = grid.adjoint == "implicit"  # the stages are evaluated, not differentiated
 
     def fallback(v, physics):
         step_inputs = StepInputs(v, physics, phi_now, phi_next, step_dx, one)
@@ -211,7 +222,8 @@ def _advance(guess, inputs: _StepInputs, grid: Grid):
         mass_now = phi_now * column.inflow_volume
         g_now = net_flux(v, flux, column)
         solve = functools.partial(stage_solve, physics=physics, column=column,
-                                  iterations=iterations, min_batch=grid.cyclic_reduction_min_batch)
+                                  iterations=iterations, min_batch=grid.cyclic_reduction_min_batch,
+                                  rolled=rolled)
         if two_stage:
             phi_stage = phi_now + GAMMA * (phi_next - phi_now)
             mass_stage = phi_stage * column.inflow_volume
@@ -270,7 +282,7 @@ def _advance(guess, inputs: _StepInputs, grid: Grid):
         v_fe, flux_fe, inc_fe = stage_solve(
             v, flux, -(phi_now * column.inflow_volume) * v, phi_next * column.inflow_volume,
             step_dx, phi_next, physics=physics, column=column, iterations=retry_iterations,
-            min_batch=grid.cyclic_reduction_min_batch)
+            min_batch=grid.cyclic_reduction_min_batch, rolled=rolled)
         bad_fe = ((bound_violation(v_fe, c0) > bound_tol) | (inc_fe > newton_tol)
                   | ~jnp.all(jnp.isfinite(v_fe), axis=0))
         v_cb, flux_cb, inc_cb = fallback(v, physics)
