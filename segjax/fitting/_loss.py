@@ -25,11 +25,11 @@ Derivatives (``benchmarks/bench_fit.py``, ``benchmarks/results/fit.md``; default
 Each march step is differentiated by the implicit function theorem (``Grid.adjoint``):
 
 - forward mode, J = ∂r/∂θ by ``jax.jacfwd`` (5 tangents, one tridiagonal solve per step):
-  2.3–3.0× a forward solve in wall time for B = 12–64 conditions (1.8–3.2× in CPU time; with
-  the unrolled Newton derivative 5.9–11.9× CPU); J gives both the gradient Jᵀr and the
+  1.9–3.3× a forward solve in wall time for B = 12–64 conditions (1.9–3.5× in CPU time; with
+  the unrolled Newton derivative 9.6–11.0× CPU); J gives both the gradient Jᵀr and the
   Gauss–Newton matrix JᵀJ, so the fit uses it by default;
-- reverse mode, ∇ℓ by ``jax.grad``: 1.9–2.5× a forward solve in wall time (1.3–2.8× CPU;
-  unrolled 11.3–17.7× CPU); it keeps the new column and the step's discrete choices per x
+- reverse mode, ∇ℓ by ``jax.grad``: 1.2–2.5× a forward solve in wall time (1.6–2.9× CPU;
+  unrolled 11.3–17.9× CPU); it keeps the new column and the step's discrete choices per x
   step, XLA temporaries 0.9 MB at B = 12 and 5.1 MB at B = 64 (unrolled: 75 and 388 MB).
 """
 
