@@ -398,3 +398,21 @@ def test_refit_shipped_data_quick_recovers_the_paper(tmp_path):
                                          result.standard_errors, strict=True):
         assert abs(value - paper) < 4 * error, name
     assert set(record["intensity_with_uncertainty"]) == {"fig7_R1.5", "fig7_R2"}
+
+
+def test_line_search_backtracks_and_recovers_from_an_ascent_direction():
+    """Armijo backtracking on ℓ = ½|θ|²: a too-long step is halved until ℓ falls enough, and a
+    direction that does not descend (a stale curvature pair) is replaced by −∇ℓ."""
+    from segjax.fitting._optimize import ARMIJO, _line_search
+
+    def evaluate(theta):
+        return 0.5 * float(theta @ theta), theta.copy(), None
+
+    theta = np.array([1.0, -2.0])
+    value, g, _ = evaluate(theta)
+    for direction in (-8.0 * g, 0.3 * g):  # overshooting descent; ascent
+        new, (new_value, new_g, _) = _line_search(theta, value, g, direction, evaluate)
+        assert new_value < value
+        step = new - theta
+        assert new_value <= value + ARMIJO * float(g @ step) + 1e-15
+        np.testing.assert_allclose(new_g, new)  # the accepted trial's own evaluation
