@@ -22,7 +22,7 @@ SCHEMES = ("crank_nicolson", "backward_euler", "tr_bdf2")
 FLUXES = ("capped", "fitted")
 ADJOINTS = ("implicit", "unrolled")
 _TOLERANCES = {"float64": (5e-10, 1e-6), "float32": (1e-5, 1e-3)}  # (bound, Newton)
-GRADINGS = ("quadratic", "cosine", "uniform")
+GRADINGS = ("quadratic", "cosine", "uniform", "front")
 DTYPES = ("float64", "float32")
 MIN_SCHEME_STEPS = 2
 """x steps a grid needs beyond its start-up steps; fewer leave I_d meaningless (one x step
@@ -56,7 +56,11 @@ class Grid:
             uniform inlet column violates the boundary conditions, and CN would carry that
             incompatibility as an undamped oscillation. The x = ξ² steps there are O(num_x⁻²)
             long, so the order is kept.
-        grading: ``"quadratic"`` (x = ξ², fine near the feed) or ``"uniform"``.
+        grading: ``"quadratic"`` (x = ξ², fine near the feed), ``"cosine"``, ``"uniform"``,
+            or ``"front"``: the quadratic stations with a share moved to each heap's deposit
+            front, located by a coarse pre-pass (``segjax._stations``; stations of its own
+            per heap, returned in ``Solution.x``; capped flux only). For sharp fronts
+            (Λ·Pe ≳ 100) at ≈ 1.2× the cost.
         dtype: ``"float64"`` (default) or ``"float32"``.
         bound_tolerance: the distance outside [0, 1] beyond which the safeguard rejects a
             Crank–Nicolson column (None: 5e-10 in float64, 1e-5 in float32).
@@ -115,6 +119,9 @@ class Grid:
             raise ValueError("scheme 'tr_bdf2' needs flux='fitted'; got "
                              f"flux={self.flux!r}")
         check_choice("grading", self.grading, GRADINGS)
+        if self.grading == "front" and self.flux != "capped":
+            raise ValueError("grading 'front' needs flux='capped'; got "
+                             f"flux={self.flux!r}")
         check_choice("dtype", self.dtype, DTYPES)
         if isinstance(self.startup_steps, bool) or not isinstance(self.startup_steps, int) \
                 or self.startup_steps < 0:
@@ -213,13 +220,19 @@ class Grid:
 
     # -- derived arrays (NumPy float64, made at trace time) -----------------------------------
     def x_stations(self) -> np.ndarray:
-        """The num_x + 1 stations 0 = x_0 < … < x_N = 1."""
+        """The num_x + 1 stations 0 = x_0 < … < x_N = 1 (shared by every heap)."""
+        self._check_shared_stations()
         xi = np.linspace(0.0, 1.0, self.num_x + 1)
         if self.grading == "quadratic":
             return xi**2
         if self.grading == "cosine":
             return 1.0 - np.cos(0.5 * np.pi * xi)
         return xi
+
+    def _check_shared_stations(self):
+        if self.grading == "front":
+            raise ValueError("grading 'front' gives each heap stations of its own: they are "
+                             "in Solution.x of segjax.solve, not a property of the grid")
 
     def deposit_stations(self) -> np.ndarray:
         """The points at which the deposit is returned: the stations, and for ``tr_bdf2``
@@ -232,6 +245,7 @@ class Grid:
 
     def distance_to_wall(self) -> np.ndarray:
         """1 − x at the stations, computed without cancellation near x = 1."""
+        self._check_shared_stations()
         xi = np.linspace(0.0, 1.0, self.num_x + 1)
         if self.grading == "quadratic":
             return (1.0 - xi) * (1.0 + xi)

@@ -8,6 +8,7 @@ array leaves), broadcast over array inputs, and pass ``jit``, ``vmap`` and ``gra
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import warnings
 from typing import NamedTuple
@@ -20,6 +21,7 @@ from ._flow import column_geometry
 from ._grid import Grid
 from ._intensity import intensity_from_moments, quadrature_weights
 from ._limits import check_solve
+from ._stations import PREPASS_GRID, front_stations, locate_front
 from ._numerics import Column, Physics, fitted_march, march
 from ._validate import check_choice, check_positive, check_range, concrete
 
@@ -85,9 +87,14 @@ def _solve_flat(lam, pe, c0, *, grid: Grid, output: str):
     dtype = jnp.dtype(grid.dtype)
     geometry = column_geometry(grid.num_z)
     column = Column.from_geometry(geometry, dtype)
-    phi = jnp.asarray(grid.distance_to_wall(), dtype)
-    dx = jnp.asarray(np.diff(grid.x_stations()), dtype)
     physics = Physics(lam=lam.astype(dtype), inv_pe=(1.0 / pe).astype(dtype), c0=c0.astype(dtype))
+    if grid.grading == "front":
+        stations, phi = _front_stations(physics, grid)  # (num_x + 1, B) each
+        dx = jnp.diff(stations, axis=0)
+    else:
+        stations = None
+        phi = jnp.asarray(grid.distance_to_wall(), dtype)
+        dx = jnp.asarray(np.diff(grid.x_stations()), dtype)
     _, newton_tol = grid.tolerances()
     fitted = grid.flux == "fitted"
     marcher = fitted_march if fitted else march
@@ -108,7 +115,8 @@ def _solve_flat(lam, pe, c0, *, grid: Grid, output: str):
         weights = weights.T
     else:
         values, theta = stacked  # (num_x[, N_z + 1], B), (num_x, B)
-        weights = jax.vmap(quadrature_weights, in_axes=(None, 1))(dx, theta)
+        weights = jax.vmap(quadrature_weights, in_axes=(None if dx.ndim == 1 else 1, 1))(
+            dx, theta)
     if output == "deposit":
         bottom = values.T
     else:
@@ -118,7 +126,20 @@ def _solve_flat(lam, pe, c0, *, grid: Grid, output: str):
         bottom = field[:, 1:, 0] - physics.c0[:, None]
     deposit = physics.c0[:, None] + jnp.concatenate(
         [jnp.zeros((bottom.shape[0], 1), dtype), bottom], axis=1)
-    return intensity, full_status, weights, deposit, (field if output == "field" else None)
+    return (intensity, full_status, weights, deposit, (field if output == "field" else None),
+            None if stations is None else stations.T)
+
+
+def _front_stations(physics: Physics, grid: Grid):
+    """Stations that follow each heap's deposit front (``segjax._stations``): a coarse
+    pre-pass of the same scheme locates the front; held fixed under differentiation."""
+    num_x, num_z = PREPASS_GRID
+    prepass = dataclasses.replace(grid, num_x=num_x, num_z=num_z, grading="quadratic")
+    lam, inv_pe, c0 = (jax.lax.stop_gradient(leaf) for leaf in physics)
+    _, _, _, deposit, _, _ = _solve_flat(lam, 1.0 / inv_pe, c0, grid=prepass, output="deposit")
+    x = jnp.asarray(prepass.x_stations(), deposit.dtype)
+    position, width, share = locate_front(x, deposit, c0)
+    return front_stations(grid.num_x, position, width, share, deposit.dtype)
 
 
 @functools.partial(jax.jit, static_argnames=("grid", "output"))
@@ -245,13 +266,14 @@ def solve(lam, pe, *, c0=0.5, species="small", grid: Grid | None = None, return_
     grid = Grid() if grid is None else grid
     output = "field" if return_field else "deposit"
     lam_, pe_, c0_ = _prepare(lam, pe, c0, species, grid, output)
-    intensity, status, weights, deposit, field = _batched(lam_, pe_, c0_, grid=grid, output=output)
+    intensity, status, weights, deposit, field, stations = _batched(lam_, pe_, c0_, grid=grid,
+                                                                     output=output)
     if warn:
         _warn_if_unresolved(lam, pe, c0, species, grid, intensity, status, tolerance)
     geometry = column_geometry(grid.num_z)
     dtype = jnp.dtype(grid.dtype)
     return Solution(
-        x=jnp.asarray(grid.deposit_stations(), dtype),
+        x=jnp.asarray(grid.deposit_stations(), dtype) if stations is None else stations,
         z=jnp.asarray(geometry.z_nodes, dtype),
         weights=weights,
         deposit=deposit,

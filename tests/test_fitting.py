@@ -416,3 +416,10 @@ def test_line_search_backtracks_and_recovers_from_an_ascent_direction():
         step = new - theta
         assert new_value <= value + ARMIJO * float(g @ step) + 1e-15
         np.testing.assert_allclose(new_g, new)  # the accepted trial's own evaluation
+
+
+def test_deposit_observations_refuse_stations_per_heap():
+    sets = make_sets(11, kinematic=False)
+    assert any(s.kind == "deposit" for s in sets)
+    with pytest.raises(ValueError, match="grading 'front'"):
+        build_problem(sets, segjax.Grid(num_x=48, num_z=24, grading="front"))

@@ -96,6 +96,7 @@ def advance(guess, step_inputs, grid: Grid):
     inputs, startup, column = step_inputs
     physics = inputs.physics
     batch = guess.shape[1]
+    per_column = jnp.ndim(inputs.dx) == 2  # stations of each column's own (1, B)
     one = jnp.ones((), guess.dtype)
     v_next, increment = column_step(inputs, guess, column, grid, grid.newton_iterations)
     theta = jnp.broadcast_to(inputs.theta, (batch,))
@@ -113,14 +114,19 @@ def advance(guess, step_inputs, grid: Grid):
     )
     retry_iterations = grid.retry_newton_iterations()
 
+    stations = (inputs.phi_now, inputs.phi_next, inputs.dx) if per_column else ()
+
     def redo(columns, state):
-        v_sub, *physics_sub = columns
-        sub_inputs = inputs._replace(v=v_sub, physics=Physics(*physics_sub), theta=one)
+        v_sub, lam, inv_pe, c0, *stations_sub = columns
+        sub_inputs = inputs._replace(v=v_sub, physics=Physics(lam, inv_pe, c0), theta=one)
+        if per_column:
+            phi_now, phi_next, dx = stations_sub
+            sub_inputs = sub_inputs._replace(phi_now=phi_now, phi_next=phi_next, dx=dx)
         v_be, inc_be = column_step(sub_inputs, v_sub, column, grid, retry_iterations)
         return v_be, inc_be, jnp.ones_like(state[2])
 
     def retry(new):
-        return redo_rejected(redo, rejected, (inputs.v, *physics), new,
+        return redo_rejected(redo, rejected, (inputs.v, *physics, *stations), new,
                              chunks=grid.retry_chunks)
 
     v_next, increment, theta = jax.lax.cond(jnp.any(rejected), retry, lambda new: new,
@@ -157,9 +163,11 @@ def redo_rejected(redo, rejected, columns, state, *, chunks):
 
 
 def _column_leaves(args):
-    """Which leaves of ``advance``'s (guess, (inputs, startup, column)) carry the batch axis."""
-    _, (_, _, column) = args
-    return (True, (StepInputs(True, Physics(True, True, True), False, False, False, False),
+    """Which leaves of ``advance``'s (guess, (inputs, startup, column)) carry the batch axis
+    (the stations too where each column has its own)."""
+    _, (inputs, _, column) = args
+    own = jnp.ndim(inputs.dx) == 2
+    return (True, (StepInputs(True, Physics(True, True, True), own, own, own, False),
                    False, jax.tree_util.tree_map(lambda _: False, column)))
 
 
@@ -171,7 +179,9 @@ def march(physics: Physics, column: Column, phi, dx, grid: Grid, output):
     Args:
         physics: Λ, 1/Pe, c0, each of shape (B,).
         column: z-grid arrays (as built by ``Column.from_geometry``).
-        phi: 1 − x at the num_x + 1 stations; dx: the num_x step lengths.
+        phi: 1 − x at the num_x + 1 stations; dx: the num_x step lengths. Shapes
+            (num_x + 1,) and (num_x,) for stations shared by the batch, (num_x + 1, B) and
+            (num_x, B) where each column has its own (``Grid(grading="front")``).
         grid: the static configuration (scheme, safeguard, Newton iterations, start-up
             steps, tolerances, retry chunks, tridiagonal method, adjoint); see
             :class:`segjax.Grid`.
@@ -211,6 +221,8 @@ def march(physics: Physics, column: Column, phi, dx, grid: Grid, output):
 
     def step(carry: _Carry, coefficients):
         phi_now, phi_next, step_dx, startup = coefficients
+        if phi_now.ndim == 1:  # stations of each column's own: (B,) → (1, B)
+            phi_now, phi_next, step_dx = phi_now[None], phi_next[None], step_dx[None]
         v = carry.v
         # Newton starts from the linear extrapolation of the last two columns, kept in range.
         ratio = step_dx / carry.dx_previous
@@ -220,7 +232,8 @@ def march(physics: Physics, column: Column, phi, dx, grid: Grid, output):
         v_next, (increment, theta, rejected) = solve_step(guess, (inputs, startup, column))
         fallback = rejected.astype(jnp.int32)
 
-        w_old, w_new = step_dx * (1.0 - theta), step_dx * theta
+        w_old, w_new = (jnp.reshape(step_dx, (-1,)) * (1.0 - theta),
+                        jnp.reshape(step_dx, (-1,)) * theta)
         b_old, b_new = v[0], v_next[0]
         status = MarchStatus(
             fallback_steps=carry.status.fallback_steps + fallback,
@@ -247,7 +260,7 @@ def march(physics: Physics, column: Column, phi, dx, grid: Grid, output):
     start = _Carry(
         v=columns,
         v_previous=columns,
-        dx_previous=dx[0],
+        dx_previous=dx[0] if dx.ndim == 1 else dx[0][None],
         first_moment=zeros,
         second_moment=zeros,
         status=MarchStatus(jnp.zeros((batch,), jnp.int32), zeros, zeros),

@@ -93,7 +93,11 @@ def build_problem(sets: list[ObservationSet], grid: Grid) -> tuple[Problem, Layo
     intensities, kinematics; within a kind, the order given)."""
     if not sets:
         raise ValueError("observations must hold at least one observation set; got none")
-    stations = grid.x_stations()
+    if grid.grading == "front" and any(s.kind == "deposit" for s in sets):
+        raise ValueError("deposit observations need stations shared by every heap: grid "
+                         "grading 'front' (stations per heap) fits intensities only; use "
+                         "grading='quadratic' for deposit profiles")
+    stations = None if grid.grading == "front" else grid.x_stations()
     solve_rows, deposit, intensity, kinematic = [], [], [], []
     observed, sigma, order = [], [], []
     for kind_group in (("deposit",), ("intensity",), _KINEMATIC_KINDS):

@@ -1,0 +1,112 @@
+"""x stations that follow each heap's deposit front (``Grid(grading="front")``).
+
+Where segregation is strong (Λ·Pe ≳ 100) the deposit c(x, −1) is a step: the small grains
+form a bottom layer that the bed consumes, and when it is used up (at x_f ≈ c0 in the fully
+segregated limit, by mass balance) the deposit drops from ≈ 1 to ≈ 0 over a width of order
+1/(Λ Pe h(−1)) in z, a few 10⁻³ in x. The quadratic stations x = ξ² are ≈ 1.5·10⁻² apart there
+(96 steps): the front is smeared over several stations, the march falls back to first order,
+and I_d is 1–3·10⁻² short. These stations keep the quadratic grading's resolution of the feed
+and put a share of them around the front, per heap:
+
+1. a pre-pass on a coarse grid (``PREPASS_GRID``: 32 × 16, ≈ 1/9 of the cost of the default
+   grid) gives the deposit; its front is the steepest descent of y = ±(c − c0) after the
+   maximum of y (the sign that of the first departure: + for the small grains; position x_f), its width w = ¼ drop / slope, clipped to [``MIN_WIDTH``, ``MAX_WIDTH``];
+2. the stations equidistribute the density ρ(x) = (1 − s) ρ_q(x) + s ρ_f(x), ρ_q = 1/(2√x)
+   the quadratic grading's and ρ_f a Cauchy (Lorentz) density of centre x_f and width w
+   truncated to [0, 1], with share s = ``FRONT_SHARE`` · min(1, drop): a heap without a front
+   keeps the quadratic stations. In ξ = √x the cumulative share is
+
+       F(ξ) = (1 − s) ξ + s [atan((ξ² − x_f)/w) − atan(−x_f/w)] / [atan((1 − x_f)/w) − atan(−x_f/w)],
+
+   strictly increasing; station n is ξ_n = F⁻¹(n/N) (bisection), x_n = ξ_n², and
+   1 − x_n = (1 − ξ_n)(1 + ξ_n) without cancellation at the wall.
+
+The stations are a function of (Λ, Pe, c0) held fixed under differentiation
+(``lax.stop_gradient``): a derivative is that of the discrete solution on the heap's own
+stations, a consistent approximation of the derivative of the converged I_d, as on any grid.
+(Being placed by an argmax, the stations jump where the pre-pass's steepest interval changes
+station; I_d then jumps by about the grid's own error.)
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+FRONT_SHARE = 0.5
+"""Share of the stations given to the front of a fully segregated deposit (drop = 1)."""
+
+MIN_WIDTH = 4e-3
+"""Narrowest front cluster (half width at half maximum of ρ_f, in x)."""
+
+MAX_WIDTH = 5e-2
+"""Widest front cluster."""
+
+PREPASS_GRID = (32, 16)
+"""(num_x, num_z) of the pre-pass that locates the front."""
+
+_BISECTIONS = 40
+"""Halvings of [0, 1] in ξ: stations to 1e-12."""
+
+
+def locate_front(x, deposit, c0):
+    """Position, width and share of the front of coarse deposits.
+
+    Args:
+        x: the coarse stations, (P,).
+        deposit: c(x, −1) at them, (B, P).
+        c0: the feed concentration, (B,).
+
+    Returns:
+        ``(position, width, share)``, each (B,): x_f, w and s of the module docstring.
+    """
+    departure = deposit - c0[:, None]
+    # The deposit departs from c0 first in the direction of the species that settles
+    # (up for the small grains): y rises to a peak, then falls where there is a front.
+    sign = jnp.sign(departure[:, 1:2])
+    y = sign * departure
+    peak = jnp.argmax(y, axis=1)
+    after = jnp.arange(x.shape[0])[None, :] >= peak[:, None]
+    top = jnp.take_along_axis(y, peak[:, None], axis=1)[:, 0]
+    low = jnp.min(jnp.where(after, y, jnp.inf), axis=1)
+    slope = -jnp.diff(y, axis=1) / jnp.diff(x)[None, :]
+    slope = jnp.where(after[:, :-1], slope, -jnp.inf)
+    steepest = jnp.argmax(slope, axis=1)
+    position = 0.5 * (x[steepest] + x[steepest + 1])
+    drop = jnp.clip(top - low, 0.0, 1.0)
+    width = jnp.clip(0.25 * drop / jnp.maximum(jnp.max(slope, axis=1), 1e-12),
+                     MIN_WIDTH, MAX_WIDTH)
+    has_front = peak < x.shape[0] - 1
+    share = jnp.where(has_front, FRONT_SHARE * drop, 0.0)
+    return position, width, share
+
+
+def front_stations(num_x, position, width, share, dtype):
+    """The num_x + 1 stations of each heap and 1 − x at them, each (num_x + 1, B).
+
+    Args:
+        num_x: number of x steps.
+        position, width, share: x_f, w and s per heap, (B,) (see :func:`locate_front`).
+        dtype: the solve's dtype.
+    """
+    position, width, share = (jnp.asarray(a, dtype)[None, :] for a in (position, width, share))
+    low = jnp.arctan(-position / width)
+    span = jnp.arctan((1.0 - position) / width) - low
+
+    def cumulative(xi):
+        return (1.0 - share) * xi + share * (jnp.arctan((xi * xi - position) / width) - low) / span
+
+    target = jnp.linspace(0.0, 1.0, num_x + 1, dtype=dtype)[:, None]
+    shape = (num_x + 1, position.shape[1])
+
+    def bisect(_, bounds):
+        a, b = bounds
+        middle = 0.5 * (a + b)
+        below = cumulative(middle) < target
+        return jnp.where(below, middle, a), jnp.where(below, b, middle)
+
+    a, b = jax.lax.fori_loop(0, _BISECTIONS, bisect,
+                             (jnp.zeros(shape, dtype), jnp.ones(shape, dtype)))
+    xi = 0.5 * (a + b)
+    xi = xi.at[0].set(0.0).at[-1].set(1.0)
+    return xi * xi, (1.0 - xi) * (1.0 + xi)

@@ -1,0 +1,130 @@
+"""Stations that follow each heap's deposit front: ``Grid(grading="front")``."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import segjax
+from segjax import Grid
+from segjax._stations import FRONT_SHARE, front_stations, locate_front
+
+FRONT = Grid(grading="front")
+
+
+def test_without_a_front_the_stations_are_the_quadratic_ones():
+    x, phi = front_stations(96, jnp.array([0.5]), jnp.array([0.01]), jnp.array([0.0]),
+                            jnp.float64)
+    quadratic = Grid().x_stations()
+    np.testing.assert_allclose(np.asarray(x[:, 0]), quadratic, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(np.asarray(phi[:, 0]), Grid().distance_to_wall(), atol=1e-11)
+
+
+def test_stations_cluster_around_the_front_and_keep_the_feed_graded():
+    position, width = jnp.array([0.5, 0.3]), jnp.array([0.005, 0.01])
+    x, phi = front_stations(96, position, width, jnp.array([0.5, 0.5]), jnp.float64)
+    x, phi = np.asarray(x), np.asarray(phi)
+    assert np.all(np.diff(x, axis=0) > 0)
+    assert np.all(x[0] == 0.0) and np.all(x[-1] == 1.0)
+    np.testing.assert_allclose(phi, 1.0 - x, atol=1e-15)
+    for k in range(2):
+        inside = np.sum(np.abs(x[:, k] - float(position[k])) <= float(width[k]))
+        # the Cauchy density holds half its mass within ± w: ≈ 0.5 · 0.5 · 96 = 24 stations
+        # there, against ≈ 1 for the quadratic grid
+        assert inside >= 20
+    # the feed keeps half the quadratic grading's resolution: x_1 = (1/96)² / (1/2)²
+    assert x[1, 0] < 4.5 / 96**2
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_the_front_of_a_step_deposit_is_found(sign):
+    x = jnp.asarray(Grid(num_x=32).x_stations())
+    step = 0.5 + sign * 0.5 * jnp.tanh((0.4 - x) / 0.003)
+    step = step.at[0].set(0.5)
+    flat = jnp.full_like(x, 0.5)
+    deposit = jnp.stack([step, flat])
+    position, width, share = locate_front(x, deposit, jnp.array([0.5, 0.5]))
+    spacing = float(np.max(np.diff(np.asarray(x))[np.asarray(x[1:]) > 0.3][:3]))
+    assert abs(float(position[0]) - 0.4) < spacing
+    assert float(share[0]) == pytest.approx(FRONT_SHARE, rel=1e-3)
+    assert float(share[1]) == 0.0
+
+
+def test_front_stations_resolve_the_front_in_x():
+    """At strong segregation and moderate Pe the error of the default grid is the front's in
+    x: with the stations that follow it, 96 steps come within 1e-3 of 2048 quadratic steps on
+    the same z grid, where the quadratic 96 are more than 5e-3 off."""
+    lam, pe = jnp.array([30.0, 100.0]), jnp.array([10.0, 1.0])
+    converged_in_x = segjax.intensity(lam, pe, grid=Grid(num_x=2048), warn=False)
+    quadratic = segjax.intensity(lam, pe, warn=False)
+    front = segjax.intensity(lam, pe, grid=FRONT, warn=False)
+    assert np.all(np.abs(np.asarray(quadratic - converged_in_x)) > 5e-3)
+    assert np.all(np.abs(np.asarray(front - converged_in_x)) < 1e-3)
+
+
+def test_mass_and_bounds_at_extreme_cases():
+    lam = jnp.array([100.0, 30.0, 1e-3, 10.0])
+    pe = jnp.array([1e4, 1000.0, 1.0, 100.0])
+    solution = segjax.solve(lam, pe, grid=FRONT, warn=False)
+    deposit = np.asarray(solution.deposit)
+    assert np.all(np.isfinite(deposit))
+    mass = np.sum(np.asarray(solution.weights) * deposit, axis=-1)
+    np.testing.assert_allclose(mass, 0.5, rtol=0, atol=1e-13)
+    assert float(np.max(np.asarray(solution.status.bound_violation))) <= 1e-9
+    assert np.all(np.diff(np.asarray(solution.x), axis=-1) > 0)
+    assert np.asarray(solution.x).shape == (4, 97)
+
+
+def test_the_large_species_has_the_same_stations_and_intensity():
+    small = segjax.solve(10.0, 100.0, grid=FRONT, warn=False)
+    large = segjax.solve(10.0, 100.0, species="large", grid=FRONT, warn=False)
+    np.testing.assert_allclose(np.asarray(large.x), np.asarray(small.x), atol=1e-14)
+    np.testing.assert_allclose(np.asarray(large.deposit), 1.0 - np.asarray(small.deposit),
+                               atol=1e-12)
+    assert float(large.intensity) == pytest.approx(float(small.intensity), abs=1e-12)
+
+
+def test_the_intensity_path_and_the_full_solve_agree():
+    lam, pe = jnp.array([0.83, 10.0]), jnp.array([19.4, 100.0])
+    lean = segjax.intensity(lam, pe, grid=FRONT, warn=False)
+    full = segjax.solve(lam, pe, grid=FRONT, warn=False)
+    np.testing.assert_allclose(np.asarray(lean), np.asarray(full.intensity), rtol=0,
+                               atol=1e-15)
+
+
+def test_a_sweep_over_the_plane_compiles_once():
+    grid = Grid(num_x=40, num_z=16, grading="front")
+    before = segjax._solve.TRACE_COUNT["solve"]
+    for lam in (0.5, 5.0, 50.0):
+        segjax.intensity(jnp.full((3,), lam), jnp.array([10.0, 100.0, 1000.0]), grid=grid,
+                         warn=False)
+    assert segjax._solve.TRACE_COUNT["solve"] - before == 1
+
+
+def test_gradient_against_central_differences():
+    """The stations are held fixed under differentiation; where their own motion with the
+    parameters is small the gradient is that of the solve (central differences move them)."""
+    def intensity(lam, pe):
+        return segjax.intensity(lam, pe, grid=FRONT, warn=False)
+
+    for lam, pe in ((0.83, 19.4), (30.0, 10.0)):
+        grad = jax.grad(intensity, argnums=(0, 1))(lam, pe)
+        for k, (g, step) in enumerate(zip(grad, (lam * 1e-4, pe * 1e-4), strict=True)):
+            plus = (lam + step, pe) if k == 0 else (lam, pe + step)
+            minus = (lam - step, pe) if k == 0 else (lam, pe - step)
+            difference = (intensity(*plus) - intensity(*minus)) / (2 * step)
+            assert float(g) == pytest.approx(float(difference), rel=1e-3)
+
+
+def test_vmap_is_the_batched_solve():
+    lam, pe = jnp.array([0.3, 3.0, 30.0]), jnp.array([200.0, 50.0, 10.0])
+    mapped = jax.vmap(lambda a, b: segjax.intensity(a, b, grid=FRONT, warn=False))(lam, pe)
+    batched = segjax.intensity(lam, pe, grid=FRONT, warn=False)
+    np.testing.assert_allclose(np.asarray(mapped), np.asarray(batched), rtol=0, atol=1e-14)
+
+
+def test_bad_uses_say_what_to_do():
+    with pytest.raises(ValueError, match="grading 'front' needs flux='capped'"):
+        Grid(grading="front", flux="fitted", scheme="tr_bdf2")
+    with pytest.raises(ValueError, match="Solution.x"):
+        FRONT.x_stations()
