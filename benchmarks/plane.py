@@ -19,9 +19,10 @@ its size matches):
   replaces 1/Pe, and its derivatives are not those of the converged solution.
 
 Then, for each variant in one run (today's default scheme beside the fitted-flux TR-BDF2
-scheme and the stations that follow each heap's front, ``Grid(grading="front")``): the resolved fraction (``status.resolved``), the worst and median |ΔI_d| over the
-plane, the worst relative error of each derivative (``jax.grad`` through the solver) and the
-number of points where it is below 1e-3 of the reference (a lost derivative), and the wall time
+scheme and the stations that follow each heap's front, ``Grid(grading="front")``): the
+resolved fraction (``status.resolved``), the worst and median |ΔI_d| over the plane, the
+worst relative error of each derivative (``jax.grad`` through the solver) and the number of
+points where it is below 1e-3 of the reference (a lost derivative), and the wall time
 per solve of the whole plane in one batch (minimum of 3; the machine is shared, so only the
 ratio between variants measured in the same run means much).
 

@@ -21,8 +21,8 @@ from ._flow import column_geometry
 from ._grid import Grid
 from ._intensity import intensity_from_moments, quadrature_weights
 from ._limits import check_solve
-from ._stations import PREPASS_GRID, front_stations, locate_front
 from ._numerics import Column, Physics, fitted_march, march
+from ._stations import PREPASS_GRID, front_stations, locate_front
 from ._validate import check_choice, check_positive, check_range, concrete
 
 SPECIES = ("small", "large")

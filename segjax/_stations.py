@@ -10,13 +10,15 @@ and put a share of them around the front, per heap:
 
 1. a pre-pass on a coarse grid (``PREPASS_GRID``: 32 × 16, ≈ 1/9 of the cost of the default
    grid) gives the deposit; its front is the steepest descent of y = ±(c − c0) after the
-   maximum of y (the sign that of the first departure: + for the small grains; position x_f), its width w = ¼ drop / slope, clipped to [``MIN_WIDTH``, ``MAX_WIDTH``];
+   maximum of y (the sign that of the first departure: + for the small grains), at x_f;
+   its width is w = ¼ drop / slope, clipped to [``MIN_WIDTH``, ``MAX_WIDTH``];
 2. the stations equidistribute the density ρ(x) = (1 − s) ρ_q(x) + s ρ_f(x), ρ_q = 1/(2√x)
    the quadratic grading's and ρ_f a Cauchy (Lorentz) density of centre x_f and width w
    truncated to [0, 1], with share s = ``FRONT_SHARE`` · min(1, drop): a heap without a front
    keeps the quadratic stations. In ξ = √x the cumulative share is
 
-       F(ξ) = (1 − s) ξ + s [atan((ξ² − x_f)/w) − atan(−x_f/w)] / [atan((1 − x_f)/w) − atan(−x_f/w)],
+       F(ξ) = (1 − s) ξ + s [atan((ξ² − x_f)/w) − a₀] / [atan((1 − x_f)/w) − a₀],
+       a₀ = atan(−x_f/w),
 
    strictly increasing; station n is ξ_n = F⁻¹(n/N) (bisection), x_n = ξ_n², and
    1 − x_n = (1 − ξ_n)(1 + ξ_n) without cancellation at the wall.
