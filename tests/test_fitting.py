@@ -418,8 +418,24 @@ def test_line_search_backtracks_and_recovers_from_an_ascent_direction():
         np.testing.assert_allclose(new_g, new)  # the accepted trial's own evaluation
 
 
-def test_deposit_observations_refuse_stations_per_heap():
+def test_deposit_observations_on_stations_per_heap():
+    """With grading 'front' the model interpolates each heap's deposit on its own stations."""
     sets = make_sets(11, kinematic=False)
-    assert any(s.kind == "deposit" for s in sets)
-    with pytest.raises(ValueError, match="grading 'front'"):
-        build_problem(sets, segjax.Grid(num_x=48, num_z=24, grading="front"))
+    grid = segjax.Grid(num_x=48, num_z=24, grading="front")
+    problem, layout = build_problem(sets, grid)
+    model = np.asarray(segjax.fitting._loss.predictions(ScalingConstants(), problem, grid))
+    checked = 0
+    by_name = {s.name: s for s in sets}
+    for name, kind, where in zip(layout.names, layout.kinds, layout.slices, strict=True):
+        if kind != "deposit":
+            continue
+        s = by_name[name]
+        d_s, d_l, q, L = s.control_parameters()
+        lam, pe = segjax.dimensionless(d_s[0], d_l[0], q[0], L[0], ScalingConstants())
+        solution = segjax.solve(lam, pe, c0=s.c0, grid=grid, warn=False)
+        expected = np.interp(s.x, np.asarray(solution.x), np.asarray(solution.deposit))
+        if s.species == "large":
+            expected = 1.0 - expected
+        np.testing.assert_allclose(model[where], expected, rtol=0, atol=1e-12)
+        checked += 1
+    assert checked >= 2

@@ -17,7 +17,7 @@ from ._identifiability import delta_method
 from ._loss import Problem, build_problem, residual_jacobian
 
 _SOLVE = ("solve_d_s", "solve_d_l", "solve_q", "solve_L", "solve_c0")
-_DEPOSIT = ("deposit_lower", "deposit_weight", "deposit_offset", "deposit_sign")
+_DEPOSIT = ("deposit_lower", "deposit_weight", "deposit_offset", "deposit_sign", "deposit_x")
 _KINEMATIC = ("kinematic_d_s", "kinematic_d_l", "kinematic_q", "kinematic_kind")
 
 

@@ -55,8 +55,10 @@ class Problem(NamedTuple):
     """The array leaves of a fit (a pytree; shapes are static, values are not).
 
     Solve conditions (B,): d_s, d_l (m), q (m²/s), L (m), c0. Deposit points (P_d,): the
-    condition, the lower station and linear weight of the interpolation, and (offset, sign)
-    giving c_s (0, 1) or c_l = 1 − c_s (1, −1). Intensity points (P_i,): the condition.
+    condition, the lower station and linear weight of the interpolation, (offset, sign)
+    giving c_s (0, 1) or c_l = 1 − c_s (1, −1), and the observed x (interpolated in the model
+    where each heap has stations of its own, ``Grid(grading="front")``). Intensity points
+    (P_i,): the condition.
     Kinematic points (P_k,): d_s, d_l, q and the kind (0: δ, 1: D, 2: |S|). Observed values and
     uncertainties (P,) in the order deposits, intensities, kinematics.
     """
@@ -71,6 +73,7 @@ class Problem(NamedTuple):
     deposit_weight: jnp.ndarray
     deposit_offset: jnp.ndarray
     deposit_sign: jnp.ndarray
+    deposit_x: jnp.ndarray
     intensity_condition: jnp.ndarray
     kinematic_d_s: jnp.ndarray
     kinematic_d_l: jnp.ndarray
@@ -93,10 +96,8 @@ def build_problem(sets: list[ObservationSet], grid: Grid) -> tuple[Problem, Layo
     intensities, kinematics; within a kind, the order given)."""
     if not sets:
         raise ValueError("observations must hold at least one observation set; got none")
-    if grid.grading == "front" and any(s.kind == "deposit" for s in sets):
-        raise ValueError("deposit observations need stations shared by every heap: grid "
-                         "grading 'front' (stations per heap) fits intensities only; use "
-                         "grading='quadratic' for deposit profiles")
+    # With grading 'front' each heap has stations of its own: the deposit is interpolated at
+    # the observed x in the model (``deposit_x``); else the interpolation is fixed here.
     stations = None if grid.grading == "front" else grid.x_stations()
     solve_rows, deposit, intensity, kinematic = [], [], [], []
     observed, sigma, order = [], [], []
@@ -107,12 +108,15 @@ def build_problem(sets: list[ObservationSet], grid: Grid) -> tuple[Problem, Layo
             if s.kind == "deposit":
                 condition = len(solve_rows)
                 solve_rows.append((d_s[0], d_l[0], q[0], L[0], s.c0))
-                lower = np.clip(np.searchsorted(stations, s.x, side="right") - 1,
-                                0, stations.size - 2)
-                weight = (s.x - stations[lower]) / (stations[lower + 1] - stations[lower])
+                if stations is None:
+                    lower, weight = np.zeros(len(s.x), int), np.zeros(len(s.x))
+                else:
+                    lower = np.clip(np.searchsorted(stations, s.x, side="right") - 1,
+                                    0, stations.size - 2)
+                    weight = (s.x - stations[lower]) / (stations[lower + 1] - stations[lower])
                 large = s.species == "large"
-                deposit += [(condition, i, w, float(large), -1.0 if large else 1.0)
-                            for i, w in zip(lower, weight, strict=True)]
+                deposit += [(condition, i, w, float(large), -1.0 if large else 1.0, x)
+                            for i, w, x in zip(lower, weight, s.x, strict=True)]
             elif s.kind == "intensity":
                 for k in range(s.num_points):
                     intensity.append(len(solve_rows))
@@ -131,7 +135,7 @@ def build_problem(sets: list[ObservationSet], grid: Grid) -> tuple[Problem, Layo
     problem = Problem(
         *(column(solve_rows, i) for i in range(5)),
         column(deposit, 0, jnp.int32), column(deposit, 1, jnp.int32),
-        *(column(deposit, i) for i in (2, 3, 4)),
+        *(column(deposit, i) for i in (2, 3, 4, 5)),
         jnp.asarray(np.array(intensity, int), jnp.int32),
         *(column(kinematic, i) for i in range(3)), column(kinematic, 3, jnp.int32),
         jnp.asarray(np.concatenate(observed)), jnp.asarray(np.concatenate(sigma)),
@@ -152,9 +156,14 @@ def _model(constants: ScalingConstants, problem: Problem, grid: Grid):
         resolved = solution.status.resolved
         deposit = solution.deposit.astype(jnp.float64)
         rows = deposit[problem.deposit_condition]
-        lower = jnp.take_along_axis(rows, problem.deposit_lower[:, None], axis=1)[:, 0]
-        upper = jnp.take_along_axis(rows, problem.deposit_lower[:, None] + 1, axis=1)[:, 0]
-        c = lower + problem.deposit_weight * (upper - lower)
+        if grid.grading == "front":  # the stations of each heap's own
+            stations = solution.x.astype(jnp.float64)[problem.deposit_condition]
+            c = jax.vmap(jnp.interp)(problem.deposit_x, stations, rows)
+        else:
+            lower = jnp.take_along_axis(rows, problem.deposit_lower[:, None], axis=1)[:, 0]
+            upper = jnp.take_along_axis(rows, problem.deposit_lower[:, None] + 1,
+                                        axis=1)[:, 0]
+            c = lower + problem.deposit_weight * (upper - lower)
         parts.append(problem.deposit_offset + problem.deposit_sign * c)
         parts.append(solution.intensity.astype(jnp.float64)[problem.intensity_condition])
     if problem.kinematic_d_s.shape[0]:
