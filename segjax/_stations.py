@@ -20,7 +20,7 @@ and put a share of them around the front, per heap:
        F(ξ) = (1 − s) ξ + s [atan((ξ² − x_f)/w) − a₀] / [atan((1 − x_f)/w) − a₀],
        a₀ = atan(−x_f/w),
 
-   strictly increasing; station n is ξ_n = F⁻¹(n/N) (bisection), x_n = ξ_n², and
+   strictly increasing; station n is ξ_n = F⁻¹(n/N) (safeguarded Newton), x_n = ξ_n², and
    1 − x_n = (1 − ξ_n)(1 + ξ_n) without cancellation at the wall.
 
 The stations are a function of (Λ, Pe, c0) held fixed under differentiation
@@ -47,8 +47,11 @@ MAX_WIDTH = 5e-2
 PREPASS_GRID = (32, 16)
 """(num_x, num_z) of the pre-pass that locates the front."""
 
-_BISECTIONS = 40
-"""Halvings of [0, 1] in ξ: stations to 1e-12."""
+_TABLE = 257
+"""Points of the table of F in ξ that brackets each station."""
+
+_ITERATIONS = 6
+"""Safeguarded Newton iterations for each station inside its bracket."""
 
 
 def locate_front(x, deposit, c0):
@@ -96,19 +99,38 @@ def front_stations(num_x, position, width, share, dtype):
     span = jnp.arctan((1.0 - position) / width) - low
 
     def cumulative(xi):
-        return (1.0 - share) * xi + share * (jnp.arctan((xi * xi - position) / width) - low) / span
+        arc = jnp.arctan((xi * xi - position) / width)
+        ratio = (xi * xi - position) / width
+        value = (1.0 - share) * xi + share * (arc - low) / span
+        slope = (1.0 - share) + share * (2.0 * xi / width) / (1.0 + ratio * ratio) / span
+        return value, slope
 
     target = jnp.linspace(0.0, 1.0, num_x + 1, dtype=dtype)[:, None]
-    shape = (num_x + 1, position.shape[1])
+    # Bracket each station between two points of a table of F (``_TABLE`` points in ξ), then
+    # safeguarded Newton inside the bracket (a step that would leave it bisects it).
+    table = jnp.linspace(0.0, 1.0, _TABLE, dtype=dtype)[:, None]
+    values, _ = cumulative(table)  # (_TABLE, B), increasing in ξ
+    upper = jax.vmap(jnp.searchsorted, in_axes=(1, None), out_axes=1)(values, target[:, 0])
+    upper = jnp.clip(upper, 1, _TABLE - 1)
+    a = jnp.take_along_axis(jnp.broadcast_to(table, values.shape), upper - 1, axis=0)
+    b = a + 1.0 / (_TABLE - 1)
+    f_a = jnp.take_along_axis(values, upper - 1, axis=0)
+    f_b = jnp.take_along_axis(values, upper, axis=0)
+    start = a + (b - a) * jnp.clip((target - f_a) / (f_b - f_a), 0.0, 1.0)
 
-    def bisect(_, bounds):
-        a, b = bounds
-        middle = 0.5 * (a + b)
-        below = cumulative(middle) < target
-        return jnp.where(below, middle, a), jnp.where(below, b, middle)
+    def newton(_, state):
+        xi, a, b = state
+        value, slope = cumulative(xi)
+        below = value < target
+        a, b = jnp.where(below, xi, a), jnp.where(below, b, xi)
+        step = xi - (value - target) / slope
+        inside = (step >= a) & (step <= b)
+        new = jnp.where(inside, step, 0.5 * (a + b))
+        # converged to rounding: stay (a rounding-sized step just outside the bracket would
+        # otherwise bisect it, far from the root)
+        done = jnp.abs(value - target) <= 8.0 * jnp.finfo(dtype).eps
+        return jnp.where(done, xi, new), a, b
 
-    a, b = jax.lax.fori_loop(0, _BISECTIONS, bisect,
-                             (jnp.zeros(shape, dtype), jnp.ones(shape, dtype)))
-    xi = 0.5 * (a + b)
+    xi, _, _ = jax.lax.fori_loop(0, _ITERATIONS, newton, (start, a, b))
     xi = xi.at[0].set(0.0).at[-1].set(1.0)
     return xi * xi, (1.0 - xi) * (1.0 + xi)
