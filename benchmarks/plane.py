@@ -9,7 +9,8 @@ A converged reference map is computed once and stored in
 made it (``--reference-only`` computes only that; an existing reference is reused as long as
 its size matches):
 
-- I_d: today's Crank–Nicolson scheme on ``Grid.sharp_fronts()`` (8192 × 1024); the
+- I_d: the Crank–Nicolson scheme on ``Grid.sharp_fronts()`` (8192 × 1024) with the
+  quadratic stations shared by every heap (``grading="quadratic"``); the
   difference |I_h − I_2h| to its half grid (4096 × 512) is stored as the reference's own
   uncertainty (a bound on the error of I_h wherever the scheme converges at first order or
   better; it exceeds 1e-4 only where fronts are sharp). A reference of Richardson-extrapolated
@@ -18,8 +19,9 @@ its size matches):
   stored as NaN (unknown) where that grid's cell Péclet number exceeds 2: its capped flux then
   replaces 1/Pe, and its derivatives are not those of the converged solution.
 
-Then, for each variant in one run (today's default scheme beside the fitted-flux TR-BDF2
-scheme and the stations that follow each heap's front, ``Grid(grading="front")``): the
+Then, for each variant in one run (the default grid, whose stations follow each heap's
+front, beside the quadratic stations it replaced, front stations at 72 × 48 and the fitted-flux
+TR-BDF2 scheme): the
 resolved fraction (``status.resolved``), the worst and median |ΔI_d| over the plane, the
 worst relative error of each derivative (``jax.grad`` through the solver) and the number of
 points where it is below 1e-3 of the reference (a lost derivative), and the wall time
@@ -57,9 +59,11 @@ RESULTS = Path(__file__).resolve().parent / "results"
 FINGERPRINT = solver_fingerprint()
 
 VARIANTS = {
-    "today: capped flux, CN + safeguard, 96 × 48": Grid(),
+    "default: front stations, capped flux, CN + safeguard, 96 × 48": Grid(),
+    "before: quadratic stations, capped flux, CN + safeguard, 96 × 48":
+        Grid(grading="quadratic"),
+    "front stations at 72 × 48": Grid(num_x=72),
     "fitted flux, TR-BDF2, 96 × 48": Grid(flux="fitted", scheme="tr_bdf2"),
-    "front stations, capped flux, CN + safeguard, 96 × 48": Grid(grading="front"),
 }
 
 
@@ -75,7 +79,7 @@ def intensity(lam, pe, grid):
 
 def compute_reference(size, path, derivatives=True):
     lam, pe = plane(size)
-    fine = Grid.sharp_fronts()
+    fine = Grid.sharp_fronts()  # quadratic stations, shared by every heap
     start = time.perf_counter()
 
     def solve(lam, pe, grid=fine):

@@ -56,11 +56,11 @@ class Grid:
             uniform inlet column violates the boundary conditions, and CN would carry that
             incompatibility as an undamped oscillation. The x = ξ² steps there are O(num_x⁻²)
             long, so the order is kept.
-        grading: ``"quadratic"`` (x = ξ², fine near the feed), ``"cosine"``, ``"uniform"``,
-            or ``"front"``: the quadratic stations with a share moved to each heap's deposit
-            front, located by a coarse pre-pass (``segjax._stations``; stations of its own
-            per heap, returned in ``Solution.x``; capped flux only). For sharp fronts
-            (Λ·Pe ≳ 100) at ≈ 1.2× the cost.
+        grading: ``"front"`` (the default with the capped flux): the quadratic stations
+            with a share moved to each heap's deposit front, located by a coarse pre-pass
+            (``segjax._stations``); each heap has stations of its own, returned in
+            ``Solution.x``. ``"quadratic"`` (x = ξ², fine near the feed, shared by every
+            heap; the default with the fitted flux), ``"cosine"`` or ``"uniform"``.
         dtype: ``"float64"`` (default) or ``"float32"``.
         bound_tolerance: the distance outside [0, 1] beyond which the safeguard rejects a
             Crank–Nicolson column (None: 5e-10 in float64, 1e-5 in float32).
@@ -98,7 +98,7 @@ class Grid:
     flux: str = "capped"
     safeguard: bool = True
     startup_steps: int = 2
-    grading: str = "quadratic"
+    grading: str | None = None
     dtype: str = "float64"
     bound_tolerance: float | None = None
     newton_tolerance: float | None = None
@@ -118,6 +118,9 @@ class Grid:
         if self.scheme == "tr_bdf2" and self.flux != "fitted":
             raise ValueError("scheme 'tr_bdf2' needs flux='fitted'; got "
                              f"flux={self.flux!r}")
+        if self.grading is None:  # the default: stations per heap where the flux allows
+            object.__setattr__(self, "grading", "front" if self.flux == "capped"
+                               else "quadratic")
         check_choice("grading", self.grading, GRADINGS)
         if self.grading == "front" and self.flux != "capped":
             raise ValueError("grading 'front' needs flux='capped'; got "
@@ -159,8 +162,9 @@ class Grid:
     # -- presets ------------------------------------------------------------------------------
     @classmethod
     def default(cls) -> Grid:
-        """The default grid, 96 × 48: |ΔI_d| ≤ 1e-3 over the paper's physical range
-        (Λ·Pe ≈ 2–30; measured worst 8.7e-4 on a 68-point sample against 2048 × 384)."""
+        """The default grid, 96 × 48, its stations following each heap's deposit front:
+        |ΔI_d| ≤ 1e-3 over the paper's physical band (``benchmarks/physical_band.py``:
+        Λ·Pe ∈ [2, 40], Pe ∈ [3, 200], worst 3.4e-4 on 96 random heaps)."""
         return cls()
 
     @classmethod
@@ -171,9 +175,10 @@ class Grid:
         ``segjax.intensity(..., richardson=True)`` within ~1e-8 (at (Λ, Pe) = (0.83, 19.4):
         0.479965046 against 0.479965047 on 2048 × 768). Sharp fronts (Λ·Pe ≳ 1000) converge
         at first order only: at (10, 1000) this grid is 2.4e-3 below the converged I_d
-        (use :meth:`sharp_fronts`).
+        (use :meth:`sharp_fronts`). Its stations are the quadratic ones, shared by every
+        heap (the numbers above were measured so; a reference for any heap).
         """
-        return cls(num_x=1024, num_z=384)
+        return cls(num_x=1024, num_z=384, grading="quadratic")
 
     @classmethod
     def sharp_fronts(cls) -> Grid:
@@ -184,9 +189,10 @@ class Grid:
         (Λ, Pe) = (10, 1000), it gives 0.99934 against 0.99959 converged: an error of 2.5e-4,
         measured against refinement to 65 536 × 8192 (``benchmarks/sharp_front_reference.py``;
         the error there is mostly in x, from the backward-Euler fallback steps, which vanish
-        beyond num_x ≈ 3·10⁴). At (10, 100) it agrees with 4096 × 512 to 2e-5.
+        beyond num_x ≈ 3·10⁴). At (10, 100) it agrees with 4096 × 512 to 2e-5. Its
+        stations are the quadratic ones, shared by every heap (measured so).
         """
-        return cls(num_x=8192, num_z=1024)
+        return cls(num_x=8192, num_z=1024, grading="quadratic")
 
     @classmethod
     def for_tolerance(cls, tolerance: float) -> Grid:

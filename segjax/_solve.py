@@ -22,7 +22,7 @@ from ._grid import Grid
 from ._intensity import intensity_from_moments, quadrature_weights
 from ._limits import check_solve
 from ._numerics import Column, Physics, fitted_march, march
-from ._stations import PREPASS_GRID, front_stations, locate_front
+from ._stations import PREPASS_GRID, PREPASS_SCHEME, front_stations, locate_front
 from ._validate import check_choice, check_positive, check_range, concrete
 
 SPECIES = ("small", "large")
@@ -132,10 +132,13 @@ def _solve_flat(lam, pe, c0, *, grid: Grid, output: str):
 
 def _front_stations(physics: Physics, grid: Grid):
     """Stations that follow each heap's deposit front (``segjax._stations``): a coarse
-    pre-pass of the same scheme locates the front; held fixed under differentiation."""
+    pre-pass of the same scheme locates the front (differentiable, as the stations are)."""
     num_x, num_z = PREPASS_GRID
-    prepass = dataclasses.replace(grid, num_x=num_x, num_z=num_z, grading="quadratic")
-    lam, inv_pe, c0 = (jax.lax.stop_gradient(leaf) for leaf in physics)
+    # (its derivative is always the implicit one: ``adjoint="unrolled"`` cross-checks the
+    # march of the solve itself)
+    prepass = dataclasses.replace(grid, num_x=num_x, num_z=num_z, grading="quadratic",
+                                  adjoint="implicit", **PREPASS_SCHEME)
+    lam, inv_pe, c0 = physics
     _, _, _, deposit, _, _ = _solve_flat(lam, 1.0 / inv_pe, c0, grid=prepass, output="deposit")
     x = jnp.asarray(prepass.x_stations(), deposit.dtype)
     position, width, share = locate_front(x, deposit, c0)

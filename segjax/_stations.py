@@ -8,8 +8,8 @@ segregated limit, by mass balance) the deposit drops from ≈ 1 to ≈ 0 over a 
 and I_d is 1–3·10⁻² short. These stations keep the quadratic grading's resolution of the feed
 and put a share of them around the front, per heap:
 
-1. a pre-pass on a coarse grid (``PREPASS_GRID``: 32 × 16, ≈ 1/9 of the cost of the default
-   grid) gives the deposit; its front is the steepest descent of y = ±(c − c0) after the
+1. a pre-pass on a coarse grid (``PREPASS_GRID``: 32 × 16, backward Euler, ≈ 1/9 of the
+   cost of the default grid) gives the deposit; its front is the steepest descent of y = ±(c − c0) after the
    maximum of y (the sign that of the first departure: + for the small grains), at x_f;
    its width is w = ¼ drop / slope, clipped to [``MIN_WIDTH``, ``MAX_WIDTH``];
 2. the stations equidistribute the density ρ(x) = (1 − s) ρ_q(x) + s ρ_f(x), ρ_q = 1/(2√x)
@@ -23,11 +23,12 @@ and put a share of them around the front, per heap:
    strictly increasing; station n is ξ_n = F⁻¹(n/N) (safeguarded Newton), x_n = ξ_n², and
    1 − x_n = (1 − ξ_n)(1 + ξ_n) without cancellation at the wall.
 
-The stations are a function of (Λ, Pe, c0) held fixed under differentiation
-(``lax.stop_gradient``): a derivative is that of the discrete solution on the heap's own
-stations, a consistent approximation of the derivative of the converged I_d, as on any grid.
-(Being placed by an argmax, the stations jump where the pre-pass's steepest interval changes
-station; I_d then jumps by about the grid's own error.)
+The stations are a differentiable function of (Λ, Pe, c0): through the pre-pass (its own
+implicit derivative) to the front's width and share, and through the inversion of F
+(implicit function theorem, one Newton step at the root). So a derivative is that of the
+computed I_d, stations and all, as central differences see it. The front's position is the
+midpoint of a coarse interval, piecewise constant: where the steepest interval changes, the
+stations jump, and I_d with them by about the grid's own error.
 """
 
 from __future__ import annotations
@@ -47,6 +48,11 @@ MAX_WIDTH = 5e-2
 PREPASS_GRID = (32, 16)
 """(num_x, num_z) of the pre-pass that locates the front."""
 
+PREPASS_SCHEME = dict(scheme="backward_euler", safeguard=False, newton_iterations=4)
+"""The pre-pass's scheme: backward Euler (bounded wherever its Newton iteration converges)
+without the safeguard's retries, which would double the compile time of a solve. A column it
+leaves non-finite places no front (the quadratic stations)."""
+
 _TABLE = 257
 """Points of the table of F in ξ that brackets each station."""
 
@@ -65,6 +71,8 @@ def locate_front(x, deposit, c0):
     Returns:
         ``(position, width, share)``, each (B,): x_f, w and s of the module docstring.
     """
+    finite = jnp.all(jnp.isfinite(deposit), axis=1)
+    deposit = jnp.where(jnp.isfinite(deposit), jnp.clip(deposit, 0.0, 1.0), c0[:, None])
     departure = deposit - c0[:, None]
     # The deposit departs from c0 first in the direction of the species that settles
     # (up for the small grains): y rises to a peak, then falls where there is a front.
@@ -81,7 +89,7 @@ def locate_front(x, deposit, c0):
     drop = jnp.clip(top - low, 0.0, 1.0)
     width = jnp.clip(0.25 * drop / jnp.maximum(jnp.max(slope, axis=1), 1e-12),
                      MIN_WIDTH, MAX_WIDTH)
-    has_front = peak < x.shape[0] - 1
+    has_front = (peak < x.shape[0] - 1) & finite
     share = jnp.where(has_front, FRONT_SHARE * drop, 0.0)
     return position, width, share
 
@@ -110,7 +118,7 @@ def front_stations(num_x, position, width, share, dtype):
     # safeguarded Newton inside the bracket (a step that would leave it bisects it).
     table = jnp.linspace(0.0, 1.0, _TABLE, dtype=dtype)[:, None]
     values, _ = cumulative(table)  # (_TABLE, B), increasing in ξ
-    upper = jax.vmap(jnp.searchsorted, in_axes=(1, None), out_axes=1)(values, target[:, 0])
+    upper = jnp.sum(values[:, None, :] < target[None, :, :], axis=0)  # (num_x + 1, B)
     upper = jnp.clip(upper, 1, _TABLE - 1)
     a = jnp.take_along_axis(jnp.broadcast_to(table, values.shape), upper - 1, axis=0)
     b = a + 1.0 / (_TABLE - 1)
@@ -118,7 +126,7 @@ def front_stations(num_x, position, width, share, dtype):
     f_b = jnp.take_along_axis(values, upper, axis=0)
     start = a + (b - a) * jnp.clip((target - f_a) / (f_b - f_a), 0.0, 1.0)
 
-    def newton(_, state):
+    def newton(state):
         xi, a, b = state
         value, slope = cumulative(xi)
         below = value < target
@@ -131,6 +139,13 @@ def front_stations(num_x, position, width, share, dtype):
         done = jnp.abs(value - target) <= 8.0 * jnp.finfo(dtype).eps
         return jnp.where(done, xi, new), a, b
 
-    xi, _, _ = jax.lax.fori_loop(0, _ITERATIONS, newton, (start, a, b))
+    state = jax.lax.stop_gradient((start, a, b))
+    for _ in range(_ITERATIONS):  # unrolled: a few vector operations each, quick to compile
+        state = newton(state)
+    xi = jax.lax.stop_gradient(state[0])
+    # One more Newton step, outside the loop: at the root it changes nothing, and it carries
+    # the exact derivative of the station, ∂ξ = −∂F/∂(x_f, w, s) / F'(ξ).
+    value, slope = cumulative(xi)
+    xi = xi - (value - target) / jax.lax.stop_gradient(slope)
     xi = xi.at[0].set(0.0).at[-1].set(1.0)
     return xi * xi, (1.0 - xi) * (1.0 + xi)

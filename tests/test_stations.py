@@ -10,14 +10,15 @@ from segjax import Grid
 from segjax._stations import FRONT_SHARE, front_stations, locate_front
 
 FRONT = Grid(grading="front")
+QUADRATIC = Grid(grading="quadratic")
 
 
 def test_without_a_front_the_stations_are_the_quadratic_ones():
     x, phi = front_stations(96, jnp.array([0.5]), jnp.array([0.01]), jnp.array([0.0]),
                             jnp.float64)
-    quadratic = Grid().x_stations()
+    quadratic = QUADRATIC.x_stations()
     np.testing.assert_allclose(np.asarray(x[:, 0]), quadratic, rtol=0, atol=1e-11)
-    np.testing.assert_allclose(np.asarray(phi[:, 0]), Grid().distance_to_wall(), atol=1e-11)
+    np.testing.assert_allclose(np.asarray(phi[:, 0]), QUADRATIC.distance_to_wall(), atol=1e-11)
 
 
 def test_stations_cluster_around_the_front_and_keep_the_feed_graded():
@@ -38,7 +39,7 @@ def test_stations_cluster_around_the_front_and_keep_the_feed_graded():
 
 @pytest.mark.parametrize("sign", [1.0, -1.0])
 def test_the_front_of_a_step_deposit_is_found(sign):
-    x = jnp.asarray(Grid(num_x=32).x_stations())
+    x = jnp.asarray(Grid(num_x=32, grading="quadratic").x_stations())
     step = 0.5 + sign * 0.5 * jnp.tanh((0.4 - x) / 0.003)
     step = step.at[0].set(0.5)
     flat = jnp.full_like(x, 0.5)
@@ -55,8 +56,9 @@ def test_front_stations_resolve_the_front_in_x():
     x: with the stations that follow it, 96 steps come within 1e-3 of 2048 quadratic steps on
     the same z grid, where the quadratic 96 are more than 5e-3 off."""
     lam, pe = jnp.array([30.0, 100.0]), jnp.array([10.0, 1.0])
-    converged_in_x = segjax.intensity(lam, pe, grid=Grid(num_x=2048), warn=False)
-    quadratic = segjax.intensity(lam, pe, warn=False)
+    converged_in_x = segjax.intensity(lam, pe, grid=Grid(num_x=2048, grading="quadratic"),
+                                      warn=False)
+    quadratic = segjax.intensity(lam, pe, grid=QUADRATIC, warn=False)
     front = segjax.intensity(lam, pe, grid=FRONT, warn=False)
     assert np.all(np.abs(np.asarray(quadratic - converged_in_x)) > 5e-3)
     assert np.all(np.abs(np.asarray(front - converged_in_x)) < 1e-3)
@@ -102,18 +104,18 @@ def test_a_sweep_over_the_plane_compiles_once():
 
 
 def test_gradient_against_central_differences():
-    """The stations are held fixed under differentiation; where their own motion with the
-    parameters is small the gradient is that of the solve (central differences move them)."""
+    """The stations move with the parameters (through the pre-pass and the station map), and
+    the gradient follows them: it is the derivative of the computed I_d."""
     def intensity(lam, pe):
         return segjax.intensity(lam, pe, grid=FRONT, warn=False)
 
-    for lam, pe in ((0.83, 19.4), (30.0, 10.0)):
+    for lam, pe in ((0.83, 19.4), (30.0, 10.0), (3.0, 50.0)):
         grad = jax.grad(intensity, argnums=(0, 1))(lam, pe)
         for k, (g, step) in enumerate(zip(grad, (lam * 1e-4, pe * 1e-4), strict=True)):
             plus = (lam + step, pe) if k == 0 else (lam, pe + step)
             minus = (lam - step, pe) if k == 0 else (lam, pe - step)
             difference = (intensity(*plus) - intensity(*minus)) / (2 * step)
-            assert float(g) == pytest.approx(float(difference), rel=1e-3)
+            assert float(g) == pytest.approx(float(difference), rel=1e-5)
 
 
 def test_vmap_is_the_batched_solve():
