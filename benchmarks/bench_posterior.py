@@ -60,7 +60,7 @@ def main(argv=None) -> int:
     rows = [header, "|" + "---|" * 15]
     for grid_text in args.grids.split(","):
         nx, nz = (int(v) for v in grid_text.split("x"))
-        grid = segjax.Grid(num_x=nx, num_z=nz, safeguard=False)
+        grid = segjax.Grid(num_x=nx, num_z=nz, safeguard=False, grading="quadratic")
         cost = gradient_cost(sets, grid, args.chains)
         for depth in (int(v) for v in args.depths.split(",")):
             cpu = time.process_time()

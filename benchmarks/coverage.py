@@ -37,7 +37,7 @@ from segjax.fitting import synthetic_set
 from segjax.fitting._posterior import sample_posterior
 from segjax.fitting._priors import default_priors
 
-GRID = segjax.Grid(num_x=16, num_z=8, safeguard=False)
+GRID = segjax.Grid(num_x=16, num_z=8, safeguard=False, grading="quadratic")
 PRIOR = default_priors(0.15)
 DEPOSITS = [(1.0e-3, 1.5e-3, 1.2e-3, 0.5), (1.5e-3, 3.0e-3, 3.0e-3, 0.4)]  # d_s, d_l, q, L
 FLOW_RATES = np.geomspace(4e-4, 6e-3, 5)

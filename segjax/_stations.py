@@ -9,8 +9,9 @@ and I_d is 1–3·10⁻² short. These stations keep the quadratic grading's res
 and put a share of them around the front, per heap:
 
 1. a pre-pass on a coarse grid (``PREPASS_GRID``: 32 × 16, backward Euler, ≈ 1/9 of the
-   cost of the default grid) gives the deposit; its front is the steepest descent of y = ±(c − c0) after the
-   maximum of y (the sign that of the first departure: + for the small grains), at x_f;
+   cost of the default grid) gives the deposit; its front is the steepest descent of
+   y = ±(c − c0) after the maximum of y (the sign that of the first departure: + for the
+   small grains), at x_f;
    its width is w = ¼ drop / slope, clipped to [``MIN_WIDTH``, ``MAX_WIDTH``];
 2. the stations equidistribute the density ρ(x) = (1 − s) ρ_q(x) + s ρ_f(x), ρ_q = 1/(2√x)
    the quadratic grading's and ρ_f a Cauchy (Lorentz) density of centre x_f and width w
@@ -23,12 +24,13 @@ and put a share of them around the front, per heap:
    strictly increasing; station n is ξ_n = F⁻¹(n/N) (safeguarded Newton), x_n = ξ_n², and
    1 − x_n = (1 − ξ_n)(1 + ξ_n) without cancellation at the wall.
 
-The stations are a differentiable function of (Λ, Pe, c0): through the pre-pass (its own
-implicit derivative) to the front's width and share, and through the inversion of F
-(implicit function theorem, one Newton step at the root). So a derivative is that of the
-computed I_d, stations and all, as central differences see it. The front's position is the
-midpoint of a coarse interval, piecewise constant: where the steepest interval changes, the
-stations jump, and I_d with them by about the grid's own error.
+The stations are a piecewise-constant function of (Λ, Pe, c0): the front's position is the
+midpoint of a coarse interval, its share and width are rounded to a few levels
+(``SHARE_LEVELS``, ``WIDTH_LEVELS``). Between the jumps the stations do not move, so the
+derivative of the solve on them (no derivative through the pre-pass, which would double the
+gradient's compile time) is the derivative of the computed I_d, as central differences see
+it. Where a level or the steepest interval changes, the stations jump, and I_d with them by
+about the grid's own error (the derivative does not see the jump).
 """
 
 from __future__ import annotations
@@ -44,6 +46,12 @@ MIN_WIDTH = 4e-3
 
 MAX_WIDTH = 5e-2
 """Widest front cluster."""
+
+SHARE_LEVELS = 5
+"""Levels of the front's share above 0 (0.1, 0.2, …, 0.5 of the stations)."""
+
+WIDTH_LEVELS = 8
+"""Log-spaced levels of the front's width from ``MIN_WIDTH`` to ``MAX_WIDTH``."""
 
 PREPASS_GRID = (32, 16)
 """(num_x, num_z) of the pre-pass that locates the front."""
@@ -90,8 +98,13 @@ def locate_front(x, deposit, c0):
     width = jnp.clip(0.25 * drop / jnp.maximum(jnp.max(slope, axis=1), 1e-12),
                      MIN_WIDTH, MAX_WIDTH)
     has_front = (peak < x.shape[0] - 1) & finite
-    share = jnp.where(has_front, FRONT_SHARE * drop, 0.0)
-    return position, width, share
+    # Quantized, so that the stations are piecewise constant in the parameters (see the module
+    # docstring): the share in steps of FRONT_SHARE / SHARE_LEVELS, the width on a log scale.
+    share = jnp.where(has_front, FRONT_SHARE * jnp.round(drop * SHARE_LEVELS) / SHARE_LEVELS,
+                      0.0)
+    step = jnp.log(MAX_WIDTH / MIN_WIDTH) / (WIDTH_LEVELS - 1)
+    width = MIN_WIDTH * jnp.exp(step * jnp.round(jnp.log(width / MIN_WIDTH) / step))
+    return tuple(jax.lax.stop_gradient(a) for a in (position, width, share))
 
 
 def front_stations(num_x, position, width, share, dtype):
@@ -139,13 +152,8 @@ def front_stations(num_x, position, width, share, dtype):
         done = jnp.abs(value - target) <= 8.0 * jnp.finfo(dtype).eps
         return jnp.where(done, xi, new), a, b
 
-    state = jax.lax.stop_gradient((start, a, b))
+    state = (start, a, b)
     for _ in range(_ITERATIONS):  # unrolled: a few vector operations each, quick to compile
         state = newton(state)
-    xi = jax.lax.stop_gradient(state[0])
-    # One more Newton step, outside the loop: at the root it changes nothing, and it carries
-    # the exact derivative of the station, ∂ξ = −∂F/∂(x_f, w, s) / F'(ξ).
-    value, slope = cumulative(xi)
-    xi = xi - (value - target) / jax.lax.stop_gradient(slope)
-    xi = xi.at[0].set(0.0).at[-1].set(1.0)
+    xi = state[0].at[0].set(0.0).at[-1].set(1.0)
     return xi * xi, (1.0 - xi) * (1.0 + xi)

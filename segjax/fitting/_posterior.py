@@ -53,8 +53,9 @@ from ._optimize import IdentifiabilityWarning, fit
 from ._posterior_result import Posterior, blackjax_promotion, diagnose
 from ._priors import resolve_priors
 
-POSTERIOR_GRID = Grid(num_x=48, num_z=24, safeguard=False)
-"""Default likelihood grid of :func:`sample_posterior` (see the module docstring)."""
+POSTERIOR_GRID = Grid(num_x=48, num_z=24, safeguard=False, grading="quadratic")
+"""Default likelihood grid of :func:`sample_posterior` (see the module docstring); its stations
+are shared by every heap (no pre-pass: the cheapest gradient per draw)."""
 
 TRACE_COUNT = {"warmup": 0, "sample": 0}
 """Traces (compilations) of the sampler's jitted functions, for tests and benchmarks."""

@@ -18,9 +18,10 @@ from ._optimize import fit
 from ._report import check_writable, report_paths, write_report
 from ._result import FitResult
 
-QUICK_FIT_GRID = Grid(num_x=48, num_z=24, safeguard=False)
+QUICK_FIT_GRID = Grid(num_x=48, num_z=24, safeguard=False, grading="quadratic")
 """The grid of ``quick=True``: ≈ 1e-3 in deposits on the shipped conditions, and it compiles in
-half the time (no safeguard branch: the shipped conditions need none)."""
+half the time (no safeguard branch: the shipped conditions need none; stations shared by every
+heap, no pre-pass)."""
 
 FIG7_CASES = {  # (d_s, d_l, q, L) of Fig. 7, SI units
     "fig7_R1.5": (1e-3, 1.5e-3, 1.2e-3, 0.50),
