@@ -28,9 +28,9 @@ from segjax import Grid
 jax.config.update("jax_enable_x64", True)
 
 VARIANTS = {
-    "default: front stations, 96 × 48": Grid(),
-    "front stations, 72 × 48": Grid(num_x=72),
-    "quadratic stations, 96 × 48 (the default before)": Grid(grading="quadratic"),
+    "default: quadratic stations, 96 × 48": Grid(),
+    "front stations, 96 × 48": Grid(grading="front"),
+    "front stations, 72 × 48": Grid(num_x=72, grading="front"),
     "fitted flux, TR-BDF2, 96 × 48": Grid(flux="fitted", scheme="tr_bdf2"),
 }
 FD_STEP = 1e-3

@@ -19,9 +19,9 @@ its size matches):
   stored as NaN (unknown) where that grid's cell Péclet number exceeds 2: its capped flux then
   replaces 1/Pe, and its derivatives are not those of the converged solution.
 
-Then, for each variant in one run (the default grid, whose stations follow each heap's
-front, beside the quadratic stations it replaced, front stations at 72 × 48 and the fitted-flux
-TR-BDF2 scheme): the
+Then, for each variant in one run (the default grid beside the stations that follow each
+heap's front, ``Grid(grading="front")``, at 96 × 48 and 72 × 48, and the fitted-flux TR-BDF2
+scheme): the
 resolved fraction (``status.resolved``), the worst and median |ΔI_d| over the plane, the
 worst relative error of each derivative (``jax.grad`` through the solver) and the number of
 points where it is below 1e-3 of the reference (a lost derivative), and the wall time
@@ -59,10 +59,9 @@ RESULTS = Path(__file__).resolve().parent / "results"
 FINGERPRINT = solver_fingerprint()
 
 VARIANTS = {
-    "default: front stations, capped flux, CN + safeguard, 96 × 48": Grid(),
-    "before: quadratic stations, capped flux, CN + safeguard, 96 × 48":
-        Grid(grading="quadratic"),
-    "front stations at 72 × 48": Grid(num_x=72),
+    "default: capped flux, CN + safeguard, quadratic stations, 96 × 48": Grid(),
+    "front stations, 96 × 48": Grid(grading="front"),
+    "front stations, 72 × 48": Grid(num_x=72, grading="front"),
     "fitted flux, TR-BDF2, 96 × 48": Grid(flux="fitted", scheme="tr_bdf2"),
 }
 

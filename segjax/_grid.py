@@ -56,11 +56,15 @@ class Grid:
             uniform inlet column violates the boundary conditions, and CN would carry that
             incompatibility as an undamped oscillation. The x = ξ² steps there are O(num_x⁻²)
             long, so the order is kept.
-        grading: ``"front"`` (the default with the capped flux): the quadratic stations
+        grading: ``"quadratic"`` (x = ξ², fine near the feed, shared by every heap; the
+            default), ``"cosine"``, ``"uniform"``, or ``"front"``: the quadratic stations
             with a share moved to each heap's deposit front, located by a coarse pre-pass
-            (``segjax._stations``); each heap has stations of its own, returned in
-            ``Solution.x``. ``"quadratic"`` (x = ξ², fine near the feed, shared by every
-            heap; the default with the fitted flux), ``"cosine"`` or ``"uniform"``.
+            (``segjax._stations``; capped flux only); each heap has stations of its own,
+            returned in ``Solution.x``. More accurate wherever the deposit has a front
+            (``benchmarks/physical_band.py``, ``benchmarks/plane.py``), at ≈ 1.2× the run
+            time and ≈ 1.5–2× the compile time. Known problem: with the code-generation
+            flags of ``segjax.configure_cpu()`` (``codegen=True``) XLA's CPU compiler takes
+            minutes on it; use ``configure_cpu(codegen=False)``.
         dtype: ``"float64"`` (default) or ``"float32"``.
         bound_tolerance: the distance outside [0, 1] beyond which the safeguard rejects a
             Crank–Nicolson column (None: 5e-10 in float64, 1e-5 in float32).
@@ -98,7 +102,7 @@ class Grid:
     flux: str = "capped"
     safeguard: bool = True
     startup_steps: int = 2
-    grading: str | None = None
+    grading: str = "quadratic"
     dtype: str = "float64"
     bound_tolerance: float | None = None
     newton_tolerance: float | None = None
@@ -118,9 +122,6 @@ class Grid:
         if self.scheme == "tr_bdf2" and self.flux != "fitted":
             raise ValueError("scheme 'tr_bdf2' needs flux='fitted'; got "
                              f"flux={self.flux!r}")
-        if self.grading is None:  # the default: stations per heap where the flux allows
-            object.__setattr__(self, "grading", "front" if self.flux == "capped"
-                               else "quadratic")
         check_choice("grading", self.grading, GRADINGS)
         if self.grading == "front" and self.flux != "capped":
             raise ValueError("grading 'front' needs flux='capped'; got "
@@ -162,9 +163,8 @@ class Grid:
     # -- presets ------------------------------------------------------------------------------
     @classmethod
     def default(cls) -> Grid:
-        """The default grid, 96 × 48, its stations following each heap's deposit front:
-        |ΔI_d| ≤ 1e-3 over the paper's physical band (``benchmarks/physical_band.py``:
-        Λ·Pe ∈ [2, 40], Pe ∈ [3, 200], worst 3.4e-4 on 96 random heaps)."""
+        """The default grid, 96 × 48: |ΔI_d| ≤ 1e-3 over the paper's physical range
+        (Λ·Pe ≈ 2–30; measured worst 8.7e-4 on a 68-point sample against 2048 × 384)."""
         return cls()
 
     @classmethod

@@ -51,9 +51,8 @@ def test_grad_single_matches_central_differences_and_unrolled(case):
     implicit = np.asarray(jax.grad(_intensity)(x, IMPLICIT))
     unrolled = np.asarray(jax.grad(_intensity)(x, UNROLLED))
     _assert_close(implicit, _central_jacobian(lambda y: _intensity(y, IMPLICIT), case), 1e-6)
-    # Unrolled Newton differs from the converged root's derivative by ~ the Newton residual
-    # (at the stiff cases, whose stations move with the parameters, ~1e-7 relative).
-    _assert_close(implicit, unrolled, 1e-8 if case in SMOOTH else 1e-6)
+    # Unrolled Newton differs from the converged root's derivative by ~ the Newton residual.
+    _assert_close(implicit, unrolled, 1e-8)
 
 
 def test_batched_grad_jacfwd_jvp_match_central_differences():
@@ -69,7 +68,7 @@ def test_batched_grad_jacfwd_jvp_match_central_differences():
         _assert_close(jacobian[i], reference[i], 1e-6)
         _assert_close(np.asarray(tangent)[i], per_case[i] @ np.asarray(direction)[i], 1e-6)
     unrolled = np.asarray(jax.jacfwd(_intensity)(x, UNROLLED))
-    _assert_close(jacobian, unrolled, 1e-6)
+    _assert_close(jacobian, unrolled, 1e-8)
 
 
 def test_deposit_jacobian_in_the_constants_matches_central_differences():
@@ -154,8 +153,8 @@ def test_backward_pass_does_not_rerun_the_forward_solve():
     """grad's backward pass rebuilds each step's linearisation from the saved column and θ;
     the forward solve (Newton and safeguard, one ``custom_vmap_call``) appears once in the
     whole program, in the forward scan, not again in the rematerialised backward scan. (With
-    the default stations that follow the front, the pre-pass that places them is a second
-    march: one forward solve each.)"""
+    stations that follow the front, the pre-pass that places them is a second march: one
+    forward solve each, none in the backward pass.)"""
     lam = jnp.linspace(0.5, 3.0, 4)
 
     def loss(lam):
@@ -163,13 +162,13 @@ def test_backward_pass_does_not_rerun_the_forward_solve():
 
     forward = _count_primitive(jax.make_jaxpr(loss)(lam).jaxpr, "custom_vmap_call")
     gradient = _count_primitive(jax.make_jaxpr(jax.grad(loss))(lam).jaxpr, "custom_vmap_call")
-    assert forward == 2 and gradient == 2, (forward, gradient)
-    shared = dataclasses.replace(IMPLICIT, grading="quadratic")
-
-    def loss_shared(lam):
-        return jnp.sum(segjax.intensity(lam, 10 * lam, grid=shared, warn=False) ** 2)
-
-    forward = _count_primitive(jax.make_jaxpr(loss_shared)(lam).jaxpr, "custom_vmap_call")
-    gradient = _count_primitive(jax.make_jaxpr(jax.grad(loss_shared))(lam).jaxpr,
-                                "custom_vmap_call")
     assert forward == 1 and gradient == 1, (forward, gradient)
+    front = dataclasses.replace(IMPLICIT, grading="front")
+
+    def loss_front(lam):
+        return jnp.sum(segjax.intensity(lam, 10 * lam, grid=front, warn=False) ** 2)
+
+    forward = _count_primitive(jax.make_jaxpr(loss_front)(lam).jaxpr, "custom_vmap_call")
+    gradient = _count_primitive(jax.make_jaxpr(jax.grad(loss_front))(lam).jaxpr,
+                                "custom_vmap_call")
+    assert forward == 2 and gradient == 2, (forward, gradient)

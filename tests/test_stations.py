@@ -7,7 +7,7 @@ import pytest
 
 import segjax
 from segjax import Grid
-from segjax._stations import FRONT_SHARE, front_stations, locate_front
+from segjax._stations import FRONT_SHARE, MAX_WIDTH, MIN_WIDTH, front_stations, locate_front
 
 FRONT = Grid(grading="front")
 QUADRATIC = Grid(grading="quadratic")
@@ -47,8 +47,20 @@ def test_the_front_of_a_step_deposit_is_found(sign):
     position, width, share = locate_front(x, deposit, jnp.array([0.5, 0.5]))
     spacing = float(np.max(np.diff(np.asarray(x))[np.asarray(x[1:]) > 0.3][:3]))
     assert abs(float(position[0]) - 0.4) < spacing
-    assert float(share[0]) == pytest.approx(FRONT_SHARE, rel=1e-3)
+    assert float(share[0]) == pytest.approx(FRONT_SHARE, rel=1e-12)
     assert float(share[1]) == 0.0
+    assert MIN_WIDTH <= float(width[0]) <= MAX_WIDTH
+
+
+def test_the_stations_are_piecewise_constant_in_the_parameters():
+    """Share and width are rounded to levels: a small change of Λ leaves the stations as
+    they were, so the derivative needs none of the stations' own."""
+    grid = Grid(num_x=48, num_z=16, grading="front")
+    a = segjax.solve(3.0, 50.0, grid=grid, warn=False).x
+    b = segjax.solve(3.0 * (1 + 1e-4), 50.0, grid=grid, warn=False).x
+    np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    far = segjax.solve(0.05, 50.0, grid=grid, warn=False).x
+    assert np.max(np.abs(np.asarray(far) - np.asarray(a))) > 1e-3
 
 
 def test_front_stations_resolve_the_front_in_x():
@@ -104,8 +116,8 @@ def test_a_sweep_over_the_plane_compiles_once():
 
 
 def test_gradient_against_central_differences():
-    """The stations move with the parameters (through the pre-pass and the station map), and
-    the gradient follows them: it is the derivative of the computed I_d."""
+    """The stations are piecewise constant in the parameters: away from their jumps the
+    gradient is the derivative of the computed I_d (and central differences agree)."""
     def intensity(lam, pe):
         return segjax.intensity(lam, pe, grid=FRONT, warn=False)
 
