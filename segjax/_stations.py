@@ -120,9 +120,8 @@ def front_stations(num_x, position, width, share, dtype):
     span = jnp.arctan((1.0 - position) / width) - low
 
     def cumulative(xi):
-        arc = jnp.arctan((xi * xi - position) / width)
         ratio = (xi * xi - position) / width
-        value = (1.0 - share) * xi + share * (arc - low) / span
+        value = (1.0 - share) * xi + share * (jnp.arctan(ratio) - low) / span
         slope = (1.0 - share) + share * (2.0 * xi / width) / (1.0 + ratio * ratio) / span
         return value, slope
 

@@ -18,7 +18,8 @@ def test_without_a_front_the_stations_are_the_quadratic_ones():
                             jnp.float64)
     quadratic = QUADRATIC.x_stations()
     np.testing.assert_allclose(np.asarray(x[:, 0]), quadratic, rtol=0, atol=1e-11)
-    np.testing.assert_allclose(np.asarray(phi[:, 0]), QUADRATIC.distance_to_wall(), atol=1e-11)
+    xi = np.linspace(0.0, 1.0, 97)
+    np.testing.assert_allclose(np.asarray(phi[:, 0]), (1.0 - xi) * (1.0 + xi), atol=1e-11)
 
 
 def test_stations_cluster_around_the_front_and_keep_the_feed_graded():
