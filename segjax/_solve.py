@@ -134,10 +134,9 @@ def _front_stations(physics: Physics, grid: Grid):
     """Stations that follow each heap's deposit front (``segjax._stations``): a coarse
     pre-pass locates the front; the stations are piecewise constant in the parameters."""
     num_x, num_z = PREPASS_GRID
-    # (its derivative is always the implicit one: ``adjoint="unrolled"`` cross-checks the
-    # march of the solve itself)
     prepass = dataclasses.replace(grid, num_x=num_x, num_z=num_z, grading="quadratic",
-                                  adjoint="implicit", **PREPASS_SCHEME)
+                                  **PREPASS_SCHEME)
+    # The stations' derivative is zero (``locate_front``): no tangent enters the pre-pass.
     lam, inv_pe, c0 = (jax.lax.stop_gradient(leaf) for leaf in physics)
     _, _, _, deposit, _, _ = _solve_flat(lam, 1.0 / inv_pe, c0, grid=prepass, output="deposit")
     x = jnp.asarray(prepass.x_stations(), deposit.dtype)

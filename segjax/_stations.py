@@ -5,11 +5,12 @@ form a bottom layer that the bed consumes, and when it is used up (at x_f ≈ c0
 segregated limit, by mass balance) the deposit drops from ≈ 1 to ≈ 0 over a width of order
 1/(Λ Pe h(−1)) in z, a few 10⁻³ in x. The quadratic stations x = ξ² are ≈ 1.5·10⁻² apart there
 (96 steps): the front is smeared over several stations, the march falls back to first order,
-and I_d is 1–3·10⁻² short. These stations keep the quadratic grading's resolution of the feed
+and I_d is 1–5·10⁻² short (measured at Λ·Pe ≥ 100 on the 12 × 12 plane of
+``benchmarks/plane.py``). These stations keep the quadratic grading's resolution of the feed
 and put a share of them around the front, per heap:
 
-1. a pre-pass on a coarse grid (``PREPASS_GRID``: 32 × 16, backward Euler, ≈ 1/9 of the
-   cost of the default grid) gives the deposit; its front is the steepest descent of
+1. a pre-pass on a coarse grid (``PREPASS_GRID``: 32 × 16, backward Euler; 1/9 of the
+   default grid's cells) gives the deposit; its front is the steepest descent of
    y = ±(c − c0) after the maximum of y (the sign that of the first departure: + for the
    small grains), at x_f;
    its width is w = ¼ drop / slope, clipped to [``MIN_WIDTH``, ``MAX_WIDTH``];
@@ -35,7 +36,6 @@ about the grid's own error (the derivative does not see the jump).
 
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 
 FRONT_SHARE = 0.5
@@ -77,7 +77,9 @@ def locate_front(x, deposit, c0):
         c0: the feed concentration, (B,).
 
     Returns:
-        ``(position, width, share)``, each (B,): x_f, w and s of the module docstring.
+        ``(position, width, share)``, each (B,): x_f, w and s of the module docstring;
+        piecewise constant in ``deposit`` (a midpoint of ``x``, rounded levels), so their
+        derivative is zero.
     """
     finite = jnp.all(jnp.isfinite(deposit), axis=1)
     deposit = jnp.where(jnp.isfinite(deposit), jnp.clip(deposit, 0.0, 1.0), c0[:, None])
@@ -104,7 +106,7 @@ def locate_front(x, deposit, c0):
                       0.0)
     step = jnp.log(MAX_WIDTH / MIN_WIDTH) / (WIDTH_LEVELS - 1)
     width = MIN_WIDTH * jnp.exp(step * jnp.round(jnp.log(width / MIN_WIDTH) / step))
-    return tuple(jax.lax.stop_gradient(a) for a in (position, width, share))
+    return position, width, share
 
 
 def front_stations(num_x, position, width, share, dtype):

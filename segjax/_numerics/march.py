@@ -96,7 +96,7 @@ def advance(guess, step_inputs, grid: Grid):
     inputs, startup, column = step_inputs
     physics = inputs.physics
     batch = guess.shape[1]
-    per_column = jnp.ndim(inputs.dx) == 2  # stations of each column's own (1, B)
+    per_column = _own_stations(inputs)
     one = jnp.ones((), guess.dtype)
     v_next, increment = column_step(inputs, guess, column, grid, grid.newton_iterations)
     theta = jnp.broadcast_to(inputs.theta, (batch,))
@@ -162,11 +162,16 @@ def redo_rejected(redo, rejected, columns, state, *, chunks):
     return jax.lax.scan(redo_chunk, state, index.reshape(num_chunks, gather_size))[0]
 
 
+def _own_stations(inputs: StepInputs) -> bool:
+    """Whether each column has stations of its own: φ and Δx of shape (1, B), not scalars."""
+    return jnp.ndim(inputs.dx) == 2
+
+
 def _column_leaves(args):
     """Which leaves of ``advance``'s (guess, (inputs, startup, column)) carry the batch axis
     (the stations too where each column has its own)."""
     _, (inputs, _, column) = args
-    own = jnp.ndim(inputs.dx) == 2
+    own = _own_stations(inputs)
     return (True, (StepInputs(True, Physics(True, True, True), own, own, own, False),
                    False, jax.tree_util.tree_map(lambda _: False, column)))
 
@@ -232,8 +237,8 @@ def march(physics: Physics, column: Column, phi, dx, grid: Grid, output):
         v_next, (increment, theta, rejected) = solve_step(guess, (inputs, startup, column))
         fallback = rejected.astype(jnp.int32)
 
-        w_old, w_new = (jnp.reshape(step_dx, (-1,)) * (1.0 - theta),
-                        jnp.reshape(step_dx, (-1,)) * theta)
+        column_dx = jnp.reshape(step_dx, (-1,))  # () or (1, B) → (1,) or (B,)
+        w_old, w_new = column_dx * (1.0 - theta), column_dx * theta
         b_old, b_new = v[0], v_next[0]
         status = MarchStatus(
             fallback_steps=carry.status.fallback_steps + fallback,
