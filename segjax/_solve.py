@@ -26,6 +26,14 @@ from ._stations import PREPASS_GRID, PREPASS_SCHEME, front_stations, locate_fron
 from ._validate import check_choice, check_positive, check_range, concrete
 
 SPECIES = ("small", "large")
+DEPOSIT_JUMP_LIMIT = 0.1
+"""The largest change of the deposit between consecutive deposit points of a resolved solve.
+
+Cell Péclet ≤ 2 says that z resolves the layer; this says that x resolves a front on the bed.
+Chosen from measurements (``benchmarks/plane.py``, ``benchmarks/physical_band.py``, default
+grid): without it 10 of 1600 points of the 40 × 40 (Λ, Pe) plane and 4 of 96 random heaps of
+the physical band were resolved yet off by more than 1e-3 (all with jumps 0.10–0.14); with it
+none, while 5 and 2 points within 1e-3 lost the flag."""
 TRACE_COUNT = {"solve": 0}
 """Number of times the solver has been traced (compiled), for tests and benchmarks."""
 
@@ -39,6 +47,9 @@ class SolveStatus(NamedTuple):
         bound_violation: max distance of the field outside [0, 1]; CN steps beyond 5e-10
             are redone by the safeguard.
         newton_increment: largest final Newton increment of any step (convergence).
+        deposit_jump: largest change of the deposit c(x, −1) between consecutive deposit
+            points: above ``DEPOSIT_JUMP_LIMIT`` a front on the bed crosses too few x
+            stations.
         cell_peclet: max cell Péclet number of the flux's central part: Pe (|w| + |Λ| h) Δz
             for the capped flux (above 2 it adds numerical diffusion where the grid cannot
             resolve the layer), Pe |w| Δz for the fitted flux (exact for segregation at any
@@ -49,14 +60,18 @@ class SolveStatus(NamedTuple):
     fallback_steps: jnp.ndarray
     bound_violation: jnp.ndarray
     newton_increment: jnp.ndarray
+    deposit_jump: jnp.ndarray
     cell_peclet: jnp.ndarray
     converged: jnp.ndarray
 
     @property
     def resolved(self):
         """True where the grid resolved the solution: Newton converged, no step fell back
-        to backward Euler, and the cell Péclet number stayed ≤ 2 (no added diffusion)."""
-        return self.converged & (self.fallback_steps == 0) & (self.cell_peclet <= 2.0)
+        to backward Euler, the cell Péclet number stayed ≤ 2 (no added diffusion), and the
+        deposit changed by at most ``DEPOSIT_JUMP_LIMIT`` from one deposit point to the next
+        (a front on the bed spread over ≳ 10 x stations)."""
+        return (self.converged & (self.fallback_steps == 0) & (self.cell_peclet <= 2.0)
+                & (self.deposit_jump <= DEPOSIT_JUMP_LIMIT))
 
 
 class Solution(NamedTuple):
@@ -219,6 +234,8 @@ def _warn_if_unresolved(lam, pe, c0, species, grid, value, status, tolerance):
         f"{int(np.sum(~resolved))} of {resolved.size} case(s): cell Péclet up to "
         f"{float(np.max(concrete(status.cell_peclet))):.3g}, up to "
         f"{int(np.max(concrete(status.fallback_steps)))} backward-Euler fallback steps, "
+        f"deposit jumps up to {float(np.max(concrete(status.deposit_jump))):.3g} between x "
+        f"stations (limit {DEPOSIT_JUMP_LIMIT:g}), "
         f"Newton converged everywhere: {bool(np.all(concrete(status.converged) > 0))}; "
         f"estimated I_d error up to {float(estimate.ravel()[worst]):.2e} (3 × the difference "
         f"to the half grid; tolerance {tolerance:g}). Use a finer grid, e.g. "
@@ -320,9 +337,12 @@ def intensity(lam, pe, *, c0=0.5, species="small", grid: Grid | None = None, ret
     if richardson:
         coarse, coarse_status = _batched(lam_, pe_, c0_, grid=grid.coarsened(), output="intensity")
         value = (4.0 * value - coarse) / 3.0
+        # Both grids must be resolved, except that the deposit-jump limit applies to the
+        # grid asked for: the half grid's jump is twice as large wherever the front is
+        # resolved, and the extrapolation removes the error it stands for.
         status = jax.tree_util.tree_map(
             lambda a, b: jnp.maximum(a, b) if a.dtype != jnp.bool_ else a & b,
-            status, coarse_status)
+            status, coarse_status)._replace(deposit_jump=status.deposit_jump)
     if warn:
         _warn_if_unresolved(lam, pe, c0, species, grid, value, status, tolerance)
     return (value, status) if return_status else value

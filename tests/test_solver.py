@@ -124,6 +124,29 @@ def test_convergence_order_in_z():
     assert 1.8 < _order(sizes, errors) < 2.3, errors
 
 
+def test_convergence_order_at_a_stiff_case():
+    """(Λ, Pe) = (3, 50), Λ·Pe = 150: a front moves along the bed. On the default grid the
+    safeguard redoes 56 steps by backward Euler and the cell Péclet number is 9; from
+    384 × 192 on (1 fallback step, then none) the march is second order in I_d and in the
+    deposit (L1 norm, compared at the coarse grid's stations, which the finer grid nests:
+    x = ξ² with ξ uniform). Measured: ratios 4.03 and 4.07 between consecutive differences."""
+    lam, pe = 3.0, 50.0
+    solutions = [segjax.solve(lam, pe, grid=segjax.Grid(num_x=96 * k, num_z=48 * k),
+                              warn=False) for k in (4, 8, 16)]
+    values = [float(s.intensity) for s in solutions]
+
+    def deposit_l1(coarse, fine):  # trapezoid rule on the coarse stations
+        gap = np.abs(np.asarray(coarse.deposit) - np.asarray(fine.deposit)[::2])
+        return float(np.sum(0.5 * np.diff(np.asarray(coarse.x)) * (gap[1:] + gap[:-1])))
+
+    intensity_ratio = abs(values[0] - values[1]) / abs(values[1] - values[2])
+    deposit_ratio = (deposit_l1(solutions[0], solutions[1])
+                     / deposit_l1(solutions[1], solutions[2]))
+    assert int(solutions[-1].status.fallback_steps) == 0
+    assert 3.2 < intensity_ratio < 5.0, values  # 2^p with p in [1.7, 2.3]
+    assert 3.2 < deposit_ratio < 5.0, deposit_ratio
+
+
 def test_default_grid_reference_values():
     # I_d(0.83, 19.4) converges to ≈ 0.47997 (docs/measurements.md); the default grid: 1e-3.
     fine = float(segjax.intensity(0.83, 19.4, grid=segjax.Grid(num_x=1024, num_z=256)))

@@ -125,3 +125,37 @@ def test_default_grid_accuracy_over_physical_range():
         default, fine, rtol=0, atol=ACCURACY,
         err_msg=f"worst at lam={lam[worst]:.4g}, pe={pe[worst]:.4g} (lam*pe="
                 f"{lam[worst] * pe[worst]:.3g})")
+
+
+# Points of the (Λ, Pe) plane where the default grid passed every other criterion of
+# ``resolved`` (cell Péclet 1.6–2.0, no fallback, Newton converged) yet was off by 1.1–1.2e-3:
+# the x stations were too few for the deposit's front (benchmarks/plane.py, 40 × 40).
+X_LIMITED = [(1.13, 28.9), (0.554, 58.8), (0.889, 34.6)]
+
+
+def test_front_crossing_too_few_stations_is_flagged():
+    """Where the deposit jumps by more than ``DEPOSIT_JUMP_LIMIT`` between stations, resolved
+    is false; and at the x-limited points above, the flag is false or the value within 1e-3 of
+    a Richardson-extrapolated 1024 × 384 solve."""
+    lam, pe = (np.array(a) for a in zip(*X_LIMITED, strict=True))
+    solution = segjax.solve(lam, pe, c0=C0, warn=False)
+    jump = np.max(np.abs(np.diff(np.asarray(solution.deposit), axis=-1)), axis=-1)
+    np.testing.assert_allclose(np.asarray(solution.status.deposit_jump), jump, rtol=1e-12)
+    resolved = np.asarray(solution.status.resolved)
+    assert not np.any(resolved & (jump > segjax._solve.DEPOSIT_JUMP_LIMIT))
+    reference = segjax.intensity(lam, pe, c0=C0, grid=Grid.accurate(), richardson=True,
+                                 warn=False)
+    error = np.abs(np.asarray(solution.intensity) - np.asarray(reference))
+    silent = [(X_LIMITED[i], float(error[i])) for i in range(len(X_LIMITED))
+              if resolved[i] and not error[i] <= ACCURACY]
+    assert not silent, f"unflagged I_d errors above {ACCURACY:g}: {silent}"
+
+
+def test_deposit_jump_of_the_fitted_march_counts_stage_points():
+    """TR-BDF2 returns the deposit at stations and stage points: the status's jump is the
+    largest change between consecutive ones."""
+    grid = Grid(flux="fitted", scheme="tr_bdf2")
+    solution = segjax.solve(np.array([1.0, 3.0]), np.array([30.0, 50.0]), c0=C0, grid=grid,
+                            warn=False)
+    jump = np.max(np.abs(np.diff(np.asarray(solution.deposit), axis=-1)), axis=-1)
+    np.testing.assert_allclose(np.asarray(solution.status.deposit_jump), jump, rtol=1e-12)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 
 from .._intensity import MIXED_THRESHOLD
+from .._solve import DEPOSIT_JUMP_LIMIT
 from .._units import number, quantity
 from .common import (
     EXIT_OK,
@@ -142,6 +143,7 @@ def run_solve(args):
               "dtype": str(np.asarray(solution.intensity).dtype)},  # the dtype computed in
         status={"cell_peclet": float(solution.status.cell_peclet),
                 "fallback_steps": int(solution.status.fallback_steps),
+                "deposit_jump": float(solution.status.deposit_jump),
                 "converged": bool(solution.status.converged)},
     )
     if png is not None:
@@ -194,6 +196,10 @@ def _why_unresolved(status) -> str:
     if status["fallback_steps"]:
         reasons.append(f"{status['fallback_steps']} backward-Euler fallback steps (num_x too "
                        "small for the front)")
+    if status["deposit_jump"] > DEPOSIT_JUMP_LIMIT:
+        reasons.append(f"the deposit jumps by {status['deposit_jump']:.3g} > "
+                       f"{DEPOSIT_JUMP_LIMIT:g} between x stations (num_x too small for the "
+                       "front)")
     if not status["converged"]:
         reasons.append("Newton did not converge")
     return "; ".join(reasons) + "; a finer grid (--accurate, --num-x, --num-z) resolves it"

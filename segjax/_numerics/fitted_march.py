@@ -433,6 +433,8 @@ def march(physics: Physics, column: Column, phi, dx, grid: Grid, output):
             fallback_steps=carry.status.fallback_steps + rejected.astype(jnp.int32),
             bound_violation=jnp.maximum(carry.status.bound_violation, violation),
             newton_increment=jnp.maximum(carry.status.newton_increment, increment),
+            deposit_jump=jnp.maximum(carry.status.deposit_jump, jnp.max(
+                jnp.abs(jnp.diff(jnp.stack(points), axis=0)), axis=0)),
         )
         new_carry = _Carry(v_next, flux_next, v, flux, step_dx, first, second, status)
         if output == "intensity":
@@ -448,7 +450,7 @@ def march(physics: Physics, column: Column, phi, dx, grid: Grid, output):
     columns = jnp.zeros(column.inflow_volume.shape[:1] + (batch,), dtype)
     faces = feed_flux(phi[0], physics, column, columns[:-1])
     start = _Carry(columns, faces, columns, faces, dx[0], zeros, zeros,
-                   MarchStatus(jnp.zeros((batch,), jnp.int32), zeros, zeros))
+                   MarchStatus(jnp.zeros((batch,), jnp.int32), zeros, zeros, zeros))
     startup = jnp.arange(dx.shape[0]) < (0 if two_stage else grid.startup_steps)
     final, stacked = jax.lax.scan(step, start, (phi[:-1], phi[1:], dx, startup))
     if stacked is not None:

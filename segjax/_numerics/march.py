@@ -45,11 +45,14 @@ class MarchStatus(NamedTuple):
         fallback_steps: steps redone with backward Euler by the safeguard.
         bound_violation: max over the field of the distance of c outside [0, 1].
         newton_increment: largest last Newton increment over all steps (convergence).
+        deposit_jump: largest change of the deposit c(x, −1) between consecutive deposit
+            points (how well the x stations resolve a front on the bed).
     """
 
     fallback_steps: jnp.ndarray
     bound_violation: jnp.ndarray
     newton_increment: jnp.ndarray
+    deposit_jump: jnp.ndarray
 
 
 class _Carry(NamedTuple):
@@ -245,6 +248,7 @@ def march(physics: Physics, column: Column, phi, dx, grid: Grid, output):
             bound_violation=jnp.maximum(carry.status.bound_violation,
                                         bound_violation(v_next, physics.c0)),
             newton_increment=jnp.maximum(carry.status.newton_increment, increment),
+            deposit_jump=jnp.maximum(carry.status.deposit_jump, jnp.abs(b_new - b_old)),
         )
         new_carry = _Carry(
             v=v_next,
@@ -268,7 +272,7 @@ def march(physics: Physics, column: Column, phi, dx, grid: Grid, output):
         dx_previous=dx[0] if dx.ndim == 1 else dx[0][None],
         first_moment=zeros,
         second_moment=zeros,
-        status=MarchStatus(jnp.zeros((batch,), jnp.int32), zeros, zeros),
+        status=MarchStatus(jnp.zeros((batch,), jnp.int32), zeros, zeros, zeros),
     )
     startup = jnp.arange(dx.shape[0]) < grid.startup_steps
     if grid.adjoint == "implicit":

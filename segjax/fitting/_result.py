@@ -40,7 +40,8 @@ class FitResult:
         observation_names: the sets, in the order of the residual vector.
         unresolved_conditions, solved_conditions: of the conditions solved by the march, how
             many the grid did not resolve at the optimum (``SolveStatus.resolved``: cell
-            Péclet > 2, a backward-Euler fallback, or Newton not converged) — a finer grid
+            Péclet > 2, a backward-Euler fallback, a deposit jump > 0.1 between x stations, or
+            Newton not converged) — a finer grid
             should then be checked.
     """
 
