@@ -7,7 +7,8 @@ c0 = 0.5. This is where glass beads in the validated range of the scaling laws f
 (``richardson=True``; ~1e-8 on smooth cases). For each variant: the worst and median
 |ΔI_d|, the points above 1e-3, the worst relative error of ∂I_d/∂Λ and ∂I_d/∂Pe against
 central differences of the reference (relative step 1e-3), and the time per solve of the batch
-(minimum of 5; the machine is shared, compare rows of one run only).
+(minimum of 5; the machine is shared, compare rows of one run only), the fraction
+``resolved`` and the 'silent' points (resolved, yet more than 1e-3 off).
 
     python benchmarks/physical_band.py [--points 96] [--out FILE [--overwrite]]
 """
@@ -32,6 +33,7 @@ VARIANTS = {
     "front stations, 96 × 48": Grid(grading="front"),
     "front stations, 72 × 48": Grid(num_x=72, grading="front"),
     "fitted flux, TR-BDF2, 96 × 48": Grid(flux="fitted", scheme="tr_bdf2"),
+    "front stations, moving z nodes, 96 × 48": Grid(grading="front", z_grading="interface"),
 }
 FD_STEP = 1e-3
 
@@ -74,13 +76,16 @@ def main(argv=None):
             tick = time.perf_counter()
             jax.block_until_ready(call())
             times.append(time.perf_counter() - tick)
-        error = np.abs(np.asarray(call()) - value)
+        result, status = segjax.intensity(lam, pe, grid=grid, warn=False, return_status=True)
+        error = np.abs(np.asarray(result) - value)
+        resolved = np.asarray(status.resolved)
         grad = jax.vmap(jax.grad(lambda a, b, grid=grid: segjax.intensity(
             a, b, grid=grid, warn=False), argnums=(0, 1)))(lam, pe)
         rel_lam = np.max(np.abs(np.asarray(grad[0]) / d_lam - 1.0))
         rel_pe = np.max(np.abs(np.asarray(grad[1]) / d_pe - 1.0))
         rows.append(f"| {label} | {error.max():.2e} | {np.median(error):.2e} | "
-                    f"{int(np.sum(error > 1e-3))} | {rel_lam:.2%} | {rel_pe:.2%} | "
+                    f"{int(np.sum(error > 1e-3))} | {np.mean(resolved):.0%} | "
+                    f"{int(np.sum(resolved & (error > 1e-3)))} | {rel_lam:.2%} | {rel_pe:.2%} | "
                     f"{1e3 * min(times) / lam.size:.3f} |")
     lines = [
         f"# The physical band: {args.points} heaps, Λ·Pe ∈ [2, 40], Pe ∈ [3, 200]", "",
@@ -88,9 +93,10 @@ def main(argv=None):
         f"stations) with Richardson extrapolation, {reference_seconds:.0f} s. Command: "
         f"`python benchmarks/physical_band.py --points {args.points}`. Shared 2-core CPU: "
         "times compare within this table only.", "",
-        "| variant | worst ΔI_d | median ΔI_d | points > 1e-3 | worst rel. err ∂/∂Λ | "
-        "worst rel. err ∂/∂Pe | ms / solve (batch) |",
-        "|---|---|---|---|---|---|---|",
+        "'resolved': `status.resolved`; 'silent': resolved, yet more than 1e-3 off.", "",
+        "| variant | worst ΔI_d | median ΔI_d | points > 1e-3 | resolved | silent | "
+        "worst rel. err ∂/∂Λ | worst rel. err ∂/∂Pe | ms / solve (batch) |",
+        "|---|---|---|---|---|---|---|---|---|",
         *rows,
     ]
     emit("\n".join(lines) + "\n", args.out)

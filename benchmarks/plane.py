@@ -20,8 +20,9 @@ its size matches):
   replaces 1/Pe, and its derivatives are not those of the converged solution.
 
 Then, for each variant in one run (the default grid beside the stations that follow each
-heap's front, ``Grid(grading="front")``, at 96 × 48 and 72 × 48, and the fitted-flux TR-BDF2
-scheme): the
+heap's front, ``Grid(grading="front")``, at 96 × 48 and 72 × 48, the fitted-flux TR-BDF2
+scheme, and the front stations with z nodes that follow the layer,
+``Grid(grading="front", z_grading="interface")``, at 96 × 48 and 384 × 48): the
 resolved fraction (``status.resolved``), the worst and median |ΔI_d| over the plane, the
 worst relative error of each derivative (``jax.grad`` through the solver) and the number of
 points where it is below 1e-3 of the reference (a lost derivative), and the wall time
@@ -63,6 +64,9 @@ VARIANTS = {
     "front stations, 96 × 48": Grid(grading="front"),
     "front stations, 72 × 48": Grid(num_x=72, grading="front"),
     "fitted flux, TR-BDF2, 96 × 48": Grid(flux="fitted", scheme="tr_bdf2"),
+    "front stations, moving z nodes, 96 × 48": Grid(grading="front", z_grading="interface"),
+    "front stations, moving z nodes, 384 × 48": Grid(num_x=384, grading="front",
+                                                     z_grading="interface"),
 }
 
 

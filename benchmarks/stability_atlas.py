@@ -58,6 +58,14 @@ FINGERPRINT = solver_fingerprint()
 """Taken at import, with the solver modules, in case the sources change during a run."""
 
 
+VARIANTS = {
+    "default": Grid(),
+    "interface": Grid(z_grading="interface"),
+    "front_interface": Grid(grading="front", z_grading="interface"),
+}
+"""Grids the atlas can check (``--variant``); the fine grid refines the variant's sizes."""
+
+
 def chunks(order: np.ndarray, size: int):
     """Index chunks of ``order`` of exactly ``size`` (the last padded by repetition), so that
     every call has one shape and compiles once; sorted by stiffness, so that a chunk of smooth
@@ -145,13 +153,14 @@ def gradient_mismatch(ad, fd, value_scale):
     return np.abs(ad - fd) / scale
 
 
-def run_atlas(num_lam, num_pe, fine_factor, chunk_default, chunk_fine, tolerance):
+def run_atlas(num_lam, num_pe, fine_factor, chunk_default, chunk_fine, tolerance,
+              base=None):
     lam_axis = np.geomspace(*LAM_RANGE, num_lam)
     pe_axis = np.geomspace(*PE_RANGE, num_pe)
     lam_grid, pe_grid = np.meshgrid(lam_axis, pe_axis, indexing="ij")
     lam, pe = lam_grid.ravel(), pe_grid.ravel()
     order = np.argsort(lam * pe, kind="stable")
-    default = Grid()
+    default = Grid() if base is None else base
     fine = dataclasses.replace(default, num_x=fine_factor * default.num_x,
                                num_z=fine_factor * default.num_z)
     timings = {}
@@ -386,13 +395,17 @@ def main(argv=None):
     parser.add_argument("--worst", type=int, default=15, help="rows per worst-points table")
     parser.add_argument("--overwrite", action="store_true", help="replace existing outputs")
     parser.add_argument("--out-dir", type=Path, default=RESULTS, help="output folder")
+    parser.add_argument("--variant", choices=sorted(VARIANTS), default="default",
+                        help="the grid checked (default: Grid()); other variants write "
+                             "stability_atlas_<variant>[_quick].*")
     args = parser.parse_args(argv)
     size = args.size if args.size is not None else (12 if args.quick else 40)
     if size < 2:
         parser.error(f"--size must be at least 2; got {size}")
     if args.fine_factor < 2:
         parser.error(f"--fine-factor must be at least 2; got {args.fine_factor}")
-    suffix = "_quick" if args.quick else ""
+    suffix = ("" if args.variant == "default" else f"_{args.variant}") + (
+        "_quick" if args.quick else "")
     outputs = [args.out_dir / f"stability_atlas{suffix}.{ext}" for ext in ("png", "md", "npz")]
     refuse_existing(parser, outputs, args.overwrite)
     args.out_dir.mkdir(parents=True, exist_ok=True)
@@ -401,7 +414,8 @@ def main(argv=None):
     n = size * size
     chunk_default = min(n, 400)
     chunk_fine = min(n, max(8, 1600 // args.fine_factor**2))
-    points = run_atlas(size, size, args.fine_factor, chunk_default, chunk_fine, args.tolerance)
+    points = run_atlas(size, size, args.fine_factor, chunk_default, chunk_fine, args.tolerance,
+                       base=VARIANTS[args.variant])
     elapsed = time.perf_counter() - start
     text = markdown(points, "quick" if args.quick else "full", elapsed, args.worst)
     plot(points, outputs[0])

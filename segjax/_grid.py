@@ -23,6 +23,7 @@ FLUXES = ("capped", "fitted")
 ADJOINTS = ("implicit", "unrolled")
 _TOLERANCES = {"float64": (5e-10, 1e-6), "float32": (1e-5, 1e-3)}  # (bound, Newton)
 GRADINGS = ("quadratic", "cosine", "uniform", "front")
+Z_GRADINGS = ("uniform", "interface")
 DTYPES = ("float64", "float32")
 MIN_SCHEME_STEPS = 2
 """x steps a grid needs beyond its start-up steps; fewer leave I_d meaningless (one x step
@@ -93,6 +94,12 @@ class Grid:
             With the fitted flux (``flux="fitted"``) each stage's root (v, F) is
             differentiated the same way, the face relations eliminated as in its Newton
             iteration.
+        z_grading: ``"uniform"`` (the default: N_z equal intervals, the same at every
+            station) or ``"interface"``: each heap's nodes move from station to station to
+            follow the layer, half of them placed by |∂c/∂z| of the current column
+            (``segjax._numerics.moving_nodes``; capped flux only). The nodes are not
+            differentiated: ``jax.grad`` is the derivative of the march on the nodes it
+            used. ``Solution.z`` then holds each station's nodes.
     """
 
     num_x: int = 96
@@ -110,6 +117,7 @@ class Grid:
     retry_chunks: int = 16
     cyclic_reduction_min_batch: int = 16
     adjoint: str = "implicit"
+    z_grading: str = "uniform"
 
     def __post_init__(self):
         check_positive_int("num_x", self.num_x)
@@ -147,6 +155,10 @@ class Grid:
         check_positive_int("retry_chunks", self.retry_chunks)
         check_positive_int("cyclic_reduction_min_batch", self.cyclic_reduction_min_batch)
         check_choice("adjoint", self.adjoint, ADJOINTS)
+        check_choice("z_grading", self.z_grading, Z_GRADINGS)
+        if self.z_grading == "interface" and self.flux != "capped":
+            raise ValueError("z_grading 'interface' needs flux='capped'; got "
+                             f"flux={self.flux!r}")
 
     def tolerances(self) -> tuple[float, float]:
         """(bound_tolerance, newton_tolerance) with the dtype's defaults filled in."""

@@ -80,7 +80,8 @@ class Solution(NamedTuple):
     Attributes:
         x: deposit points x_n / L: the stations, shape (num_x + 1,), and for
             ``scheme="tr_bdf2"`` each step's stage point too, shape (2 num_x + 1,).
-        z: nodes z / δ, shape (num_z + 1,).
+        z: nodes z / δ, shape (num_z + 1,); with ``Grid(z_grading="interface")`` each
+            station's nodes, ``...`` × (num_x + 1, num_z + 1).
         weights: quadrature weights of the deposit points (Σ = 1), ``...`` × (len(x),).
         deposit: c(x_n, −1), the concentration frozen into the bed.
         intensity: Danckwerts' I_d, shape ``...``.
@@ -120,7 +121,9 @@ def _solve_flat(lam, pe, c0, *, grid: Grid, output: str):
     lam_speed = 0.0 if fitted else jnp.abs(physics.lam)[:, None] * column.shear_faces[None, :]
     cell_peclet = pe.astype(dtype) * geometry.dz * jnp.max(
         jnp.abs(column.w_faces)[None, :] + lam_speed, axis=1)
-    full_status = SolveStatus(*status, cell_peclet=cell_peclet,
+    if status.cell_peclet is not None:  # moving nodes: measured at every station
+        cell_peclet = status.cell_peclet
+    full_status = SolveStatus(*status[:4], cell_peclet=cell_peclet,
                               converged=status.newton_increment <= newton_tol)
     intensity = intensity_from_moments(first, second, physics.c0)
     if output == "intensity":
@@ -129,7 +132,7 @@ def _solve_flat(lam, pe, c0, *, grid: Grid, output: str):
         values, weights = stacked  # (P − 1[, N_z + 1], B), (P, B)
         weights = weights.T
     else:
-        values, theta = stacked  # (num_x[, N_z + 1], B), (num_x, B)
+        values, theta, *moving_nodes = stacked  # (num_x[, N_z + 1], B), (num_x, B)
         weights = jax.vmap(quadrature_weights, in_axes=(None if dx.ndim == 1 else 1, 1))(
             dx, theta)
     if output == "deposit":
@@ -141,8 +144,13 @@ def _solve_flat(lam, pe, c0, *, grid: Grid, output: str):
         bottom = field[:, 1:, 0] - physics.c0[:, None]
     deposit = physics.c0[:, None] + jnp.concatenate(
         [jnp.zeros((bottom.shape[0], 1), dtype), bottom], axis=1)
+    nodes = None
+    if moving_nodes:  # each station's nodes, (B, num_x + 1, N_z + 1)
+        start = jnp.broadcast_to(jnp.asarray(geometry.z_nodes, dtype)[None, :, None],
+                                 (1, grid.num_z + 1, physics.lam.shape[0]))
+        nodes = jnp.transpose(jnp.concatenate([start, moving_nodes[0]]), (2, 0, 1))
     return (intensity, full_status, weights, deposit, (field if output == "field" else None),
-            None if stations is None else stations.T)
+            None if stations is None else stations.T, nodes)
 
 
 def _front_stations(physics: Physics, grid: Grid):
@@ -150,10 +158,11 @@ def _front_stations(physics: Physics, grid: Grid):
     pre-pass locates the front; the stations are piecewise constant in the parameters."""
     num_x, num_z = PREPASS_GRID
     prepass = dataclasses.replace(grid, num_x=num_x, num_z=num_z, grading="quadratic",
+                                  z_grading="uniform",
                                   **PREPASS_SCHEME)
     # The stations' derivative is zero (``locate_front``): no tangent enters the pre-pass.
     lam, inv_pe, c0 = (jax.lax.stop_gradient(leaf) for leaf in physics)
-    _, _, _, deposit, _, _ = _solve_flat(lam, 1.0 / inv_pe, c0, grid=prepass, output="deposit")
+    _, _, _, deposit, _, _, _ = _solve_flat(lam, 1.0 / inv_pe, c0, grid=prepass, output="deposit")
     x = jnp.asarray(prepass.x_stations(), deposit.dtype)
     position, width, share = locate_front(x, deposit, c0)
     return front_stations(grid.num_x, position, width, share, deposit.dtype)
@@ -285,15 +294,15 @@ def solve(lam, pe, *, c0=0.5, species="small", grid: Grid | None = None, return_
     grid = Grid() if grid is None else grid
     output = "field" if return_field else "deposit"
     lam_, pe_, c0_ = _prepare(lam, pe, c0, species, grid, output)
-    intensity, status, weights, deposit, field, stations = _batched(lam_, pe_, c0_, grid=grid,
-                                                                     output=output)
+    intensity, status, weights, deposit, field, stations, nodes = _batched(
+        lam_, pe_, c0_, grid=grid, output=output)
     if warn:
         _warn_if_unresolved(lam, pe, c0, species, grid, intensity, status, tolerance)
     geometry = column_geometry(grid.num_z)
     dtype = jnp.dtype(grid.dtype)
     return Solution(
         x=jnp.asarray(grid.deposit_stations(), dtype) if stations is None else stations,
-        z=jnp.asarray(geometry.z_nodes, dtype),
+        z=jnp.asarray(geometry.z_nodes, dtype) if nodes is None else nodes,
         weights=weights,
         deposit=deposit,
         intensity=intensity,

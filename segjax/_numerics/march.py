@@ -15,6 +15,12 @@ with backward Euler whenever the CN column leaves [0, 1] (or Newton has not conv
 damps them, and the switch is counted in the status. Only the rejected columns are redone,
 gathered in chunks (see :func:`march`); a step in which none is rejected pays nothing.
 
+Moving z nodes (``Grid(z_grading="interface")``, ``moving_nodes``). The carry holds each
+heap's nodes; before each step the next station's are placed from the current columns, and the
+step's residual is the θ-step on the two stations' grids. Every step is then checked, the
+start-up ones too, and a column that fails its backward-Euler retry is redone once more on the
+nodes of the previous station (which it then keeps).
+
 Derivatives (``Grid.adjoint``). ``"implicit"``: each step's forward solve (Newton and
 safeguard, :func:`advance`) is evaluated only, and the new column is differentiated as the
 root of the residual it satisfies (``adjoint``); that forward solve also carries a ``vmap``
@@ -25,6 +31,7 @@ and its ``vmap`` turns the safeguard's conds into selects).
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
@@ -34,8 +41,14 @@ from .._grid import Grid
 from .adjoint import SAVED_NAMES, implicit_solve
 from .batching import fold_vmap
 from .column import Column, Physics
+from .moving_nodes import need, place_nodes, step_columns, uniform_nodes
 from .newton import newton
 from .step import StepInputs, theta_residual
+
+STAY_ITERATIONS = 3
+"""On moving nodes, a step redone on the nodes at rest gets this many times the retry's Newton
+iterations (the last resort, for the columns whose retry failed: at (Λ, Pe) = (100, 1e4),
+(30, 1000) and (1e3, 1e5) 1× left Newton unconverged, 3× converged)."""
 
 
 class MarchStatus(NamedTuple):
@@ -47,12 +60,15 @@ class MarchStatus(NamedTuple):
         newton_increment: largest last Newton increment over all steps (convergence).
         deposit_jump: largest change of the deposit c(x, −1) between consecutive deposit
             points (how well the x stations resolve a front on the bed).
+        cell_peclet: on moving nodes only (else None), the largest cell Péclet number
+            Pe (|ω_f| + |Λ| h_f) Δz_f over the stations.
     """
 
     fallback_steps: jnp.ndarray
     bound_violation: jnp.ndarray
     newton_increment: jnp.ndarray
     deposit_jump: jnp.ndarray
+    cell_peclet: jnp.ndarray | None = None
 
 
 class _Carry(NamedTuple):
@@ -62,6 +78,7 @@ class _Carry(NamedTuple):
     first_moment: jnp.ndarray  # (B,) Σ weight · v_bottom
     second_moment: jnp.ndarray  # (B,) Σ weight · v_bottom²
     status: MarchStatus  # (B,) each
+    nodes: jnp.ndarray | None = None  # (N_z + 1, B) z nodes of each heap (moving nodes only)
 
 
 def bound_violation(v, c0):
@@ -100,16 +117,21 @@ def advance(guess, step_inputs, grid: Grid):
     physics = inputs.physics
     batch = guess.shape[1]
     per_column = _own_stations(inputs)
+    moving = not isinstance(column, Column)  # each heap has z nodes of its own
+    if moving:
+        column, at_rest = column
     one = jnp.ones((), guess.dtype)
     v_next, increment = column_step(inputs, guess, column, grid, grid.newton_iterations)
     theta = jnp.broadcast_to(inputs.theta, (batch,))
     rejected = jnp.zeros((batch,), bool)
+    kept = (rejected,) if moving else ()
     if not grid.safeguard:
-        return v_next, (increment, theta, rejected)
+        return v_next, (increment, theta, rejected, *kept)
     bound_tol, newton_tol = grid.tolerances()
     # Crank–Nicolson steps are checked after the start-up, backward-Euler steps always
     # (a stiff step can need more Newton iterations than the fixed count).
-    checked = ~startup if grid.scheme == "crank_nicolson" else True
+    # On moving nodes every step is checked: a start-up step can move them far.
+    checked = ~startup if grid.scheme == "crank_nicolson" and not moving else True
     rejected = checked & (
         (bound_violation(v_next, physics.c0) > bound_tol)
         | (increment > newton_tol)
@@ -118,30 +140,49 @@ def advance(guess, step_inputs, grid: Grid):
     retry_iterations = grid.retry_newton_iterations()
 
     stations = (inputs.phi_now, inputs.phi_next, inputs.dx) if per_column else ()
+    own_grid = column if moving else None
 
-    def redo(columns, state):
-        v_sub, lam, inv_pe, c0, *stations_sub = columns
+    def redo(columns, state, iterations=retry_iterations):
+        v_sub, lam, inv_pe, c0, stations_sub, grid_sub, guess_sub = columns
         sub_inputs = inputs._replace(v=v_sub, physics=Physics(lam, inv_pe, c0), theta=one)
         if per_column:
             phi_now, phi_next, dx = stations_sub
             sub_inputs = sub_inputs._replace(phi_now=phi_now, phi_next=phi_next, dx=dx)
-        v_be, inc_be = column_step(sub_inputs, v_sub, column, grid, retry_iterations)
+        # From the previous column; on moving nodes from its values at the new nodes.
+        v_be, inc_be = column_step(sub_inputs, guess_sub if moving else v_sub,
+                                   grid_sub if moving else column, grid, iterations)
         return v_be, inc_be, jnp.ones_like(state[2])
 
     def retry(new):
-        return redo_rejected(redo, rejected, (inputs.v, *physics, *stations), new,
+        return redo_rejected(redo, rejected, (inputs.v, *physics, stations, own_grid,
+                                              guess if moving else None), new,
                              chunks=grid.retry_chunks)
 
     v_next, increment, theta = jax.lax.cond(jnp.any(rejected), retry, lambda new: new,
                                             (v_next, increment, theta))
-    return v_next, (increment, theta, rejected)
+    if not moving:
+        return v_next, (increment, theta, rejected)
+    # On moving nodes a redone step can still fail (Newton, at Λ ≳ 30 with fine cells): then
+    # its nodes stay where they are, and it is redone once more on them by backward Euler.
+    kept = rejected & ((bound_violation(v_next, physics.c0) > bound_tol)
+                       | (increment > newton_tol) | ~jnp.all(jnp.isfinite(v_next), axis=0))
+
+    def stay(new):
+        return redo_rejected(functools.partial(redo, iterations=STAY_ITERATIONS * retry_iterations),
+                             kept, (inputs.v, *physics, stations, at_rest, inputs.v),
+                             new, chunks=grid.retry_chunks)
+
+    v_next, increment, theta = jax.lax.cond(jnp.any(kept), stay, lambda new: new,
+                                            (v_next, increment, theta))
+    return v_next, (increment, theta, rejected, kept)
 
 
 def redo_rejected(redo, rejected, columns, state, *, chunks):
     """Redo the rejected columns of a batch only, in chunks: ``state`` with the columns where
     ``rejected`` replaced by ``redo(columns[rejected], state[rejected])``.
 
-    ``columns`` and ``state`` are pytrees of arrays whose last axis is the batch (B,). The
+    ``columns`` and ``state`` are pytrees of arrays whose last axis is the batch (B,)
+    (scalar leaves of ``columns`` are shared by the batch and passed as they are). The
     rejected columns' indices, in order, are padded with B (past the end: clipped when
     gathered, dropped when scattered back) into chunks of ⌈B / chunks⌉; a chunk is redone
     only if it holds a rejected column (a ``lax.cond`` per chunk in a ``lax.scan``: one
@@ -154,7 +195,9 @@ def redo_rejected(redo, rejected, columns, state, *, chunks):
 
     def redo_chunk(state, chunk):
         def redo_here(state):
-            take = lambda a: jnp.take(a, chunk, axis=-1, mode="clip")  # noqa: E731
+            def take(a):
+                return a if jnp.ndim(a) == 0 else jnp.take(a, chunk, axis=-1, mode="clip")
+
             new = redo(jax.tree_util.tree_map(take, columns),
                        jax.tree_util.tree_map(take, state))
             return jax.tree_util.tree_map(lambda a, b: a.at[..., chunk].set(b, mode="drop"),
@@ -163,6 +206,23 @@ def redo_rejected(redo, rejected, columns, state, *, chunks):
         return jax.lax.cond(chunk[0] < batch, redo_here, lambda state: state, state), None
 
     return jax.lax.scan(redo_chunk, state, index.reshape(num_chunks, gather_size))[0]
+
+
+def _where_kept(kept, moved, at_rest):
+    """The step's z grids per column: ``at_rest`` where ``kept`` (B,), else ``moved``."""
+    return jax.tree_util.tree_map(
+        lambda a, b: a if jnp.ndim(a) == 0 else jnp.where(kept[None, :], b, a), moved, at_rest)
+
+
+def _interpolate(nodes_to, nodes_from, v):
+    """Columns ``v`` at ``nodes_from`` linearly interpolated to ``nodes_to`` (all (N, B))."""
+    return jax.vmap(jnp.interp, in_axes=1, out_axes=1)(nodes_to, nodes_from, v)
+
+
+def _cell_peclet(column, physics: Physics, phi):
+    """Pe max_f (|w_f| + |Λ| h_f) Δz_f per column of a batch (the capped flux's measure)."""
+    speed = jnp.abs(column.w_faces) + jnp.abs(physics.lam) * (phi * column.shear_faces)
+    return jnp.max(speed * column.dz, axis=0) / physics.inv_pe[0]
 
 
 def _own_stations(inputs: StepInputs) -> bool:
@@ -175,8 +235,10 @@ def _column_leaves(args):
     (the stations too where each column has its own)."""
     _, (inputs, _, column) = args
     own = _own_stations(inputs)
+    moving = not isinstance(column, Column)  # per-heap grids: all but the scalar w(−1)
     return (True, (StepInputs(True, Physics(True, True, True), own, own, own, False),
-                   False, jax.tree_util.tree_map(lambda _: False, column)))
+                   False, jax.tree_util.tree_map(lambda a: moving and jnp.ndim(a) > 0,
+                                                 column)))
 
 
 def march(physics: Physics, column: Column, phi, dx, grid: Grid, output):
@@ -207,6 +269,9 @@ def march(physics: Physics, column: Column, phi, dx, grid: Grid, output):
     batch = physics.lam.shape[0]
     physics = Physics(*(leaf[None, :] for leaf in physics))  # (1, B)
     column = column.batch_last()
+    moving = grid.z_grading == "interface"
+    if moving:  # how much each heap's nodes gather, from its uniform cell Péclet number
+        share = need(_cell_peclet(column, physics, 1.0))[None, :]
 
     def forward(guess, step_inputs):
         return advance(guess, step_inputs, grid)
@@ -215,7 +280,9 @@ def march(physics: Physics, column: Column, phi, dx, grid: Grid, output):
         # The residual the accepted column satisfies: θ per column, 1 where it was redone.
         # (Everything traced reaches the custom derivative as an argument, the column too.)
         inputs, _, step_column = step_inputs
-        _, theta, _ = aux
+        _, theta, _, *kept = aux
+        if kept:  # moving nodes: the columns that stayed solved on the nodes at rest
+            step_column = _where_kept(kept[0], *step_column)
         return theta_residual(inputs._replace(theta=theta[None, :]), step_column)
 
     if grid.adjoint == "implicit":
@@ -237,7 +304,20 @@ def march(physics: Physics, column: Column, phi, dx, grid: Grid, output):
         guess = jnp.clip(v + ratio * (v - carry.v_previous), -physics.c0, 1.0 - physics.c0)
         step_theta = jnp.where(startup, one, base_theta)  # the same for the whole batch
         inputs = StepInputs(v, physics, phi_now, phi_next, step_dx, step_theta)
-        v_next, (increment, theta, rejected) = solve_step(guess, (inputs, startup, column))
+        if moving:  # the next station's nodes, placed from the current columns
+            nodes_next = place_nodes(v, carry.nodes, step_dx, share)
+            step_column = (step_columns(carry.nodes, nodes_next, phi_now, phi_next, step_dx),
+                           step_columns(carry.nodes, carry.nodes, phi_now, phi_next, step_dx))
+            # The extrapolation (v_previous is kept at the current nodes), interpolated to
+            # the new nodes.
+            guess = _interpolate(nodes_next, carry.nodes, guess)
+        else:
+            nodes_next, step_column = None, column
+        v_next, (increment, theta, rejected, *kept) = solve_step(guess, (inputs, startup,
+                                                                         step_column))
+        if moving:
+            nodes_next = jnp.where(kept[0][None, :], carry.nodes, nodes_next)
+            step_column = _where_kept(kept[0], *step_column)
         fallback = rejected.astype(jnp.int32)
 
         column_dx = jnp.reshape(step_dx, (-1,))  # () or (1, B) → (1,) or (B,)
@@ -249,19 +329,24 @@ def march(physics: Physics, column: Column, phi, dx, grid: Grid, output):
                                         bound_violation(v_next, physics.c0)),
             newton_increment=jnp.maximum(carry.status.newton_increment, increment),
             deposit_jump=jnp.maximum(carry.status.deposit_jump, jnp.abs(b_new - b_old)),
+            cell_peclet=None if not moving else jnp.maximum(
+                carry.status.cell_peclet, _cell_peclet(step_column.next, physics, phi_next)),
         )
         new_carry = _Carry(
             v=v_next,
-            v_previous=v,
+            v_previous=_interpolate(nodes_next, carry.nodes, v) if moving else v,
             dx_previous=step_dx,
             first_moment=carry.first_moment + w_old * b_old + w_new * b_new,
             second_moment=carry.second_moment + w_old * b_old**2 + w_new * b_new**2,
             status=status,
+            nodes=nodes_next,
         )
         if output == "intensity":
             return new_carry, None
         if output == "deposit":
             return new_carry, (b_new, theta)
+        if moving:
+            return new_carry, (v_next, theta, nodes_next)
         return new_carry, (v_next, theta)
 
     zeros = jnp.zeros((batch,), dtype)
@@ -272,7 +357,9 @@ def march(physics: Physics, column: Column, phi, dx, grid: Grid, output):
         dx_previous=dx[0] if dx.ndim == 1 else dx[0][None],
         first_moment=zeros,
         second_moment=zeros,
-        status=MarchStatus(jnp.zeros((batch,), jnp.int32), zeros, zeros, zeros),
+        status=MarchStatus(jnp.zeros((batch,), jnp.int32), zeros, zeros, zeros,
+                           zeros if moving else None),
+        nodes=uniform_nodes(grid.num_z, batch, dtype) if moving else None,
     )
     startup = jnp.arange(dx.shape[0]) < grid.startup_steps
     if grid.adjoint == "implicit":

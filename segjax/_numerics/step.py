@@ -44,20 +44,24 @@ class StepInputs(NamedTuple):
     theta: jnp.ndarray
 
 
-def theta_residual(inputs: StepInputs, column: Column):
+def theta_residual(inputs: StepInputs, column):
     """The step's residual as a function of v': ``residual(v') -> (R, (lower, diagonal,
     upper))``, with ∂R/∂v' as three arrays of the shape of v' (conventions of
-    ``tridiagonal``). The parts that do not depend on v' are computed once, here."""
+    ``tridiagonal``). The parts that do not depend on v' are computed once, here.
+
+    ``column``: the z grid (a :class:`Column`), or on moving nodes the two stations' grids
+    (a ``moving_nodes.ColumnPair``, with the relative face velocity of the step)."""
     v, physics, phi_now, phi_next, dx, theta = inputs
-    mass_now = phi_now * column.inflow_volume
-    g_now, _ = divergence(v, phi_now, physics, column)
+    now, after = (column, column) if isinstance(column, Column) else column
+    mass_now = phi_now * now.inflow_volume
+    g_now, _ = divergence(v, phi_now, physics, now)
     explicit = -mass_now * v + dx * (1.0 - theta) * g_now
-    mass_next = phi_next * column.inflow_volume
+    mass_next = phi_next * after.inflow_volume
     implicit = dx * theta
-    coefficients = face_coefficients(phi_next, physics, column)
+    coefficients = face_coefficients(phi_next, physics, after)
 
     def residual(v_next):
-        value, (lower, diagonal, upper) = divergence(v_next, phi_next, physics, column,
+        value, (lower, diagonal, upper) = divergence(v_next, phi_next, physics, after,
                                                      coefficients)
         return (mass_next * v_next + explicit + implicit * value,
                 (implicit * lower, mass_next + implicit * diagonal, implicit * upper))

@@ -1,0 +1,152 @@
+"""z nodes that follow the layer from station to station (``Grid(z_grading="interface")``).
+
+Where Λ·Pe is large the segregated layer's interface, of width ~ 1/(Λ Pe h), is thinner than a
+uniform z cell, and it moves through the layer as x grows. On 48 uniform nodes the node values
+then misplace its mass by a fraction of a cell: at x converged (2048 stations) that alone is a
+−1.3e-2 error in I_d at (Λ, Pe) = (1, 300), −2.1e-2 at (1, 1000), −2.6e-2 at (3, 1000).
+Static node maps do not cure it (``benchmarks/z_maps.py``). Here each heap's nodes move.
+
+Placement. Before each step the nodes for the new station are chosen from the current column
+c_n(z): the monitor
+
+    M(z) = 1 + β |∂z c| / ∫ |∂z c| dz        (β = ``SHARE``: half the nodes follow ∂z c)
+
+(piecewise constant over the current intervals, smoothed by ``SMOOTHING_PASSES`` passes of the
+filter (1, 2, 1)/4) is equidistributed, z_i* = Z(i/N_z) with Z the inverse of the normalised
+∫ M dz. The nodes then move only part of the way, z_{n+1} = z_n + r (z* − z_n) with
+r = min(1, Δx/ℓ), ℓ = ``RELAXATION_LENGTH``: nodes that jump with every step smear the layer
+they follow (measured: at 2048 stations r = 1 left (3, 1000) at −3.6e-2, r = 0.3 at −6.4e-3).
+The nodes are placed from the solution without being differentiated (``stop_gradient``):
+``jax.grad`` is the derivative of the march on the nodes it used.
+
+The march on moving nodes (arbitrary Lagrangian–Eulerian form). Integrating
+∂x(u c) + ∂z F = 0 over the region swept by dual cell i between the stations,
+
+    M_i' c_i' − M_i c_i + Σ_faces ± [Ω_f c_f + Δx (F − w c)_f] = 0,
+    M_i = ∫_cell u dz = Ψ(b_{i+1/2}) − Ψ(b_{i−1/2}),   Ψ(z, x) = (1 − x) A e^{kz},
+
+where b are the cell boundaries (midpoints of the nodes) and Ω_f = ∫ (w − u db/dx) dx the
+volume flux through the moving face. Along a face that moves linearly between the stations,
+d/dx Ψ(b(x), x) = u b' − A e^{kb} = u b' − w − A, so exactly
+
+    Ω_f = Ψ(b_f, x) − Ψ(b_f', x') − A Δx.
+
+Then M' − M + (Ω_{i+1/2} − Ω_{i−1/2}) = 0 identically: a uniform c stays a discrete steady
+state (the geometric conservation law), and the deposit's mass balance is as exact as on fixed
+nodes. The step is the θ-step of ``step`` with w_f replaced by ω_f = Ω_f/Δx at both stations,
+H, Δz and the cell integrals taken at each station's own nodes; the bed (z = −1) and the
+free surface (z = 0) do not move. The capped flux's speed bound uses |ω_f| + |Λ h_f|.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from .._flow import AMPLITUDE, SHEAR_DECAY
+from .column import Column
+
+SHARE = 1.0
+"""β: the monitor's weight on |∂z c| (1: half the nodes follow the layer, half are uniform)."""
+
+REFINEMENT_LIMIT = 16.0
+"""κ: no interval is placed finer than 1/κ of the uniform one (the monitor's |∂z c| term is
+capped accordingly). Without a cap the nodes gather into the layer they sharpen until a step
+moves them by tens of intervals, and Newton fails there."""
+
+SMOOTHING_PASSES = 4
+"""Passes of the (1, 2, 1)/4 filter over the monitor: neighbouring cells differ in size by a
+bounded ratio."""
+
+RELAXATION_LENGTH = 1e-3
+"""ℓ: the nodes move the fraction min(1, Δx/ℓ) of the way to their equidistributed places per
+step (measured on 10 stiff heaps, 96 to 2048 stations: 1e-3 and 3e-3 gave the same within
+their spread; 1 per step was worse at 2048 stations)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class MovingColumn(Column):
+    """A :class:`Column` whose nodes are those of one station of each heap: every field an
+    array leaf, Δz one per interval, shapes (N_z, B) and (N_z + 1, B); ``w_faces`` holds the
+    face velocity relative to the moving face, ω_f (module docstring)."""
+
+
+jax.tree_util.register_dataclass(
+    MovingColumn, data_fields=["dz", "inflow_volume", "w_faces", "shear_faces",
+                               "shear_intervals", "w_bottom"], meta_fields=[])
+
+
+class ColumnPair(NamedTuple):
+    """The z grids of the two stations of a step on moving nodes."""
+
+    now: MovingColumn
+    next: MovingColumn
+
+
+def uniform_nodes(num_z, batch, dtype):
+    """The starting nodes z_i = −1 + i/N_z of every heap, shape (N_z + 1, B)."""
+    nodes = jnp.linspace(-1.0, 0.0, num_z + 1, dtype=dtype)
+    return jnp.broadcast_to(nodes[:, None], (num_z + 1, batch))
+
+
+def need(cell_peclet):
+    """The monitor's weight per heap, from the cell Péclet number of the uniform nodes:
+    0 where they resolve the layer (≤ 2: the nodes stay uniform), rising to β at 4."""
+    return SHARE * jnp.clip(0.5 * (cell_peclet - 2.0), 0.0, 1.0)
+
+
+def place_nodes(v, nodes, dx, share=SHARE):
+    """The next station's nodes from the current columns ``v`` on ``nodes`` (both
+    (N_z + 1, B)), the step length ``dx`` (scalar or (1, B)) and the monitor's weight
+    ``share`` (β, scalar or (1, B)); not differentiated."""
+    v, nodes = jax.lax.stop_gradient(v), jax.lax.stop_gradient(nodes)
+    spacing = jnp.diff(nodes, axis=0)
+    slope = jnp.abs(jnp.diff(v, axis=0)) / spacing
+    total = jnp.sum(slope * spacing, axis=0, keepdims=True)
+    # M ≤ (1 + β) κ: an interval no finer than 1/κ of the uniform one (∫ M dz = 1 + β).
+    share = jax.lax.stop_gradient(share)
+    cap = ((1.0 + share) * REFINEMENT_LIMIT - 1.0) / jnp.maximum(share, 1e-12)
+    monitor = 1.0 + share * jnp.minimum(slope / jnp.maximum(total, jnp.finfo(v.dtype).tiny),
+                                        cap)
+    monitor = jnp.where(total > 1e-12, monitor, 1.0)  # a flat column: uniform nodes
+    for _ in range(SMOOTHING_PASSES):
+        padded = jnp.concatenate([monitor[:1], monitor, monitor[-1:]])
+        monitor = 0.25 * padded[:-2] + 0.5 * padded[1:-1] + 0.25 * padded[2:]
+    cumulative = jnp.concatenate([jnp.zeros_like(monitor[:1]),
+                                  jnp.cumsum(monitor * spacing, axis=0)])
+    cumulative = cumulative / cumulative[-1:]
+    targets = jnp.linspace(0.0, 1.0, nodes.shape[0], dtype=v.dtype)
+    placed = jax.vmap(jnp.interp, in_axes=(None, 1, 1), out_axes=1)(targets, cumulative, nodes)
+    rate = jnp.minimum(1.0, jax.lax.stop_gradient(dx) / RELAXATION_LENGTH)
+    moved = nodes + rate * (placed - nodes)
+    return moved.at[0].set(-1.0).at[-1].set(0.0)
+
+
+def _boundaries(nodes):
+    return jnp.concatenate([nodes[:1], 0.5 * (nodes[1:] + nodes[:-1]), nodes[-1:]])
+
+
+def step_columns(nodes_now, nodes_next, phi_now, phi_next, dx) -> ColumnPair:
+    """The two stations' z grids of a step from ``nodes_now`` to ``nodes_next``, with the
+    relative face velocity ω_f = Ω_f/Δx of the step (module docstring)."""
+    k, a = float(SHEAR_DECAY), float(AMPLITUDE)  # Python floats: the dtype of the nodes
+    faces_now = 0.5 * (nodes_now[1:] + nodes_now[:-1])
+    faces_next = 0.5 * (nodes_next[1:] + nodes_next[:-1])
+    # Ω/Δx = (φ e^{kb} − φ' e^{kb'}) A/Δx − A, written without cancellation:
+    # = A e^{kb} (φ − φ')/Δx − A − φ' A e^{kb} (e^{k(b' − b)} − 1)/Δx, and φ − φ' = Δx.
+    grow = jnp.exp(k * faces_now) * jnp.expm1(k * (faces_next - faces_now))
+    relative = a * jnp.expm1(k * faces_now) - phi_next * a * grow / dx
+
+    def column(nodes, faces):
+        w = a * jnp.expm1(k * _boundaries(nodes))
+        spacing = jnp.diff(nodes, axis=0)
+        return MovingColumn(
+            dz=spacing, inflow_volume=jnp.diff(w, axis=0), w_faces=relative,
+            shear_faces=a * k**2 * jnp.exp(k * faces),
+            shear_intervals=a * k * jnp.diff(jnp.exp(k * nodes), axis=0) / spacing,
+            w_bottom=a * jnp.expm1(-k * jnp.ones((), nodes.dtype)))  # w(−1), as in ``w``
+
+    return ColumnPair(column(nodes_now, faces_now), column(nodes_next, faces_next))

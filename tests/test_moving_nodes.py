@@ -1,0 +1,135 @@
+"""z nodes that follow the layer from station to station: ``Grid(z_grading="interface")``.
+
+The march on moving nodes is the arbitrary Lagrangian–Eulerian form of the θ-step
+(``segjax._numerics.moving_nodes``): it must keep the geometric conservation law exactly (the
+cell integrals of u change by the net volume flux through the moving faces), mass to rounding,
+bounds, a uniform feed at Λ = 0, reduce to the fixed-node march when the nodes do not move,
+and be more accurate than uniform nodes where the layer is thinner than a cell.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import segjax
+import segjax._numerics.moving_nodes as moving_nodes
+from segjax import Grid
+from segjax._flow import column_geometry
+from segjax._numerics.moving_nodes import place_nodes, step_columns, uniform_nodes
+
+MOVING = Grid(num_x=384, z_grading="interface")
+FIXED = Grid(num_x=384)
+# Converged I_d (refinement with Richardson extrapolation; benchmarks/plane.py references).
+CONVERGED = {(1.0, 300.0): 0.725080, (0.3, 200.0): 0.302135}
+
+
+def _random_nodes(rng, num_z, batch):
+    steps = rng.uniform(0.2, 1.0, (num_z, batch))
+    nodes = np.concatenate([np.zeros((1, batch)), np.cumsum(steps, axis=0)])
+    return jnp.asarray(-1.0 + nodes / nodes[-1])
+
+
+def test_moving_faces_keep_the_geometric_conservation_law():
+    """M_i' − M_i + Δx (ω_{i+1/2} − ω_{i−1/2}) = 0 for arbitrary node motion: the cell
+    integrals of u change exactly by the volume swept through the faces."""
+    rng = np.random.default_rng(3)
+    now, after = _random_nodes(rng, 24, 5), _random_nodes(rng, 24, 5)
+    x, dx = 0.3, 0.02
+    pair = step_columns(now, after, 1.0 - x, 1.0 - x - dx, dx)
+    mass_now = (1.0 - x) * pair.now.inflow_volume
+    mass_next = (1.0 - x - dx) * pair.next.inflow_volume
+    zero = jnp.zeros_like(pair.now.w_faces[:1])
+    up = jnp.concatenate([pair.now.w_faces, zero])  # the free surface does not move
+    down = jnp.concatenate([zero + pair.now.w_bottom, pair.now.w_faces])  # nor the bed
+    imbalance = mass_next - mass_now + dx * (up - down)
+    np.testing.assert_allclose(np.asarray(imbalance), 0.0, atol=1e-15)
+
+
+def test_nodes_that_do_not_move_give_the_fixed_grid():
+    """With nodes at rest the relative face velocity is w and the cells are the uniform
+    ones: the same arrays as the fixed geometry."""
+    nodes = uniform_nodes(32, 3, jnp.float64)
+    pair = step_columns(nodes, nodes, 0.8, 0.79, 0.01)
+    fixed = column_geometry(32)
+    for name in ("inflow_volume", "w_faces", "shear_faces"):
+        np.testing.assert_allclose(np.asarray(getattr(pair.next, name))[:, 0],
+                                   getattr(fixed, name), rtol=1e-13, atol=1e-16)
+    np.testing.assert_allclose(np.asarray(pair.next.dz), fixed.dz, rtol=1e-13)
+
+
+def test_placed_nodes_are_ordered_and_gather_at_the_layer():
+    nodes = uniform_nodes(48, 1, jnp.float64)
+    v = 0.5 * jnp.tanh((nodes + 0.4) / 0.01)  # an interface at z = −0.4
+    placed = np.asarray(place_nodes(v, nodes, 1.0))[:, 0]
+    assert placed[0] == -1.0 and placed[-1] == 0.0 and np.all(np.diff(placed) > 0)
+    near = np.sum(np.abs(placed + 0.4) < 0.05)
+    assert near >= 12, near  # uniform nodes would put 5 there
+    finest = np.min(np.diff(placed))
+    assert finest >= (1.0 / 48) / moving_nodes.REFINEMENT_LIMIT * (1 - 1e-9)
+
+
+@pytest.mark.parametrize("lam, pe", [(3.0, 50.0), (10.0, 1000.0), (100.0, 1e4)])
+def test_mass_and_bounds_on_stiff_cases(lam, pe):
+    solution = segjax.solve(lam, pe, grid=Grid(z_grading="interface"), warn=False,
+                            return_field=True)
+    deposited = float(np.sum(np.asarray(solution.weights) * np.asarray(solution.deposit)))
+    assert abs(deposited - 0.5) <= 1e-13
+    field = np.asarray(solution.field)
+    assert np.all(np.isfinite(field))
+    if bool(solution.status.converged):
+        assert float(solution.status.bound_violation) <= 1e-9
+        assert -1e-9 <= field.min() and field.max() <= 1 + 1e-9
+    nodes = np.asarray(solution.z)
+    assert nodes.shape == (97, 49) and np.all(np.diff(nodes, axis=-1) > 0)
+
+
+def test_uniform_feed_without_segregation_stays_uniform():
+    solution = segjax.solve(0.0, 50.0, grid=MOVING, warn=False, return_field=True)
+    np.testing.assert_allclose(np.asarray(solution.field), 0.5, rtol=0, atol=1e-15)
+
+
+def test_at_rest_the_moving_march_is_the_fixed_one(monkeypatch):
+    """Nodes that never move (an infinite relaxation length) give the fixed-node march."""
+    monkeypatch.setattr(moving_nodes, "RELAXATION_LENGTH", float("inf"))
+    jax.clear_caches()
+    lam, pe = np.array([0.83, 3.0]), np.array([19.4, 50.0])
+    at_rest = segjax.intensity(lam, pe, grid=Grid(z_grading="interface"), warn=False)
+    jax.clear_caches()
+    fixed = segjax.intensity(lam, pe, warn=False)
+    np.testing.assert_allclose(np.asarray(at_rest), np.asarray(fixed), rtol=0, atol=1e-14)
+
+
+def test_thin_layers_are_resolved_where_uniform_nodes_are_not():
+    """At high Pe and moderate Λ the interface is thinner than a uniform cell. With 384
+    quadratic stations (x nearly converged) uniform nodes are −1.3e-2 and −3.3e-3 off;
+    moving nodes within 1e-3 (measured +1.3e-4 and −4.3e-4)."""
+    lam, pe = (np.array(a) for a in zip(*CONVERGED, strict=True))
+    reference = np.array(list(CONVERGED.values()))
+    moving = np.asarray(segjax.intensity(lam, pe, grid=MOVING, warn=False)) - reference
+    fixed = np.asarray(segjax.intensity(lam, pe, grid=FIXED, warn=False)) - reference
+    assert np.all(np.abs(moving) <= 1e-3), moving
+    assert np.all(np.abs(moving) * 5 <= np.abs(fixed)), (moving, fixed)
+
+
+def test_gradient_is_that_of_the_march_on_its_nodes():
+    """The nodes are not differentiated: on a smooth case, where they barely move with the
+    parameters, jax.grad agrees with central differences of the computed I_d (measured
+    0.08 % in Λ, 0.05 % in Pe), and vmap with the batched call."""
+    def f(lam, pe):
+        return segjax.intensity(lam, pe, grid=MOVING, warn=False)
+
+    lam, pe, step = 0.83, 19.4, 1e-4
+    g_lam, g_pe = jax.grad(f, argnums=(0, 1))(lam, pe)
+    fd_lam = (f(lam * (1 + step), pe) - f(lam * (1 - step), pe)) / (2 * step * lam)
+    fd_pe = (f(lam, pe * (1 + step)) - f(lam, pe * (1 - step))) / (2 * step * pe)
+    np.testing.assert_allclose(float(g_lam), float(fd_lam), rtol=5e-3)
+    np.testing.assert_allclose(float(g_pe), float(fd_pe), rtol=5e-3)
+    lams, pes = jnp.array([0.83, 1.0, 3.0]), jnp.array([19.4, 300.0, 50.0])
+    np.testing.assert_allclose(np.asarray(jax.vmap(f)(lams, pes)), np.asarray(f(lams, pes)),
+                               rtol=0, atol=1e-13)
+
+
+def test_moving_nodes_need_the_capped_flux():
+    with pytest.raises(ValueError, match="z_grading 'interface' needs flux='capped'"):
+        Grid(flux="fitted", scheme="tr_bdf2", z_grading="interface")
