@@ -13,7 +13,10 @@ Maps (a: the strength):
 - ``uniform``: z = −1 + s;
 - ``bed``: z = −1 + (e^{a s} − 1)/(e^a − 1), cells e^a times finer at the bed than at the top;
 - ``top``: z = −1 + s + a sin(π s)/π, finer at the free surface;
-- ``both``: z = −1 + s − a sin(2π s)/(2π), finer at both ends.
+- ``both``: z = −1 + s − a sin(2π s)/(2π), finer at both ends;
+
+and, for comparison, nodes that move with the layer (``Grid(z_grading="interface")``, starting
+from the uniform ones).
 
     python benchmarks/z_maps.py [--num-x 2048] [--num-z 48] [--out FILE [--overwrite]]
 """
@@ -21,6 +24,7 @@ Maps (a: the strength):
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 
 import jax
@@ -97,9 +101,8 @@ def main(argv=None):
     refuse_existing_out(parser, args)
     fingerprint = solver_fingerprint()
     nodes = MappedNodes()
+    original = flux_module.face_coefficients
     solve_module.column_geometry = nodes.geometry
-    flux_module.face_coefficients = nodes.face_coefficients
-    step_module.face_coefficients = nodes.face_coefficients
     points = list(REFERENCE)
     lam = np.array([p[0] for p in points])
     pe = np.array([p[1] for p in points])
@@ -107,14 +110,20 @@ def main(argv=None):
     grid = segjax.Grid(num_x=args.num_x, num_z=args.num_z)
     rows = []
     start = time.perf_counter()
-    for kind, a in MAPS:
-        nodes.current = (kind, a)
+    variants = [(f"{kind} {a:g}", (kind, a), grid) for kind, a in MAPS]
+    variants.append(("moving (z_grading='interface')", ("uniform", 0.0),
+                     dataclasses.replace(grid, z_grading="interface")))
+    for label, current, variant in variants:
+        nodes.current = current
+        # Mapped nodes need each face's own spacing; moving nodes carry theirs.
+        patched = original if variant.z_grading == "interface" else nodes.face_coefficients
+        flux_module.face_coefficients = step_module.face_coefficients = patched
         jax.clear_caches()  # the geometry is a compile-time constant
-        solution = segjax.solve(lam, pe, grid=grid, warn=False)
+        solution = segjax.solve(lam, pe, grid=variant, warn=False)
         error = np.asarray(solution.intensity) - reference
         mass = np.max(np.abs(np.sum(np.asarray(solution.weights)
                                     * np.asarray(solution.deposit), axis=-1) - 0.5))
-        rows.append(f"| {kind} {a:g} | " + " | ".join(f"{e:+.1e}" for e in error)
+        rows.append(f"| {label} | " + " | ".join(f"{e:+.1e}" for e in error)
                     + f" | {int(np.sum(np.abs(error) > 1e-3))} | {mass:.0e} |")
     header = " | ".join(f"({a:g}, {b:g})" for a, b in points)
     lines = [

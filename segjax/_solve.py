@@ -128,11 +128,12 @@ def _solve_flat(lam, pe, c0, *, grid: Grid, output: str):
     intensity = intensity_from_moments(first, second, physics.c0)
     if output == "intensity":
         return intensity, full_status
+    moved = ()  # each station's z nodes, where they move
     if fitted:
         values, weights = stacked  # (P − 1[, N_z + 1], B), (P, B)
         weights = weights.T
     else:
-        values, theta, *moving_nodes = stacked  # (num_x[, N_z + 1], B), (num_x, B)
+        values, theta, *moved = stacked  # (num_x[, N_z + 1], B), (num_x, B)
         weights = jax.vmap(quadrature_weights, in_axes=(None if dx.ndim == 1 else 1, 1))(
             dx, theta)
     if output == "deposit":
@@ -145,10 +146,10 @@ def _solve_flat(lam, pe, c0, *, grid: Grid, output: str):
     deposit = physics.c0[:, None] + jnp.concatenate(
         [jnp.zeros((bottom.shape[0], 1), dtype), bottom], axis=1)
     nodes = None
-    if moving_nodes:  # each station's nodes, (B, num_x + 1, N_z + 1)
+    if moved:  # each station's nodes, (B, num_x + 1, N_z + 1)
         start = jnp.broadcast_to(jnp.asarray(geometry.z_nodes, dtype)[None, :, None],
                                  (1, grid.num_z + 1, physics.lam.shape[0]))
-        nodes = jnp.transpose(jnp.concatenate([start, moving_nodes[0]]), (2, 0, 1))
+        nodes = jnp.transpose(jnp.concatenate([start, moved[0]]), (2, 0, 1))
     return (intensity, full_status, weights, deposit, (field if output == "field" else None),
             None if stations is None else stations.T, nodes)
 

@@ -4,18 +4,24 @@ Where Λ·Pe is large the segregated layer's interface, of width ~ 1/(Λ Pe h), 
 uniform z cell, and it moves through the layer as x grows. On 48 uniform nodes the node values
 then misplace its mass by a fraction of a cell: at x converged (2048 stations) that alone is a
 −1.3e-2 error in I_d at (Λ, Pe) = (1, 300), −2.1e-2 at (1, 1000), −2.6e-2 at (3, 1000).
-Static node maps do not cure it (``benchmarks/z_maps.py``). Here each heap's nodes move.
+Static node maps do not cure it (``benchmarks/z_maps.py``): refined at the bed they help
+where a front crosses the bed and hurt where Λ is small. Here each heap's nodes move.
 
 Placement. Before each step the nodes for the new station are chosen from the current column
 c_n(z): the monitor
 
-    M(z) = 1 + β |∂z c| / ∫ |∂z c| dz        (β = ``SHARE``: half the nodes follow ∂z c)
+    M(z) = 1 + β |∂z c| / ∫ |∂z c| dz,   β = SHARE · clip((P − 2)/2, 0, 1)
 
-(piecewise constant over the current intervals, smoothed by ``SMOOTHING_PASSES`` passes of the
-filter (1, 2, 1)/4) is equidistributed, z_i* = Z(i/N_z) with Z the inverse of the normalised
-∫ M dz. The nodes then move only part of the way, z_{n+1} = z_n + r (z* − z_n) with
-r = min(1, Δx/ℓ), ℓ = ``RELAXATION_LENGTH``: nodes that jump with every step smear the layer
-they follow (measured: at 2048 stations r = 1 left (3, 1000) at −3.6e-2, r = 0.3 at −6.4e-3).
+(P: the heap's cell Péclet number on uniform nodes, Pe max (|w| + |Λ| H) / N_z; so β = 0 and
+the nodes stay uniform wherever uniform nodes resolve the layer, and half of them follow ∂z c
+from P = 4 on), capped so that no interval is finer than 1/κ of the uniform one
+(``REFINEMENT_LIMIT``), piecewise constant over the current intervals and smoothed by
+``SMOOTHING_PASSES`` passes of the filter (1, 2, 1)/4, is equidistributed: z_i* = Z(i/N_z),
+Z the inverse of the normalised ∫ M dz. The nodes then move only part of the way,
+z_{n+1} = z_n + r (z* − z_n) with r = min(1, Δx/ℓ), ℓ = ``RELAXATION_LENGTH``: the capped
+flux adds the diffusion ½ |ω_f| Δz_f of the motion relative to the faces, so nodes that jump
+with every step smear the layer they follow (measured with a NumPy prototype of this scheme,
+2048 × 48: r = 1 left (3, 1000) at −3.6e-2, r = 0.3 at −6.4e-3).
 The nodes are placed from the solution without being differentiated (``stop_gradient``):
 ``jax.grad`` is the derivative of the march on the nodes it used.
 
