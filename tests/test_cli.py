@@ -560,6 +560,7 @@ def test_fit_posterior_without_blackjax_names_the_extra(capsys, tmp_path, monkey
     assert not (tmp_path / "out").exists()  # refused before any work
 
 
+@pytest.mark.slow  # ~25 s; the posterior command's report is checked by the test above
 @needs_fitting
 def test_fit_posterior_refits_from_the_fit_not_from_the_paper(capsys, tmp_path, monkeypatch):
     """Without a grid option the posterior is sampled on its own grid, after a refit there:

@@ -89,6 +89,7 @@ def test_uniform_feed_without_segregation_stays_uniform():
     np.testing.assert_allclose(np.asarray(solution.field), 0.5, rtol=0, atol=1e-15)
 
 
+@pytest.mark.slow  # two compiles, ~9 s; the geometry at rest is checked above
 def test_at_rest_the_moving_march_is_the_fixed_one(monkeypatch):
     """Nodes that never move (an infinite relaxation length) give the fixed-node march."""
     monkeypatch.setattr(moving_nodes, "RELAXATION_LENGTH", float("inf"))
@@ -113,18 +114,23 @@ def test_thin_layers_are_resolved_where_uniform_nodes_are_not():
 
 
 def test_gradient_is_that_of_the_march_on_its_nodes():
-    """The nodes are not differentiated: on a smooth case, where they barely move with the
-    parameters, jax.grad agrees with central differences of the computed I_d (measured
-    0.08 % in Λ, 0.05 % in Pe), and vmap with the batched call."""
-    def f(lam, pe):
-        return segjax.intensity(lam, pe, grid=MOVING, warn=False)
+    """The nodes are not differentiated. At (Λ, Pe) = (2, 30) they move (by up to 0.36 of the
+    layer) yet vary slowly with the parameters: jax.grad agrees with central differences of
+    the computed I_d to within 1 % (measured 0.36 % in Λ, 0.06 % in Pe); vmap is the batched
+    call."""
+    grid = Grid(z_grading="interface")
 
-    lam, pe, step = 0.83, 19.4, 1e-4
+    def f(lam, pe):
+        return segjax.intensity(lam, pe, grid=grid, warn=False)
+
+    lam, pe, step = 2.0, 30.0, 1e-4
+    moved = np.asarray(segjax.solve(lam, pe, grid=grid, warn=False, return_field=True).z)
+    assert np.max(np.abs(moved - np.linspace(-1.0, 0.0, 49))) > 0.1
     g_lam, g_pe = jax.grad(f, argnums=(0, 1))(lam, pe)
     fd_lam = (f(lam * (1 + step), pe) - f(lam * (1 - step), pe)) / (2 * step * lam)
     fd_pe = (f(lam, pe * (1 + step)) - f(lam, pe * (1 - step))) / (2 * step * pe)
-    np.testing.assert_allclose(float(g_lam), float(fd_lam), rtol=5e-3)
-    np.testing.assert_allclose(float(g_pe), float(fd_pe), rtol=5e-3)
+    np.testing.assert_allclose(float(g_lam), float(fd_lam), rtol=1e-2)
+    np.testing.assert_allclose(float(g_pe), float(fd_pe), rtol=1e-2)
     lams, pes = jnp.array([0.83, 1.0, 3.0]), jnp.array([19.4, 300.0, 50.0])
     np.testing.assert_allclose(np.asarray(jax.vmap(f)(lams, pes)), np.asarray(f(lams, pes)),
                                rtol=0, atol=1e-13)

@@ -154,6 +154,7 @@ def test_readme_api_example_is_true():
                                rtol=1e-14)
 
 
+@pytest.mark.slow  # ~50 s on the 2-core CPU; the posterior module has its own tests
 @pytest.mark.skipif(not (ROOT / "fits" / "data").is_dir(), reason="no fits/data")
 def test_posterior(monkeypatch):
     pytest.importorskip("blackjax")
