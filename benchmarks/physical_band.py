@@ -22,19 +22,14 @@ import jax
 import numpy as np
 from _fingerprint import solver_fingerprint
 from _output import add_out_options, emit, refuse_existing_out
+from _variants import COMPARED
 
 import segjax
 from segjax import Grid
 
 jax.config.update("jax_enable_x64", True)
 
-VARIANTS = {
-    "default: quadratic stations, 96 × 48": Grid(),
-    "front stations, 96 × 48": Grid(grading="front"),
-    "front stations, 72 × 48": Grid(num_x=72, grading="front"),
-    "fitted flux, TR-BDF2, 96 × 48": Grid(flux="fitted", scheme="tr_bdf2"),
-    "front stations, moving z nodes, 96 × 48": Grid(grading="front", z_grading="interface"),
-}
+VARIANTS = COMPARED
 FD_STEP = 1e-3
 
 

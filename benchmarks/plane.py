@@ -46,6 +46,7 @@ import jax.numpy as jnp
 import numpy as np
 from _fingerprint import solver_fingerprint
 from _output import refuse_existing
+from _variants import COMPARED, FINE_MOVING
 
 import segjax
 from segjax import Grid
@@ -59,15 +60,7 @@ FD_STEP = 1e-3
 RESULTS = Path(__file__).resolve().parent / "results"
 FINGERPRINT = solver_fingerprint()
 
-VARIANTS = {
-    "default: capped flux, CN + safeguard, quadratic stations, 96 × 48": Grid(),
-    "front stations, 96 × 48": Grid(grading="front"),
-    "front stations, 72 × 48": Grid(num_x=72, grading="front"),
-    "fitted flux, TR-BDF2, 96 × 48": Grid(flux="fitted", scheme="tr_bdf2"),
-    "front stations, moving z nodes, 96 × 48": Grid(grading="front", z_grading="interface"),
-    "front stations, moving z nodes, 384 × 48": Grid(num_x=384, grading="front",
-                                                     z_grading="interface"),
-}
+VARIANTS = {**COMPARED, **FINE_MOVING}
 
 
 def plane(size):
