@@ -80,8 +80,9 @@ class Solution(NamedTuple):
     Attributes:
         x: deposit points x_n / L: the stations, shape (num_x + 1,), and for
             ``scheme="tr_bdf2"`` each step's stage point too, shape (2 num_x + 1,).
-        z: nodes z / δ, shape (num_z + 1,); with ``Grid(z_grading="interface")`` each
-            station's nodes, ``...`` × (num_x + 1, num_z + 1).
+        z: nodes z / δ, shape (num_z + 1,); with ``Grid(z_grading="interface")`` and
+            ``return_field=True`` each station's nodes, ``...`` × (num_x + 1, num_z + 1)
+            (without the field, the uniform nodes the march starts from).
         weights: quadrature weights of the deposit points (Σ = 1), ``...`` × (len(x),).
         deposit: c(x_n, −1), the concentration frozen into the bed.
         intensity: Danckwerts' I_d, shape ``...``.

@@ -77,7 +77,8 @@ their spread; 1 per step was worse at 2048 stations)."""
 class MovingColumn(Column):
     """A :class:`Column` whose nodes are those of one station of each heap: every field an
     array leaf, Δz one per interval, shapes (N_z, B) and (N_z + 1, B); ``w_faces`` holds the
-    face velocity relative to the moving face, ω_f (module docstring)."""
+    face velocity relative to the moving face, ω_f (module docstring); ``shear_intervals``
+    is None (only the fitted flux, not available on moving nodes, reads it)."""
 
 
 jax.tree_util.register_dataclass(
@@ -152,7 +153,7 @@ def step_columns(nodes_now, nodes_next, phi_now, phi_next, dx) -> ColumnPair:
         return MovingColumn(
             dz=spacing, inflow_volume=jnp.diff(w, axis=0), w_faces=relative,
             shear_faces=a * k**2 * jnp.exp(k * faces),
-            shear_intervals=a * k * jnp.diff(jnp.exp(k * nodes), axis=0) / spacing,
+            shear_intervals=None,  # the fitted flux's; moving nodes use the capped one
             w_bottom=a * jnp.expm1(-k * jnp.ones((), nodes.dtype)))  # w(−1), as in ``w``
 
     return ColumnPair(column(nodes_now, faces_now), column(nodes_next, faces_next))
