@@ -95,11 +95,12 @@ class Grid:
             differentiated the same way, the face relations eliminated as in its Newton
             iteration.
         z_grading: ``"uniform"`` (the default: N_z equal intervals, the same at every
-            station) or ``"interface"``: each heap's nodes move from station to station to
-            follow the layer, half of them placed by |∂c/∂z| of the current column
+            station) or ``"interface"``: where uniform nodes do not resolve the layer (cell
+            Péclet number above 2), each heap's nodes move from station to station to follow
+            it, up to half of them placed by |∂c/∂z| of the current column
             (``segjax._numerics.moving_nodes``; capped flux only). The nodes are not
             differentiated: ``jax.grad`` is the derivative of the march on the nodes it
-            used. ``Solution.z`` then holds each station's nodes.
+            used. With ``return_field=True``, ``Solution.z`` holds each station's nodes.
     """
 
     num_x: int = 96

@@ -21,7 +21,7 @@ from ._flow import column_geometry
 from ._grid import Grid
 from ._intensity import intensity_from_moments, quadrature_weights
 from ._limits import check_solve
-from ._numerics import Column, Physics, fitted_march, march
+from ._numerics import Column, Physics, cell_peclet, fitted_march, march
 from ._stations import PREPASS_GRID, PREPASS_SCHEME, front_stations, locate_front
 from ._validate import check_choice, check_positive, check_range, concrete
 
@@ -116,15 +116,12 @@ def _solve_flat(lam, pe, c0, *, grid: Grid, output: str):
     fitted = grid.flux == "fitted"
     marcher = fitted_march if fitted else march
     first, second, status, stacked = marcher(physics, column, phi, dx, grid, output)
-    # |a_f| ≤ |w_f| + |Λ| h_f since |1 − 2c| ≤ 1; h is largest at the feed (1 − x = 1).
-    # The fitted flux is exact for segregation at any cell Péclet number: only its central
-    # advection part, w, counts.
-    lam_speed = 0.0 if fitted else jnp.abs(physics.lam)[:, None] * column.shear_faces[None, :]
-    cell_peclet = pe.astype(dtype) * geometry.dz * jnp.max(
-        jnp.abs(column.w_faces)[None, :] + lam_speed, axis=1)
-    if status.cell_peclet is not None:  # moving nodes: measured at every station
-        cell_peclet = status.cell_peclet
-    full_status = SolveStatus(*status[:4], cell_peclet=cell_peclet,
+    # h is largest at the feed (1 − x = 1); on moving nodes the march measured every station.
+    peclet = status.cell_peclet
+    if peclet is None:
+        peclet = cell_peclet(column.batch_last(), Physics(*(a[None] for a in physics)), 1.0,
+                             segregation=not fitted)
+    full_status = SolveStatus(*status[:4], cell_peclet=peclet,
                               converged=status.newton_increment <= newton_tol)
     intensity = intensity_from_moments(first, second, physics.c0)
     if output == "intensity":

@@ -89,13 +89,14 @@ def figure7(*, quick=False, resolution=None, grid=None, constants=None) -> Figur
     d_s, d_l, L, q = (np.array(column) for column in zip(*cases, strict=True))
     lam, pe = dimensionless(d_s, d_l, q, L, constants=constants)
     solutions = _profiles(lam, pe, grid)
-    z = np.asarray(solutions[0].z)
     fig = Figure(figsize=(10, 6), layout="constrained")
     axes = fig.subplots(2, 2, sharex=True, height_ratios=(2, 1))
     for k, (d_s, d_l, L, q) in enumerate(cases):
         top, bottom = axes[0, k], axes[1, k]
-        x = np.asarray(solutions[k].x)  # each heap's own stations
-        mesh = top.pcolormesh(x, z, np.asarray(solutions[k].field).T, vmin=0.0, vmax=1.0,
+        # each heap's own stations, and nodes (per station where they move with the layer)
+        x, z = np.asarray(solutions[k].x), np.asarray(solutions[k].z)
+        x_mesh, z_mesh = np.broadcast_arrays(x[:, None], z if z.ndim == 2 else z[None, :])
+        mesh = top.pcolormesh(x_mesh, z_mesh, np.asarray(solutions[k].field), vmin=0.0, vmax=1.0,
                               cmap="coolwarm", shading="gouraud")
         top.set_title(f"$d_s$ = {_mm(d_s)}, $d_l$ = {_mm(d_l)}, $L$ = {L:.2f} m\n"
                       f"$q$ = {q:.2g} m$^2$/s: "

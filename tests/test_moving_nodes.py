@@ -77,9 +77,9 @@ def test_mass_and_bounds_on_stiff_cases(lam, pe):
     assert abs(deposited - 0.5) <= 1e-13
     field = np.asarray(solution.field)
     assert np.all(np.isfinite(field))
-    if bool(solution.status.converged):
-        assert float(solution.status.bound_violation) <= 1e-9
-        assert -1e-9 <= field.min() and field.max() <= 1 + 1e-9
+    assert bool(solution.status.converged)
+    assert float(solution.status.bound_violation) <= 1e-9
+    assert -1e-9 <= field.min() and field.max() <= 1 + 1e-9
     nodes = np.asarray(solution.z)
     assert nodes.shape == (97, 49) and np.all(np.diff(nodes, axis=-1) > 0)
 

@@ -31,7 +31,7 @@ The modules, in the order the data flows:
 
 from .column import Column, Physics
 from .fitted_march import march as fitted_march
-from .flux import face_flux
+from .flux import cell_peclet, face_flux
 from .march import MarchStatus, march
 
-__all__ = ["Column", "MarchStatus", "Physics", "face_flux", "fitted_march", "march"]
+__all__ = ["Column", "MarchStatus", "Physics", "cell_peclet", "face_flux", "fitted_march", "march"]

@@ -46,6 +46,19 @@ def face_coefficients(phi, physics: Physics, column: Column) -> FaceCoefficients
     return FaceCoefficients(lam_h=lam_h, conductance=diffusivity / column.dz)
 
 
+def cell_peclet(column: Column, physics: Physics, phi, *, segregation=True):
+    """The largest cell Péclet number Pe (|w_f| + |Λ| h_f) Δz_f of each column at 1 − x =
+    ``phi``, shape (B,), for batch-last arrays (faces (N_z, 1) or (N_z, B), physics (1, B)).
+
+    |w| + |Λ| h bounds the characteristic speed (see :func:`face_coefficients`): above 2 the
+    capped flux adds diffusion. ``segregation=False`` counts |w| only (the fitted flux, exact
+    for segregation at any cell Péclet number)."""
+    speed = jnp.abs(column.w_faces)
+    if segregation:
+        speed = speed + jnp.abs(physics.lam) * (phi * column.shear_faces)
+    return jnp.max(speed * column.dz, axis=0) / physics.inv_pe[0]
+
+
 def face_flux(v_left, v_right, phi, physics: Physics, column: Column,
               coefficients: FaceCoefficients | None = None):
     """Interior face fluxes F_f (v form) at 1 − x = ``phi`` and their derivatives.

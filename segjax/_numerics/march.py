@@ -41,6 +41,7 @@ from .._grid import Grid
 from .adjoint import SAVED_NAMES, implicit_solve
 from .batching import fold_vmap
 from .column import Column, Physics
+from .flux import cell_peclet
 from .moving_nodes import need, place_nodes, step_columns, uniform_nodes
 from .newton import newton
 from .step import StepInputs, theta_residual
@@ -219,12 +220,6 @@ def _interpolate(nodes_to, nodes_from, v):
     return jax.vmap(jnp.interp, in_axes=1, out_axes=1)(nodes_to, nodes_from, v)
 
 
-def _cell_peclet(column, physics: Physics, phi):
-    """Pe max_f (|w_f| + |Λ| h_f) Δz_f per column of a batch (the capped flux's measure)."""
-    speed = jnp.abs(column.w_faces) + jnp.abs(physics.lam) * (phi * column.shear_faces)
-    return jnp.max(speed * column.dz, axis=0) / physics.inv_pe[0]
-
-
 def _own_stations(inputs: StepInputs) -> bool:
     """Whether each column has stations of its own: φ and Δx of shape (1, B), not scalars."""
     return jnp.ndim(inputs.dx) == 2
@@ -271,7 +266,7 @@ def march(physics: Physics, column: Column, phi, dx, grid: Grid, output):
     column = column.batch_last()
     moving = grid.z_grading == "interface"
     if moving:  # how much each heap's nodes gather, from its uniform cell Péclet number
-        share = need(_cell_peclet(column, physics, 1.0))[None, :]
+        share = need(cell_peclet(column, physics, 1.0))[None, :]
 
     def forward(guess, step_inputs):
         return advance(guess, step_inputs, grid)
@@ -330,7 +325,7 @@ def march(physics: Physics, column: Column, phi, dx, grid: Grid, output):
             newton_increment=jnp.maximum(carry.status.newton_increment, increment),
             deposit_jump=jnp.maximum(carry.status.deposit_jump, jnp.abs(b_new - b_old)),
             cell_peclet=None if not moving else jnp.maximum(
-                carry.status.cell_peclet, _cell_peclet(step_column.next, physics, phi_next)),
+                carry.status.cell_peclet, cell_peclet(step_column.next, physics, phi_next)),
         )
         new_carry = _Carry(
             v=v_next,

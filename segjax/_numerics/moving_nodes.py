@@ -156,4 +156,7 @@ def step_columns(nodes_now, nodes_next, phi_now, phi_next, dx) -> ColumnPair:
             shear_intervals=None,  # the fitted flux's; moving nodes use the capped one
             w_bottom=a * jnp.expm1(-k * jnp.ones((), nodes.dtype)))  # w(−1), as in ``w``
 
-    return ColumnPair(column(nodes_now, faces_now), column(nodes_next, faces_next))
+    now = column(nodes_now, faces_now)
+    if nodes_next is nodes_now:  # at rest: one grid for both stations
+        return ColumnPair(now, now)
+    return ColumnPair(now, column(nodes_next, faces_next))
