@@ -18,3 +18,8 @@ FINE_MOVING = {
                                                      z_grading="interface"),
 }
 """Moving z nodes with 4× the stations: where the x error they leave at 96 goes."""
+
+STIFF = {
+    "stiff preset: front stations, moving z nodes, 1024 × 128": Grid.stiff(),
+}
+"""``Grid.stiff()``: the preset for strong segregation, at ≈ 200× the default's cost."""

@@ -46,7 +46,7 @@ import jax.numpy as jnp
 import numpy as np
 from _fingerprint import solver_fingerprint
 from _output import refuse_existing
-from _variants import COMPARED, FINE_MOVING
+from _variants import COMPARED, FINE_MOVING, STIFF
 
 import segjax
 from segjax import Grid
@@ -60,7 +60,7 @@ FD_STEP = 1e-3
 RESULTS = Path(__file__).resolve().parent / "results"
 FINGERPRINT = solver_fingerprint()
 
-VARIANTS = {**COMPARED, **FINE_MOVING}
+VARIANTS = {**COMPARED, **FINE_MOVING, **STIFF}
 
 
 def plane(size):

@@ -208,6 +208,27 @@ class Grid:
         return cls(num_x=8192, num_z=1024, grading="quadratic")
 
     @classmethod
+    def stiff(cls) -> Grid:
+        """Strong segregation (Λ·Pe up to 10⁶), 1024 × 128: front stations, moving z nodes.
+
+        Each heap's stations cluster around its deposit front (``grading="front"``) and its
+        z nodes follow the layer's interface (``z_grading="interface"``), so a grid of
+        ≈ 100× the default's cost reaches what uniform grids need ~10⁴× for. Measured
+        (``benchmarks/stiff_preset.py``, ``benchmarks/plane.py``): at (Λ, Pe) = (100, 1e4)
+        within 7e-4 of the converged value (I_d = 0.99930; refinement rises monotonically
+        towards it and I_d ≤ 1) in ≈ 70 ms per solve; within 6e-4 at the stiff corners of
+        Λ ≤ 10, Pe ≤ 1000; over the (Λ, Pe) plane [1e-2, 1e2] × [1, 1e3] within 1e-3 of the
+        reference at all but 4 of 1600 points (worst 1.7e-3, at Λ ≈ 2.3, Pe ≈ 600–1000,
+        where a bed layer below the interface wants more nodes), ≈ 40 ms per solve batched
+        on a 2-core CPU. ``status.resolved`` stays False wherever
+        Λ·Pe ≳ 100 (the interface is thinner than any node interval, and steps fall back to
+        backward Euler): on this grid the flag is conservative, not a measure of the error.
+        The front stations compile slowly under ``segjax.configure_cpu(codegen=True)``; the
+        command line turns that code generation off for ``--stiff``.
+        """
+        return cls(num_x=1024, num_z=128, grading="front", z_grading="interface")
+
+    @classmethod
     def for_tolerance(cls, tolerance: float) -> Grid:
         """A grid whose I_d error on smooth cases is about ``tolerance`` without extrapolation.
 

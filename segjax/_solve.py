@@ -246,9 +246,10 @@ def _warn_if_unresolved(lam, pe, c0, species, grid, value, status, tolerance):
         f"stations (limit {DEPOSIT_JUMP_LIMIT:g}), "
         f"Newton converged everywhere: {bool(np.all(concrete(status.converged) > 0))}; "
         f"estimated I_d error up to {float(estimate.ravel()[worst]):.2e} (3 × the difference "
-        f"to the half grid; tolerance {tolerance:g}). Use a finer grid, e.g. "
-        "segjax.Grid.accurate() "
-        "or segjax.Grid.for_tolerance(...).",
+        f"to the half grid; tolerance {tolerance:g}). Use a finer grid: "
+        "segjax.Grid.stiff() where Λ·Pe ≳ 100 (front stations and moving z nodes; within "
+        "~1e-3 up to Λ·Pe = 1e6), otherwise segjax.Grid.accurate() or "
+        "segjax.Grid.for_tolerance(...).",
         stacklevel=3,
     )
 

@@ -6,6 +6,7 @@ whole file), and once as a subprocess to see what a user's shell sees.
 """
 
 import csv
+import dataclasses
 import importlib.util
 import json
 import math
@@ -128,6 +129,7 @@ def test_solve_png_written_and_not_overwritten(capsys, tmp_path):
 
 
 BAD_INPUTS = [
+    (["solve", "--lam", "1", "--pe", "1", "--stiff", "--accurate"], 2, ["--stiff", "--accurate"]),
     # (arguments, exit code, words the one-line message must contain)
     (["solve", "--d-s", "abc", "--d-l", "2", "--v-r", "1", "--L", "1"], 1, ["--d-s", "abc"]),
     (["solve", "--d-s", "1in", "--d-l", "2", "--v-r", "1", "--L", "1"], 1,
@@ -178,6 +180,18 @@ def _assert_one_line_error(capsys, argv, code, words):
 def test_bad_input_one_line_and_exit_code(capsys, argv, code, words):
     out, err = _assert_one_line_error(capsys, argv, code, words)
     assert "Traceback" not in err and out == ""
+
+
+def test_stiff_option_is_the_preset_and_keeps_its_gradings():
+    """``--stiff`` gives ``Grid.stiff()``; a size option changes the size only (the front
+    stations and moving nodes stay)."""
+    from segjax._cli.common import grid_from
+    from segjax._cli.main import build_parser
+
+    base = ["solve", "--lam", "1", "--pe", "1", "--stiff"]
+    assert grid_from(build_parser().parse_args(base)) == segjax.Grid.stiff()
+    sized = grid_from(build_parser().parse_args([*base, "--num-z", "64"]))
+    assert sized == dataclasses.replace(segjax.Grid.stiff(), num_z=64)
 
 
 def test_extrapolation_warning_is_one_line(capsys):

@@ -139,3 +139,36 @@ def test_gradient_is_that_of_the_march_on_its_nodes():
 def test_moving_nodes_need_the_capped_flux():
     with pytest.raises(ValueError, match="z_grading 'interface' needs flux='capped'"):
         Grid(flux="fitted", scheme="tr_bdf2", z_grading="interface")
+
+
+def test_stiff_preset_within_1e3_at_the_extreme_corner():
+    """(Λ, Pe) = (100, 1e4): Λ·Pe = 1e6, an interface ~1e-6 thick. I_d ≤ 1 always, and
+    refining the preset's family raises I_d towards the converged value
+    (``benchmarks/stiff_preset.py``: 0.99930 → 0.99975 at 16 384 × 512), so a preset I_d at
+    or above 0.999 that a finer grid confirms from above is within 1e-3. Mass to rounding,
+    bounds to 1e-9 on the same solve. Fails if the preset is the default grid (0.982) or
+    the 96 × 48 moving-node grid (0.995)."""
+    lam, pe = 100.0, 1e4
+    preset = segjax.solve(lam, pe, grid=Grid.stiff(), warn=False)
+    value = float(preset.intensity)
+    finer = float(segjax.intensity(lam, pe, grid=Grid(num_x=2048, num_z=192, grading="front",
+                                                      z_grading="interface"), warn=False))
+    assert 0.999 <= value <= finer <= 1.0, (value, finer)
+    deposited = float(np.sum(np.asarray(preset.weights) * np.asarray(preset.deposit)))
+    assert abs(deposited - 0.5) <= 1e-13
+    assert bool(preset.status.converged)
+    assert float(preset.status.bound_violation) <= 1e-9
+    deposit = np.asarray(preset.deposit)
+    assert -1e-9 <= deposit.min() and deposit.max() <= 1 + 1e-9
+
+
+def test_stiff_preset_within_1e3_at_the_stiff_corners():
+    """Against converged I_d at the corners of Λ ≤ 10, Pe ≤ 1000 (32 768 × 4096 solves,
+    ``benchmarks/sharp_front_reference.py``): the preset within 1e-3 at each (measured
+    −6.0e-4, −4.3e-4, +1.5e-4; ``benchmarks/stiff_preset.py``), where the default is
+    2.6–6.2e-2 off."""
+    corners = {(10.0, 1000.0): 0.999590, (3.0, 1000.0): 0.993950, (1.0, 1000.0): 0.732607}
+    lam, pe = (np.array(a) for a in zip(*corners, strict=True))
+    value = np.asarray(segjax.intensity(lam, pe, grid=Grid.stiff(), warn=False))
+    error = value - np.array(list(corners.values()))
+    assert np.all(np.abs(error) <= 1e-3), error

@@ -6,6 +6,7 @@ entry point (``segjax._cli.main``) import from here; nothing here computes.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -32,7 +33,11 @@ def add_grid_options(parser):
     group = parser.add_argument_group("discretisation")
     group.add_argument("--num-x", type=integer, metavar="N", help="x steps (default: Grid())")
     group.add_argument("--num-z", type=integer, metavar="N", help="z intervals (default: Grid())")
-    group.add_argument("--accurate", action="store_true", help="use Grid.accurate()")
+    presets = group.add_mutually_exclusive_group()
+    presets.add_argument("--accurate", action="store_true", help="use Grid.accurate()")
+    presets.add_argument("--stiff", action="store_true",
+                         help="use Grid.stiff(): strong segregation (Λ·Pe up to 1e6), front "
+                              "stations and moving z nodes, ≈ 30–100× the default's cost")
     group.add_argument("--dtype", choices=("float64", "float32"), default="float64")
     group.add_argument("--no-safeguard", action="store_true",
                        help="no backward-Euler retry of ringing Crank–Nicolson steps (compiles "
@@ -43,8 +48,12 @@ def grid_from(args):
     """The ``segjax.Grid`` of the discretisation options."""
     import segjax
 
-    base = segjax.Grid.accurate() if args.accurate else segjax.Grid()
-    return segjax.Grid(
+    if getattr(args, "stiff", False):
+        base = segjax.Grid.stiff()
+    else:
+        base = segjax.Grid.accurate() if args.accurate else segjax.Grid()
+    return dataclasses.replace(
+        base,
         num_x=base.num_x if args.num_x is None else args.num_x,
         num_z=base.num_z if args.num_z is None else args.num_z,
         dtype=args.dtype,

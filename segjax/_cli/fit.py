@@ -136,7 +136,8 @@ def _posterior(args, sets, result, out_dir):
     from ..fitting._posterior_report import write_posterior_report
     from ..fitting._shipped import FIG7_CASES
 
-    explicit_grid = args.num_x is not None or args.num_z is not None or args.accurate
+    explicit_grid = (args.num_x is not None or args.num_z is not None or args.accurate
+                     or args.stiff)
     grid = result.grid if explicit_grid else fitting.POSTERIOR_GRID
     if not explicit_grid:
         # The sampler starts at the optimum on its own grid: refit there from the fit just

@@ -202,7 +202,9 @@ def main(argv=None) -> int:
     except SystemExit as exit_:  # --help and --version
         return exit_.code if isinstance(exit_.code, int) else EXIT_OK
     if os.environ.get("SEGJAX_CPU_DEFAULTS", "1") != "0" and not _backends_initialized():
-        configure_cpu()  # all cores and the faster CPU code generation (segjax._cpu)
+        # all cores and the faster CPU code generation (segjax._cpu), except for the front
+        # stations of --stiff, which that code generation compiles for minutes
+        configure_cpu(codegen=not getattr(args, "stiff", False))
     if not args.no_cache:
         enable_compilation_cache()  # a warm start from the second run on (segjax._cache)
     saved = warnings.showwarning

@@ -202,7 +202,8 @@ def _why_unresolved(status) -> str:
                        "front)")
     if not status["converged"]:
         reasons.append("Newton did not converge")
-    return "; ".join(reasons) + "; a finer grid (--accurate, --num-x, --num-z) resolves it"
+    return "; ".join(reasons) + ("; a finer grid resolves it (--stiff where Λ·Pe ≳ 100, "
+                                 "--accurate, --num-x, --num-z)")
 
 
 def _write_field_png(path, solution, result, *, overwrite=False):
