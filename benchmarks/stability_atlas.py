@@ -62,6 +62,7 @@ VARIANTS = {
     "default": Grid(),
     "interface": Grid(z_grading="interface"),
     "front_interface": Grid(grading="front", z_grading="interface"),
+    "stiff": Grid.stiff(),
 }
 """Grids the atlas can check (``--variant``); the fine grid refines the variant's sizes."""
 

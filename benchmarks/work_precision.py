@@ -13,7 +13,8 @@ For each case (Λ, Pe):
   digits the reference has (the unscaled |I₃ − I₂| where the differences are not
   monotone). The finest solve is the reference value;
 - every variant (scheme, safeguard, x grading, dtype, Newton iterations, num_x/num_z aspect)
-  on a ladder of grids: |I_d − I_ref| and max_n |c(x_n, −1) − c_ref(x_n, −1)| over the
+  on a ladder of grids: |I_d − I_ref|, max_n |c(x_n, −1) − c_ref(x_n, −1)| and the L1 distance
+  ∫ |c(x, −1) − c_ref(x, −1)| dx (trapezoidal, what a fit of the deposit feels) over the
   variant's own stations x_n (the reference deposit is interpolated there, linearly in √x,
   because the deposit departs from c0 like √x at the feed), and the wall time of one solve
   (``segjax.solve``, minimum of repeats, compiled beforehand) and of one solve amortized in
@@ -21,7 +22,8 @@ For each case (Λ, Pe):
 
 Outputs in ``benchmarks/results/``: ``work_precision[_quick].png`` (rows: cases; columns: I_d
 error and deposit error against single and batched time) and ``work_precision[_quick].md``
-(reference digits, summary with the Pareto front and the default grid's error, float32
+(reference digits, summary with the Pareto front and the errors of the default grid and of
+``Grid.stiff()``, float32
 against float64 on the same grids, every measured point). Existing files are kept unless
 ``--overwrite`` is given.
 
@@ -73,7 +75,7 @@ class Variant:
 
 
 BASE_FIELDS = dict(scheme="crank_nicolson", flux="capped", safeguard=True,
-                   grading="quadratic", dtype="float64")
+                   grading="quadratic", dtype="float64", z_grading="uniform")
 """Fields every variant sets explicitly; the others (Newton iterations unless changed,
 start-up steps) are those of ``Grid()``."""
 
@@ -89,14 +91,21 @@ VARIANTS = {v.label: v for v in (
     Variant("CN+safeguard, 2 Newton", (("newton_iterations", 2),)),
     Variant("CN+safeguard, 5 Newton", (("newton_iterations", 5),)),
     Variant("fitted flux, TR-BDF2", (("flux", "fitted"), ("scheme", "tr_bdf2"))),
+    Variant("front stations", (("grading", "front"),)),
+    Variant("front + moving z", (("grading", "front"), ("z_grading", "interface"))),
+    Variant("front + moving z, aspect 8", (("grading", "front"), ("z_grading", "interface")),
+            aspect=8),
 )}
+PRESET = Grid.stiff()
+"""A second grid summarised beside the default (its 128 rung of "front + moving z, aspect 8")."""
 
 SETTINGS = {
     # ladder: num_z per variant; reference: (num_x, num_z) of the coarsest of three levels.
     "quick": dict(
         ladder={"CN+safeguard": (24, 48), "CN, no safeguard": (24, 48), "BE": (24, 48),
                 "CN+safeguard, cosine": (24, 48), "CN+safeguard, uniform": (24, 48),
-                "CN+safeguard, float32": (24, 48), "fitted flux, TR-BDF2": (24, 48)},
+                "CN+safeguard, float32": (24, 48), "fitted flux, TR-BDF2": (24, 48),
+                "front + moving z": (24, 48)},
         reference=(512, 64), batch=32, cells_cap=32 * 96 * 48, min_time=0.05, repeats=5,
     ),
     "full": dict(
@@ -110,7 +119,10 @@ SETTINGS = {
                 "CN+safeguard, aspect 8": (24, 48, 96),
                 "CN+safeguard, 2 Newton": (48, 96),
                 "CN+safeguard, 5 Newton": (48, 96),
-                "fitted flux, TR-BDF2": (24, 48, 96, 192)},
+                "fitted flux, TR-BDF2": (24, 48, 96, 192),
+                "front stations": (24, 48, 96, 192),
+                "front + moving z": (24, 48, 96, 192),
+                "front + moving z, aspect 8": (16, 32, 64, 128)},
         reference=(2048, 256), batch=256, cells_cap=256 * 96 * 48, min_time=0.3, repeats=7,
     ),
 }
@@ -163,10 +175,13 @@ def compute_reference(base: tuple[int, int]):
         deposits = [np.asarray(s.deposit[i])[:: 2**k] for k, (_, s, _) in
                     enumerate(levels)]
         order_dep, error_dep = richardson_max(*deposits)
+        coarse_x = np.asarray(levels[0][1].x, float)
+        _, error_l1 = richardson_max(*deposits,
+                                     norm=lambda gap, x=coarse_x: trapezoid(gap, x))
         finest_grid, finest, _ = levels[-1]
         references.append(dict(
             lam=CASES[i][0], pe=CASES[i][1], levels=values, order=order, error=error,
-            order_deposit=order_dep, error_deposit=error_dep,
+            order_deposit=order_dep, error_deposit=error_dep, error_deposit_l1=error_l1,
             intensity=values[-1], x=np.asarray(finest.x, float),
             deposit=np.asarray(finest.deposit[i], float),
             fallback=[int(s.status.fallback_steps[i]) for _, s, _ in levels],
@@ -176,10 +191,17 @@ def compute_reference(base: tuple[int, int]):
     return references, seconds
 
 
-def richardson_max(coarse, middle, fine):
-    """As :func:`richardson`, for the max-norm differences of deposits on common stations."""
-    d1 = float(np.max(np.abs(coarse - middle)))
-    d2 = float(np.max(np.abs(middle - fine)))
+def trapezoid(gap, x):
+    """∫ |gap| dx by the trapezoidal rule on the stations ``x``."""
+    gap = np.abs(gap)
+    return float(np.sum(0.5 * (gap[1:] + gap[:-1]) * np.diff(x)))
+
+
+def richardson_max(coarse, middle, fine, norm=lambda gap: float(np.max(np.abs(gap)))):
+    """As :func:`richardson`, for the differences of deposits on common stations, measured in
+    ``norm`` (the max norm unless given)."""
+    d1 = norm(coarse - middle)
+    d2 = norm(middle - fine)
     if d2 < 1e-14:
         return float("nan"), max(d2, 1e-14)
     if d2 < d1:
@@ -192,6 +214,12 @@ def interpolate_reference(reference, x):
     """Reference deposit at stations ``x``, interpolated linearly in √x."""
     return np.interp(np.sqrt(np.asarray(x, float)), np.sqrt(reference["x"]),
                      reference["deposit"])
+
+
+def l1_distance(x, deposit, reference):
+    """∫ |c(x, −1) − c_ref(x, −1)| dx by the trapezoidal rule on the stations ``x`` (what a fit
+    of the deposit feels)."""
+    return trapezoid(deposit - interpolate_reference(reference, x), x)
 
 
 # -- timing ------------------------------------------------------------------------------------
@@ -249,6 +277,7 @@ def measure_grid(variant: str, grid: Grid, references, settings, is_default: boo
             intensity=intensity,
             error=abs(intensity - reference["intensity"]),
             deposit_error=float(np.max(np.abs(deposit - interpolate_reference(reference, x)))),
+            deposit_l1=l1_distance(x, deposit, reference),
             mass_error=abs(float(np.sum(weights * deposit)) - C0),
             fallback=int(status.fallback_steps), resolved=bool(status.resolved),
             bound_violation=float(status.bound_violation),
@@ -311,8 +340,8 @@ def markdown(rows, references, reference_seconds, settings, mode, elapsed):
         "−log10(estimated absolute error of the finest solve).",
         "",
         "| Λ | Pe | grids | I_d (3 levels) | fallback steps | p (I_d) | est. error I_d | digits "
-        "| p (deposit) | est. error deposit |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| p (deposit) | est. error deposit (max) | est. error deposit (L1) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for ref in references:
         digits = -np.log10(ref["error"])
@@ -321,24 +350,30 @@ def markdown(rows, references, reference_seconds, settings, mode, elapsed):
             f"{' / '.join(f'{v:.10f}' for v in ref['levels'])} | "
             f"{' / '.join(str(f) for f in ref['fallback'])} | "
             f"{ref['order']:.2f} | {fmt(ref['error'])} | {digits:.1f} | "
-            f"{ref['order_deposit']:.2f} | {fmt(ref['error_deposit'])} |"
+            f"{ref['order_deposit']:.2f} | {fmt(ref['error_deposit'])} | "
+            f"{fmt(ref['error_deposit_l1'])} |"
         )
     lines += ["", f"Reference levels took {', '.join(f'{s:.1f}' for s in reference_seconds)} s "
               "(compilation included).", ""]
 
     lines += ["## Summary", ""]
-    lines += ["The default grid (`segjax.Grid()`) against the reference:", "",
-              "| Λ | Pe | I_d | error I_d | error deposit | mass error | fallback | resolved "
-              "| ms/solve single | ms/solve batched (B) |",
-              "|---|---|---|---|---|---|---|---|---|---|"]
-    for r in rows:
-        if r["default"]:
+    for title, chosen in (("The default grid (`segjax.Grid()`)", Grid()),
+                          (f"The preset `segjax.Grid.stiff()` ({grid_name(PRESET)})", PRESET)):
+        chosen_rows = [r for r in rows if r["grid"] == chosen]
+        if not chosen_rows:
+            continue
+        lines += [f"{title} against the reference (deposit: max and L1 = ∫ |Δc| dx):", "",
+                  "| Λ | Pe | I_d | error I_d | error deposit (max) | error deposit (L1) "
+                  "| mass error | fallback | resolved | ms/solve single | ms/solve batched (B) |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|"]
+        for r in chosen_rows:
             lines.append(
                 f"| {r['lam']:g} | {r['pe']:g} | {r['intensity']:.6f} | {fmt(r['error'])} | "
-                f"{fmt(r['deposit_error'])} | {fmt(r['mass_error'])} | {r['fallback']} | "
-                f"{r['resolved']} | {1e3 * r['single']:.2f} | "
+                f"{fmt(r['deposit_error'])} | {fmt(r['deposit_l1'])} | {fmt(r['mass_error'])} "
+                f"| {r['fallback']} | {r['resolved']} | {1e3 * r['single']:.2f} | "
                 f"{1e3 * r['batched']:.3f} ({r['batch']}) |")
-    lines += ["", "Pareto front in (time of one single solve, error in I_d), per case; and the "
+        lines.append("")
+    lines += ["Pareto front in (time of one single solve, error in I_d), per case; and the "
               "cheapest point that reaches |ΔI_d| ≤ 1e-3:", "",
               "| Λ | Pe | Pareto front (variant grid: error @ ms) | cheapest with error ≤ 1e-3 |",
               "|---|---|---|---|"]
@@ -379,16 +414,18 @@ def markdown(rows, references, reference_seconds, settings, mode, elapsed):
         lines.append("")
 
     lines += ["## Every measured point", "",
-              "| Λ | Pe | variant | grid | I_d | error I_d | error deposit | mass error | "
-              "fallback | resolved | bound violation | cell Pe | ms single | ms batched (B) |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              "| Λ | Pe | variant | grid | I_d | error I_d | error deposit (max) | "
+              "error deposit (L1) | mass error | fallback | resolved | bound violation | cell Pe "
+              "| ms single | ms batched (B) |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in sorted(rows, key=lambda r: (CASES.index((r["lam"], r["pe"])), r["variant"],
                                           r["grid"].num_z)):
         lines.append(
             f"| {r['lam']:g} | {r['pe']:g} | {r['variant']}{' (default)' if r['default'] else ''}"
             f" | {grid_name(r['grid'])} | {r['intensity']:.6f} | {fmt(r['error'])} | "
-            f"{fmt(r['deposit_error'])} | {fmt(r['mass_error'])} | {r['fallback']} | "
-            f"{r['resolved']} | {fmt(r['bound_violation'], 1)} | {r['cell_peclet']:.3g} | "
+            f"{fmt(r['deposit_error'])} | {fmt(r['deposit_l1'])} | {fmt(r['mass_error'])} | "
+            f"{r['fallback']} | {r['resolved']} | {fmt(r['bound_violation'], 1)} | "
+            f"{r['cell_peclet']:.3g} | "
             f"{1e3 * r['single']:.3f} | "
             f"{1e3 * r['batched']:.4f} ({r['batch']}) |")
     lines.append("")
@@ -407,13 +444,14 @@ def plot(rows, references, path: Path):
     columns = (("error", "single", "I_d error, single solve"),
                ("error", "batched", "I_d error, batched (per solve)"),
                ("deposit_error", "single", "deposit max error, single"),
-               ("deposit_error", "batched", "deposit max error, batched"))
+               ("deposit_l1", "single", "deposit L1 error ∫|Δc|dx, single"))
     figure, axes = plt.subplots(len(CASES), 4, figsize=(19, 3.6 * len(CASES)), squeeze=False)
     for i, (case, ref) in enumerate(zip(CASES, references, strict=True)):
         case_rows = [r for r in rows if (r["lam"], r["pe"]) == case]
         for j, (error_key, time_key, title) in enumerate(columns):
             ax = axes[i, j]
-            floor = ref["error"] if error_key == "error" else ref["error_deposit"]
+            floor = {"error": ref["error"], "deposit_error": ref["error_deposit"],
+                     "deposit_l1": ref["error_deposit_l1"]}[error_key]
             for variant in variants:
                 line = sorted((r for r in case_rows if r["variant"] == variant),
                               key=lambda r: r["grid"].num_x * r["grid"].num_z)
