@@ -219,8 +219,8 @@ class Grid:
         towards it and I_d ≤ 1) in ≈ 70 ms per solve; within 6e-4 at the stiff corners of
         Λ ≤ 10, Pe ≤ 1000; over the (Λ, Pe) plane [1e-2, 1e2] × [1, 1e3] within 1e-3 of the
         reference at all but 4 of 1600 points (worst 1.7e-3, at Λ ≈ 2.3, Pe ≈ 600–1000,
-        where a bed layer below the interface wants more nodes), ≈ 40 ms per solve batched
-        on a 2-core CPU. ``status.resolved`` stays False wherever
+        where the mixed layer below the interface wants more nodes), ≈ 20–35 ms per solve
+        batched on a 2-core CPU. ``status.resolved`` stays False wherever
         Λ·Pe ≳ 100 (the interface is thinner than any node interval, and steps fall back to
         backward Euler): on this grid the flag is conservative, not a measure of the error.
         The front stations compile slowly under ``segjax.configure_cpu(codegen=True)``; the

@@ -209,6 +209,17 @@ def _warn_float32(grid):
                   "Grid(dtype='float32') to say what you get.", stacklevel=4)
 
 
+def _advice(grid):
+    """What the unresolved warning recommends for ``grid``."""
+    if grid.grading == "front" and grid.z_grading == "interface":
+        return ("On front stations with moving z nodes (as segjax.Grid.stiff()) the flag is "
+                "conservative where Λ·Pe ≳ 100 (measured within ~1e-3 up to Λ·Pe = 1e6); "
+                "larger num_x and num_z refine it.")
+    return ("Use a finer grid: segjax.Grid.stiff() where Λ·Pe ≳ 100 (front stations and moving "
+            "z nodes; within ~1e-3 up to Λ·Pe = 1e6), otherwise segjax.Grid.accurate() or "
+            "segjax.Grid.for_tolerance(...).")
+
+
 def _warn_if_unresolved(lam, pe, c0, species, grid, value, status, tolerance):
     """Warn, with a Richardson estimate, where an unresolved solve may miss ``tolerance``."""
     resolved = concrete(status.resolved)
@@ -246,10 +257,7 @@ def _warn_if_unresolved(lam, pe, c0, species, grid, value, status, tolerance):
         f"stations (limit {DEPOSIT_JUMP_LIMIT:g}), "
         f"Newton converged everywhere: {bool(np.all(concrete(status.converged) > 0))}; "
         f"estimated I_d error up to {float(estimate.ravel()[worst]):.2e} (3 × the difference "
-        f"to the half grid; tolerance {tolerance:g}). Use a finer grid: "
-        "segjax.Grid.stiff() where Λ·Pe ≳ 100 (front stations and moving z nodes; within "
-        "~1e-3 up to Λ·Pe = 1e6), otherwise segjax.Grid.accurate() or "
-        "segjax.Grid.for_tolerance(...).",
+        f"to the half grid; tolerance {tolerance:g}). {_advice(grid)}",
         stacklevel=3,
     )
 

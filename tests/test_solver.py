@@ -47,7 +47,8 @@ def test_field_bounded_and_intensity_in_unit_interval(lam, pe):
 
 
 def test_stiff_case_is_flagged_not_silent():
-    with pytest.warns(UserWarning, match="does not resolve"):
+    # ... and the advice names the preset that resolves it (Grid.accurate() does not).
+    with pytest.warns(UserWarning, match=r"does not resolve.*Grid\.stiff\(\) where"):
         segjax.intensity(30.0, 1000.0)
     _, status = segjax.intensity(30.0, 1000.0, return_status=True, warn=False)
     assert not bool(status.resolved)

@@ -139,7 +139,8 @@ def run_solve(args):
     result.update(
         c0=args.c0, intensity=float(solution.intensity),
         resolved=bool(np.asarray(solution.status.resolved)),
-        grid={"num_x": grid.num_x, "num_z": grid.num_z,
+        grid={"num_x": grid.num_x, "num_z": grid.num_z, "grading": grid.grading,
+              "z_grading": grid.z_grading,
               "dtype": str(np.asarray(solution.intensity).dtype)},  # the dtype computed in
         status={"cell_peclet": float(solution.status.cell_peclet),
                 "fallback_steps": int(solution.status.fallback_steps),
@@ -182,14 +183,15 @@ def _format_solve(r) -> str:
         row("I_d", f"{r['intensity']:.6f}", f"intensity of segregation, c0 = {r['c0']:g}: "
             f"{state} (threshold 1/e)"),
         row("grid", f"{r['grid']['num_x']} × {r['grid']['num_z']}", r["grid"]["dtype"]
-            + ("" if r["resolved"] else ", NOT resolved: " + _why_unresolved(r["status"]))),
+            + ("" if r["resolved"] else ", NOT resolved: "
+               + _why_unresolved(r["status"], r["grid"]))),
     ]
     if "png" in r:
         lines.append(f"field and deposit written to {r['png']}")
     return "\n".join(lines)
 
 
-def _why_unresolved(status) -> str:
+def _why_unresolved(status, grid) -> str:
     reasons = []
     if status["cell_peclet"] > 2:
         reasons.append(f"cell Péclet {status['cell_peclet']:.3g} > 2 (num_z too small)")
@@ -202,6 +204,11 @@ def _why_unresolved(status) -> str:
                        "front)")
     if not status["converged"]:
         reasons.append("Newton did not converge")
+    if grid["grading"] == "front" and grid["z_grading"] == "interface":
+        return "; ".join(reasons) + (
+            "; on front stations with moving z nodes (--stiff) the flag is conservative where "
+            "Λ·Pe ≳ 100: the error there was measured within ~1e-3 up to Λ·Pe = 1e6 (larger "
+            "--num-x, --num-z refine it)")
     return "; ".join(reasons) + ("; a finer grid resolves it (--stiff where Λ·Pe ≳ 100, "
                                  "--accurate, --num-x, --num-z)")
 
