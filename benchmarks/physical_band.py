@@ -22,14 +22,14 @@ import jax
 import numpy as np
 from _fingerprint import solver_fingerprint
 from _output import add_out_options, emit, refuse_existing_out
-from _variants import COMPARED
+from _variants import COMPARED, STIFF
 
 import segjax
 from segjax import Grid
 
 jax.config.update("jax_enable_x64", True)
 
-VARIANTS = COMPARED
+VARIANTS = {**COMPARED, **STIFF}
 FD_STEP = 1e-3
 
 
