@@ -62,7 +62,7 @@ class Grid:
             with a share moved to each heap's deposit front, located by a coarse pre-pass
             (``segjax._stations``; capped flux only); each heap has stations of its own,
             returned in ``Solution.x``. More accurate wherever the deposit has a front
-            (``benchmarks/physical_band.py``, ``benchmarks/plane.py``), at 1.0–1.6× the run
+            (``benchmarks/physical_band.py``, ``benchmarks/plane.py``), at 1.0–2.0× the run
             time and ≈ 1.5–2× the compile time (measured). Known problem: with the code-generation
             flags of ``segjax.configure_cpu()`` (``codegen=True``) XLA's CPU compiler takes
             minutes on it; use ``configure_cpu(codegen=False)``.
