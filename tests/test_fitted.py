@@ -139,7 +139,10 @@ def _fitted_intensity(lam, pe, grid=SMALL_FITTED):
     return segjax.intensity(lam, pe, grid=grid, warn=False)
 
 
-@pytest.mark.parametrize("scheme", ["tr_bdf2", "crank_nicolson"])
+@pytest.mark.parametrize("scheme", [
+    "tr_bdf2",
+    # the same adjoint through the θ-step; 13 s, and the suite is at its budget
+    pytest.param("crank_nicolson", marks=pytest.mark.slow)])
 def test_fitted_gradient_matches_central_differences_with_safeguard_redos(scheme):
     grid = dataclasses.replace(SMALL_FITTED, scheme=scheme)
     lam, pe = (jnp.asarray(a) for a in zip(*DERIVATIVE_CASES, strict=True))
@@ -158,6 +161,7 @@ def test_fitted_gradient_matches_central_differences_with_safeguard_redos(scheme
     assert np.all(np.asarray(d_pe) > 0)  # 1/Pe is felt at every cell Péclet number
 
 
+@pytest.mark.slow  # 21 s; the capped flux's jvp/grad/vmap agreement stays in the default run
 def test_fitted_jvp_equals_grad_and_vmap_equals_the_batched_call():
     lam, pe = (jnp.asarray(a) for a in zip(*DERIVATIVE_CASES, strict=True))
     _, forward = jax.jvp(lambda p: _fitted_intensity(lam, p), (pe,), (jnp.ones_like(pe),))
