@@ -212,7 +212,7 @@ class Grid:
         """Strong segregation (Λ·Pe up to 10⁶), 1024 × 128: front stations, moving z nodes.
 
         Each heap's stations cluster around its deposit front (``grading="front"``) and its
-        z nodes follow the layer's interface (``z_grading="interface"``). At 30–100× the
+        z nodes follow the layer's interface (``z_grading="interface"``). At 35–140× the
         default's cost it is within 1e-3 where the default is 2–6e-2 off and
         :meth:`accurate` (≈ 40×) up to 5.6e-3. Measured
         (``benchmarks/stiff_preset.py``, ``benchmarks/plane.py``): at (Λ, Pe) = (100, 1e4)

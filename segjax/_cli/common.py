@@ -37,7 +37,7 @@ def add_grid_options(parser):
     presets.add_argument("--accurate", action="store_true", help="use Grid.accurate()")
     presets.add_argument("--stiff", action="store_true",
                          help="use Grid.stiff(): strong segregation (Λ·Pe up to 1e6), front "
-                              "stations and moving z nodes, ≈ 30–100× the default's cost")
+                              "stations and moving z nodes, ≈ 35–140× the default's cost")
     group.add_argument("--dtype", choices=("float64", "float32"), default="float64")
     group.add_argument("--no-safeguard", action="store_true",
                        help="no backward-Euler retry of ringing Crank–Nicolson steps (compiles "
