@@ -19,6 +19,8 @@ import numpy as np
 
 from ._controls import groups
 from ._phase import PhaseMap, solve_points
+from ._refine import rung_setup
+from ._solve import SolveStatus
 from ._validate import check_positive_int, check_range
 
 
@@ -44,6 +46,25 @@ class Contour(NamedTuple):
     converged: np.ndarray
 
 
+def _solve_on_levels(m: PhaseMap, lam, pe, levels):
+    """I_d and status at the points, each solved on the grid of its ``levels`` entry: 0 the
+    map's grid, k the k-th grid of a refined map's ladder."""
+    if not m.grids:
+        return solve_points(m.setup, lam, pe)
+    value = np.empty(lam.shape)
+    fields = None
+    for k in np.unique(levels):
+        where = levels == k
+        setup = m.setup if k == 0 else rung_setup(m.setup, m.grids[k - 1], int(k))
+        part, status = solve_points(setup, lam[where], pe[where])
+        if fields is None:
+            fields = [np.empty(lam.shape, np.asarray(a).dtype) for a in status]
+        value[where] = part
+        for field, new in zip(fields, status, strict=True):
+            field[where] = new
+    return value, SolveStatus(*fields)
+
+
 def intensity_contour(phase_map: PhaseMap, level, *, along="x", tolerance=1e-5,
                       max_iterations=60):
     """The curve I_d = ``level`` in the plane of ``phase_map``, refined by root finds.
@@ -51,7 +72,8 @@ def intensity_contour(phase_map: PhaseMap, level, *, along="x", tolerance=1e-5,
     For each line of the map at fixed y (``along="x"``) or fixed x (``along="y"``), every
     sign change of I_d − level between neighbouring samples is closed by a bracketed root
     find on the solver (same grid, constants and fixed parameters as the map). Several
-    levels are refined together, in one batch.
+    levels are refined together, in one batch. On a refined map (``refine=True``) each root
+    find runs on the finest grid that either end of its bracket needed.
 
     Args:
         phase_map: a map from :func:`phase_map`; its sampling must bracket the crossings.
@@ -88,6 +110,11 @@ def intensity_contour(phase_map: PhaseMap, level, *, along="x", tolerance=1e-5,
         line, i = np.nonzero(change)
         brackets.append((np.full(line.size, k), line, i, residual[line, i], residual[line, i + 1]))
     which, line, i, fa, fb = (np.concatenate(parts) for parts in zip(*brackets, strict=True))
+    if m.grids:  # the finest grid that either end of each bracket needed
+        grid_level = m.level if along == "x" else m.level.T
+        rung = np.maximum(grid_level[line, i], grid_level[line, i + 1])
+    else:
+        rung = np.zeros(line.size, int)
     target = levels[which]
     a, b, other = coordinate[i], coordinate[i + 1], lines[line]
     root, value = np.full(a.size, np.nan), np.full(a.size, np.nan)
@@ -104,7 +131,7 @@ def intensity_contour(phase_map: PhaseMap, level, *, along="x", tolerance=1e-5,
         s = np.where(active, np.where(inside, s, 0.5 * (a + b)), b)
         point = np.exp(s) if logarithmic else s
         lam, pe = groups(m.setup, {moving: point, fixed: other})
-        intensity, status = solve_points(m.setup, lam, pe)
+        intensity, status = _solve_on_levels(m, lam, pe, rung)
         f = intensity - target
         root = np.where(active, point, root)
         value = np.where(active, intensity, value)

@@ -43,8 +43,10 @@ from ._controls import MapAxes, Setup, axis_values, groups, make_setup
 from ._grid import Grid
 from ._kinematics import DEFAULT_HEAP_ANGLE_DEG
 from ._limits import check_map
+from ._refine import check_ladder, default_ladder, refine_points
 from ._solve import SolveStatus
 from ._solve import intensity as solve_intensity
+from ._validate import check_range
 
 DEFAULT_CHUNK_SIZE = 1024
 """Points solved per compiled call (rounded up to a multiple of the number of devices). On the
@@ -154,6 +156,14 @@ class PhaseMap(MapAxes):
         lam, pe: (Λ, Pe) at each point.
         status: :class:`segjax.SolveStatus` of each point (NumPy arrays).
         setup: the fixed parameters, constants and grid, to evaluate further points.
+        error: with ``refine=True``, the estimated I_d error of each point that left the
+            map's grid (``segjax._refine``: 3 |I_k − I_{k−1}| between neighbouring grids of
+            the ladder); NaN where the map's grid resolved the point. None without
+            refinement.
+        level: with ``refine=True``, which grid gave each value: 0 the map's grid, k the
+            k-th grid of ``grids``. None without refinement.
+        tolerance: the tolerance of the refinement (None without).
+        grids: the refinement ladder (empty without).
     """
 
     x_name: str
@@ -165,11 +175,21 @@ class PhaseMap(MapAxes):
     pe: np.ndarray
     status: SolveStatus
     setup: Setup = dataclasses.field(repr=False)
+    error: np.ndarray | None = None
+    level: np.ndarray | None = None
+    tolerance: float | None = None
+    grids: tuple = ()
 
     @property
     def resolved(self) -> np.ndarray:
-        """``SolveStatus.resolved``: Newton converged, no safeguard fallback, cell Péclet ≤ 2."""
-        return np.asarray(self.status.resolved)
+        """``SolveStatus.resolved`` of the grid that gave each value (Newton converged, no
+        safeguard fallback, cell Péclet ≤ 2, no deposit jump); with refinement, also True
+        where the estimated error is within the tolerance."""
+        resolved = np.asarray(self.status.resolved, bool)
+        if self.error is None:
+            return resolved
+        with np.errstate(invalid="ignore"):
+            return resolved | (self.error <= self.tolerance)
 
     @property
     def valid(self) -> np.ndarray:
@@ -181,7 +201,8 @@ def phase_map(x_name: str, x_values, y_name: str, y_values, *, d_s=None, d_l=Non
               R=None, v_r=None, q=None, m_dot=None, L=None, rho=None, f=None, T=None, W=None,
               alpha_deg=DEFAULT_HEAP_ANGLE_DEG, constants: ScalingConstants | None = None,
               g=GRAVITY, c0=0.5, grid: Grid | None = None, chunk_size=DEFAULT_CHUNK_SIZE,
-              devices=None, progress=True) -> PhaseMap:
+              devices=None, progress=True, refine=False, tolerance=1e-3,
+              ladder=None) -> PhaseMap:
     """Danckwerts' I_d over the grid ``x_values × y_values`` of two parameters.
 
     Each point goes control parameters → q = v_r L cos α (or q = ṁ L cos α / (ρ f T W)) →
@@ -204,9 +225,18 @@ def phase_map(x_name: str, x_values, y_name: str, y_values, *, d_s=None, d_l=Non
         chunk_size: points per compiled call; memory holds one chunk.
         devices: JAX devices to shard over (default: all, ``jax.devices()``).
         progress: show a progress bar when the map takes more than one chunk.
+        refine: re-solve the points that ``grid`` does not resolve on a ladder of finer
+            grids until their estimated I_d error is within ``tolerance``
+            (``segjax._refine``; by default ``Grid.stiff()`` and it doubled twice). Costs
+            ≈ 25 ms per refined point on a 2-core CPU, more where the ladder climbs; the
+            front stations of ``Grid.stiff()`` compile for minutes under
+            ``segjax.configure_cpu(codegen=True)`` (use ``codegen=False``).
+        tolerance: the I_d error that refinement aims for (default 1e-3).
+        ladder: the refinement's grids, each the previous one with num_x and num_z doubled.
 
     Returns:
-        :class:`PhaseMap`; its ``status``/``resolved`` say where the grid is insufficient.
+        :class:`PhaseMap`; its ``status``/``resolved`` say where the grid is insufficient
+        (with ``refine``, where no grid of the ladder reached the tolerance).
 
     Example:
         I_d of 1 mm / 2 mm beads over five rise velocities and two layer lengths (rows: y,
@@ -233,11 +263,24 @@ def phase_map(x_name: str, x_values, y_name: str, y_values, *, d_s=None, d_l=Non
     check_map(x.size * y.size, setup.chunk_size, setup.grid.num_x, setup.grid.num_z)
     xx, yy = np.meshgrid(x, y)
     lam, pe = groups(setup, {x_name: xx, y_name: yy})
+    if not isinstance(refine, bool):
+        raise ValueError(f"refine must be True or False; got {refine!r}")
+    if refine:
+        check_range("tolerance", tolerance, low=0.0, high=1.0)
+        ladder = check_ladder(default_ladder() if ladder is None else ladder)
     intensity, status = solve_points(setup, lam, pe, progress=progress,
                                      description=f"I_d({x_name}, {y_name})")
     shape = xx.shape
+    extra = {}
+    if refine:
+        refined = refine_points(setup, lam.ravel(), pe.ravel(), intensity, status,
+                                tolerance=tolerance, ladder=ladder, solve=solve_points,
+                                progress=progress)
+        intensity, status = refined.intensity, refined.status
+        extra = dict(error=refined.error.reshape(shape), level=refined.level.reshape(shape),
+                     tolerance=refined.tolerance, grids=refined.grids)
     return PhaseMap(
         x_name=x_name, y_name=y_name, x=x, y=y,
         intensity=intensity.reshape(shape), lam=lam, pe=pe,
-        status=SolveStatus(*(np.reshape(a, shape) for a in status)), setup=setup,
+        status=SolveStatus(*(np.reshape(a, shape) for a in status)), setup=setup, **extra,
     )

@@ -259,13 +259,22 @@ def figure11(*, d_s=1e-3, L=1.0, level=0.2, quick=False, resolution=None, grid=N
 
 
 def figure_lambda_pe(*, lam_range=(1e-2, 1e2), pe_range=(1.0, 1e3), quick=False,
-                     resolution=None, grid=None, progress=False) -> Figure:
+                     resolution=None, grid=None, progress=False, refine=None,
+                     tolerance=1e-3) -> Figure:
     """I_d over (Λ, Pe), with the contour I_d = 1/e, the unresolved region hatched, and the
-    band Λ·Pe = 2–30 where glass beads with 1 < R < 3 lie (``docs/model.md``)."""
+    band Λ·Pe = 2–30 where glass beads with 1 < R < 3 lie (``docs/model.md``).
+
+    With ``refine`` (default: unless ``quick``) the points that ``grid`` does not resolve are
+    re-solved on ``Grid.stiff()`` and its refinements until their estimated I_d error is within
+    ``tolerance`` (``segjax.phase_map(..., refine=True)``); only points that reach it on no
+    grid are hatched. The refinement costs ≈ 1–2 min on a 2-core CPU at the full resolution,
+    and its front stations want ``segjax.configure_cpu(codegen=False)``."""
     grid, samples, chunk = _settings(quick, resolution, grid, 60, 12)
+    refine = not quick if refine is None else refine
     lam = np.geomspace(*lam_range, samples)
     pe = np.geomspace(*pe_range, samples)
-    m = phase_map("lam", lam, "pe", pe, grid=grid, chunk_size=chunk, progress=progress)
+    m = phase_map("lam", lam, "pe", pe, grid=grid, chunk_size=chunk, progress=progress,
+                  refine=refine, tolerance=tolerance)
     fig = Figure(figsize=(6.5, 5), layout="constrained")
     ax = fig.subplots()
     mesh = ax.pcolormesh(lam, pe, m.intensity, vmin=0.0, vmax=1.0, cmap="viridis",
@@ -287,7 +296,13 @@ def figure_lambda_pe(*, lam_range=(1e-2, 1e2), pe_range=(1.0, 1e3), quick=False,
     ax.set_ylim(*pe_range)
     ax.set_xlabel(axis_label("lam"))
     ax.set_ylabel(axis_label("pe"))
-    ax.set_title("hatched: grid not resolved", fontsize="medium")
+    if refine:
+        title = (f"refined to {tolerance:g} where {grid.num_x} × {grid.num_z} is not resolved "
+                 f"({int(np.sum(m.level > 0))} of {m.level.size} points)"
+                 + ("; hatched: tolerance not reached" if not m.resolved.all() else ""))
+    else:
+        title = "hatched: grid not resolved"
+    ax.set_title(title, fontsize="medium")
     ax.legend(loc="lower left", fontsize="small")
     _regions(ax, (0.15, 0.3), (0.8, 0.85))
     return fig

@@ -130,6 +130,10 @@ def test_solve_png_written_and_not_overwritten(capsys, tmp_path):
 
 BAD_INPUTS = [
     (["solve", "--lam", "1", "--pe", "1", "--stiff", "--accurate"], 2, ["--stiff", "--accurate"]),
+    (["phase", "--x", "lam:0.1:1:3", "--y", "pe:10:100:3", "--tolerance", "1e-4"], 2,
+     ["--tolerance", "--refine"]),
+    (["phase", "--x", "lam:0.1:1:3", "--y", "pe:10:100:3", "--refine", "--tolerance", "2"], 1,
+     ["tolerance", "2"]),
     # (arguments, exit code, words the one-line message must contain)
     (["solve", "--d-s", "abc", "--d-l", "2", "--v-r", "1", "--L", "1"], 1, ["--d-s", "abc"]),
     (["solve", "--d-s", "1in", "--d-l", "2", "--v-r", "1", "--L", "1"], 1,
@@ -359,6 +363,24 @@ def test_phase_map_csv_equals_the_solver(capsys, tmp_path):
     code, _, err = run(capsys, "phase", "--x", "v_r:0.5:20:4", "--y", "L:0.3:1:3",
                        "--d-s", 1, "--d-l", 2, *GRID, "--csv", csv_path)
     assert code == 1 and "exists" in err
+
+
+@pytest.mark.slow
+def test_phase_refine_reports_each_points_grid_and_estimate(capsys, tmp_path):
+    """``--refine`` at Pe ≈ 1000, where the default grid resolves no point: every point is
+    refined, accepted with an estimate within the tolerance, and the summary says so."""
+    csv_path = tmp_path / "map.csv"
+    code, out, err = run(capsys, "phase", "--x", "lam:1:10:3", "--y", "pe:900:1000:2",
+                         "--refine", "--csv", csv_path, "--no-progress")
+    assert code == 0, err
+    header, *lines = csv_path.read_text().splitlines()
+    assert header.endswith(",resolved,grid,error_estimate")
+    rows = list(csv.reader(lines))
+    assert len(rows) == 6
+    for row in rows:
+        assert row[6] != "96x48" and row[5] == "True"
+        assert float(row[7]) <= 1e-3
+    assert "refined: 6 point(s)" in out and "0 point(s) did not reach" in out
 
 
 @needs_phase

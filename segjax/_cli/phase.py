@@ -130,6 +130,13 @@ def add_phase_parser(commands):
     phase.add_argument("--along", choices=("x", "y"), help="axis the root finds move along (x)")
     add_constants_option(phase)
     add_grid_options(phase)
+    phase.add_argument("--refine", action="store_true",
+                       help="re-solve the points that the grid does not resolve on "
+                            "Grid.stiff() and its refinements (2048 x 256, 4096 x 512) until "
+                            "the estimated I_d error is within --tolerance; about 25 ms per "
+                            "refined point on a 2-core CPU, plus about 30 s of compilation")
+    phase.add_argument("--tolerance", type=number,
+                       help="the I_d error that --refine aims for (default 1e-3)")
     phase.add_argument("--png", metavar="FILE", help="write the map (and contours) as PNG")
     phase.add_argument("--csv", metavar="FILE", help="write the map, or the contour points, "
                                                      "as CSV (SI units)")
@@ -337,11 +344,15 @@ def run_phase(args):
     check_free(written, args.overwrite)
     (x_name, x_axis), (y_name, y_axis) = settings["axes"]
     grid = grid_from(args)
+    if args.tolerance is not None and not args.refine:
+        raise UsageError("--tolerance is the target of --refine; give --refine too")
     check_map(x_axis[2] * y_axis[2], _phase.DEFAULT_CHUNK_SIZE, grid.num_x, grid.num_z)
     x, y = _axis_values(*x_axis), _axis_values(*y_axis)
     constants = constants_from(settings["constants"])
     result = _phase.phase_map(x_name, x, y_name, y, **settings["fixed"], constants=constants,
-                              c0=settings["c0"], grid=grid, progress=not args.no_progress)
+                              c0=settings["c0"], grid=grid, progress=not args.no_progress,
+                              refine=args.refine,
+                              tolerance=1e-3 if args.tolerance is None else args.tolerance)
     contours = [_contour.intensity_contour(result, level, along=settings["along"])
                 for level in settings["levels"]]
     print(_summary(result, contours))
@@ -374,6 +385,16 @@ def _summary(result, contours) -> str:
         f"{np.nanmax(result.intensity):.4f}; resolved at {int(resolved.sum())} of "
         f"{resolved.size} points",
     ]
+    if result.level is not None:
+        refined = result.level > 0
+        worst = np.nanmax(result.error) if refined.any() else float("nan")
+        ladder = " → ".join(f"{g.num_x} × {g.num_z}" for g in result.grids)
+        counts = ", ".join(str(int(np.sum(result.level >= k)))
+                           for k in range(1, len(result.grids) + 1))
+        lines.append(
+            f"refined: {int(refined.sum())} point(s) re-solved on {ladder} ({counts} per "
+            f"grid) to an estimated I_d error ≤ {result.tolerance:g}; largest estimate "
+            f"{worst:.1e}; {int(np.sum(~resolved))} point(s) did not reach the tolerance")
     for contour in contours:
         cx, _ = _display(contour.x_name, contour.x)
         cy, _ = _display(contour.y_name, contour.y)
@@ -396,13 +417,24 @@ def _write_csv(path: Path, result, contours):
                      for a, b, v, r, k in zip(c.x, c.y, c.intensity, c.resolved, c.converged,
                                               strict=True)]
     else:
-        rows = [f"{result.x_name},{result.y_name},lam,pe,intensity,resolved"]
+        refined = result.level is not None
+        rows = [f"{result.x_name},{result.y_name},lam,pe,intensity,resolved"
+                + (",grid,error_estimate" if refined else "")]
         for j, b in enumerate(result.y):
             rows += [f"{number(a)},{number(b)},{number(result.lam[j, i])},"
                      f"{number(result.pe[j, i])},{number(result.intensity[j, i])},"
                      f"{bool(result.resolved[j, i])}"
+                     + (f",{_grid_name(result, j, i)},{number(result.error[j, i])}"
+                        if refined else "")
                      for i, a in enumerate(result.x)]
     path.write_text("\n".join(rows) + "\n", encoding="utf-8")
+
+
+def _grid_name(result, j, i) -> str:
+    """'NX x NZ' of the grid that gave the map's value at (j, i)."""
+    level = int(result.level[j, i])
+    grid = result.setup.grid if level == 0 else result.grids[level - 1]
+    return f"{grid.num_x}x{grid.num_z}"
 
 
 def _write_png(path: Path, result, contours):

@@ -1,0 +1,189 @@
+"""Per-point refinement to a tolerance: a ladder of grids, each with an error estimate.
+
+A map over a wide range of (Λ, Pe) mixes heaps that the default grid resolves with heaps whose
+interface or deposit front it does not (``SolveStatus.resolved`` False). Solving the whole map
+on a fine grid would pay the fine grid's cost at every point; this module pays it only where
+it is needed:
+
+1. every point is solved on the map's grid; where its status says ``resolved`` (measured:
+   no point of the 40 × 40 (Λ, Pe) plane, the physical band or the stability atlas resolved
+   yet off by more than 1e-3) the value is kept;
+2. the other points go up a ladder of grids G_1, G_2, …, each the previous one with num_x and
+   num_z doubled (by default front stations with moving z nodes: ``Grid.stiff()`` halved,
+   512 × 64, then ``Grid.stiff()`` itself, 2048 × 256 and 4096 × 512). On rung k the error
+   of I_k is estimated from the rungs below it (for G_1, its half and quarter grids), in the
+   manner of Roache's grid convergence index::
+
+       e_k = 1.25 |I_k − I_{k−1}|   where I_k − I_{k−1} and I_{k−1} − I_{k−2} have one sign
+                                    and |I_{k−1} − I_{k−2}| ≥ 2 |I_k − I_{k−1}|
+       e_k = 3 |I_k − I_{k−1}|      otherwise
+
+   |I_k − I_{k−1}| is the error of I_k for a first-order scheme (the steps at sharp fronts
+   fall back to backward Euler), and less for a higher order; three grids that converge
+   monotonically at least at first order earn the small safety factor, two grids alone (or
+   three that do not) the large one. A point leaves the ladder where its status on G_k says
+   ``resolved`` or where e_k ≤ tolerance;
+3. points that leave no rung keep the finest value, with their estimate, and count as not
+   resolved.
+
+Measured on the 40 × 40 plane Λ ∈ [1e-2, 1e2] × Pe ∈ [1, 1e3] against its 8192 × 1024
+reference (``benchmarks/refinement.py``, ``benchmarks/results/refinement_40.md``): at
+tolerance 1e-3 no accepted point is off by more than 1e-3 (plus the reference's own
+uncertainty). The rule is validated at that tolerance only: asked for 3e-4, the same data
+showed 6 accepted points beyond it (the coarse rungs are not yet in the asymptotic range
+there), so below 1e-3 the estimate is a guide, not a bound.
+
+Everything here runs on the host between compiled chunk solves (``segjax._phase.solve_points``),
+so it refines concrete values; it is not differentiable (for gradients, solve on one fixed
+grid). Each rung compiles once per chunk size, whatever the number of points it refines.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ._grid import Grid
+from ._solve import SolveStatus, _has_half_grid
+
+TWO_GRID_FACTOR = 3.0
+"""Safety factor on |I_k − I_{k−1}| where two grids are all the evidence (see the module
+docstring)."""
+
+THREE_GRID_FACTOR = 1.25
+"""Safety factor on |I_k − I_{k−1}| where three grids show monotone convergence of at least
+first order (see the module docstring)."""
+
+
+def error_estimate(finer, lower, lowest=None):
+    """The estimate e_k of the error of ``finer`` = I_k from the rungs below (NumPy arrays).
+
+    e_k = 1.25 |I_k − I_{k−1}| where I_k − I_{k−1} and I_{k−1} − I_{k−2} have the same sign
+    and |I_{k−1} − I_{k−2}| ≥ 2 |I_k − I_{k−1}| (monotone, at least first order); otherwise,
+    or without ``lowest`` = I_{k−2}, e_k = 3 |I_k − I_{k−1}|.
+    """
+    step = finer - lower
+    estimate = TWO_GRID_FACTOR * np.abs(step)
+    if lowest is None:
+        return estimate
+    before = lower - lowest
+    monotone = (step * before > 0) & (np.abs(before) >= 2.0 * np.abs(step))
+    return np.where(monotone | (step == 0), THREE_GRID_FACTOR * np.abs(step), estimate)
+
+
+def default_ladder() -> tuple[Grid, ...]:
+    """``Grid.stiff()`` halved (512 × 64), the preset itself (1024 × 128), and it with num_x
+    and num_z doubled (2048 × 256) and quadrupled (4096 × 512)."""
+    stiff = Grid.stiff()
+    return tuple(dataclasses.replace(stiff, num_x=stiff.num_x * 2**k // 2,
+                                     num_z=stiff.num_z * 2**k // 2) for k in range(4))
+
+
+def check_ladder(ladder) -> tuple[Grid, ...]:
+    """The ladder as a tuple of grids, each the previous one doubled (ValueError otherwise)."""
+    ladder = tuple(ladder)
+    if not ladder or not all(isinstance(grid, Grid) for grid in ladder):
+        raise ValueError(f"ladder must be a non-empty sequence of segjax.Grid; got {ladder!r}")
+    ladder[0].coarsened()  # raises where the first rung has no half grid for its estimate
+    for lower, upper in zip(ladder[:-1], ladder[1:], strict=True):
+        if upper.coarsened() != lower:
+            raise ValueError(
+                "each grid of the ladder must be the previous one with num_x and num_z doubled "
+                f"(the estimate compares neighbouring rungs); got {lower.num_x} × {lower.num_z} "
+                f"then {upper.num_x} × {upper.num_z}")
+    return ladder
+
+
+def rung_setup(setup, grid: Grid, k: int):
+    """``setup`` for rung ``k`` (1, 2, …) on ``grid``: rung k costs ~4^(k−1) times the first
+    per point, so its chunks are smaller, and the padding of a last chunk (repeated points)
+    stays cheap."""
+    chunk = max(16 * len(setup.devices), setup.chunk_size // (2 * 4 ** (k - 1)))
+    return dataclasses.replace(setup, grid=grid, chunk_size=chunk)
+
+
+@dataclasses.dataclass(frozen=True)
+class Refinement:
+    """The result of :func:`refine_points` (flat NumPy arrays, one entry per point).
+
+    Attributes:
+        intensity: I_d from the finest grid that solved the point.
+        status: the :class:`segjax.SolveStatus` of that solve.
+        error: the estimate e_k of that solve's I_d error (:func:`error_estimate`); NaN
+            where the map's own grid resolved the point (its status accepted it: no
+            estimate made).
+        level: 0 where the map's grid gave the value, k for the k-th grid of ``grids``.
+        tolerance: the tolerance the points were refined to.
+        grids: the ladder.
+    """
+
+    intensity: np.ndarray
+    status: SolveStatus
+    error: np.ndarray
+    level: np.ndarray
+    tolerance: float
+    grids: tuple
+
+    @property
+    def accepted(self) -> np.ndarray:
+        """True where the grid that gave the value resolved it, or its estimate is within
+        the tolerance."""
+        status = np.asarray(self.status.resolved, bool)
+        with np.errstate(invalid="ignore"):
+            return (status | (self.error <= self.tolerance)) & np.isfinite(self.intensity)
+
+
+def refine_points(setup, lam, pe, intensity, status, *, tolerance, ladder, solve,
+                  progress=False) -> Refinement:
+    """Refine the unresolved points of a solve up ``ladder`` until each is within
+    ``tolerance`` (see the module docstring).
+
+    Args:
+        setup: the map's :class:`segjax._controls.Setup` (its c0, chunk size and devices
+            are used; its grid gave ``intensity``).
+        lam, pe: flat arrays of the points.
+        intensity, status: their I_d and status on ``setup.grid``.
+        tolerance: the I_d error to reach, in (0, 1).
+        ladder: grids, each the previous one doubled (:func:`check_ladder`).
+        solve: ``solve(setup, lam, pe, progress=..., description=...) -> (I_d, status)``,
+            the chunked solve of ``segjax._phase``.
+        progress: show a progress bar per rung.
+    """
+    ladder = check_ladder(ladder)
+    lam, pe = np.ravel(lam), np.ravel(pe)
+    value = np.array(intensity, dtype=float).ravel()
+    fields = [np.array(a).ravel() for a in status]
+    error = np.full(value.shape, np.nan)
+    level = np.zeros(value.shape, int)
+    pending = ~np.asarray(status.resolved, bool).ravel()
+    below = None  # (I_{k−1}, I_{k−2} or None) at the points still pending
+    for k, grid in enumerate(ladder, start=1):
+        where = np.nonzero(pending)[0]
+        if where.size == 0:
+            break
+        rung = rung_setup(setup, grid, k)
+        name = f"refining {where.size} point(s) on {grid.num_x} × {grid.num_z}"
+        if below is None:  # the first rung's half and, where it exists, quarter grid
+            half = dataclasses.replace(rung, grid=grid.coarsened())
+            lower, _ = solve(half, lam[where], pe[where], progress=progress,
+                             description=name + " (half grid)")
+            lowest = None
+            if _has_half_grid(half.grid):
+                quarter = dataclasses.replace(rung, grid=half.grid.coarsened())
+                lowest, _ = solve(quarter, lam[where], pe[where], progress=progress,
+                                  description=name + " (quarter grid)")
+            below = (lower, lowest)
+        finer, finer_status = solve(rung, lam[where], pe[where], progress=progress,
+                                    description=name)
+        estimate = error_estimate(finer, *below)
+        value[where], error[where], level[where] = finer, estimate, k
+        for field, new in zip(fields, finer_status, strict=True):
+            field[where] = np.asarray(new)
+        with np.errstate(invalid="ignore"):
+            done = (np.asarray(finer_status.resolved, bool) | (estimate <= tolerance)) \
+                & np.isfinite(finer)
+        pending[where[done]] = False
+        below = (finer[~done], below[0][~done])
+    return Refinement(intensity=value, status=SolveStatus(*fields), error=error, level=level,
+                      tolerance=float(tolerance), grids=ladder)

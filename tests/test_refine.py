@@ -1,0 +1,161 @@
+"""Phase maps refined to a tolerance (``phase_map(..., refine=True)``, ``segjax._refine``).
+
+The refinement keeps every point that the map's grid resolves, re-solves the others on a
+ladder of grids, each the previous one doubled, and accepts a point where its status on a rung
+says resolved or the estimate from the rungs below (1.25 or 3 × |I_k − I_{k−1}|) is within
+the tolerance. Checked here: the
+values and estimates are exactly those of direct solves on the rungs, the acceptance rule,
+that the refined values approach converged I_d at unresolved points, that a second map
+compiles nothing, and the errors for a bad ladder or tolerance.
+"""
+
+import numpy as np
+import pytest
+
+import segjax
+import segjax._solve
+from segjax import Grid
+from segjax._phase import phase_map
+from segjax._refine import default_ladder, error_estimate
+
+BASE = Grid(num_x=48, num_z=24)
+LADDER = (Grid(num_x=96, num_z=48), Grid(num_x=192, num_z=96))
+LAM = np.array([0.1, 1.0, 3.0])
+PE = np.array([10.0, 300.0])
+MAP = dict(grid=BASE, chunk_size=16, progress=False)
+# Converged I_d (refinement with Richardson extrapolation; benchmarks/plane.py references and
+# 32 768 × 4096 solves of benchmarks/sharp_front_reference.py).
+CONVERGED = {(1.0, 300.0): 0.725080, (1.0, 1000.0): 0.732607, (3.0, 1000.0): 0.993950,
+             (10.0, 1000.0): 0.999590}
+
+
+@pytest.fixture(scope="module")
+def maps():
+    plain = phase_map("lam", LAM, "pe", PE, **MAP)
+    refined = phase_map("lam", LAM, "pe", PE, refine=True, tolerance=1e-3, ladder=LADDER, **MAP)
+    return plain, refined
+
+
+def _direct(grid, lam, pe):
+    value, status = segjax.intensity(lam, pe, grid=grid, warn=False, return_status=True)
+    return np.asarray(value), np.asarray(status.resolved)
+
+
+def test_resolved_points_keep_the_map_grid_and_the_others_climb_the_ladder(maps):
+    plain, refined = maps
+    kept = plain.resolved
+    assert kept.any() and (~kept).any()  # the case mixes both
+    np.testing.assert_array_equal(refined.level[kept], 0)
+    np.testing.assert_array_equal(refined.intensity[kept], plain.intensity[kept])
+    assert np.all(np.isnan(refined.error[kept]))
+    assert np.all(refined.level[~kept] >= 1)
+
+
+def test_refined_values_and_estimates_are_those_of_the_rungs(maps):
+    """Each refined value is the direct solve on its rung, and its estimate is that of
+    ``error_estimate`` from the two rungs below (for the first rung: its half and quarter
+    grids)."""
+    plain, refined = maps
+    lam, pe = refined.lam[~plain.resolved], refined.pe[~plain.resolved]
+    level = refined.level[~plain.resolved]
+    half = LADDER[0].coarsened()
+    rungs = [_direct(g, lam, pe) for g in (half.coarsened(), half, *LADDER)]
+    value = np.choose(level + 1, [r[0] for r in rungs])
+    below = np.choose(level, [r[0] for r in rungs])
+    lowest = np.choose(level - 1, [r[0] for r in rungs])
+    np.testing.assert_allclose(refined.intensity[~plain.resolved], value, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(refined.error[~plain.resolved],
+                               error_estimate(value, below, lowest), rtol=1e-9, atol=1e-13)
+    # a point climbs to the second rung exactly where the first did not accept it
+    first = error_estimate(rungs[2][0], rungs[1][0], rungs[0][0])
+    np.testing.assert_array_equal(level == 2, ~(rungs[2][1] | (first <= 1e-3)))
+
+
+def test_the_estimate_rule():
+    """1.25 |ΔI| after monotone convergence of at least first order, 3 |ΔI| otherwise."""
+    finer, lower = np.array([0.50, 0.50, 0.50, 0.50]), np.array([0.49, 0.49, 0.49, 0.51])
+    lowest = np.array([0.47, 0.485, 0.52, 0.53])  # first order, slower, oscillating, one sign
+    np.testing.assert_allclose(error_estimate(finer, lower, lowest),
+                               [0.0125, 0.03, 0.03, 0.0125], rtol=1e-12)
+    np.testing.assert_allclose(error_estimate(finer, lower), [0.03] * 4, rtol=1e-12)
+
+
+def test_resolved_means_status_or_estimate_within_the_tolerance(maps):
+    _, refined = maps
+    with np.errstate(invalid="ignore"):
+        expected = np.asarray(refined.status.resolved) | (refined.error <= 1e-3)
+    np.testing.assert_array_equal(refined.resolved, expected)
+    # points that left the ladder unaccepted carry the top rung's value
+    assert np.all(refined.level[~refined.resolved] == len(LADDER))
+
+
+def test_refinement_approaches_the_converged_value(maps):
+    """At (1, 300), unresolved on the 48 × 24 grid (5e-2 off at 96 × 48), the ladder's value is
+    closer to the converged I_d than the map grid's."""
+    plain, refined = maps
+    j, i = 1, 1  # Pe = 300, Λ = 1
+    truth = CONVERGED[(1.0, 300.0)]
+    assert not plain.resolved[j, i]
+    assert abs(refined.intensity[j, i] - truth) < 0.5 * abs(plain.intensity[j, i] - truth)
+
+
+def test_a_second_refined_map_compiles_nothing(maps):
+    before = segjax._solve.TRACE_COUNT["solve"]
+    again = phase_map("lam", LAM[::-1], "pe", PE, refine=True, tolerance=3e-3, ladder=LADDER,
+                      **MAP)
+    assert segjax._solve.TRACE_COUNT["solve"] == before
+    assert again.intensity.shape == (PE.size, LAM.size)
+
+
+@pytest.mark.parametrize("options, match", [
+    (dict(refine="yes"), "refine must be True or False"),
+    (dict(refine=True, tolerance=0.0), "tolerance"),
+    (dict(refine=True, tolerance=2.0), "tolerance"),
+    (dict(refine=True, ladder=(Grid(num_x=96, num_z=48), Grid(num_x=128, num_z=96))),
+     "doubled"),
+    (dict(refine=True, ladder=()), "ladder must be a non-empty sequence"),
+    (dict(refine=True, ladder=(Grid(num_x=6, num_z=2),)), "no half grid"),
+])
+def test_bad_refinement_options_name_the_parameter(options, match):
+    with pytest.raises(ValueError, match=match):
+        phase_map("lam", LAM, "pe", PE, **(MAP | options))
+
+
+def test_the_default_ladder_is_the_stiff_preset_halved_and_doubled():
+    ladder = default_ladder()
+    assert ladder[1] == Grid.stiff()
+    assert [(g.num_x, g.num_z) for g in ladder] == [(512, 64), (1024, 128), (2048, 256),
+                                                     (4096, 512)]
+    assert all(g.grading == "front" and g.z_grading == "interface" for g in ladder)
+
+
+@pytest.mark.slow
+def test_default_ladder_within_the_tolerance_at_the_stiff_corners():
+    """Λ = 1, 3, 10 at Pe = 1000, none resolved by the default grid (2.6–6.2e-2 off): every
+    point accepted, within 1e-3 of the converged I_d, and the estimate not below the error."""
+    lam = np.array([1.0, 3.0, 10.0])
+    m = phase_map("lam", lam, "pe", [1000.0], grid=Grid(), chunk_size=16, progress=False,
+                  refine=True)
+    truth = np.array([CONVERGED[(a, 1000.0)] for a in lam])
+    error = np.abs(m.intensity[0] - truth)
+    assert np.all(m.level[0] >= 1) and np.all(m.resolved[0])
+    assert np.all(error <= 1e-3), error
+    assert np.all(error <= m.error[0]), (error, m.error[0])
+
+
+def test_contour_of_a_refined_map_runs_on_the_grid_its_bracket_needed(maps):
+    """The root find of a bracket with a refined end runs on the finest grid of its two
+    ends: its point meets the level on that grid, not on the map's."""
+    _, refined = maps
+    contour = segjax.intensity_contour(refined, 0.5)
+    assert contour.x.size == PE.size and np.all(contour.converged)
+    for x, y, value in zip(contour.x, contour.y, contour.intensity, strict=True):
+        j = int(np.argmin(np.abs(PE - y)))
+        i = int(np.searchsorted(LAM, x)) - 1
+        rung = max(refined.level[j, i], refined.level[j, i + 1])
+        grid = BASE if rung == 0 else LADDER[rung - 1]
+        direct = float(segjax.intensity(x, y, grid=grid, warn=False))
+        np.testing.assert_allclose(value, direct, atol=1e-12)
+        assert abs(direct - 0.5) <= 1e-5
+    # at Pe = 300 the bracket's upper end was refined
+    assert refined.level[1].max() >= 1
