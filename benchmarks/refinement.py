@@ -85,13 +85,13 @@ def main():
              "",
              f"Solver fingerprint {solver_fingerprint()}; reference `{reference['command']}` "
              f"(fingerprint {reference['fingerprint']}). Shared 2-core CPU, one device: "
-             "times are comparable within this table only. 'accepted': status.resolved, or "
-             "for refined points an estimate (1.25 or 3 × |I_k − I_(k−1)|, segjax._refine) "
-             "within the tolerance. 'silent': accepted, yet |ΔI_d| > tolerance + the "
-             "reference's uncertainty. 'error / estimate': the worst ratio where |ΔI_d| > "
-             "tolerance (below 1: the "
-             "estimate bounds the error). 'first run' includes compilation; 'second run' "
-             "is the same map again.", "",
+             "times are comparable within this table only. 'accepted': status.resolved "
+             "(for the refined map only at a tolerance ≥ 1e-3), or an estimate (1.25 or "
+             "3 × |I_k − I_(k−1)|, segjax._refine) within the tolerance. 'silent': accepted, "
+             "yet |ΔI_d| > tolerance + the reference's uncertainty. 'error / estimate': the "
+             "worst ratio over the points with an estimate where |ΔI_d| > tolerance (below "
+             "1: the estimate bounds the error there). 'first run' includes compilation; "
+             "'second run' is the same map again.", "",
              f"| variant | accepted | ΔI_d ≤ {tolerance:g} | worst ΔI_d | silent "
              "| error / estimate "
              "| points per rung | s, first run | s, second run | ms / point |",
@@ -130,10 +130,8 @@ def main():
     counts = " / ".join(str(int(np.sum(refined.level >= k)))
                         for k in range(1, len(refined.grids) + 1))
     error = np.abs(refined.intensity - as_map["intensity"])
-    big = error > tolerance
-    estimated = np.where(np.isnan(refined.error), 0.0, refined.error)
-    ratio = float(np.max(error[big] / np.maximum(estimated[big], 1e-300))) if big.any() \
-        else np.nan
+    big = (error > tolerance) & (refined.level > 0)  # the points that carry an estimate
+    ratio = float(np.max(error[big] / refined.error[big])) if big.any() else np.nan
     ladder = " → ".join(f"{g.num_x} × {g.num_z}" for g in default_ladder())
     lines.append(row(f"default, refined on {ladder}",
                      refined.intensity, refined.resolved, as_map, first, warm, tolerance,

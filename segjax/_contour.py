@@ -19,7 +19,7 @@ import numpy as np
 
 from ._controls import groups
 from ._phase import PhaseMap, solve_points
-from ._refine import rung_setup
+from ._refine import MIN_RUNG_BATCH, rung_setup
 from ._solve import SolveStatus
 from ._validate import check_positive_int, check_range
 
@@ -55,8 +55,11 @@ def _solve_on_levels(m: PhaseMap, lam, pe, levels):
     fields = None
     for k in np.unique(levels):
         where = levels == k
-        setup = m.setup if k == 0 else rung_setup(m.setup, m.grids[k - 1], int(k))
-        part, status = solve_points(setup, lam[where], pe[where])
+        if k == 0:
+            part, status = solve_points(m.setup, lam[where], pe[where])
+        else:
+            part, status = solve_points(rung_setup(m.setup, m.grids[k - 1], int(k)),
+                                        lam[where], pe[where], min_batch=MIN_RUNG_BATCH)
         if fields is None:
             fields = [np.empty(lam.shape, np.asarray(a).dtype) for a in status]
         value[where] = part

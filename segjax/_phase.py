@@ -43,7 +43,7 @@ from ._controls import MapAxes, Setup, axis_values, groups, make_setup
 from ._grid import Grid
 from ._kinematics import DEFAULT_HEAP_ANGLE_DEG
 from ._limits import check_map
-from ._refine import check_ladder, default_ladder, refine_points
+from ._refine import STATUS_TOLERANCE, check_ladder, default_ladder, refine_points
 from ._solve import SolveStatus
 from ._solve import intensity as solve_intensity
 from ._validate import check_range
@@ -75,14 +75,14 @@ def _chunk_solver(grid: Grid, devices: tuple):
     return solver, NamedSharding(mesh, spec)
 
 
-def _batch_size(n: int, chunk: int, num_devices: int) -> int:
+def _batch_size(n: int, chunk: int, num_devices: int, min_batch: int = MIN_BATCH) -> int:
     """Compiled batch size for ``n`` points: a full chunk, or for small ``n`` the chunk halved
-    up to three times, never below :data:`MIN_BATCH` (below it a solve costs less than a
-    compilation, so small batches share one shape)."""
+    up to three times, never below ``min_batch`` (:data:`MIN_BATCH`: below it a solve on the
+    default grid costs less than a compilation, so small batches share one shape)."""
     size = chunk
     for _ in range(3):
         half = size // 2
-        if half < max(n, MIN_BATCH) or half % num_devices:
+        if half < max(n, min_batch) or half % num_devices:
             break
         size = half
     return size
@@ -101,7 +101,7 @@ def _to_host(tree):
 
 
 def solve_points(setup: Setup, lam: np.ndarray, pe: np.ndarray, *, progress=False,
-                 description="I_d"):
+                 description="I_d", min_batch=MIN_BATCH):
     """I_d and :class:`SolveStatus` (NumPy, flat) at flat arrays of (Λ, Pe), chunk by chunk.
 
     The points are solved in order of Λ: the columns that the safeguard redoes are the
@@ -113,7 +113,7 @@ def solve_points(setup: Setup, lam: np.ndarray, pe: np.ndarray, *, progress=Fals
     n = lam.size
     num_devices = len(setup.devices)
     chunk = -(-setup.chunk_size // num_devices) * num_devices
-    size = _batch_size(n, chunk, num_devices)
+    size = _batch_size(n, chunk, num_devices, min_batch)
     solver, sharding = _chunk_solver(setup.grid, setup.devices)
     padded = -(-n // size) * size
     # Padding repeats the last point: a real, valid case that cannot fail, and that triggers
@@ -183,11 +183,14 @@ class PhaseMap(MapAxes):
     @property
     def resolved(self) -> np.ndarray:
         """``SolveStatus.resolved`` of the grid that gave each value (Newton converged, no
-        safeguard fallback, cell Péclet ≤ 2, no deposit jump); with refinement, also True
-        where the estimated error is within the tolerance."""
+        safeguard fallback, cell Péclet ≤ 2, no deposit jump); with refinement, True where
+        the estimated error is within the tolerance, or (tolerance ≥ 1e-3, which the status
+        was measured to bound) where that status is."""
         resolved = np.asarray(self.status.resolved, bool)
         if self.error is None:
             return resolved
+        if self.tolerance < STATUS_TOLERANCE:  # below it the status bounds nothing
+            resolved = np.zeros_like(resolved)
         with np.errstate(invalid="ignore"):
             return resolved | (self.error <= self.tolerance)
 

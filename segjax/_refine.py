@@ -7,7 +7,8 @@ it is needed:
 
 1. every point is solved on the map's grid; where its status says ``resolved`` (measured:
    no point of the 40 × 40 (Λ, Pe) plane, the physical band or the stability atlas resolved
-   yet off by more than 1e-3) the value is kept;
+   yet off by more than 1e-3) the value is kept — for a tolerance of 1e-3 or more; below it
+   the status bounds nothing, and every point goes on;
 2. the other points go up a ladder of grids G_1, G_2, …, each the previous one with num_x and
    num_z doubled (by default front stations with moving z nodes: ``Grid.stiff()`` halved,
    512 × 64, then ``Grid.stiff()`` itself, 2048 × 256 and 4096 × 512). On rung k the error
@@ -21,8 +22,8 @@ it is needed:
    |I_k − I_{k−1}| is the error of I_k for a first-order scheme (the steps at sharp fronts
    fall back to backward Euler), and less for a higher order; three grids that converge
    monotonically at least at first order earn the small safety factor, two grids alone (or
-   three that do not) the large one. A point leaves the ladder where its status on G_k says
-   ``resolved`` or where e_k ≤ tolerance;
+   three that do not) the large one. A point leaves the ladder where e_k ≤ tolerance, or
+   (tolerance ≥ 1e-3) where its status on G_k says ``resolved``;
 3. points that leave no rung keep the finest value, with their estimate, and count as not
    resolved.
 
@@ -54,6 +55,12 @@ docstring)."""
 THREE_GRID_FACTOR = 1.25
 """Safety factor on |I_k − I_{k−1}| where three grids show monotone convergence of at least
 first order (see the module docstring)."""
+
+
+STATUS_TOLERANCE = 1e-3
+"""The I_d error that ``SolveStatus.resolved`` was measured to bound (no resolved point of
+the (Λ, Pe) plane, the physical band or the stability atlas off by more than it). For a
+smaller tolerance the status accepts nothing: every point needs an estimate."""
 
 
 def error_estimate(finer, lower, lowest=None):
@@ -95,6 +102,11 @@ def check_ladder(ladder) -> tuple[Grid, ...]:
     return ladder
 
 
+MIN_RUNG_BATCH = 8
+"""Smallest batch a rung pads a small request to: a point on a rung costs 10–600 ms, more
+than padding is worth (see ``segjax._phase._batch_size``; at most four batch sizes per rung)."""
+
+
 def rung_setup(setup, grid: Grid, k: int):
     """``setup`` for rung ``k`` (1, 2, …) on ``grid``: rung k costs ~4^(k−1) times the first
     per point, so its chunks are smaller, and the padding of a last chunk (repeated points)
@@ -125,13 +137,6 @@ class Refinement:
     tolerance: float
     grids: tuple
 
-    @property
-    def accepted(self) -> np.ndarray:
-        """True where the grid that gave the value resolved it, or its estimate is within
-        the tolerance."""
-        status = np.asarray(self.status.resolved, bool)
-        with np.errstate(invalid="ignore"):
-            return (status | (self.error <= self.tolerance)) & np.isfinite(self.intensity)
 
 
 def refine_points(setup, lam, pe, intensity, status, *, tolerance, ladder, solve,
@@ -146,8 +151,8 @@ def refine_points(setup, lam, pe, intensity, status, *, tolerance, ladder, solve
         intensity, status: their I_d and status on ``setup.grid``.
         tolerance: the I_d error to reach, in (0, 1).
         ladder: grids, each the previous one doubled (:func:`check_ladder`).
-        solve: ``solve(setup, lam, pe, progress=..., description=...) -> (I_d, status)``,
-            the chunked solve of ``segjax._phase``.
+        solve: ``solve(setup, lam, pe, progress=..., description=..., min_batch=...)
+            -> (I_d, status)``, the chunked solve of ``segjax._phase``.
         progress: show a progress bar per rung.
     """
     ladder = check_ladder(ladder)
@@ -156,7 +161,10 @@ def refine_points(setup, lam, pe, intensity, status, *, tolerance, ladder, solve
     fields = [np.array(a).ravel() for a in status]
     error = np.full(value.shape, np.nan)
     level = np.zeros(value.shape, int)
-    pending = ~np.asarray(status.resolved, bool).ravel()
+    # The status bounds the error at STATUS_TOLERANCE, not below: then every point climbs.
+    trust_status = tolerance >= STATUS_TOLERANCE
+    pending = ~np.asarray(status.resolved, bool).ravel() if trust_status \
+        else np.ones(value.shape, bool)
     below = None  # (I_{k−1}, I_{k−2} or None) at the points still pending
     for k, grid in enumerate(ladder, start=1):
         where = np.nonzero(pending)[0]
@@ -167,22 +175,23 @@ def refine_points(setup, lam, pe, intensity, status, *, tolerance, ladder, solve
         if below is None:  # the first rung's half and, where it exists, quarter grid
             half = dataclasses.replace(rung, grid=grid.coarsened())
             lower, _ = solve(half, lam[where], pe[where], progress=progress,
-                             description=name + " (half grid)")
+                             description=name + " (half grid)", min_batch=MIN_RUNG_BATCH)
             lowest = None
             if _has_half_grid(half.grid):
                 quarter = dataclasses.replace(rung, grid=half.grid.coarsened())
                 lowest, _ = solve(quarter, lam[where], pe[where], progress=progress,
-                                  description=name + " (quarter grid)")
+                                  description=name + " (quarter grid)",
+                                  min_batch=MIN_RUNG_BATCH)
             below = (lower, lowest)
         finer, finer_status = solve(rung, lam[where], pe[where], progress=progress,
-                                    description=name)
+                                    description=name, min_batch=MIN_RUNG_BATCH)
         estimate = error_estimate(finer, *below)
         value[where], error[where], level[where] = finer, estimate, k
         for field, new in zip(fields, finer_status, strict=True):
             field[where] = np.asarray(new)
         with np.errstate(invalid="ignore"):
-            done = (np.asarray(finer_status.resolved, bool) | (estimate <= tolerance)) \
-                & np.isfinite(finer)
+            done = ((trust_status & np.asarray(finer_status.resolved, bool))
+                    | (estimate <= tolerance)) & np.isfinite(finer)
         pending[where[done]] = False
         below = (finer[~done], below[0][~done])
     return Refinement(intensity=value, status=SolveStatus(*fields), error=error, level=level,

@@ -101,7 +101,7 @@ def test_refinement_approaches_the_converged_value(maps):
 
 def test_a_second_refined_map_compiles_nothing(maps):
     before = segjax._solve.TRACE_COUNT["solve"]
-    again = phase_map("lam", LAM[::-1], "pe", PE, refine=True, tolerance=3e-3, ladder=LADDER,
+    again = phase_map("lam", LAM[::-1], "pe", PE, refine=True, tolerance=1e-3, ladder=LADDER,
                       **MAP)
     assert segjax._solve.TRACE_COUNT["solve"] == before
     assert again.intensity.shape == (PE.size, LAM.size)
@@ -159,3 +159,13 @@ def test_contour_of_a_refined_map_runs_on_the_grid_its_bracket_needed(maps):
         assert abs(direct - 0.5) <= 1e-5
     # at Pe = 300 the bracket's upper end was refined
     assert refined.level[1].max() >= 1
+
+
+def test_below_the_status_tolerance_every_point_needs_an_estimate(maps):
+    """The status was measured to bound the error at 1e-3, not below: at 3e-4 no point is
+    kept for its status, each carries an estimate, and ``resolved`` is the estimate's word."""
+    plain, _ = maps
+    fine = phase_map("lam", LAM, "pe", PE, refine=True, tolerance=3e-4, ladder=LADDER, **MAP)
+    assert plain.resolved.any()  # points that 1e-3 would have kept
+    assert np.all(fine.level >= 1) and np.all(np.isfinite(fine.error))
+    np.testing.assert_array_equal(fine.resolved, fine.error <= 3e-4)
