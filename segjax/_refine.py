@@ -30,9 +30,9 @@ it is needed:
 Measured on the 40 × 40 plane Λ ∈ [1e-2, 1e2] × Pe ∈ [1, 1e3] against its 8192 × 1024
 reference (``benchmarks/refinement.py``, ``benchmarks/results/refinement_40.md``): at
 tolerance 1e-3 no accepted point is off by more than 1e-3 (plus the reference's own
-uncertainty). The rule is validated at that tolerance only: asked for 3e-4, the same data
-showed 6 accepted points beyond it (the coarse rungs are not yet in the asymptotic range
-there), so below 1e-3 the estimate is a guide, not a bound.
+uncertainty). The rule is validated at that tolerance only: asked for 3e-4
+(``benchmarks/results/refinement_40_3e-4.md``), 2 of the points it accepted were off by more
+than 3e-4 (up to 3.5× their estimate), so below 1e-3 the estimate is a guide, not a bound.
 
 Everything here runs on the host between compiled chunk solves (``segjax._phase.solve_points``),
 so it refines concrete values; it is not differentiable (for gradients, solve on one fixed

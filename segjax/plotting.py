@@ -265,11 +265,14 @@ def figure_lambda_pe(*, lam_range=(1e-2, 1e2), pe_range=(1.0, 1e3), quick=False,
     band Λ·Pe = 2–30 where glass beads with 1 < R < 3 lie (``docs/model.md``).
 
     With ``refine`` (default: unless ``quick``) the points that ``grid`` does not resolve are
-    re-solved on ``Grid.stiff()`` and its refinements until their estimated I_d error is within
-    ``tolerance`` (``segjax.phase_map(..., refine=True)``); only points that reach it on no
-    grid are hatched. The refinement costs ≈ 1–2 min on a 2-core CPU at the full resolution,
-    and its front stations want ``segjax.configure_cpu(codegen=False)``."""
-    grid, samples, chunk = _settings(quick, resolution, grid, 60, 12)
+    re-solved on finer grids (512 × 64, ``Grid.stiff()``, 2048 × 256, 4096 × 512) until their
+    estimated I_d error is within ``tolerance`` (``segjax.phase_map(..., refine=True)``); only
+    points that reach it on no grid are hatched. At the full resolution (40 × 40) the refined
+    figure took 112 s on the 2-core CPU, 75 s of it compiling the ladder's grids (38 s once
+    compiled), against seconds unrefined; its front stations want
+    ``segjax.configure_cpu(codegen=False)``."""
+    # 40 × 40 in full: the refined points cost ≈ 25–40 ms each (about half of the plane).
+    grid, samples, chunk = _settings(quick, resolution, grid, 40, 12)
     refine = not quick if refine is None else refine
     lam = np.geomspace(*lam_range, samples)
     pe = np.geomspace(*pe_range, samples)
