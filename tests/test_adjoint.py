@@ -55,6 +55,7 @@ def test_grad_single_matches_central_differences_and_unrolled(case):
     _assert_close(implicit, unrolled, 1e-8)
 
 
+@pytest.mark.slow  # 23 s; test_solver's batched gradient and the single case here stay
 def test_batched_grad_jacfwd_jvp_match_central_differences():
     x = jnp.asarray(SMOOTH + STIFF)
     reference = _central_jacobian(lambda y: _intensity(y, IMPLICIT), x)  # (4, 4, 3)

@@ -564,6 +564,7 @@ POSTERIOR_SIZES = ["--chains", "2", "--draws", "40", "--warmup", "40", "--num-x"
 
 
 @needs_fitting
+@pytest.mark.slow  # 46 s; tests/test_posterior.py checks the posterior itself by default
 def test_fit_posterior_writes_report_corner_bands_and_diagnostics(capsys, tmp_path):
     pytest.importorskip("blackjax")
     data, out = _kinematic_data(tmp_path / "data"), tmp_path / "report"

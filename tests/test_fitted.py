@@ -83,7 +83,9 @@ def _order(values, reference):
     return np.log2(errors[:-1] / errors[1:])
 
 
-@pytest.mark.parametrize("axis, sizes", [("x", (16, 32, 64, 256)), ("z", (8, 16, 32, 128))])
+@pytest.mark.parametrize("axis, sizes", [
+    ("x", (16, 32, 64, 256)),
+    pytest.param("z", (8, 16, 32, 128), marks=pytest.mark.slow)])  # 14 s; the suite's budget
 def test_tr_bdf2_second_order(axis, sizes):
     """Second order in x (at num_z = 24) and in z (at num_x = 128) on a smooth case."""
     lam, pe = 0.83, 19.4
@@ -140,8 +142,9 @@ def _fitted_intensity(lam, pe, grid=SMALL_FITTED):
 
 
 @pytest.mark.parametrize("scheme", [
-    "tr_bdf2",
-    # the same adjoint through the θ-step; 13 s, and the suite is at its budget
+    # 21 s and 13 s, and the suite is at its budget; the fitted flux's Pe derivative at high
+    # cell Péclet (test_fitted_pe_derivative_is_physical_at_high_cell_peclet) stays
+    pytest.param("tr_bdf2", marks=pytest.mark.slow),
     pytest.param("crank_nicolson", marks=pytest.mark.slow)])
 def test_fitted_gradient_matches_central_differences_with_safeguard_redos(scheme):
     grid = dataclasses.replace(SMALL_FITTED, scheme=scheme)

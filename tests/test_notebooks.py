@@ -107,6 +107,7 @@ def test_phase_diagrams(monkeypatch):
     assert len(rates) >= 3 and all(np.diff(rates) > 0)  # longer heaps need faster filling
 
 
+@pytest.mark.slow  # 18 s; the fit itself is checked by tests/test_fitting.py by default
 @pytest.mark.skipif(not (ROOT / "fits" / "data").is_dir(), reason="no fits/data")
 def test_recalibration(monkeypatch):
     pytest.importorskip("segjax.fitting")
@@ -119,6 +120,7 @@ def test_recalibration(monkeypatch):
     assert 0.0 < number_after(text, "largest σ(I_d):") < 0.05
 
 
+@pytest.mark.slow  # 16 s; the orders it prints are tests of tests/test_solver.py
 def test_error_vs_runtime(monkeypatch):
     text = run_notebook("04_error_vs_runtime.ipynb", monkeypatch)
     assert 1.7 <= number_after(text, "crank_nicolson: observed order") <= 2.4
