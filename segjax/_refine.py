@@ -36,7 +36,8 @@ than 3e-4 (up to 3.5× their estimate), so below 1e-3 the estimate is a guide, n
 
 Everything here runs on the host between compiled chunk solves (``segjax._phase.solve_points``),
 so it refines concrete values; it is not differentiable (for gradients, solve on one fixed
-grid). Each rung compiles once per chunk size, whatever the number of points it refines.
+grid). Each rung compiles once per batch size (at most four: ``segjax._phase._batch_size``),
+whatever the number of points it refines.
 """
 
 from __future__ import annotations
@@ -103,8 +104,9 @@ def check_ladder(ladder) -> tuple[Grid, ...]:
 
 
 MIN_RUNG_BATCH = 8
-"""Smallest batch a rung pads a small request to: a point on a rung costs 10–600 ms, more
-than padding is worth (see ``segjax._phase._batch_size``; at most four batch sizes per rung)."""
+"""Smallest batch a rung pads a small request to: a point on a rung costs 10–900 ms (2-core
+CPU), more than padding is worth (see ``segjax._phase._batch_size``; at most four batch
+sizes per rung)."""
 
 
 def rung_setup(setup, grid: Grid, k: int):
@@ -136,7 +138,6 @@ class Refinement:
     level: np.ndarray
     tolerance: float
     grids: tuple
-
 
 
 def refine_points(setup, lam, pe, intensity, status, *, tolerance, ladder, solve,
