@@ -271,7 +271,7 @@ def figure_lambda_pe(*, lam_range=(1e-2, 1e2), pe_range=(1.0, 1e3), quick=False,
     figure took 112 s on the 2-core CPU, 75 s of it compiling the ladder's grids (38 s once
     compiled), against seconds unrefined; its front stations want
     ``segjax.configure_cpu(codegen=False)``."""
-    # 40 × 40 in full: the refined points cost ≈ 25–40 ms each (about half of the plane).
+    # 40 × 40 in full: about half of the points are refined, at ≈ 60 ms each (measured).
     grid, samples, chunk = _settings(quick, resolution, grid, 40, 12)
     refine = not quick if refine is None else refine
     lam = np.geomspace(*lam_range, samples)

@@ -131,10 +131,11 @@ def add_phase_parser(commands):
     add_constants_option(phase)
     add_grid_options(phase)
     phase.add_argument("--refine", action="store_true",
-                       help="re-solve the points that the grid does not resolve on "
-                            "Grid.stiff() and its refinements (2048 x 256, 4096 x 512) until "
-                            "the estimated I_d error is within --tolerance; about 25 ms per "
-                            "refined point on a 2-core CPU, plus about 30 s of compilation")
+                       help="re-solve the points that the grid does not resolve on finer "
+                            "grids (512 x 64, Grid.stiff(), 2048 x 256, 4096 x 512) until the "
+                            "estimated I_d error is within --tolerance; measured about 60 ms "
+                            "per refined point on one core of a 2-core CPU, plus about 75 s "
+                            "of compilation")
     phase.add_argument("--tolerance", type=number,
                        help="the I_d error that --refine aims for (default 1e-3)")
     phase.add_argument("--png", metavar="FILE", help="write the map (and contours) as PNG")
