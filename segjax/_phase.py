@@ -43,7 +43,7 @@ from ._controls import MapAxes, Setup, axis_values, groups, make_setup
 from ._grid import Grid
 from ._kinematics import DEFAULT_HEAP_ANGLE_DEG
 from ._limits import check_map
-from ._refine import STATUS_TOLERANCE, check_ladder, default_ladder, refine_points
+from ._refine import accepted, check_ladder, default_ladder, refine_points
 from ._solve import SolveStatus
 from ._solve import intensity as solve_intensity
 from ._validate import check_range
@@ -157,9 +157,9 @@ class PhaseMap(MapAxes):
         status: :class:`segjax.SolveStatus` of each point (NumPy arrays).
         setup: the fixed parameters, constants and grid, to evaluate further points.
         error: with ``refine=True``, the estimated I_d error of each point that left the
-            map's grid (``segjax._refine``: 3 |I_k − I_{k−1}| between neighbouring grids of
-            the ladder); NaN where the map's grid resolved the point. None without
-            refinement.
+            map's grid (``segjax._refine.error_estimate``: 1.25 or 3 × |I_k − I_{k−1}|
+            between neighbouring grids of the ladder); NaN where the map's grid resolved the
+            point. None without refinement.
         level: with ``refine=True``, which grid gave each value: 0 the map's grid, k the
             k-th grid of ``grids``. None without refinement.
         tolerance: the tolerance of the refinement (None without).
@@ -186,13 +186,9 @@ class PhaseMap(MapAxes):
         safeguard fallback, cell Péclet ≤ 2, no deposit jump); with refinement, True where
         the estimated error is within the tolerance, or (tolerance ≥ 1e-3, which the status
         was measured to bound) where that status is."""
-        resolved = np.asarray(self.status.resolved, bool)
         if self.error is None:
-            return resolved
-        if self.tolerance < STATUS_TOLERANCE:  # below it the status bounds nothing
-            resolved = np.zeros_like(resolved)
-        with np.errstate(invalid="ignore"):
-            return resolved | (self.error <= self.tolerance)
+            return np.asarray(self.status.resolved, bool)
+        return accepted(self.status.resolved, self.error, self.tolerance)
 
     @property
     def valid(self) -> np.ndarray:

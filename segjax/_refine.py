@@ -64,6 +64,15 @@ the (Λ, Pe) plane, the physical band or the stability atlas off by more than it
 smaller tolerance the status accepts nothing: every point needs an estimate."""
 
 
+def accepted(resolved, error, tolerance) -> np.ndarray:
+    """Where a value counts as within ``tolerance``: its estimate ``error`` is (NaN: none
+    made), or — at a tolerance of at least :data:`STATUS_TOLERANCE` — its status says
+    ``resolved``."""
+    trusted = np.asarray(resolved, bool) & (tolerance >= STATUS_TOLERANCE)
+    with np.errstate(invalid="ignore"):
+        return trusted | (np.asarray(error) <= tolerance)
+
+
 def error_estimate(finer, lower, lowest=None):
     """The estimate e_k of the error of ``finer`` = I_k from the rungs below (NumPy arrays).
 
@@ -162,10 +171,7 @@ def refine_points(setup, lam, pe, intensity, status, *, tolerance, ladder, solve
     fields = [np.array(a).ravel() for a in status]
     error = np.full(value.shape, np.nan)
     level = np.zeros(value.shape, int)
-    # The status bounds the error at STATUS_TOLERANCE, not below: then every point climbs.
-    trust_status = tolerance >= STATUS_TOLERANCE
-    pending = ~np.asarray(status.resolved, bool).ravel() if trust_status \
-        else np.ones(value.shape, bool)
+    pending = ~accepted(np.ravel(status.resolved), error, tolerance)
     below = None  # (I_{k−1}, I_{k−2} or None) at the points still pending
     for k, grid in enumerate(ladder, start=1):
         where = np.nonzero(pending)[0]
@@ -190,9 +196,7 @@ def refine_points(setup, lam, pe, intensity, status, *, tolerance, ladder, solve
         value[where], error[where], level[where] = finer, estimate, k
         for field, new in zip(fields, finer_status, strict=True):
             field[where] = np.asarray(new)
-        with np.errstate(invalid="ignore"):
-            done = ((trust_status & np.asarray(finer_status.resolved, bool))
-                    | (estimate <= tolerance)) & np.isfinite(finer)
+        done = accepted(finer_status.resolved, estimate, tolerance) & np.isfinite(finer)
         pending[where[done]] = False
         below = (finer[~done], below[0][~done])
     return Refinement(intensity=value, status=SolveStatus(*fields), error=error, level=level,

@@ -268,8 +268,8 @@ def figure_lambda_pe(*, lam_range=(1e-2, 1e2), pe_range=(1.0, 1e3), quick=False,
     re-solved on finer grids (512 × 64, ``Grid.stiff()``, 2048 × 256, 4096 × 512) until their
     estimated I_d error is within ``tolerance`` (``segjax.phase_map(..., refine=True)``); only
     points that reach it on no grid are hatched. At the full resolution (40 × 40) the refined
-    figure took 112 s on the 2-core CPU, 75 s of it compiling the ladder's grids (38 s once
-    compiled), against seconds unrefined; its front stations want
+    figure took 112 s on the 2-core CPU in a fresh process and 38 s on a second call (the
+    difference is compiling the ladder's grids), against seconds unrefined; its front stations want
     ``segjax.configure_cpu(codegen=False)``."""
     # 40 × 40 in full: about half of the points are refined, at ≈ 60 ms each (measured).
     grid, samples, chunk = _settings(quick, resolution, grid, 40, 12)

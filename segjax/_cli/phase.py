@@ -134,8 +134,8 @@ def add_phase_parser(commands):
                        help="re-solve the points that the grid does not resolve on finer "
                             "grids (512 x 64, Grid.stiff(), 2048 x 256, 4096 x 512) until the "
                             "estimated I_d error is within --tolerance; measured about 60 ms "
-                            "per refined point on one core of a 2-core CPU, plus about 75 s "
-                            "of compilation")
+                            "per refined point on one core of a 2-core CPU, and a first run "
+                            "about 75 s longer (compilation)")
     phase.add_argument("--tolerance", type=number,
                        help="the I_d error that --refine aims for (default 1e-3)")
     phase.add_argument("--png", metavar="FILE", help="write the map (and contours) as PNG")
