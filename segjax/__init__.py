@@ -39,6 +39,8 @@ from ._kinematics import kinematics as kinematics
 from ._kinematics import rise_velocity_from_flow_rate as rise_velocity_from_flow_rate
 from ._phase import PhaseMap as PhaseMap
 from ._phase import phase_map as phase_map
+from ._refined import RefinedIntensity as RefinedIntensity
+from ._refined import refined_intensity as refined_intensity
 from ._solve import Solution as Solution
 from ._solve import SolveStatus as SolveStatus
 from ._solve import intensity as intensity

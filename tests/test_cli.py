@@ -134,6 +134,9 @@ BAD_INPUTS = [
      ["--tolerance", "--refine"]),
     (["phase", "--x", "lam:0.1:1:3", "--y", "pe:10:100:3", "--refine", "--tolerance", "2"], 1,
      ["tolerance", "2"]),
+    (["solve", "--lam", "1", "--pe", "300", "--tolerance", "1e-4"], 2, ["--tolerance", "--refine"]),
+    (["solve", "--lam", "1", "--pe", "300", "--refine", "--tolerance", "0"], 1,
+     ["tolerance", "0"]),
     # (arguments, exit code, words the one-line message must contain)
     (["solve", "--d-s", "abc", "--d-l", "2", "--v-r", "1", "--L", "1"], 1, ["--d-s", "abc"]),
     (["solve", "--d-s", "1in", "--d-l", "2", "--v-r", "1", "--L", "1"], 1,
@@ -363,6 +366,33 @@ def test_phase_map_csv_equals_the_solver(capsys, tmp_path):
     code, _, err = run(capsys, "phase", "--x", "v_r:0.5:20:4", "--y", "L:0.3:1:3",
                        "--d-s", 1, "--d-l", 2, *GRID, "--csv", csv_path)
     assert code == 1 and "exists" in err
+
+
+def test_solve_refine_keeps_a_resolved_condition_on_its_grid(capsys):
+    """Where the grid resolves the condition, ``--refine`` keeps its value, makes no estimate
+    and says so; the value is the plain solve's."""
+    plain = solve_json(capsys, "--lam", 0.3, "--pe", 10)
+    refined = solve_json(capsys, "--lam", 0.3, "--pe", 10, "--refine")
+    assert plain["resolved"] and refined["resolved"]
+    assert refined["intensity"] == pytest.approx(plain["intensity"], rel=0, abs=1e-13)
+    assert (refined["grid"]["num_x"], refined["grid"]["num_z"]) == (48, 24)
+    assert refined["refinement"] == {"tolerance": 1e-3, "first_grid": "48 x 24",
+                                     "error_estimate": None, "resolved_by": "status"}
+    code, out, _ = run(capsys, "solve", "--lam", 0.3, "--pe", 10, *GRID, "--refine")
+    assert code == 0 and "resolved on the first grid" in out
+
+
+@pytest.mark.slow
+def test_solve_refine_reaches_the_tolerance_at_high_peclet(capsys):
+    """At (Λ, Pe) = (1, 300) the default grid is 5.5e-2 below the converged 0.725080:
+    ``--refine`` climbs to a finer grid, and its value and estimate are honest."""
+    code, out, err = run(capsys, "solve", "--lam", 1, "--pe", 300, "--refine", "--json")
+    assert code == 0, err
+    r = json.loads(out)
+    error = abs(r["intensity"] - 0.725080)
+    assert r["resolved"] and r["grid"]["num_x"] > 96
+    assert error <= 1e-3 and error <= r["refinement"]["error_estimate"] <= 1e-3
+    assert r["refinement"]["resolved_by"] == "estimate"
 
 
 @pytest.mark.slow

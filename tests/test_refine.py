@@ -169,3 +169,54 @@ def test_below_the_status_tolerance_every_point_needs_an_estimate(maps):
     assert plain.resolved.any()  # points that 1e-3 would have kept
     assert np.all(fine.level >= 1) and np.all(np.isfinite(fine.error))
     np.testing.assert_array_equal(fine.resolved, fine.error <= 3e-4)
+
+
+# -- points instead of a map: segjax.refined_intensity ------------------------------------------
+def test_refined_intensity_is_the_refined_map_at_its_points(maps):
+    """The same rule on points: at the map's (Λ, Pe), in the map's shape, the same values,
+    estimates, grids and verdicts."""
+    _, refined = maps
+    r = segjax.refined_intensity(LAM[None, :], PE[:, None], grid=BASE, ladder=LADDER,
+                                 chunk_size=16)
+    assert r.intensity.shape == refined.intensity.shape
+    np.testing.assert_array_equal(r.level, refined.level)
+    np.testing.assert_allclose(r.intensity, refined.intensity, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(r.error, refined.error, rtol=1e-9, atol=1e-13)
+    np.testing.assert_array_equal(r.resolved, refined.resolved)
+    assert r.grids == (BASE, *LADDER)
+
+
+def test_refined_intensity_of_the_large_species_is_its_direct_solve():
+    """With species="large" each value is the large-species solve on the grid it names."""
+    lam, pe = np.array([0.1, 1.0]), np.array([10.0, 300.0])
+    r = segjax.refined_intensity(lam, pe, c0=0.3, species="large", grid=BASE, ladder=LADDER,
+                                 chunk_size=16)
+    assert r.level[0] == 0 and r.level[1] >= 1  # a resolved point and a refined one
+    for k in range(2):
+        direct = segjax.intensity(lam[k], pe[k], c0=0.3, species="large",
+                                  grid=r.grids[r.level[k]], warn=False)
+        np.testing.assert_allclose(r.intensity[k], float(direct), rtol=0, atol=1e-12)
+    small = segjax.refined_intensity(lam, pe, c0=0.3, grid=BASE, ladder=LADDER, chunk_size=16)
+    assert abs(small.intensity[1] - r.intensity[1]) > 1e-2  # the species matters
+
+
+@pytest.mark.parametrize("options, match", [
+    (dict(c0=[0.3, 0.5]), "c0 must be a number"),
+    (dict(c0=1.5), "c0"),
+    (dict(pe=-1.0), "pe"),
+    (dict(tolerance=0.0), "tolerance"),
+    (dict(species="medium"), "species"),
+    (dict(ladder=(Grid(num_x=96, num_z=48), Grid(num_x=128, num_z=96))), "doubled"),
+])
+def test_bad_refined_intensity_inputs_name_the_parameter(options, match):
+    arguments = dict(lam=1.0, pe=300.0, grid=BASE, ladder=LADDER) | options
+    with pytest.raises(ValueError, match=match):
+        segjax.refined_intensity(**arguments)
+
+
+def test_refined_intensity_refuses_traced_inputs_with_a_message():
+    import jax
+
+    with pytest.raises(ValueError, match="must be concrete.*segjax.intensity"):
+        jax.jit(lambda lam: segjax.refined_intensity(lam, 300.0, grid=BASE,
+                                                     ladder=LADDER).intensity)(1.0)

@@ -11,7 +11,7 @@ import json
 import sys
 from pathlib import Path
 
-from .._units import integer
+from .._units import integer, number
 
 EXIT_OK, EXIT_INVALID, EXIT_USAGE = 0, 1, 2
 
@@ -42,6 +42,26 @@ def add_grid_options(parser):
     group.add_argument("--no-safeguard", action="store_true",
                        help="no backward-Euler retry of ringing Crank–Nicolson steps (compiles "
                             "faster; only for smooth cases, e.g. the paper's physical range)")
+
+
+def add_refine_options(parser):
+    """``--refine`` and its ``--tolerance`` (see :func:`refine_tolerance`)."""
+    parser.add_argument("--refine", action="store_true",
+                        help="where the grid does not resolve I_d, re-solve on finer grids "
+                             "(512 x 64, Grid.stiff(), 2048 x 256, 4096 x 512) until the "
+                             "estimated I_d error is within --tolerance; measured about 60 ms "
+                             "per refined point on one core of a 2-core CPU, and a first run "
+                             "up to about 75 s longer (compilation)")
+    parser.add_argument("--tolerance", type=number,
+                        help="the I_d error that --refine aims for (default 1e-3)")
+
+
+def refine_tolerance(args) -> float:
+    """The tolerance of ``--refine`` (1e-3 unless given); ``--tolerance`` alone is a usage
+    error."""
+    if args.tolerance is not None and not args.refine:
+        raise UsageError("--tolerance is the target of --refine; give --refine too")
+    return 1e-3 if args.tolerance is None else args.tolerance
 
 
 def grid_from(args):

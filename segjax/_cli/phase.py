@@ -35,9 +35,11 @@ from .common import (
     UsageError,
     add_constants_option,
     add_grid_options,
+    add_refine_options,
     check_output,
     constants_from,
     grid_from,
+    refine_tolerance,
 )
 
 AXIS_UNITS = {
@@ -130,14 +132,7 @@ def add_phase_parser(commands):
     phase.add_argument("--along", choices=("x", "y"), help="axis the root finds move along (x)")
     add_constants_option(phase)
     add_grid_options(phase)
-    phase.add_argument("--refine", action="store_true",
-                       help="re-solve the points that the grid does not resolve on finer "
-                            "grids (512 x 64, Grid.stiff(), 2048 x 256, 4096 x 512) until the "
-                            "estimated I_d error is within --tolerance; measured about 60 ms "
-                            "per refined point on one core of a 2-core CPU, and a first run "
-                            "about 75 s longer (compilation)")
-    phase.add_argument("--tolerance", type=number,
-                       help="the I_d error that --refine aims for (default 1e-3)")
+    add_refine_options(phase)
     phase.add_argument("--png", metavar="FILE", help="write the map (and contours) as PNG")
     phase.add_argument("--csv", metavar="FILE", help="write the map, or the contour points, "
                                                      "as CSV (SI units)")
@@ -345,15 +340,14 @@ def run_phase(args):
     check_free(written, args.overwrite)
     (x_name, x_axis), (y_name, y_axis) = settings["axes"]
     grid = grid_from(args)
-    if args.tolerance is not None and not args.refine:
-        raise UsageError("--tolerance is the target of --refine; give --refine too")
+    tolerance = refine_tolerance(args)
     check_map(x_axis[2] * y_axis[2], _phase.DEFAULT_CHUNK_SIZE, grid.num_x, grid.num_z)
     x, y = _axis_values(*x_axis), _axis_values(*y_axis)
     constants = constants_from(settings["constants"])
     result = _phase.phase_map(x_name, x, y_name, y, **settings["fixed"], constants=constants,
                               c0=settings["c0"], grid=grid, progress=not args.no_progress,
                               refine=args.refine,
-                              tolerance=1e-3 if args.tolerance is None else args.tolerance)
+                              tolerance=tolerance)
     contours = [_contour.intensity_contour(result, level, along=settings["along"])
                 for level in settings["levels"]]
     print(_summary(result, contours))

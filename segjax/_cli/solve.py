@@ -21,9 +21,11 @@ from .common import (
     UsageError,
     add_constants_option,
     add_grid_options,
+    add_refine_options,
     check_output,
     constants_from,
     grid_from,
+    refine_tolerance,
 )
 
 
@@ -86,6 +88,7 @@ def add_solve_parser(commands):
                        help="feed fraction of small particles (default 0.5)")
     add_constants_option(solve)
     add_grid_options(solve)
+    add_refine_options(solve)
     solve.add_argument("--png", metavar="FILE", help="write the field and the deposit as PNG")
     solve.add_argument("--overwrite", action="store_true", help="replace an existing --png")
     solve.add_argument("--json", action="store_true", help="print JSON (SI units) instead")
@@ -98,6 +101,7 @@ def run_solve(args):
     import segjax
 
     grid = grid_from(args)
+    tolerance = refine_tolerance(args)
     png = None if args.png is None else check_output(  # before any work: the path written
         args.png, args.overwrite, formats=(".png",), default_suffix=".png", option="--png")
     direct = args.lam is not None or args.pe is not None
@@ -135,18 +139,36 @@ def run_solve(args):
         v_r = float(segjax.rise_velocity_from_flow_rate(q, args.L, args.alpha))
         result = {"d_s": args.d_s, "d_l": args.d_l, "q": q, "L": args.L, "alpha_deg":
                   args.alpha, "v_r": v_r, "S": S, "delta": delta, "D": D, "lam": lam, "pe": pe}
-    solution = segjax.solve(lam, pe, c0=args.c0, grid=grid, return_field=args.png is not None)
+    refined = None
+    if args.refine:
+        refined = segjax.refined_intensity(lam, pe, c0=args.c0, tolerance=tolerance, grid=grid)
+        grid_used = refined.grids[int(refined.level)]
+        status = refined.status
+        value, resolved = float(refined.intensity), bool(refined.resolved)
+        solution = None if png is None else segjax.solve(
+            lam, pe, c0=args.c0, grid=grid_used, return_field=True, warn=False)
+    else:
+        grid_used = grid
+        solution = segjax.solve(lam, pe, c0=args.c0, grid=grid, return_field=png is not None)
+        status = solution.status
+        value, resolved = float(solution.intensity), bool(np.asarray(status.resolved))
     result.update(
-        c0=args.c0, intensity=float(solution.intensity),
-        resolved=bool(np.asarray(solution.status.resolved)),
-        grid={"num_x": grid.num_x, "num_z": grid.num_z, "grading": grid.grading,
-              "z_grading": grid.z_grading,
-              "dtype": str(np.asarray(solution.intensity).dtype)},  # the dtype computed in
-        status={"cell_peclet": float(solution.status.cell_peclet),
-                "fallback_steps": int(solution.status.fallback_steps),
-                "deposit_jump": float(solution.status.deposit_jump),
-                "converged": bool(solution.status.converged)},
+        c0=args.c0, intensity=value, resolved=resolved,
+        grid={"num_x": grid_used.num_x, "num_z": grid_used.num_z,
+              "grading": grid_used.grading, "z_grading": grid_used.z_grading,
+              "dtype": str(np.asarray(status.cell_peclet).dtype)},  # the dtype computed in
+        status={"cell_peclet": float(status.cell_peclet),
+                "fallback_steps": int(status.fallback_steps),
+                "deposit_jump": float(status.deposit_jump),
+                "converged": bool(status.converged)},
     )
+    if refined is not None:
+        error = float(refined.error)
+        result["refinement"] = {
+            "tolerance": tolerance, "first_grid": f"{grid.num_x} x {grid.num_z}",
+            # null where the first grid resolved the condition (no estimate made)
+            "error_estimate": error if np.isfinite(error) else None,
+            "resolved_by": "status" if not np.isfinite(error) else "estimate"}
     if png is not None:
         _write_field_png(png, solution, result, overwrite=args.overwrite)
         result["png"] = str(png)
@@ -183,12 +205,27 @@ def _format_solve(r) -> str:
         row("I_d", f"{r['intensity']:.6f}", f"intensity of segregation, c0 = {r['c0']:g}: "
             f"{state} (threshold 1/e)"),
         row("grid", f"{r['grid']['num_x']} × {r['grid']['num_z']}", r["grid"]["dtype"]
-            + ("" if r["resolved"] else ", NOT resolved: "
-               + _why_unresolved(r["status"], r["grid"]))),
+            + _grid_verdict(r)),
     ]
     if "png" in r:
         lines.append(f"field and deposit written to {r['png']}")
     return "\n".join(lines)
+
+
+def _grid_verdict(r) -> str:
+    """What the grid row adds to the dtype: how the value was accepted, or why not."""
+    refinement = r.get("refinement")
+    if refinement is None:
+        return "" if r["resolved"] else ", NOT resolved: " + _why_unresolved(r["status"],
+                                                                              r["grid"])
+    error = refinement["error_estimate"]
+    if error is None:
+        return f", resolved on the first grid (within {refinement['tolerance']:g})"
+    where = ("" if f"{r['grid']['num_x']} x {r['grid']['num_z']}" == refinement["first_grid"]
+             else f", refined from {refinement['first_grid'].replace(' x ', ' × ')}")
+    verdict = ("within" if r["resolved"] else "NOT within, the finest grid of the ladder")
+    return (f"{where}; estimated I_d error {error:.1e}: {verdict} the tolerance "
+            f"{refinement['tolerance']:g}")
 
 
 def _why_unresolved(status, grid) -> str:

@@ -1,0 +1,140 @@
+"""I_d of given heaps to a tolerance, each with an estimate of its error.
+
+:func:`segjax.intensity` solves on one grid and says, through ``SolveStatus.resolved`` and a
+warning, where that grid may be off. :func:`refined_intensity` goes further for concrete
+(Λ, Pe): each point is solved on ``grid`` and, unless its status says resolved, re-solved up
+the ladder of ``segjax._refine`` (front stations with moving z nodes, 512 × 64 to
+4096 × 512 by default, each grid the previous one doubled) until the estimate
+
+    e_k = 1.25 |I_k − I_{k−1}|   (three grids converging monotonically, at least first order)
+    e_k = 3 |I_k − I_{k−1}|      (otherwise)
+
+is within the tolerance — the rule and the solves of refined phase maps, applied to points
+instead of a map's grid. At the default tolerance of 1e-3 it was measured as a bound (no
+accepted point of the 40 × 40 (Λ, Pe) plane off by more than it); below 1e-3 it is a guide.
+
+It runs on the host between compiled batch solves: the values are concrete and carry no
+derivative (for gradients, solve on one fixed grid with :func:`segjax.intensity`).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import numpy as np
+
+from ._constants import GRAVITY
+from ._controls import make_setup
+from ._grid import Grid
+from ._kinematics import DEFAULT_HEAP_ANGLE_DEG
+from ._limits import check_map
+from ._phase import solve_points
+from ._refine import accepted, check_ladder, default_ladder, refine_points
+from ._solve import SPECIES, SolveStatus
+from ._validate import check_choice, check_positive, check_range
+
+REFINED_CHUNK_SIZE = 256
+"""Points per compiled batch on the first grid (the ladder's rungs take fewer: see
+``segjax._refine.rung_setup``)."""
+
+
+class RefinedIntensity(NamedTuple):
+    """I_d refined to a tolerance (NumPy arrays of the broadcast shape of (Λ, Pe)).
+
+    Attributes:
+        intensity: I_d from the finest grid each point needed.
+        error: the estimated |I_d error| of that value (``segjax._refine.error_estimate``);
+            NaN where the first grid resolved the point (its status accepted it).
+        resolved: True where the value is accepted: the estimate is within ``tolerance``, or
+            (tolerance ≥ 1e-3) the status of its grid says resolved. False only where even
+            the ladder's top grid did not reach the tolerance.
+        level: which grid gave each value: 0 the first grid, k the k-th grid of ``grids``.
+        status: the :class:`segjax.SolveStatus` of the solve that gave each value.
+        tolerance: the tolerance asked for.
+        grids: the first grid, then the ladder (``grids[level]`` gave each value).
+    """
+
+    intensity: np.ndarray
+    error: np.ndarray
+    resolved: np.ndarray
+    level: np.ndarray
+    status: SolveStatus
+    tolerance: float
+    grids: tuple
+
+
+def _concrete(name, value):
+    if isinstance(value, jax.core.Tracer):
+        raise ValueError(f"{name} must be concrete (refined_intensity runs on the host and is "
+                         "not differentiable; under jit or grad use segjax.intensity on one "
+                         "grid)")
+    return np.asarray(value, dtype=float)
+
+
+def refined_intensity(lam, pe, *, c0=0.5, species="small", tolerance=1e-3,
+                      grid: Grid | None = None, ladder=None, chunk_size=REFINED_CHUNK_SIZE,
+                      devices=None, progress=False) -> RefinedIntensity:
+    """I_d at (Λ, Pe), each point on the coarsest grid that reaches ``tolerance``.
+
+    Args:
+        lam: segregation number Λ, a number or an array (signed, as in
+            :func:`segjax.intensity`).
+        pe: Péclet number Pe (> 0), broadcast with ``lam``.
+        c0: feed fraction of small particles, a number in [0, 1].
+        species: ``"small"`` or ``"large"``, as in :func:`segjax.intensity`.
+        tolerance: the I_d error to reach, in (0, 1) (default 1e-3, the tolerance at which
+            the estimate was validated as a bound).
+        grid: the first grid (default ``Grid()``); points its status calls resolved are kept.
+        ladder: the grids above it, each the previous one with num_x and num_z doubled
+            (default: ``segjax._refine.default_ladder()``).
+        chunk_size: points per compiled batch on the first grid.
+        devices: JAX devices the batches are sharded over (default: all).
+        progress: show a progress bar per grid.
+
+    Returns:
+        :class:`RefinedIntensity`.
+
+    Cost (2-core CPU, measured on the 40 × 40 (Λ, Pe) plane): ≈ 60 ms per point that climbs
+    the ladder, plus the compilation of each grid it reaches (about 75 s for all six grids of
+    the default ladder on a first call; once per process, or once with
+    :func:`segjax.enable_compilation_cache`).
+
+    Example:
+        At (Λ, Pe) = (1, 300) the default grid is 5.5e-2 below the converged 0.72508; the
+        refined value is within 1e-3 of it:
+
+        >>> import segjax
+        >>> r = segjax.refined_intensity(1.0, 300.0)  # doctest: +SKIP
+        >>> abs(float(r.intensity) - 0.725080) < 1e-3, bool(r.resolved)  # doctest: +SKIP
+        (True, True)
+    """
+    lam = _concrete("lam", lam)
+    pe = _concrete("pe", pe)
+    check_range("lam", lam, unit="(signed; negative = large-particle equation)")
+    check_positive("pe", pe)
+    if np.ndim(c0) != 0:
+        raise ValueError(f"c0 must be a number in [0, 1]; got an array of shape {np.shape(c0)}")
+    check_range("c0", c0, low=0.0, high=1.0)
+    check_choice("species", species, SPECIES)
+    check_range("tolerance", tolerance, low=0.0, high=1.0)
+    grid = Grid() if grid is None else grid
+    ladder = check_ladder(default_ladder() if ladder is None else ladder)
+    setup = make_setup(("lam", "pe"), {}, feed={}, alpha_deg=DEFAULT_HEAP_ANGLE_DEG,
+                       constants=None, g=GRAVITY, c0=float(c0), grid=grid,
+                       chunk_size=chunk_size, devices=devices)
+    lam, pe = np.broadcast_arrays(lam, pe)
+    shape = lam.shape
+    check_map(lam.size, setup.chunk_size, grid.num_x, grid.num_z)
+    signed = -lam.ravel() if species == "large" else lam.ravel()
+    value, status = solve_points(setup, signed, pe.ravel(), progress=progress,
+                                 description=f"I_d on {grid.num_x} × {grid.num_z}")
+    refined = refine_points(setup, signed, pe.ravel(), value, status, tolerance=tolerance,
+                            ladder=ladder, solve=solve_points, progress=progress)
+    return RefinedIntensity(
+        intensity=refined.intensity.reshape(shape),
+        error=refined.error.reshape(shape),
+        resolved=accepted(refined.status.resolved, refined.error, tolerance).reshape(shape),
+        level=refined.level.reshape(shape),
+        status=SolveStatus(*(np.reshape(a, shape) for a in refined.status)),
+        tolerance=float(tolerance), grids=(grid, *ladder))
