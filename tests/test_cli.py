@@ -135,6 +135,7 @@ BAD_INPUTS = [
     (["phase", "--x", "lam:0.1:1:3", "--y", "pe:10:100:3", "--refine", "--tolerance", "2"], 1,
      ["tolerance", "2"]),
     (["solve", "--lam", "1", "--pe", "300", "--tolerance", "1e-4"], 2, ["--tolerance", "--refine"]),
+    (["fit", "fits/data", "--refined-grid", "--num-x", "48"], 2, ["--refined-grid", "grid"]),
     (["solve", "--lam", "1", "--pe", "300", "--refine", "--tolerance", "0"], 1,
      ["tolerance", "0"]),
     # (arguments, exit code, words the one-line message must contain)

@@ -411,7 +411,9 @@ def test_line_search_backtracks_and_recovers_from_an_ascent_direction():
     theta = np.array([1.0, -2.0])
     value, g, _ = evaluate(theta)
     for direction in (-8.0 * g, 0.3 * g):  # overshooting descent; ascent
-        new, (new_value, new_g, _) = _line_search(theta, value, g, direction, evaluate)
+        new, (new_value, new_g, _), accepted = _line_search(theta, value, g, direction,
+                                                            evaluate)
+        assert accepted
         assert new_value < value
         step = new - theta
         assert new_value <= value + ARMIJO * float(g @ step) + 1e-15

@@ -18,6 +18,7 @@ from pathlib import Path
 from .._units import UnitError, integer, number, parse_number
 from .common import (
     CommandError,
+    UsageError,
     add_constants_option,
     add_grid_options,
     constants_from,
@@ -51,6 +52,11 @@ def add_fit_parser(commands):
                      help="extra random starts around the initial guess (0)")
     fit.add_argument("--seed", type=integer, default=0, help="seed of the restarts (0)")
     add_grid_options(fit)
+    fit.add_argument("--refined-grid", action="store_true",
+                     help="choose the forward model's grid by refinement: the finest grid that "
+                          "a solved condition needs for an estimated I_d error within 1e-3, at "
+                          "the initial constants and at the optimum (for data beyond the "
+                          "paper's band; not with --num-x, --num-z, --accurate, --stiff)")
     bayes = fit.add_argument_group("posterior (needs segjax[bayes])")
     bayes.add_argument("--posterior", action="store_true",
                        help="also sample the posterior (NUTS) and write its report, corner plot "
@@ -112,13 +118,23 @@ def run_fit(args):
             _blackjax()
         except ImportError as error:
             raise CommandError(str(error)) from None
+    grid = grid_from(args)
+    if args.refined_grid:
+        if (args.num_x is not None or args.num_z is not None or args.accurate or args.stiff
+                or args.dtype != "float64" or args.no_safeguard):
+            raise UsageError("--refined-grid chooses the grid itself; give no other grid "
+                             "option with it")
+        if args.posterior:
+            raise UsageError("--refined-grid and --posterior do not go together (the sampler "
+                             "runs on one small grid)")
+        grid = "refined"
     sets = fitting.load_observations(*args.paths)
     print(f"{len(sets)} observation sets: "
           + ", ".join(f"{s.name} ({s.kind}, {s.num_points})" for s in sets))
     result = fitting.fit(
         sets, initial=constants_from(args.constants), fixed=_fixed(args.fix),
         optimizer=args.optimizer, max_steps=args.max_steps, restarts=args.restarts,
-        seed=args.seed, grid=grid_from(args), progress=not args.no_progress,
+        seed=args.seed, grid=grid, progress=not args.no_progress,
     )
     paths = write_report(result, sets, out_dir, name=args.name, overwrite=args.overwrite,
                          extra={"inputs": [str(p) for p in args.paths]})

@@ -203,9 +203,10 @@ def main(argv=None) -> int:
         return exit_.code if isinstance(exit_.code, int) else EXIT_OK
     if os.environ.get("SEGJAX_CPU_DEFAULTS", "1") != "0" and not _backends_initialized():
         # all cores and the faster CPU code generation (segjax._cpu), except for the front
-        # stations of --stiff, --refine and the full paper's refined (Λ, Pe) map, which that
-        # code generation compiles for minutes
+        # stations of --stiff, --refine, --refined-grid and the full paper's refined (Λ, Pe)
+        # map, which that code generation compiles for minutes
         front = (getattr(args, "stiff", False) or getattr(args, "refine", False)
+                 or getattr(args, "refined_grid", False)
                  or (getattr(args, "handler", None) is run_paper and not args.quick))
         configure_cpu(codegen=not front)
     if not args.no_cache:

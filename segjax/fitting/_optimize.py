@@ -25,6 +25,7 @@ data, or ``fixed=...``.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import warnings
 from collections.abc import Mapping
@@ -37,7 +38,9 @@ from tqdm.auto import tqdm
 
 from .._constants import CONSTANT_NAMES, PAPER_CONSTANTS, ScalingConstants
 from .._grid import Grid
+from . import _grid_choice
 from ._data import gather_sets
+from ._grid_choice import REFINED, needed_level
 from ._identifiability import LOG_NAMES, analyze, describe_direction
 from ._loss import build_problem, loss_and_gradient, residual_jacobian
 from ._result import FitResult, build_result
@@ -80,6 +83,10 @@ def _update(theta, state, gradient, mask, *, optimizer):
 ARMIJO = 1e-4
 """Sufficient decrease of the line search: accept α when ℓ(θ + α d) ≤ ℓ(θ) + ARMIJO α ∇ℓ·d."""
 MAX_BACKTRACKS = 30
+STALL_DECREMENT = 1e-3
+"""Where the line search finds no decrease, the fit counts as converged if the Gauss–Newton
+decrement is at most this (units of χ²: the estimate within √(2·10⁻³) ≈ 0.045 standard
+errors of the optimum)."""
 
 
 def _line_search(theta, value, g, direction, evaluate):
@@ -89,7 +96,8 @@ def _line_search(theta, value, g, direction, evaluate):
     accepted trial's evaluation is returned with it, so the next step needs none: the line
     search neither compiles a second copy of the model nor costs an extra solve when the
     full step is accepted (the usual case). A non-finite trial counts as too long a step.
-    Returns ``(θ_new, evaluation)``; after ``MAX_BACKTRACKS`` halvings the last trial.
+    Returns ``(θ_new, evaluation, accepted)``; after ``MAX_BACKTRACKS`` halvings without
+    sufficient decrease, the last trial with ``accepted`` False.
     """
     slope = float(np.dot(g, direction))
     if not slope < 0.0:  # not a descent direction (a stale curvature pair): use −∇ℓ
@@ -100,9 +108,9 @@ def _line_search(theta, value, g, direction, evaluate):
         trial = theta + alpha * direction
         evaluation = evaluate(trial)
         if np.isfinite(evaluation[0]) and evaluation[0] <= value + ARMIJO * alpha * slope:
-            break
+            return trial, evaluation, True
         alpha *= 0.5
-    return trial, evaluation
+    return trial, evaluation, False
 
 
 def _fixed_spec(fixed, initial):
@@ -170,7 +178,7 @@ def _run(theta, mask, problem, *, grid, free, optimizer, line_search, gradient, 
     def evaluate(point):
         return _evaluate(jnp.asarray(point), problem, grid, gradient, free)
 
-    history = {"loss": [], "gradient_norm": [], "theta": []}
+    history = {"loss": [], "gradient_norm": [], "theta": [], "stalled": False}
     converged = False
     value, g, J = evaluate(theta)
     for step in range(max_steps + 1):
@@ -195,7 +203,16 @@ def _run(theta, mask, problem, *, grid, free, optimizer, line_search, gradient, 
                                        optimizer=optimizer)
         direction = np.asarray(direction)
         if line_search:
-            theta, (value, g, J) = _line_search(theta, value, g, direction, evaluate)
+            trial, evaluation, accepted = _line_search(theta, value, g, direction, evaluate)
+            if not accepted:
+                # No step along the direction lowers ℓ: it is flat to its resolution here
+                # (rounding, or the grid's discrete choices: front stations and moving nodes
+                # move in steps). Keep this point; it counts as converged where the decrease
+                # still available is negligible against the statistical uncertainty.
+                converged = J is not None and _decrement(J, g[list(free)]) <= STALL_DECREMENT
+                history["stalled"] = True
+                break
+            theta, (value, g, J) = trial, evaluation
         else:
             theta = theta + direction
             value, g, J = evaluate(theta)
@@ -206,7 +223,7 @@ def _run(theta, mask, problem, *, grid, free, optimizer, line_search, gradient, 
 
 def fit(observations, *, initial: ScalingConstants | None = None, fixed=None,
         optimizer: str = "lbfgs", learning_rate: float | None = None, max_steps: int = 200,
-        tolerance: float = 1e-8, grid: Grid | None = None, gradient: str = "forward",
+        tolerance: float = 1e-8, grid: Grid | str | None = None, gradient: str = "forward",
         seed: int = 0, restarts: int = 0, scale_by_chi2: bool = False, progress: bool = True,
         on_ridge: str = "warn") -> FitResult:
     """Fit the five scaling constants to observation sets by weighted least squares.
@@ -225,7 +242,13 @@ def fit(observations, *, initial: ScalingConstants | None = None, fixed=None,
         max_steps: most optimiser steps.
         tolerance: stop when the Gauss–Newton decrement is below this (units of χ²); with
             ``gradient="reverse"`` (no J per step), when ℓ fell by less over 3 steps.
-        grid: the discretisation of the forward model (default ``Grid()``).
+        grid: the discretisation of the forward model (default ``Grid()``), or
+            ``"refined"``: the finest grid that a solved condition needs for an estimated
+            I_d error within 1e-3 (``Grid()`` where that resolves every condition, else a
+            rung of the refinement ladder, front stations with moving z nodes), chosen at the
+            initial constants and checked at the optimum (``_grid_choice``). For data beyond
+            the paper's band (Λ·Pe ≳ 30, Pe ≳ 200), where the default grid is off by up to
+            6e-2 and its ∂I_d/∂Pe can vanish.
         gradient: ``"forward"`` (Jacobian by jacfwd, default) or ``"reverse"`` (jax.grad).
         seed: seed of the restarts' random initial guesses (the fit is deterministic).
         restarts: extra starts from initial · exp(N(0, 0.3²)); the best is kept.
@@ -253,9 +276,12 @@ def fit(observations, *, initial: ScalingConstants | None = None, fixed=None,
     """
     _check_arguments(optimizer, gradient, max_steps, tolerance, restarts, learning_rate,
                      on_ridge)
-    grid = Grid() if grid is None else grid
+    choose = isinstance(grid, str)
+    if choose and grid != REFINED:
+        raise ValueError(f"grid must be a segjax.Grid, None or {REFINED!r}; got {grid!r}")
+    grid = Grid() if grid is None or choose else grid
     if not isinstance(grid, Grid):
-        raise ValueError(f"grid must be a segjax.Grid; got {grid!r}")
+        raise ValueError(f"grid must be a segjax.Grid, None or {REFINED!r}; got {grid!r}")
     sets = gather_sets(observations)
     initial = PAPER_CONSTANTS if initial is None else ScalingConstants(*map(float, initial))
     for name, value in zip(CONSTANT_NAMES, initial, strict=True):
@@ -265,6 +291,53 @@ def fit(observations, *, initial: ScalingConstants | None = None, fixed=None,
     start = ScalingConstants(*(spec.get(n, v) for n, v in zip(CONSTANT_NAMES, initial,
                                                                 strict=True)))
     free = tuple(i for i, n in enumerate(CONSTANT_NAMES) if n not in spec)
+    how = dict(initial=initial, spec=spec, start=start, free=free, optimizer=optimizer,
+               learning_rate=learning_rate, max_steps=max_steps, tolerance=tolerance,
+               gradient=gradient, seed=seed, restarts=restarts, scale_by_chi2=scale_by_chi2,
+               progress=progress, on_ridge=on_ridge)
+    if choose:
+        return _fit_on_refined_grid(sets, how)
+    return _fit_on_grid(sets, grid, **how)
+
+
+def _fit_on_refined_grid(sets, how):
+    """``fit(grid="refined")``: the grid that the solved conditions need at the initial
+    constants (``_grid_choice``), checked again at the optimum and, where the optimum needs a
+    finer one, the fit run again on it. Warnings are those of the last fit only."""
+    probe, _ = build_problem(sets, Grid())  # the solved conditions (any grid lists them)
+    grids = _grid_choice.ladder_grids()
+    level, _ = needed_level(probe, how["start"], grids, progress=how["progress"])
+    while True:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            result = _fit_on_grid(sets, grids[level], **how)
+        again, unaccepted = needed_level(probe, result.constants, grids,
+                                         progress=how["progress"])
+        if again <= level:
+            break
+        level = again
+    for warning in caught:
+        warnings.warn_explicit(warning.message, warning.category, warning.filename,
+                               warning.lineno)
+    grid = grids[level]
+    kind = ("front stations, moving z nodes" if grid.z_grading == "interface"
+            else f"{grid.grading} stations")
+    selection = (f"{grid.num_x} × {grid.num_z} ({kind}), the finest that a solved condition "
+                 "needed for an I_d error within 1e-3 at the initial constants and at the "
+                 "optimum")
+    if unaccepted:
+        selection += (f"; {unaccepted} condition(s) did not reach 1e-3 even on the ladder's "
+                      "top grid")
+        warnings.warn(f"{unaccepted} solved condition(s) did not reach an estimated I_d error "
+                      f"of 1e-3 on the finest grid ({grid.num_x} × {grid.num_z}) at the "
+                      "optimum: their residuals carry a model error", RuntimeWarning,
+                      stacklevel=3)
+    return dataclasses.replace(result, grid_selection=selection)
+
+
+def _fit_on_grid(sets, grid, *, initial, spec, start, free, optimizer, learning_rate,
+                 max_steps, tolerance, gradient, seed, restarts, scale_by_chi2, progress,
+                 on_ridge):
     problem, layout = build_problem(sets, grid)
     theta0 = np.log(np.array(start, float))
     mask = jnp.asarray([0.0 if n in spec else 1.0 for n in CONSTANT_NAMES])
@@ -304,12 +377,17 @@ def fit(observations, *, initial: ScalingConstants | None = None, fixed=None,
                    "(fixed={'C_delta': 4.10}; on the command line --fix C_delta=4.10).")
         if on_ridge == "raise":
             raise ValueError(message)
-        warnings.warn(message, IdentifiabilityWarning, stacklevel=2)
-    if not converged:
+        warnings.warn(message, IdentifiabilityWarning, stacklevel=3)
+    if not converged and history["stalled"]:
+        warnings.warn(f"the fit stopped after {steps} steps: the line search found no lower "
+                      f"misfit (loss {history['loss'][-1]:.6g}) while a Gauss–Newton step "
+                      "would still gain more than 1e-3 in chi2; try another initial guess, "
+                      "restarts=..., or a finer grid", RuntimeWarning, stacklevel=3)
+    elif not converged:
         warnings.warn(f"the fit did not converge in {max_steps} steps (loss "
                       f"{history['loss'][-1]:.6g}); raise max_steps (--max-steps)"
                       + ("" if optimizer == "lbfgs" else " or try optimizer='lbfgs'"),
-                      RuntimeWarning, stacklevel=2)
+                      RuntimeWarning, stacklevel=3)
     return build_result(theta, free, spec, J, r, ident, layout, problem, history,
                    initial=initial, optimizer=optimizer, gradient=gradient, steps=steps,
                    converged=converged, seed=seed, grid=grid, unresolved_conditions=unresolved,

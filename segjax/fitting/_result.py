@@ -42,7 +42,10 @@ class FitResult:
             many the grid did not resolve at the optimum (``SolveStatus.resolved``: cell
             Péclet > 2, a backward-Euler fallback, a deposit jump > 0.1 between x stations, or
             Newton not converged) — a finer grid
-            should then be checked.
+            should then be checked. On the grids of ``grid="refined"`` the status is
+            conservative where Λ·Pe ≳ 100: the refinement's estimate is what vouches there.
+        grid_selection: with ``grid="refined"``, how the grid was chosen (None where the grid
+            was given).
     """
 
     constants: ScalingConstants
@@ -70,6 +73,7 @@ class FitResult:
     observation_names: tuple
     unresolved_conditions: int = 0
     solved_conditions: int = 0
+    grid_selection: str | None = None
 
     @property
     def covariance_of_constants(self) -> np.ndarray:
@@ -91,7 +95,9 @@ class FitResult:
                                       strict=True):
             note = " (fixed)" if name in self.fixed else ""
             lines.append(f"  {name:10s} = {value:.6g} ± {error:.3g}{note}")
-        if self.unresolved_conditions:
+        if self.grid_selection is not None:
+            lines.append(f"  grid: {self.grid_selection}")
+        elif self.unresolved_conditions:
             lines.append(f"  note: the grid ({self.grid.num_x}x{self.grid.num_z}) does not "
                          f"resolve {self.unresolved_conditions} of {self.solved_conditions} "
                          "solved conditions at the optimum; check with a finer grid")

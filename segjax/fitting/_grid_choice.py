@@ -1,0 +1,60 @@
+"""The forward model's grid chosen by refinement: ``fit(..., grid="refined")``.
+
+Beyond the paper's band (Λ·Pe ≳ 30, Pe ≳ 200: constants refitted for another material, data at
+fast fills) the default grid is off by up to ~6e-2 in I_d, and where its cell Péclet number
+exceeds 2 its numerical diffusion replaces 1/Pe, so ∂I_d/∂Pe — and with it the derivatives in
+C_D and β_D — is zero or wrong. A fit there is biased and cannot feel the diffusion constants.
+
+``grid="refined"`` asks :func:`segjax.refined_intensity` which grid each solved condition
+needs at the current constants — ``Grid()`` where its status says resolved, else the first
+rung of the ladder (front stations with moving z nodes, 512 × 64 … 4096 × 512) whose estimated
+I_d error is within the tolerance — and fits every condition on the finest grid any of them
+needed (one compiled model; a fit has tens of conditions, not thousands). The choice is made at
+the initial constants and checked again at the optimum; where the optimum needs a finer grid
+the fit is run again on it, from the same initial guess.
+
+What it assures is the tolerance on I_d of each solved condition (deposits are solved on the
+same grid, with no separate estimate), and derivatives of the march on that grid: on
+``Grid.stiff()`` ``jax.grad`` was measured within 2 % of the converged ∂I_d/∂Λ, ∂I_d/∂Pe at
+99 % and 96 % of a 12 × 12 (Λ, Pe) plane, where the default grid loses (≈ 0) ∂I_d/∂Pe at 12 of
+its 114 points (``benchmarks/results/plane_12.md``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._constants import ScalingConstants
+from .._grid import Grid
+from .._kinematics import dimensionless
+from .._refine import default_ladder
+from .._refined import refined_intensity
+from ._loss import Problem
+
+REFINED = "refined"
+"""The value of ``fit(grid=...)`` that chooses the grid by refinement."""
+
+
+def ladder_grids() -> tuple[Grid, ...]:
+    """``Grid()`` and the refinement ladder above it (index = level)."""
+    return (Grid(), *default_ladder())
+
+
+def needed_level(problem: Problem, constants: ScalingConstants, grids: tuple[Grid, ...],
+                 tolerance: float = 1e-3, progress: bool = False):
+    """(level, unaccepted): the finest level of ``grids`` (:func:`ladder_grids`) that a solved
+    condition of ``problem`` needs at ``constants``, and how many conditions no level brought
+    within ``tolerance`` (they then sit on the top level)."""
+    if problem.solve_d_s.shape[0] == 0:
+        return 0, 0
+    lam, pe = (np.asarray(a, float) for a in dimensionless(
+        problem.solve_d_s, problem.solve_d_l, problem.solve_q, problem.solve_L, constants))
+    c0 = np.asarray(problem.solve_c0, float)
+    level, unaccepted = 0, 0
+    for feed in np.unique(c0):
+        at = c0 == feed
+        refined = refined_intensity(lam[at], pe[at], c0=float(feed), tolerance=tolerance,
+                                    grid=grids[0], ladder=grids[1:], progress=progress)
+        level = max(level, int(refined.level.max()))
+        unaccepted += int(np.sum(~refined.resolved))
+    return level, unaccepted

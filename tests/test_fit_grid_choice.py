@@ -1,0 +1,116 @@
+"""``fit(grid="refined")``: the forward model's grid chosen by refinement (``_grid_choice``).
+
+The default-run tests use a cheap ladder (48 × 24 → 96 × 48 → 192 × 96, set through
+``ladder_grids``) on data beyond the paper's band: the chosen grid is the finest any solved
+condition needs, the fit on it is the fit on that grid given directly, and the choice holds at
+the optimum. The slow test uses the real ladder and checks the physics: on data made on a
+converged grid, the refined fit recovers the constants that the default grid's fit misses.
+"""
+
+import warnings
+
+import numpy as np
+import pytest
+
+import segjax
+from segjax import Grid, ScalingConstants
+from segjax.fitting import _grid_choice, synthetic_set
+from segjax.fitting._loss import build_problem
+
+# A material that segregates more strongly and diffuses less than the paper's beads:
+# Λ·Pe ≈ 60–500 at these fills, beyond the band (Λ·Pe ≲ 30) the default grid resolves.
+STRONG = ScalingConstants(C_S=1.0, C_delta=4.1, beta_delta=0.35, C_D=0.02, beta_D=1.42)
+RISE = np.geomspace(1e-3, 3e-2, 6)  # v_r, m/s
+CHEAP = (Grid(num_x=48, num_z=24), Grid(num_x=96, num_z=48), Grid(num_x=192, num_z=96))
+
+
+def strong_sets(grid, rng=None, rise=RISE, lengths=(0.5, 2.0)):
+    sets = [synthetic_set(f"I{k}", "intensity", {"d_s": 1e-3, "d_l": 2e-3, "L": L,
+                                                 "alpha_deg": 24.0},
+                          sweep="v_r", x=rise, uncertainty=0.005, constants=STRONG, rng=rng,
+                          grid=grid)
+            for k, L in enumerate(lengths)]
+    for kind, sigma in (("delta", "5%"), ("D", "10%"), ("S", "10%")):
+        sets.append(synthetic_set(kind, kind, {"d_s": 1e-3, "d_l": 2e-3}, sweep="q",
+                                  x=np.geomspace(1e-4, 3e-3, 6), uncertainty=sigma,
+                                  constants=STRONG, rng=rng))
+    return sets
+
+
+@pytest.fixture(scope="module")
+def cheap_fit():
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(_grid_choice, "ladder_grids", lambda: CHEAP)
+        sets = strong_sets(CHEAP[2], rise=RISE[1::2], lengths=(0.5,))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            result = segjax.fit(sets, grid="refined", progress=False)
+        yield sets, result
+
+
+def test_the_chosen_grid_is_the_finest_a_condition_needs(cheap_fit):
+    sets, result = cheap_fit
+    problem, _ = build_problem(sets, Grid())
+    at_start, _ = _grid_choice.needed_level(problem, segjax.PAPER_CONSTANTS, CHEAP)
+    at_optimum, _ = _grid_choice.needed_level(problem, result.constants, CHEAP)
+    level = CHEAP.index(result.grid)
+    assert level >= 1  # beyond the band: the first grid does not do
+    assert level == max(at_start, at_optimum)
+    assert "finest that a solved condition needed" in result.grid_selection
+    assert "grid: " + result.grid_selection in result.summary()
+
+
+def test_the_refined_fit_is_the_fit_on_the_chosen_grid(cheap_fit):
+    sets, result = cheap_fit
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        direct = segjax.fit(sets, grid=result.grid, progress=False)
+    np.testing.assert_allclose(np.array(result.constants), np.array(direct.constants),
+                               rtol=1e-10)
+    assert direct.grid_selection is None
+
+
+def test_a_fit_within_the_band_keeps_the_first_grid(monkeypatch):
+    """A weakly segregating material (C_S = 0.08: Λ·Pe ≈ 6): every condition is resolved
+    by the first grid, and the fit stays on it."""
+    monkeypatch.setattr(_grid_choice, "ladder_grids", lambda: CHEAP)
+    weak = ScalingConstants(C_S=0.08, C_delta=4.1, beta_delta=0.35, C_D=0.055, beta_D=1.42)
+    sets = [synthetic_set("I", "intensity", {"d_s": 1e-3, "d_l": 2e-3, "L": 0.5,
+                                             "alpha_deg": 24.0},
+                          sweep="v_r", x=np.array([3e-4, 1e-3]), uncertainty=0.01,
+                          constants=weak, grid=CHEAP[0])]
+    sets += [synthetic_set(k, k, {"d_s": 1e-3, "d_l": 2e-3}, sweep="q",
+                           x=np.geomspace(1e-4, 3e-3, 4), uncertainty="5%", constants=weak)
+             for k in ("delta", "D", "S")]
+    problem, _ = build_problem(sets, Grid())
+    assert _grid_choice.needed_level(problem, weak, CHEAP) == (0, 0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = segjax.fit(sets, initial=weak, grid="refined", progress=False, max_steps=30)
+    assert result.grid == CHEAP[0]
+
+
+@pytest.mark.parametrize("grid", ["stiff", 3])
+def test_a_bad_grid_names_the_choices(grid):
+    with pytest.raises(ValueError, match="grid must be a segjax.Grid, None or 'refined'"):
+        segjax.fit(strong_sets(CHEAP[0])[2:], grid=grid, progress=False)
+
+
+@pytest.mark.slow
+def test_the_refined_fit_recovers_constants_the_default_grid_misses():
+    """Noise-free I_d beyond the band, made on the ladder's top grid (4096 × 512), with δ, D,
+    |S|: the default grid's fit is biased by its I_d error (up to ~5e-2 there), the refined
+    fit recovers C_S and C_D to a few per cent."""
+    sets = strong_sets(_grid_choice.ladder_grids()[-1], lengths=(0.5,))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        default = segjax.fit(sets, progress=False)
+        refined = segjax.fit(sets, grid="refined", progress=False)
+
+    def worst(result):
+        return max(abs(getattr(result.constants, n) / getattr(STRONG, n) - 1.0)
+                   for n in ("C_S", "C_D"))
+
+    assert refined.grid != Grid()
+    assert worst(refined) < 0.03
+    assert worst(default) > 2.0 * worst(refined)
