@@ -205,8 +205,12 @@ def main(argv=None) -> int:
         # all cores and the faster CPU code generation (segjax._cpu), except for the front
         # stations of --stiff, --refine, --refined-grid and the full paper's refined (Λ, Pe)
         # map, which that code generation compiles for minutes
+        from .phase import run_phase, scene_needs_front_stations
+
         front = (getattr(args, "stiff", False) or getattr(args, "refine", False)
                  or getattr(args, "refined_grid", False)
+                 or (getattr(args, "handler", None) is run_phase
+                     and scene_needs_front_stations(args))
                  or (getattr(args, "handler", None) is run_paper and not args.quick))
         configure_cpu(codegen=not front)
     if not args.no_cache:

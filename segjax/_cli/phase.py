@@ -65,7 +65,8 @@ SCENE_TABLES = {"x", "y", "fixed", "contour", "output", "grid", "c0", "constants
 SCENE_KEYS = {  # the keys each table of a scene may hold
     "x": {"name", "min", "max", "num", "scale"}, "y": {"name", "min", "max", "num", "scale"},
     "contour": {"levels", "along"}, "output": {"png", "csv"},
-    "grid": {"num_x", "num_z", "dtype", "accurate", "safeguard"},
+    "grid": {"num_x", "num_z", "dtype", "accurate", "stiff", "safeguard", "refine",
+             "tolerance"},
 }
 
 
@@ -89,7 +90,7 @@ _SCENE_EXAMPLE = """\
   along = "x"
   [grid]
   num_x = 96
-  num_z = 48
+  num_z = 48                 # also: accurate, stiff, safeguard, refine, tolerance
   [output]
   png = "fig9.png"
   csv = "fig9.csv"
@@ -297,11 +298,20 @@ def _grid_from_scene(args, table, where):
                 setattr(args, key, parse_integer(table[key]))
             except UnitError as error:
                 raise CommandError(f"{where}: {key}: {error}") from None
-    for key in ("accurate", "safeguard"):
+    for key in ("accurate", "stiff", "safeguard", "refine"):
         if key in table and not isinstance(table[key], bool):
             raise CommandError(f"{where}: {key} must be true or false; got {table[key]!r}")
     if table.get("accurate"):
         args.accurate = True
+    if table.get("stiff"):
+        args.stiff = True
+    if args.accurate and args.stiff:
+        raise CommandError(f"{where}: accurate and stiff do not go together (with the options "
+                           "--accurate and --stiff)")
+    if table.get("refine"):
+        args.refine = True
+    if "tolerance" in table and args.tolerance is None:
+        args.tolerance = _scene_number(where, "tolerance", table["tolerance"])
     if table.get("safeguard") is False:
         args.no_safeguard = True
     if "dtype" in table:
@@ -310,6 +320,24 @@ def _grid_from_scene(args, table, where):
                                f"{table['dtype']!r}")
         if args.dtype == "float64":  # the option's default: the scene decides
             args.dtype = table["dtype"]
+
+
+def scene_needs_front_stations(args) -> bool:
+    """Whether the scene file of ``segjax phase`` asks for ``stiff`` or ``refine`` in its
+    [grid] table (read before the CPU is configured: front stations compile for minutes under
+    XLA's code-generation flags). A scene that cannot be read says no here; reading it
+    properly, later, reports the error."""
+    if not getattr(args, "scene", None):
+        return False
+    import tomllib
+
+    try:
+        with open(args.scene, "rb") as file:
+            table = tomllib.load(file).get("grid", {})
+        return isinstance(table, dict) and (table.get("stiff") is True
+                                            or table.get("refine") is True)
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return False
 
 
 def _constants_text(table):
