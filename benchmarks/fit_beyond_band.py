@@ -74,7 +74,14 @@ def main():
             value, error = getattr(result.constants, n), getattr(result.standard_errors, n)
             truth = getattr(TRUE, n)
             cells.append(f"{value / truth - 1:+.1%} ({(value - truth) / error:+.1f} σ)")
-        rows.append(f"| {name} | {result.grid.num_x} × {result.grid.num_z} | {seconds:.0f} | "
+        if result.condition_grids is None:
+            where = f"{result.grid.num_x} × {result.grid.num_z}"
+        else:  # how many solved conditions on each grid
+            counts = {}
+            for g in result.condition_grids:
+                counts[f"{g.num_x} × {g.num_z}"] = counts.get(f"{g.num_x} × {g.num_z}", 0) + 1
+            where = ", ".join(f"{n} on {g}" for g, n in counts.items())
+        rows.append(f"| {name} | {where} | {seconds:.0f} | "
                     f"{result.steps} | {result.reduced_chi2:.2f} | "
                     f"{result.unresolved_conditions} / {result.solved_conditions} | "
                     + " | ".join(cells) + " |")

@@ -13,14 +13,15 @@ solve. Along positive axes it works in ln(value), in which I_d is close to linea
 
 from __future__ import annotations
 
+import dataclasses
 from typing import NamedTuple
 
 import numpy as np
 
 from ._controls import groups
 from ._phase import PhaseMap, solve_points
-from ._refine import MIN_RUNG_BATCH, rung_setup
-from ._solve import SolveStatus
+from ._refine import MIN_RUNG_BATCH, accepted, error_estimate, rung_setup
+from ._solve import SolveStatus, _has_half_grid
 from ._validate import check_positive_int, check_range
 
 
@@ -32,8 +33,14 @@ class Contour(NamedTuple):
         x_name, y_name: the map's axes; x, y: the points, SI units, ordered along the axis
             that was held fixed for each root find.
         intensity: I_d at the points (from the final solve).
-        resolved: the solver's status at the points (see ``segjax.SolveStatus.resolved``).
+        resolved: the solver's status at the points (see ``segjax.SolveStatus.resolved``);
+            on a refined map, for a point solved on a grid of its ladder, whether its
+            estimated I_d error (``error``) is within the map's tolerance, as for the map's
+            own points (``PhaseMap.resolved``).
         converged: |I_d − level| ≤ tolerance was reached.
+        error: on a refined map, the estimated I_d error of each point solved on a grid of
+            the ladder (from solves on the two grids below it, ``segjax._refine``), NaN for
+            points on the map's own grid; None on a map without refinement.
     """
 
     level: float
@@ -44,6 +51,30 @@ class Contour(NamedTuple):
     intensity: np.ndarray
     resolved: np.ndarray
     converged: np.ndarray
+    error: np.ndarray | None = None
+
+
+def _estimate_on_levels(m: PhaseMap, lam, pe, value, status, levels):
+    """(error, resolved) at points solved on ladder rung ``levels`` (≥ 1) of a refined map:
+    the estimate of ``segjax._refine.error_estimate`` from solves on the two grids below each
+    rung (for the first rung, its half and quarter grids), and the acceptance rule of the map.
+    NaN and the status where the level is 0."""
+    half = m.grids[0].coarsened()
+    below = [half.coarsened() if _has_half_grid(half) else None, half, *m.grids]
+    # index k + 1: rung k's grid; k: the grid below it; k − 1: the one below that
+    error = np.full(lam.shape, np.nan)
+    for k in np.unique(levels[levels > 0]):
+        k = int(k)
+        where = levels == k
+        setup = rung_setup(m.setup, m.grids[k - 1], k)
+        lower, _ = solve_points(dataclasses.replace(setup, grid=below[k]), lam[where],
+                                pe[where], min_batch=MIN_RUNG_BATCH)
+        lowest = None
+        if below[k - 1] is not None:
+            lowest, _ = solve_points(dataclasses.replace(setup, grid=below[k - 1]), lam[where],
+                                     pe[where], min_batch=MIN_RUNG_BATCH)
+        error[where] = error_estimate(value[where], lower, lowest)
+    return error, accepted(status, error, m.tolerance)
 
 
 def _solve_on_levels(m: PhaseMap, lam, pe, levels):
@@ -148,11 +179,21 @@ def intensity_contour(phase_map: PhaseMap, level, *, along="x", tolerance=1e-5,
         b, fb = np.where(active, s, b), np.where(active, f, fb)
         width = np.abs(b - a) <= 1e-14 * (1.0 + np.abs(b))
         active &= ~converged & ~width & np.isfinite(f)
+    error = None
+    if m.grids:  # the refined map's rule at the points solved on its ladder
+        solved = np.isfinite(root)
+        lam, pe = np.full(root.shape, np.nan), np.full(root.shape, np.nan)
+        if solved.any():
+            lam[solved], pe[solved] = groups(m.setup, {moving: root[solved],
+                                                       fixed: other[solved]})
+        error, resolved = _estimate_on_levels(m, lam, pe, value, resolved,
+                                              np.where(solved, rung, 0))
     xs, ys = (root, other) if along == "x" else (other, root)
     contours = [
         Contour(level=float(t), x_name=m.x_name, y_name=m.y_name, x=xs[which == k],
                 y=ys[which == k], intensity=value[which == k], resolved=resolved[which == k],
-                converged=converged[which == k])
+                converged=converged[which == k],
+                error=None if error is None else error[which == k])
         for k, t in enumerate(levels)
     ]
     return contours[0] if np.ndim(level) == 0 else contours

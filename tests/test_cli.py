@@ -413,6 +413,15 @@ def test_phase_refine_reports_each_points_grid_and_estimate(capsys, tmp_path):
         assert row[6] != "96x48" and row[5] == "True"
         assert float(row[7]) <= 1e-3
     assert "refined: 6 point(s)" in out and "0 point(s) did not reach" in out
+    # the contour of a refined map: each point with its estimate
+    code, _, err = run(capsys, "phase", "--x", "lam:1:10:3", "--y", "pe:900:1000:2",
+                       "--refine", "--level", "0.9", "--csv", csv_path, "--overwrite",
+                       "--no-progress")
+    assert code == 0, err
+    header, *lines = csv_path.read_text().splitlines()
+    assert header.endswith(",resolved,converged,error_estimate") and lines
+    for row in csv.reader(lines):
+        assert row[6] == "True" and float(row[8]) <= 1e-3
 
 
 def test_phase_scene_grid_table_takes_refine_and_stiff(capsys, tmp_path):

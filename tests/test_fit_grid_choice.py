@@ -48,26 +48,50 @@ def cheap_fit():
         yield sets, result
 
 
-def test_the_chosen_grid_is_the_finest_a_condition_needs(cheap_fit):
+def test_each_condition_is_on_the_grid_it_needs(cheap_fit):
+    """Each solved condition sits on a grid at least as fine as the one it needs at the
+    initial constants and at the optimum (the finer of the two where they differ)."""
     sets, result = cheap_fit
     problem, _ = build_problem(sets, Grid())
-    at_start, _ = _grid_choice.needed_level(problem, segjax.PAPER_CONSTANTS, CHEAP)
-    at_optimum, _ = _grid_choice.needed_level(problem, result.constants, CHEAP)
-    level = CHEAP.index(result.grid)
-    assert level >= 1  # beyond the band: the first grid does not do
-    assert level == max(at_start, at_optimum)
-    assert "finest that a solved condition needed" in result.grid_selection
+    at_start, _ = _grid_choice.needed_levels(problem, segjax.PAPER_CONSTANTS, CHEAP)
+    at_optimum, _ = _grid_choice.needed_levels(problem, result.constants, CHEAP)
+    levels = np.array([CHEAP.index(g) for g in result.condition_grids])
+    assert np.all(levels >= np.maximum(at_start, at_optimum))
+    assert np.all(levels <= np.maximum(at_start, at_optimum.max()))
+    assert levels.max() >= 1  # beyond the band: the first grid does not do everywhere
+    assert result.grid == CHEAP[levels.max()]
+    assert "each on the coarsest grid" in result.grid_selection
     assert "grid: " + result.grid_selection in result.summary()
 
 
-def test_the_refined_fit_is_the_fit_on_the_chosen_grid(cheap_fit):
-    sets, result = cheap_fit
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        direct = segjax.fit(sets, grid=result.grid, progress=False)
-    np.testing.assert_allclose(np.array(result.constants), np.array(direct.constants),
-                               rtol=1e-10)
-    assert direct.grid_selection is None
+def test_grouped_predictions_are_each_conditions_own_solve():
+    """With the conditions split over grids, every I_d and deposit value is that of its own
+    heap solved on its own grid (deposits interpolated on that grid's stations)."""
+    from segjax.fitting._loss import GridGroups, predictions
+
+    sets = [synthetic_set("I", "intensity", {"d_s": 1e-3, "d_l": 2e-3, "L": 0.5,
+                                             "alpha_deg": 24.0},
+                          sweep="v_r", x=RISE[:3], uncertainty=0.01, constants=STRONG,
+                          grid=CHEAP[0]),
+            synthetic_set("c", "deposit", {"d_s": 1e-3, "d_l": 2e-3, "q": 4e-4, "L": 0.5},
+                          x=np.linspace(0.05, 0.95, 7), uncertainty=0.02, constants=STRONG,
+                          grid=CHEAP[0], species="large")]
+    levels = np.array([1, 0, 2, 1])  # the deposit's heap first, then the three I_d points
+    groups = GridGroups.from_levels(CHEAP, levels)
+    problem, layout = build_problem(sets, groups)
+    model = np.asarray(predictions(STRONG, problem, groups))
+    lam, pe = (np.asarray(a) for a in segjax.dimensionless(
+        problem.solve_d_s, problem.solve_d_l, problem.solve_q, problem.solve_L, STRONG))
+    where = dict(zip(layout.names, layout.slices, strict=True))
+    solution = segjax.solve(lam[0], pe[0], grid=CHEAP[levels[0]], warn=False)
+    expected = 1.0 - np.interp(sets[1].x, np.asarray(solution.x),
+                               np.asarray(solution.deposit))
+    np.testing.assert_allclose(model[where["c"]], expected, rtol=0, atol=1e-12)
+    for k in range(3):
+        direct = float(segjax.intensity(lam[k + 1], pe[k + 1], grid=CHEAP[levels[k + 1]],
+                                        warn=False))
+        np.testing.assert_allclose(model[where["I"]][k], direct, rtol=0, atol=1e-12)
+    assert len({float(v) for v in model[where["I"]]}) == 3
 
 
 def test_a_fit_within_the_band_keeps_the_first_grid(monkeypatch):
@@ -83,11 +107,12 @@ def test_a_fit_within_the_band_keeps_the_first_grid(monkeypatch):
                            x=np.geomspace(1e-4, 3e-3, 4), uncertainty="5%", constants=weak)
              for k in ("delta", "D", "S")]
     problem, _ = build_problem(sets, Grid())
-    assert _grid_choice.needed_level(problem, weak, CHEAP) == (0, 0)
+    levels, unaccepted = _grid_choice.needed_levels(problem, weak, CHEAP)
+    assert np.all(levels == 0) and unaccepted == 0
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         result = segjax.fit(sets, initial=weak, grid="refined", progress=False, max_steps=30)
-    assert result.grid == CHEAP[0]
+    assert result.grid == CHEAP[0] and set(result.condition_grids) == {CHEAP[0]}
 
 
 @pytest.mark.parametrize("grid", ["stiff", 3])

@@ -161,6 +161,35 @@ def test_contour_of_a_refined_map_runs_on_the_grid_its_bracket_needed(maps):
     assert refined.level[1].max() >= 1
 
 
+def test_contour_points_on_the_ladder_carry_the_maps_estimate(maps):
+    """A contour point solved on rung k gets the map's estimate from direct solves on the two
+    grids below it, and ``resolved`` by the map's rule; points on the map's grid keep their
+    status and no estimate."""
+    plain, refined = maps
+    contour = segjax.intensity_contour(refined, 0.5)
+    half = LADDER[0].coarsened()
+    below = [half.coarsened(), half, *LADDER]  # index k + 1: rung k
+    checked = 0
+    for x, y, value, error, resolved in zip(contour.x, contour.y, contour.intensity,
+                                            contour.error, contour.resolved, strict=True):
+        j = int(np.argmin(np.abs(PE - y)))
+        i = int(np.searchsorted(LAM, x)) - 1
+        rung = max(refined.level[j, i], refined.level[j, i + 1])
+        if rung == 0:
+            assert np.isnan(error)
+            continue
+        lower = float(segjax.intensity(x, y, grid=below[rung], warn=False))
+        lowest = float(segjax.intensity(x, y, grid=below[rung - 1], warn=False))
+        expected = float(error_estimate(np.array(value), np.array(lower), np.array(lowest)))
+        np.testing.assert_allclose(error, expected, rtol=1e-8, atol=1e-12)
+        _, status = segjax.intensity(x, y, grid=below[rung + 1], warn=False,
+                                     return_status=True)
+        assert resolved == (bool(status.resolved) or error <= 1e-3)
+        checked += 1
+    assert checked >= 1
+    assert segjax.intensity_contour(plain, 0.5).error is None
+
+
 def test_below_the_status_tolerance_every_point_needs_an_estimate(maps):
     """The status was measured to bound the error at 1e-3, not below: at 3e-4 no point is
     kept for its status, each carries an estimate, and ``resolved`` is the estimate's word."""

@@ -53,10 +53,10 @@ def add_fit_parser(commands):
     fit.add_argument("--seed", type=integer, default=0, help="seed of the restarts (0)")
     add_grid_options(fit)
     fit.add_argument("--refined-grid", action="store_true",
-                     help="choose the forward model's grid by refinement: the finest grid that "
-                          "a solved condition needs for an estimated I_d error within 1e-3, at "
-                          "the initial constants and at the optimum (for data beyond the "
-                          "paper's band; not with --num-x, --num-z, --accurate, --stiff)")
+                     help="choose the forward model's grids by refinement: each solved "
+                          "condition on the coarsest grid that gives it an estimated I_d error "
+                          "within 1e-3, at the initial constants and at the optimum (for data "
+                          "beyond the paper's band; not with the other grid options)")
     bayes = fit.add_argument_group("posterior (needs segjax[bayes])")
     bayes.add_argument("--posterior", action="store_true",
                        help="also sample the posterior (NUTS) and write its report, corner plot "

@@ -433,12 +433,15 @@ def _write_csv(path: Path, result, contours):
         return repr(float(value))
 
     if contours:
-        rows = ["level,x_name,x,y_name,y,intensity,resolved,converged"]
+        refined = contours[0].error is not None  # on a refined map: each point's estimate
+        rows = ["level,x_name,x,y_name,y,intensity,resolved,converged"
+                + (",error_estimate" if refined else "")]
         for c in contours:
+            errors = c.error if refined else np.zeros(c.x.shape)
             rows += [f"{number(c.level)},{c.x_name},{number(a)},{c.y_name},{number(b)},"
-                     f"{number(v)},{bool(r)},{bool(k)}"
-                     for a, b, v, r, k in zip(c.x, c.y, c.intensity, c.resolved, c.converged,
-                                              strict=True)]
+                     f"{number(v)},{bool(r)},{bool(k)}" + (f",{number(e)}" if refined else "")
+                     for a, b, v, r, k, e in zip(c.x, c.y, c.intensity, c.resolved,
+                                                 c.converged, errors, strict=True)]
     else:
         refined = result.level is not None
         rows = [f"{result.x_name},{result.y_name},lam,pe,intensity,resolved"

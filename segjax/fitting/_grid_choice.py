@@ -40,21 +40,23 @@ def ladder_grids() -> tuple[Grid, ...]:
     return (Grid(), *default_ladder())
 
 
-def needed_level(problem: Problem, constants: ScalingConstants, grids: tuple[Grid, ...],
-                 tolerance: float = 1e-3, progress: bool = False):
-    """(level, unaccepted): the finest level of ``grids`` (:func:`ladder_grids`) that a solved
-    condition of ``problem`` needs at ``constants``, and how many conditions no level brought
-    within ``tolerance`` (they then sit on the top level)."""
-    if problem.solve_d_s.shape[0] == 0:
-        return 0, 0
+def needed_levels(problem: Problem, constants: ScalingConstants, grids: tuple[Grid, ...],
+                  tolerance: float = 1e-3, progress: bool = False):
+    """(levels, unaccepted): for each solved condition of ``problem``, the level of ``grids``
+    (:func:`ladder_grids`) that it needs at ``constants``, and how many conditions no level
+    brought within ``tolerance`` (they then sit on the top level)."""
+    size = problem.solve_d_s.shape[0]
+    levels = np.zeros(size, int)
+    if size == 0:
+        return levels, 0
     lam, pe = (np.asarray(a, float) for a in dimensionless(
         problem.solve_d_s, problem.solve_d_l, problem.solve_q, problem.solve_L, constants))
     c0 = np.asarray(problem.solve_c0, float)
-    level, unaccepted = 0, 0
+    unaccepted = 0
     for feed in np.unique(c0):
         at = c0 == feed
         refined = refined_intensity(lam[at], pe[at], c0=float(feed), tolerance=tolerance,
                                     grid=grids[0], ladder=grids[1:], progress=progress)
-        level = max(level, int(refined.level.max()))
+        levels[at] = refined.level
         unaccepted += int(np.sum(~refined.resolved))
-    return level, unaccepted
+    return levels, unaccepted

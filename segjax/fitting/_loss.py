@@ -35,6 +35,7 @@ Each march step is differentiated by the implicit function theorem (``Grid.adjoi
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from typing import NamedTuple
 
@@ -83,6 +84,37 @@ class Problem(NamedTuple):
     sigma: jnp.ndarray
 
 
+@dataclasses.dataclass(frozen=True)
+class GridGroups:
+    """The solved conditions split over grids (static, hashable: compiled into the model).
+
+    ``grids[k]`` solves the conditions ``members[k]`` (indices into the problem's solved
+    conditions, every condition in exactly one group). Deposits are interpolated in the model
+    on each heap's own stations, as for ``Grid(grading="front")``.
+    """
+
+    grids: tuple
+    members: tuple
+
+    @classmethod
+    def from_levels(cls, grids, levels) -> GridGroups:
+        """Condition i on ``grids[levels[i]]``; grids that no condition needs are left out."""
+        levels = np.asarray(levels, int)
+        used = [k for k in range(len(grids)) if np.any(levels == k)]
+        return cls(grids=tuple(grids[k] for k in used),
+                   members=tuple(tuple(int(i) for i in np.nonzero(levels == k)[0])
+                                 for k in used))
+
+    @property
+    def finest(self) -> Grid:
+        return max(self.grids, key=lambda g: g.num_x * g.num_z)
+
+
+def _interpolates_in_model(grid) -> bool:
+    """Deposits are interpolated in the model where heaps have stations of their own."""
+    return isinstance(grid, GridGroups) or grid.grading == "front"
+
+
 class Layout(NamedTuple):
     """Where each observation set sits in the residual vector (host-side bookkeeping)."""
 
@@ -98,7 +130,7 @@ def build_problem(sets: list[ObservationSet], grid: Grid) -> tuple[Problem, Layo
         raise ValueError("observations must hold at least one observation set; got none")
     # With grading 'front' each heap has stations of its own: the deposit is interpolated at
     # the observed x in the model (``deposit_x``); else the interpolation is fixed here.
-    stations = None if grid.grading == "front" else grid.x_stations()
+    stations = None if _interpolates_in_model(grid) else grid.x_stations()
     solve_rows, deposit, intensity, kinematic = [], [], [], []
     observed, sigma, order = [], [], []
     for kind_group in (("deposit",), ("intensity",), _KINEMATIC_KINDS):
@@ -144,6 +176,50 @@ def build_problem(sets: list[ObservationSet], grid: Grid) -> tuple[Problem, Layo
     return problem, Layout(names, kinds, slices)
 
 
+def _one_grid_solve(lam, pe, problem: Problem, grid: Grid):
+    """(c_s at the deposit points, I_d and resolved per condition) on one grid."""
+    solution = solve(lam, pe, c0=problem.solve_c0, grid=grid, warn=False)
+    deposit = solution.deposit.astype(jnp.float64)
+    rows = deposit[problem.deposit_condition]
+    if grid.grading == "front":  # the stations of each heap's own
+        stations = solution.x.astype(jnp.float64)[problem.deposit_condition]
+        c = jax.vmap(jnp.interp)(problem.deposit_x, stations, rows)
+    else:
+        lower = jnp.take_along_axis(rows, problem.deposit_lower[:, None], axis=1)[:, 0]
+        upper = jnp.take_along_axis(rows, problem.deposit_lower[:, None] + 1, axis=1)[:, 0]
+        c = lower + problem.deposit_weight * (upper - lower)
+    return c, solution.intensity.astype(jnp.float64), solution.status.resolved
+
+
+def _grouped_solves(lam, pe, problem: Problem, groups: GridGroups):
+    """As :func:`_one_grid_solve`, each group of conditions solved on its own grid: I_d and
+    the status scattered back to the conditions, each deposit point interpolated on the
+    stations of its own heap's group."""
+    size = problem.solve_d_s.shape[0]
+    intensity = jnp.zeros((size,), jnp.float64)
+    resolved = jnp.zeros((size,), bool)
+    c = jnp.zeros(problem.deposit_x.shape, jnp.float64)
+    group_of = np.zeros(size, int)
+    for k, members in enumerate(groups.members):
+        group_of[list(members)] = k
+    for k, (grid, members) in enumerate(zip(groups.grids, groups.members, strict=True)):
+        index = np.asarray(members, int)
+        solution = solve(lam[index], pe[index], c0=problem.solve_c0[index], grid=grid,
+                         warn=False)
+        intensity = intensity.at[index].set(solution.intensity.astype(jnp.float64))
+        resolved = resolved.at[index].set(solution.status.resolved)
+        if problem.deposit_x.shape[0]:
+            local = np.zeros(size, int)  # condition → its row in this group's solution
+            local[index] = np.arange(index.size)
+            rows = jnp.asarray(local)[problem.deposit_condition]
+            stations = jnp.broadcast_to(jnp.asarray(solution.x, jnp.float64),
+                                        solution.deposit.shape)[rows]
+            here = jax.vmap(jnp.interp)(problem.deposit_x, stations,
+                                        solution.deposit.astype(jnp.float64)[rows])
+            c = jnp.where(jnp.asarray(group_of)[problem.deposit_condition] == k, here, c)
+    return c, intensity, resolved
+
+
 def _model(constants: ScalingConstants, problem: Problem, grid: Grid):
     """Model values m_i in the order of ``problem.observed``, and per solved condition
     whether the grid resolved it (``SolveStatus.resolved``)."""
@@ -152,20 +228,10 @@ def _model(constants: ScalingConstants, problem: Problem, grid: Grid):
     if problem.solve_d_s.shape[0]:
         lam, pe = dimensionless(problem.solve_d_s, problem.solve_d_l, problem.solve_q,
                                 problem.solve_L, constants)
-        solution = solve(lam, pe, c0=problem.solve_c0, grid=grid, warn=False)
-        resolved = solution.status.resolved
-        deposit = solution.deposit.astype(jnp.float64)
-        rows = deposit[problem.deposit_condition]
-        if grid.grading == "front":  # the stations of each heap's own
-            stations = solution.x.astype(jnp.float64)[problem.deposit_condition]
-            c = jax.vmap(jnp.interp)(problem.deposit_x, stations, rows)
-        else:
-            lower = jnp.take_along_axis(rows, problem.deposit_lower[:, None], axis=1)[:, 0]
-            upper = jnp.take_along_axis(rows, problem.deposit_lower[:, None] + 1,
-                                        axis=1)[:, 0]
-            c = lower + problem.deposit_weight * (upper - lower)
-        parts.append(problem.deposit_offset + problem.deposit_sign * c)
-        parts.append(solution.intensity.astype(jnp.float64)[problem.intensity_condition])
+        solves = _grouped_solves if isinstance(grid, GridGroups) else _one_grid_solve
+        c, intensity, resolved = solves(lam, pe, problem, grid)
+        parts += [problem.deposit_offset + problem.deposit_sign * c,
+                  intensity[problem.intensity_condition]]
     if problem.kinematic_d_s.shape[0]:
         S, delta, D = kinematics(problem.kinematic_d_s, problem.kinematic_d_l,
                                  problem.kinematic_q, constants)

@@ -40,9 +40,9 @@ from .._constants import CONSTANT_NAMES, PAPER_CONSTANTS, ScalingConstants
 from .._grid import Grid
 from . import _grid_choice
 from ._data import gather_sets
-from ._grid_choice import REFINED, needed_level
+from ._grid_choice import REFINED, needed_levels
 from ._identifiability import LOG_NAMES, analyze, describe_direction
-from ._loss import build_problem, loss_and_gradient, residual_jacobian
+from ._loss import GridGroups, build_problem, loss_and_gradient, residual_jacobian
 from ._result import FitResult, build_result
 
 OPTIMIZERS = ("lbfgs", "adam")
@@ -243,12 +243,13 @@ def fit(observations, *, initial: ScalingConstants | None = None, fixed=None,
         tolerance: stop when the Gauss–Newton decrement is below this (units of χ²); with
             ``gradient="reverse"`` (no J per step), when ℓ fell by less over 3 steps.
         grid: the discretisation of the forward model (default ``Grid()``), or
-            ``"refined"``: the finest grid that a solved condition needs for an estimated
-            I_d error within 1e-3 (``Grid()`` where that resolves every condition, else a
-            rung of the refinement ladder, front stations with moving z nodes), chosen at the
-            initial constants and checked at the optimum (``_grid_choice``). For data beyond
-            the paper's band (Λ·Pe ≳ 30, Pe ≳ 200), where the default grid is off by up to
-            6e-2 and its ∂I_d/∂Pe can vanish.
+            ``"refined"``: each solved condition on the coarsest grid that gives it an
+            estimated I_d error within 1e-3 (``Grid()`` where its status says resolved, else
+            a rung of the refinement ladder, front stations with moving z nodes), chosen at
+            the initial constants and checked at the optimum (``_grid_choice``;
+            ``FitResult.condition_grids``). For data beyond the paper's band (Λ·Pe ≳ 30,
+            Pe ≳ 200), where the default grid is off by up to 6e-2 and its ∂I_d/∂Pe can
+            vanish.
         gradient: ``"forward"`` (Jacobian by jacfwd, default) or ``"reverse"`` (jax.grad).
         seed: seed of the restarts' random initial guesses (the fit is deterministic).
         restarts: extra starts from initial · exp(N(0, 0.3²)); the best is kept.
@@ -301,38 +302,38 @@ def fit(observations, *, initial: ScalingConstants | None = None, fixed=None,
 
 
 def _fit_on_refined_grid(sets, how):
-    """``fit(grid="refined")``: the grid that the solved conditions need at the initial
-    constants (``_grid_choice``), checked again at the optimum and, where the optimum needs a
-    finer one, the fit run again on it. Warnings are those of the last fit only."""
+    """``fit(grid="refined")``: each solved condition on the grid it needs at the initial
+    constants (``_grid_choice``), checked again at the optimum and, where a condition needs a
+    finer one there, the fit run again. Warnings are those of the last fit only."""
     probe, _ = build_problem(sets, Grid())  # the solved conditions (any grid lists them)
     grids = _grid_choice.ladder_grids()
-    level, _ = needed_level(probe, how["start"], grids, progress=how["progress"])
+    levels, _ = needed_levels(probe, how["start"], grids, progress=how["progress"])
     while True:
+        groups = GridGroups.from_levels(grids, levels)
+        model_grid = groups if len(groups.grids) > 1 else groups.grids[0]
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            result = _fit_on_grid(sets, grids[level], **how)
-        again, unaccepted = needed_level(probe, result.constants, grids,
-                                         progress=how["progress"])
-        if again <= level:
+            result = _fit_on_grid(sets, model_grid, **how)
+        again, unaccepted = needed_levels(probe, result.constants, grids,
+                                          progress=how["progress"])
+        if np.all(again <= levels):
             break
-        level = again
+        levels = np.maximum(levels, again)
     for warning in caught:
         warnings.warn_explicit(warning.message, warning.category, warning.filename,
                                warning.lineno)
-    grid = grids[level]
-    kind = ("front stations, moving z nodes" if grid.z_grading == "interface"
-            else f"{grid.grading} stations")
-    selection = (f"{grid.num_x} × {grid.num_z} ({kind}), the finest that a solved condition "
-                 "needed for an I_d error within 1e-3 at the initial constants and at the "
-                 "optimum")
+    counts = ", ".join(f"{len(m)} on {g.num_x} × {g.num_z}"
+                       for g, m in zip(groups.grids, groups.members, strict=True))
+    selection = (f"solved conditions {counts}: each on the coarsest grid that reached an "
+                 "estimated I_d error within 1e-3 at the initial constants and at the optimum")
     if unaccepted:
         selection += (f"; {unaccepted} condition(s) did not reach 1e-3 even on the ladder's "
                       "top grid")
         warnings.warn(f"{unaccepted} solved condition(s) did not reach an estimated I_d error "
-                      f"of 1e-3 on the finest grid ({grid.num_x} × {grid.num_z}) at the "
-                      "optimum: their residuals carry a model error", RuntimeWarning,
-                      stacklevel=3)
-    return dataclasses.replace(result, grid_selection=selection)
+                      f"of 1e-3 on the ladder's finest grid at the optimum: their residuals "
+                      "carry a model error", RuntimeWarning, stacklevel=3)
+    return dataclasses.replace(result, grid=groups.finest, grid_selection=selection,
+                               condition_grids=tuple(grids[k] for k in levels))
 
 
 def _fit_on_grid(sets, grid, *, initial, spec, start, free, optimizer, learning_rate,

@@ -63,7 +63,10 @@ def report_dict(result, sets: list[ObservationSet], extra: dict | None = None) -
         "determined": result.determined,
         "grid_resolved": {"solved_conditions": result.solved_conditions,
                           "unresolved_conditions": result.unresolved_conditions,
-                          "grid_selection": result.grid_selection},
+                          "grid_selection": result.grid_selection,
+                          # with grid="refined": each solved condition's grid
+                          "condition_grids": None if result.condition_grids is None else
+                          [f"{g.num_x}x{g.num_z}" for g in result.condition_grids]},
         "chi2": result.chi2, "dof": result.dof, "reduced_chi2": result.reduced_chi2,
         "loss": result.loss,
         "fit": {"optimizer": result.optimizer, "gradient": result.gradient,

@@ -44,8 +44,11 @@ class FitResult:
             Newton not converged) — a finer grid
             should then be checked. On the grids of ``grid="refined"`` the status is
             conservative where Λ·Pe ≳ 100: the refinement's estimate is what vouches there.
-        grid_selection: with ``grid="refined"``, how the grid was chosen (None where the grid
-            was given).
+        grid_selection: with ``grid="refined"``, how the grids were chosen (None where the
+            grid was given).
+        condition_grids: with ``grid="refined"``, the grid of each solved condition (deposit
+            sets first, then each I_d point, in the order of the observation sets); ``grid``
+            is then the finest of them. None where the grid was given.
     """
 
     constants: ScalingConstants
@@ -74,6 +77,7 @@ class FitResult:
     unresolved_conditions: int = 0
     solved_conditions: int = 0
     grid_selection: str | None = None
+    condition_grids: tuple | None = None
 
     @property
     def covariance_of_constants(self) -> np.ndarray:
