@@ -1,9 +1,10 @@
-"""``fit(grid="refined")``: the forward model's grid chosen by refinement (``_grid_choice``).
+"""``fit(grid="refined")``: each solved condition on the grid it needs (``_grid_choice``).
 
-The default-run tests use a cheap ladder (48 × 24 → 96 × 48 → 192 × 96, set through
-``ladder_grids``) on data beyond the paper's band: the chosen grid is the finest any solved
-condition needs, the fit on it is the fit on that grid given directly, and the choice holds at
-the optimum. The slow test uses the real ladder and checks the physics: on data made on a
+Default run: with the conditions split over grids (``_loss.GridGroups``) every model value is
+its own heap's solve on its own grid; a weakly segregating material stays on the first grid;
+a bad ``grid`` names the choices. Slow: on a cheap ladder (48 × 24 → 96 × 48 → 192 × 96, set
+through ``ladder_grids``) each condition of data beyond the band sits on a grid at least as
+fine as it needs at the start and at the optimum; on the real ladder, data made on a
 converged grid, the refined fit recovers the constants that the default grid's fit misses.
 """
 
@@ -48,6 +49,7 @@ def cheap_fit():
         yield sets, result
 
 
+@pytest.mark.slow  # 29 s (a fit on the cheap ladder); the grouped model is checked by default
 def test_each_condition_is_on_the_grid_it_needs(cheap_fit):
     """Each solved condition sits on a grid at least as fine as the one it needs at the
     initial constants and at the optimum (the finer of the two where they differ)."""

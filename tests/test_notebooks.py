@@ -100,6 +100,7 @@ def test_quickstart(monkeypatch):
         assert "application/vnd.jupyter.widget-view+json" in bundle
 
 
+@pytest.mark.slow  # 17 s; the quickstart notebook stays in the default run
 def test_phase_diagrams(monkeypatch):
     text = run_notebook("02_phase_diagrams.ipynb", monkeypatch)
     assert number_after(text, "max |I_d − 1/e| =") <= 1e-4  # contours by root finds
