@@ -20,8 +20,8 @@ import numpy as np
 
 from ._controls import groups
 from ._phase import PhaseMap, solve_points
-from ._refine import MIN_RUNG_BATCH, accepted, error_estimate, rung_setup
-from ._solve import SolveStatus, _has_half_grid
+from ._refine import MIN_RUNG_BATCH, accepted, error_estimate, estimate_grids, rung_setup
+from ._solve import SolveStatus
 from ._validate import check_positive_int, check_range
 
 
@@ -59,9 +59,7 @@ def _estimate_on_levels(m: PhaseMap, lam, pe, value, status, levels):
     the estimate of ``segjax._refine.error_estimate`` from solves on the two grids below each
     rung (for the first rung, its half and quarter grids), and the acceptance rule of the map.
     NaN and the status where the level is 0."""
-    half = m.grids[0].coarsened()
-    below = [half.coarsened() if _has_half_grid(half) else None, half, *m.grids]
-    # index k + 1: rung k's grid; k: the grid below it; k − 1: the one below that
+    below = estimate_grids(m.grids)  # index k + 1: rung k; k and k − 1: the two below it
     error = np.full(lam.shape, np.nan)
     for k in np.unique(levels[levels > 0]):
         k = int(k)

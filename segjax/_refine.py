@@ -112,6 +112,14 @@ def check_ladder(ladder) -> tuple[Grid, ...]:
     return ladder
 
 
+def estimate_grids(ladder) -> list:
+    """The ladder with the grids its first estimate needs below it: ``[quarter, half,
+    G_1, G_2, …]`` (quarter None where the half grid has no half grid). Rung k's grid is at
+    index k + 1, the grid below it at k and the one below that at k − 1."""
+    half = ladder[0].coarsened()
+    return [half.coarsened() if _has_half_grid(half) else None, half, *ladder]
+
+
 MIN_RUNG_BATCH = 8
 """Smallest batch a rung pads a small request to: a point on a rung costs 10–900 ms (2-core
 CPU), more than padding is worth (see ``segjax._phase._batch_size``; at most four batch
@@ -180,13 +188,14 @@ def refine_points(setup, lam, pe, intensity, status, *, tolerance, ladder, solve
         rung = rung_setup(setup, grid, k)
         name = f"refining {where.size} point(s) on {grid.num_x} × {grid.num_z}"
         if below is None:  # the first rung's half and, where it exists, quarter grid
-            half = dataclasses.replace(rung, grid=grid.coarsened())
-            lower, _ = solve(half, lam[where], pe[where], progress=progress,
-                             description=name + " (half grid)", min_batch=MIN_RUNG_BATCH)
+            quarter, half = estimate_grids(ladder)[:2]
+            lower, _ = solve(dataclasses.replace(rung, grid=half), lam[where], pe[where],
+                             progress=progress, description=name + " (half grid)",
+                             min_batch=MIN_RUNG_BATCH)
             lowest = None
-            if _has_half_grid(half.grid):
-                quarter = dataclasses.replace(rung, grid=half.grid.coarsened())
-                lowest, _ = solve(quarter, lam[where], pe[where], progress=progress,
+            if quarter is not None:
+                lowest, _ = solve(dataclasses.replace(rung, grid=quarter), lam[where],
+                                  pe[where], progress=progress,
                                   description=name + " (quarter grid)",
                                   min_batch=MIN_RUNG_BATCH)
             below = (lower, lowest)
