@@ -14,14 +14,18 @@ instead of a map's grid. At the default tolerance of 1e-3 it was measured as a b
 accepted point of the 40 × 40 (Λ, Pe) plane off by more than it); below 1e-3 it is a guide.
 
 It runs on the host between compiled batch solves: the values are concrete and carry no
-derivative (for gradients, solve on one fixed grid with :func:`segjax.intensity`).
+derivative through the choice of grid (for gradients inside ``jax.grad``, solve on one fixed
+grid with :func:`segjax.intensity`); ``derivatives=True`` returns ∂I_d/∂Λ and ∂I_d/∂Pe of
+each value on the grid that gave it.
 """
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from ._constants import GRAVITY
@@ -32,6 +36,7 @@ from ._limits import check_map
 from ._phase import solve_points
 from ._refine import accepted, check_ladder, default_ladder, refine_points
 from ._solve import SPECIES, SolveStatus
+from ._solve import intensity as solve_intensity
 from ._validate import check_choice, check_positive, check_range
 
 REFINED_CHUNK_SIZE = 256
@@ -53,6 +58,9 @@ class RefinedIntensity(NamedTuple):
         status: the :class:`segjax.SolveStatus` of the solve that gave each value.
         tolerance: the tolerance asked for.
         grids: the first grid, then the ladder (``grids[level]`` gave each value).
+        d_lam, d_pe: with ``derivatives=True``, ∂I_d/∂Λ and ∂I_d/∂Pe of each value: forward
+            mode through the march on the grid that gave it (not a derivative of the
+            refinement, which is host-side). None otherwise.
     """
 
     intensity: np.ndarray
@@ -62,6 +70,8 @@ class RefinedIntensity(NamedTuple):
     status: SolveStatus
     tolerance: float
     grids: tuple
+    d_lam: np.ndarray | None = None
+    d_pe: np.ndarray | None = None
 
 
 def _concrete(name, value):
@@ -72,9 +82,44 @@ def _concrete(name, value):
     return np.asarray(value, dtype=float)
 
 
+DERIVATIVE_BATCHES = (8, 32, 128, 512)
+"""Batch sizes the derivatives are compiled for (a batch is padded up to one of them, or
+split into the largest), so that a grid compiles at most four times."""
+
+
+@functools.lru_cache(maxsize=16)
+def _derivative_solver(grid: Grid):
+    """(∂I_d/∂Λ, ∂I_d/∂Pe) of a batch on ``grid`` by two forward-mode tangents (the columns
+    are independent, so a tangent of ones gives every point its own derivative)."""
+
+    def tangents(lam, pe, c0):
+        def value(a, b):
+            return solve_intensity(a, b, c0=c0, grid=grid, warn=False)
+
+        ones, zeros = jnp.ones_like(lam), jnp.zeros_like(lam)
+        _, d_lam = jax.jvp(value, (lam, pe), (ones, zeros))
+        _, d_pe = jax.jvp(value, (lam, pe), (zeros, ones))
+        return d_lam, d_pe
+
+    return jax.jit(tangents)
+
+
+def _derivatives(lam, pe, c0, grid: Grid):
+    """∂I_d/∂Λ, ∂I_d/∂Pe (NumPy) at flat (Λ, Pe) on ``grid``, in padded batches."""
+    size = next((b for b in DERIVATIVE_BATCHES if b >= lam.size), DERIVATIVE_BATCHES[-1])
+    padded = -(-lam.size // size) * size
+    inputs = [np.pad(a, (0, padded - a.size), mode="edge") for a in (lam, pe)]
+    solver = _derivative_solver(grid)
+    parts = [solver(jnp.asarray(inputs[0][k:k + size]), jnp.asarray(inputs[1][k:k + size]),
+                    jnp.full(size, c0)) for k in range(0, padded, size)]
+    d_lam, d_pe = (np.concatenate([np.asarray(p[i]) for p in parts])[:lam.size]
+                   for i in (0, 1))
+    return d_lam, d_pe
+
+
 def refined_intensity(lam, pe, *, c0=0.5, species="small", tolerance=1e-3,
                       grid: Grid | None = None, ladder=None, chunk_size=REFINED_CHUNK_SIZE,
-                      devices=None, progress=False) -> RefinedIntensity:
+                      devices=None, progress=False, derivatives=False) -> RefinedIntensity:
     """I_d at (Λ, Pe), each point on the coarsest grid that reaches ``tolerance``.
 
     Args:
@@ -91,6 +136,12 @@ def refined_intensity(lam, pe, *, c0=0.5, species="small", tolerance=1e-3,
         chunk_size: points per compiled batch on the first grid.
         devices: JAX devices the batches are sharded over (default: all).
         progress: show a progress bar per grid.
+        derivatives: also return ∂I_d/∂Λ and ∂I_d/∂Pe of each value, on the grid that gave
+            it (about 2–3 solves more per point). Measured on the ladder's grids against
+            converged derivatives at (Λ, Pe) = (0.3, 200), (1, 300), (0.1, 1000), (3, 50),
+            (30, 10): ∂I_d/∂Pe within 4.6 % on 512 × 64, 2.5 % on ``Grid.stiff()``, 0.4 % on
+            2048 × 256 (the default grid: −60 % to −100 %: lost where its numerical
+            diffusion replaces 1/Pe).
 
     Returns:
         :class:`RefinedIntensity`.
@@ -118,6 +169,8 @@ def refined_intensity(lam, pe, *, c0=0.5, species="small", tolerance=1e-3,
     check_range("c0", c0, low=0.0, high=1.0)
     check_choice("species", species, SPECIES)
     check_range("tolerance", tolerance, low=0.0, high=1.0)
+    if not isinstance(derivatives, bool):
+        raise ValueError(f"derivatives must be True or False; got {derivatives!r}")
     grid = Grid() if grid is None else grid
     ladder = check_ladder(default_ladder() if ladder is None else ladder)
     setup = make_setup(("lam", "pe"), {}, feed={}, alpha_deg=DEFAULT_HEAP_ANGLE_DEG,
@@ -131,10 +184,21 @@ def refined_intensity(lam, pe, *, c0=0.5, species="small", tolerance=1e-3,
                                  description=f"I_d on {grid.num_x} × {grid.num_z}")
     refined = refine_points(setup, signed, pe.ravel(), value, status, tolerance=tolerance,
                             ladder=ladder, solve=solve_points, progress=progress)
+    extra = {}
+    if derivatives:
+        grids = (grid, *ladder)
+        d_lam, d_pe = np.empty(lam.size), np.empty(lam.size)
+        for k in np.unique(refined.level):
+            at = refined.level == k
+            d_lam[at], d_pe[at] = _derivatives(signed[at], pe.ravel()[at], float(c0),
+                                               grids[int(k)])
+        if species == "large":  # the solve saw −Λ
+            d_lam = -d_lam
+        extra = dict(d_lam=d_lam.reshape(shape), d_pe=d_pe.reshape(shape))
     return RefinedIntensity(
         intensity=refined.intensity.reshape(shape),
         error=refined.error.reshape(shape),
         resolved=accepted(refined.status.resolved, refined.error, tolerance).reshape(shape),
         level=refined.level.reshape(shape),
         status=SolveStatus(*(np.reshape(a, shape) for a in refined.status)),
-        tolerance=float(tolerance), grids=(grid, *ladder))
+        tolerance=float(tolerance), grids=(grid, *ladder), **extra)

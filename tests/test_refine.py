@@ -235,6 +235,7 @@ def test_refined_intensity_of_the_large_species_is_its_direct_solve():
     (dict(pe=-1.0), "pe"),
     (dict(tolerance=0.0), "tolerance"),
     (dict(species="medium"), "species"),
+    (dict(derivatives="yes"), "derivatives must be True or False"),
     (dict(ladder=(Grid(num_x=96, num_z=48), Grid(num_x=128, num_z=96))), "doubled"),
 ])
 def test_bad_refined_intensity_inputs_name_the_parameter(options, match):
@@ -249,3 +250,38 @@ def test_refined_intensity_refuses_traced_inputs_with_a_message():
     with pytest.raises(ValueError, match="must be concrete.*segjax.intensity"):
         jax.jit(lambda lam: segjax.refined_intensity(lam, 300.0, grid=BASE,
                                                      ladder=LADDER).intensity)(1.0)
+
+
+@pytest.mark.parametrize("species", ["small", "large"])
+def test_refined_derivatives_are_central_differences_on_each_points_grid(species):
+    """∂I_d/∂Λ and ∂I_d/∂Pe of each refined value, at a point the first grid resolves and at
+    one refined twice, against central differences of I_d on the grid that gave it."""
+    lam, pe = np.array([0.1, 1.0]), np.array([10.0, 300.0])
+    r = segjax.refined_intensity(lam, pe, species=species, grid=BASE, ladder=LADDER,
+                                 chunk_size=16, derivatives=True)
+    assert r.level[0] == 0 and r.level[1] == 2
+    for k in range(2):
+        grid = r.grids[r.level[k]]
+
+        def value(a, b, grid=grid):
+            return float(segjax.intensity(a, b, species=species, grid=grid, warn=False))
+
+        h_lam, h_pe = 1e-4 * lam[k], 1e-4 * pe[k]
+        d_lam = (value(lam[k] + h_lam, pe[k]) - value(lam[k] - h_lam, pe[k])) / (2 * h_lam)
+        d_pe = (value(lam[k], pe[k] + h_pe) - value(lam[k], pe[k] - h_pe)) / (2 * h_pe)
+        np.testing.assert_allclose(r.d_lam[k], d_lam, rtol=1e-5)
+        np.testing.assert_allclose(r.d_pe[k], d_pe, rtol=1e-4, atol=1e-9)
+    assert segjax.refined_intensity(lam, pe, grid=BASE, ladder=LADDER).d_pe is None
+
+
+@pytest.mark.slow
+def test_refined_derivative_in_pe_is_the_converged_one_at_1_300():
+    """At (1, 300) the default grid's ∂I_d/∂Pe is lost (≈ 1e-31: its numerical diffusion
+    replaces 1/Pe); the refined value's derivative is within 3 % of the converged 3.58e-5."""
+    r = segjax.refined_intensity(1.0, 300.0, derivatives=True)
+    assert r.level >= 1
+    np.testing.assert_allclose(float(r.d_pe), 3.58e-5, rtol=0.03)
+    import jax
+
+    _, plain = jax.jvp(lambda p: segjax.intensity(1.0, p, warn=False), (300.0,), (1.0,))
+    assert abs(float(plain)) < 1e-20  # the default grid's
