@@ -90,6 +90,7 @@ def test_deposit_jacobian_in_the_constants_matches_central_differences():
 MAPPED = jnp.asarray(SMOOTH + STIFF + [(0.1, 5.0, 0.7), (10.0, 300.0, 0.5)])
 
 
+@pytest.mark.slow  # 9 s; vmap = batch stays checked in tests/test_stations.py
 def test_vmap_equals_batched_call():
     x = MAPPED
     batched = _intensity(x, IMPLICIT)

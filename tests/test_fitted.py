@@ -83,9 +83,11 @@ def _order(values, reference):
     return np.log2(errors[:-1] / errors[1:])
 
 
+# Both slow (13 s and 14 s; the suite's budget): the default scheme's orders in x and z stay
+# in the default run (tests/test_solver.py).
 @pytest.mark.parametrize("axis, sizes", [
-    ("x", (16, 32, 64, 256)),
-    pytest.param("z", (8, 16, 32, 128), marks=pytest.mark.slow)])  # 14 s; the suite's budget
+    pytest.param("x", (16, 32, 64, 256), marks=pytest.mark.slow),
+    pytest.param("z", (8, 16, 32, 128), marks=pytest.mark.slow)])
 def test_tr_bdf2_second_order(axis, sizes):
     """Second order in x (at num_z = 24) and in z (at num_x = 128) on a smooth case."""
     lam, pe = 0.83, 19.4
@@ -192,7 +194,8 @@ def test_fitted_reverse_mode_keeps_the_step_outputs_only():
     assert per_step <= 8, per_step
 
 
-@pytest.mark.parametrize("scheme", ["tr_bdf2", "crank_nicolson", "backward_euler"])
+@pytest.mark.parametrize("scheme", [pytest.param("tr_bdf2", marks=pytest.mark.slow),  # 8 s
+                                    "crank_nicolson", "backward_euler"])
 def test_fitted_safeguard_redoes_only_the_rejected_columns(scheme):
     """A batch that mixes smooth and stiff heaps: the stiff columns are redone (in chunks), the
     smooth ones are not, each column's result is the one it gets alone, and every column keeps

@@ -141,6 +141,7 @@ def test_moving_nodes_need_the_capped_flux():
         Grid(flux="fitted", scheme="tr_bdf2", z_grading="interface")
 
 
+@pytest.mark.slow  # 10 s; the stiff corners are also the slow test of tests/test_refine.py
 def test_stiff_preset_within_1e3_at_the_extreme_corner():
     """(Λ, Pe) = (100, 1e4): Λ·Pe = 1e6, an interface ~1e-6 thick. I_d ≤ 1 always, and
     refining the preset's family raises I_d towards the converged value

@@ -182,6 +182,7 @@ def test_ridge_report_says_the_prior_decides(ridge):
 
 
 # -- one replicate of the calibration benchmark ------------------------------------------------
+@pytest.mark.slow  # 11 s; the suite's budget (benchmarks/bench_posterior.py runs many)
 def test_one_calibration_replicate(determined):
     covered, rank, post = coverage.replicate(3, draws=100, warmup=100)
     assert covered.shape == (2, 5) and rank.shape == (5,)
