@@ -1,4 +1,4 @@
-"""The forward model's grid chosen by refinement: ``fit(..., grid="refined")``.
+"""The forward model's grids chosen by refinement: ``fit(..., grid="refined")``.
 
 Beyond the paper's band (Λ·Pe ≳ 30, Pe ≳ 200: constants refitted for another material, data at
 fast fills) the default grid is off by up to ~6e-2 in I_d, and where its cell Péclet number
@@ -8,13 +8,14 @@ C_D and β_D — is zero or wrong. A fit there is biased and cannot feel the dif
 ``grid="refined"`` asks :func:`segjax.refined_intensity` which grid each solved condition
 needs at the current constants — ``Grid()`` where its status says resolved, else the first
 rung of the ladder (front stations with moving z nodes, 512 × 64 … 4096 × 512) whose estimated
-I_d error is within the tolerance — and fits every condition on the finest grid any of them
-needed (one compiled model; a fit has tens of conditions, not thousands). The choice is made at
-the initial constants and checked again at the optimum; where the optimum needs a finer grid
-the fit is run again on it, from the same initial guess.
+I_d error is within the tolerance — and solves each condition on its own grid in the fit
+(``_loss.GridGroups``: one batched solve per grid, all in one compiled model). The choice is
+made at the initial constants and checked again at the optimum; where a condition needs a
+finer grid there, the fit is run again, from the same initial guess, with each condition on
+the finer of its two grids.
 
 What it assures is the tolerance on I_d of each solved condition (deposits are solved on the
-same grid, with no separate estimate), and derivatives of the march on that grid: on
+same grids, with no separate estimate), and derivatives of the march on each grid: on
 ``Grid.stiff()`` ``jax.grad`` was measured within 2 % of the converged ∂I_d/∂Λ, ∂I_d/∂Pe at
 99 % and 96 % of a 12 × 12 (Λ, Pe) plane, where the default grid loses (≈ 0) ∂I_d/∂Pe at 12 of
 its 114 points (``benchmarks/results/plane_12.md``).
