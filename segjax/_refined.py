@@ -37,7 +37,7 @@ from ._phase import solve_points
 from ._refine import accepted, check_ladder, default_ladder, refine_points
 from ._solve import SPECIES, SolveStatus
 from ._solve import intensity as solve_intensity
-from ._validate import check_choice, check_positive, check_range
+from ._validate import check_choice, check_positive, check_range, concrete
 
 REFINED_CHUNK_SIZE = 256
 """Points per compiled batch on the first grid (the ladder's rungs take fewer: see
@@ -75,11 +75,13 @@ class RefinedIntensity(NamedTuple):
 
 
 def _concrete(name, value):
-    if isinstance(value, jax.core.Tracer):
+    """``value`` as a float array (``segjax._validate.concrete``); a tracer is refused."""
+    array = concrete(value)
+    if array is None:
         raise ValueError(f"{name} must be concrete (refined_intensity runs on the host and is "
                          "not differentiable; under jit or grad use segjax.intensity on one "
                          "grid)")
-    return np.asarray(value, dtype=float)
+    return array
 
 
 DERIVATIVE_BATCHES = (8, 32, 128, 512)
