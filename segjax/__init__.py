@@ -41,6 +41,8 @@ from ._phase import PhaseMap as PhaseMap
 from ._phase import phase_map as phase_map
 from ._refined import RefinedIntensity as RefinedIntensity
 from ._refined import refined_intensity as refined_intensity
+from ._refined_deposit import RefinedDeposit as RefinedDeposit
+from ._refined_deposit import refined_deposit as refined_deposit
 from ._solve import Solution as Solution
 from ._solve import SolveStatus as SolveStatus
 from ._solve import intensity as intensity

@@ -84,9 +84,10 @@ def _concrete(name, value):
     return array
 
 
-DERIVATIVE_BATCHES = (8, 32, 128, 512)
-"""Batch sizes the derivatives are compiled for (a batch is padded up to one of them, or
-split into the largest), so that a grid compiles at most four times."""
+PADDED_BATCHES = (8, 32, 128, 512)
+"""Batch sizes the derivatives (and ``segjax.refined_deposit``'s solves) are compiled for (a
+batch is padded up to one of them, or split into the largest), so that a grid compiles at
+most four times."""
 
 
 @functools.lru_cache(maxsize=16)
@@ -108,7 +109,7 @@ def _derivative_solver(grid: Grid):
 
 def _derivatives(lam, pe, c0, grid: Grid):
     """∂I_d/∂Λ, ∂I_d/∂Pe (NumPy) at flat (Λ, Pe) on ``grid``, in padded batches."""
-    size = next((b for b in DERIVATIVE_BATCHES if b >= lam.size), DERIVATIVE_BATCHES[-1])
+    size = next((b for b in PADDED_BATCHES if b >= lam.size), PADDED_BATCHES[-1])
     padded = -(-lam.size // size) * size
     inputs = [np.pad(a, (0, padded - a.size), mode="edge") for a in (lam, pe)]
     solver = _derivative_solver(grid)
@@ -117,6 +118,28 @@ def _derivatives(lam, pe, c0, grid: Grid):
     d_lam, d_pe = (np.concatenate([np.asarray(p[i]) for p in parts])[:lam.size]
                    for i in (0, 1))
     return d_lam, d_pe
+
+
+def check_refine_inputs(lam, pe, *, c0, species, tolerance, grid, ladder):
+    """The checked inputs of the refined solves: (Λ, Pe) broadcast, the signed flat Λ of the
+    species' equation, the shape, the first grid and the ladder (ValueError naming the
+    parameter otherwise)."""
+    lam = _concrete("lam", lam)
+    pe = _concrete("pe", pe)
+    check_range("lam", lam, unit="(signed; negative = large-particle equation)")
+    check_positive("pe", pe)
+    if np.ndim(c0) != 0:
+        raise ValueError(f"c0 must be a number in [0, 1]; got an array of shape {np.shape(c0)}")
+    check_range("c0", c0, low=0.0, high=1.0)
+    check_choice("species", species, SPECIES)
+    check_range("tolerance", tolerance, low=0.0, high=1.0)
+    grid = Grid() if grid is None else grid
+    if not isinstance(grid, Grid):
+        raise ValueError(f"grid must be a segjax.Grid; got {grid!r}")
+    ladder = check_ladder(ladder)
+    lam, pe = np.broadcast_arrays(lam, pe)
+    signed = -lam.ravel() if species == "large" else lam.ravel()
+    return lam, pe, signed, lam.shape, grid, ladder
 
 
 def refined_intensity(lam, pe, *, c0=0.5, species="small", tolerance=1e-3,
@@ -162,26 +185,15 @@ def refined_intensity(lam, pe, *, c0=0.5, species="small", tolerance=1e-3,
         >>> abs(float(r.intensity) - 0.725080) < 1e-3, bool(r.resolved)  # doctest: +SKIP
         (True, True)
     """
-    lam = _concrete("lam", lam)
-    pe = _concrete("pe", pe)
-    check_range("lam", lam, unit="(signed; negative = large-particle equation)")
-    check_positive("pe", pe)
-    if np.ndim(c0) != 0:
-        raise ValueError(f"c0 must be a number in [0, 1]; got an array of shape {np.shape(c0)}")
-    check_range("c0", c0, low=0.0, high=1.0)
-    check_choice("species", species, SPECIES)
-    check_range("tolerance", tolerance, low=0.0, high=1.0)
+    lam, pe, signed, shape, grid, ladder = check_refine_inputs(
+        lam, pe, c0=c0, species=species, tolerance=tolerance, grid=grid,
+        ladder=default_ladder() if ladder is None else ladder)
     if not isinstance(derivatives, bool):
         raise ValueError(f"derivatives must be True or False; got {derivatives!r}")
-    grid = Grid() if grid is None else grid
-    ladder = check_ladder(default_ladder() if ladder is None else ladder)
     setup = make_setup(("lam", "pe"), {}, feed={}, alpha_deg=DEFAULT_HEAP_ANGLE_DEG,
                        constants=None, g=GRAVITY, c0=float(c0), grid=grid,
                        chunk_size=chunk_size, devices=devices)
-    lam, pe = np.broadcast_arrays(lam, pe)
-    shape = lam.shape
     check_map(lam.size, setup.chunk_size, grid.num_x, grid.num_z)
-    signed = -lam.ravel() if species == "large" else lam.ravel()
     value, status = solve_points(setup, signed, pe.ravel(), progress=progress,
                                  description=f"I_d on {grid.num_x} × {grid.num_z}")
     refined = refine_points(setup, signed, pe.ravel(), value, status, tolerance=tolerance,

@@ -384,6 +384,23 @@ def test_solve_refine_keeps_a_resolved_condition_on_its_grid(capsys):
     assert code == 0 and "resolved on the first grid" in out
 
 
+def test_solve_refine_with_a_picture_refines_the_deposit_too(capsys, tmp_path):
+    """``--refine --png``: the drawn deposit's grid is chosen for its L1 error as well; the
+    JSON says so, and the value is ``refined_deposit``'s."""
+    png = tmp_path / "heap.png"
+    code, out, err = run(capsys, "solve", "--lam", 0.3, "--pe", 10, *GRID, "--refine", "--png",
+                         png, "--json")
+    assert code == 0, err
+    r = json.loads(out)
+    expected = segjax.refined_deposit(0.3, 10.0, grid=SMALL)
+    assert r["refinement"]["deposit_tolerance"] == 2e-3
+    error = float(expected.deposit_error)
+    assert r["refinement"]["deposit_error_estimate"] == (error if np.isfinite(error) else None)
+    assert r["intensity"] == pytest.approx(float(expected.intensity), rel=0, abs=1e-13)
+    assert r["grid"]["num_x"] == expected.grids[int(expected.level)].num_x
+    assert png.read_bytes()[:4] == b"\x89PNG"
+
+
 @pytest.mark.slow
 def test_solve_refine_reaches_the_tolerance_at_high_peclet(capsys):
     """At (Λ, Pe) = (1, 300) the default grid is 5.5e-2 below the converged 0.725080:

@@ -117,6 +117,34 @@ def test_a_fit_within_the_band_keeps_the_first_grid(monkeypatch):
     assert result.grid == CHEAP[0] and set(result.condition_grids) == {CHEAP[0]}
 
 
+def test_a_condition_with_a_profile_is_placed_by_its_deposit():
+    """A condition with deposit observations goes on the level of ``refined_deposit`` (I_d and
+    the deposit's L1 estimate), one with I_d only on that of ``refined_intensity``; asked for
+    deposit tolerance below the 2e-3 that the status was validated for, the profiled condition
+    needs its estimate and climbs; the other does not move."""
+    PAPER = segjax.PAPER_CONSTANTS
+    params = {"d_s": 1e-3, "d_l": 2e-3, "q": 1e-3, "L": 0.5}
+    sets = [synthetic_set("c", "deposit", params, x=np.linspace(0.05, 0.95, 5),
+                          uncertainty=0.02, constants=PAPER, grid=CHEAP[0]),
+            synthetic_set("I", "intensity", {**params, "alpha_deg": 24.0}, sweep="q",
+                          x=np.array([1e-3]), uncertainty=0.01, constants=PAPER,
+                          grid=CHEAP[0])]
+    problem, _ = build_problem(sets, Grid())
+    lam, pe = (np.asarray(a) for a in segjax.dimensionless(
+        problem.solve_d_s, problem.solve_d_l, problem.solve_q, problem.solve_L, PAPER))
+    assert np.asarray(problem.deposit_condition).max() == 0  # the profile is condition 0
+    cheap = dict(grid=CHEAP[0], ladder=CHEAP[1:])
+    levels = {}
+    for tolerance in (2e-3, 1e-3):
+        levels[tolerance], _ = _grid_choice.needed_levels(problem, PAPER, CHEAP,
+                                                          deposit_tolerance=tolerance)
+        expected = segjax.refined_deposit(lam[0], pe[0], deposit_tolerance=tolerance, **cheap)
+        assert levels[tolerance][0] == int(expected.level)
+        assert levels[tolerance][1] == int(segjax.refined_intensity(lam[1], pe[1],
+                                                                    **cheap).level)
+    assert levels[1e-3][0] > levels[2e-3][0] and levels[1e-3][1] == levels[2e-3][1]
+
+
 @pytest.mark.parametrize("grid", ["stiff", 3])
 def test_a_bad_grid_names_the_choices(grid):
     with pytest.raises(ValueError, match="grid must be a segjax.Grid, None or 'refined'"):

@@ -127,6 +127,7 @@ def test_lambda_pe_map_shows_the_map():
     assert abs(value - LEVEL) <= 1e-4
 
 
+@pytest.mark.slow  # 8 s; `paper` refusing a used folder is checked by tests/test_cli.py
 def test_write_paper_figures_refuses_to_overwrite(tmp_path, monkeypatch):
     paths = paper_figures.write_paper_figures(tmp_path, quick=True, progress=False)
     assert [p.name for p in paths] == [f"{n}.png" for n in paper_figures.FIGURE_NAMES]

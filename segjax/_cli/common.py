@@ -49,7 +49,8 @@ def add_refine_options(parser):
     parser.add_argument("--refine", action="store_true",
                         help="where the grid does not resolve I_d, re-solve on finer grids "
                              "(512 x 64, Grid.stiff(), 2048 x 256, 4096 x 512) until the "
-                             "estimated I_d error is within --tolerance; measured about 60 ms "
+                             "estimated I_d error is within --tolerance (solve --png: and "
+                             "the deposit's L1 error within 2e-3); measured about 60 ms "
                              "per refined point on one core of a 2-core CPU, and a first run "
                              "up to about 75 s longer (compilation)")
     parser.add_argument("--tolerance", type=number,

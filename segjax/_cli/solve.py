@@ -141,7 +141,9 @@ def run_solve(args):
                   args.alpha, "v_r": v_r, "S": S, "delta": delta, "D": D, "lam": lam, "pe": pe}
     refined = None
     if args.refine:
-        refined = segjax.refined_intensity(lam, pe, c0=args.c0, tolerance=tolerance, grid=grid)
+        # A picture shows the deposit: its grid is chosen for the deposit's L1 error as well.
+        refine = segjax.refined_intensity if png is None else segjax.refined_deposit
+        refined = refine(lam, pe, c0=args.c0, tolerance=tolerance, grid=grid)
         grid_used = refined.grids[int(refined.level)]
         status = refined.status
         value, resolved = float(refined.intensity), bool(refined.resolved)
@@ -163,12 +165,17 @@ def run_solve(args):
                 "converged": bool(status.converged)},
     )
     if refined is not None:
-        error = float(refined.error)
+        error = float(refined.error if png is None else refined.intensity_error)
         result["refinement"] = {
             "tolerance": tolerance, "first_grid": f"{grid.num_x} x {grid.num_z}",
             # null where the first grid resolved the condition (no estimate made)
             "error_estimate": error if np.isfinite(error) else None,
             "resolved_by": "status" if not np.isfinite(error) else "estimate"}
+        if png is not None:
+            deposit_error = float(refined.deposit_error)
+            result["refinement"].update(
+                deposit_tolerance=refined.deposit_tolerance,
+                deposit_error_estimate=deposit_error if np.isfinite(deposit_error) else None)
     if png is not None:
         _write_field_png(png, solution, result, overwrite=args.overwrite)
         result["png"] = str(png)
@@ -224,7 +231,10 @@ def _grid_verdict(r) -> str:
     where = ("" if f"{r['grid']['num_x']} x {r['grid']['num_z']}" == refinement["first_grid"]
              else f", refined from {refinement['first_grid'].replace(' x ', ' × ')}")
     verdict = ("within" if r["resolved"] else "NOT within, the finest grid of the ladder")
-    return (f"{where}; estimated I_d error {error:.1e}: {verdict} the tolerance "
+    deposit = refinement.get("deposit_error_estimate")
+    deposit = ("" if deposit is None else f" (deposit: {deposit:.1e} in L1, tolerance "
+               f"{refinement['deposit_tolerance']:g})")
+    return (f"{where}; estimated I_d error {error:.1e}{deposit}: {verdict} the tolerance "
             f"{refinement['tolerance']:g}")
 
 

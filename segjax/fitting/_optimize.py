@@ -244,7 +244,8 @@ def fit(observations, *, initial: ScalingConstants | None = None, fixed=None,
             ``gradient="reverse"`` (no J per step), when ℓ fell by less over 3 steps.
         grid: the discretisation of the forward model (default ``Grid()``), or
             ``"refined"``: each solved condition on the coarsest grid that gives it an
-            estimated I_d error within 1e-3 (``Grid()`` where its status says resolved, else
+            estimated I_d error within 1e-3 and, where it has deposit observations, a
+            deposit within 2e-3 in L1 (``Grid()`` where its status says resolved, else
             a rung of the refinement ladder, front stations with moving z nodes), chosen at
             the initial constants and checked at the optimum (``_grid_choice``;
             ``FitResult.condition_grids``). For data beyond the paper's band (Λ·Pe ≳ 30,
@@ -325,13 +326,15 @@ def _fit_on_refined_grid(sets, how):
     counts = ", ".join(f"{len(m)} on {g.num_x} × {g.num_z}"
                        for g, m in zip(groups.grids, groups.members, strict=True))
     selection = (f"solved conditions {counts}: each on the coarsest grid that reached an "
-                 "estimated I_d error within 1e-3 at the initial constants and at the optimum")
+                 "estimated I_d error within 1e-3 (and, with deposit data, a deposit within "
+                 "2e-3 in L1) at the initial constants and at the optimum")
     if unaccepted:
-        selection += (f"; {unaccepted} condition(s) did not reach 1e-3 even on the ladder's "
-                      "top grid")
+        selection += (f"; {unaccepted} condition(s) did not reach these tolerances even on "
+                      "the ladder's top grid")
         warnings.warn(f"{unaccepted} solved condition(s) did not reach an estimated I_d error "
-                      f"of 1e-3 on the ladder's finest grid at the optimum: their residuals "
-                      "carry a model error", RuntimeWarning, stacklevel=3)
+                      "of 1e-3 (or deposit L1 error of 2e-3) on the ladder's finest grid at the "
+                      "optimum: their residuals carry a model error", RuntimeWarning,
+                      stacklevel=3)
     return dataclasses.replace(result, grid=groups.finest, grid_selection=selection,
                                condition_grids=tuple(grids[k] for k in levels))
 

@@ -1,0 +1,238 @@
+"""Deposits of given heaps refined to a tolerance, each with an estimate of its L1 error.
+
+A fit compares the deposit c(x, −1) with digitized or simulated profiles, so what it feels of
+the grid's error is the deposit's, not I_d's: on the default grid at (Λ, Pe) = (3, 50),
+(10, 100), (30, 1000) the deposit is off by 1.0e-2 to 1.3e-2 in L1 (its front sits in the
+wrong place) where ``Grid.stiff()`` is within 8e-5. :func:`refined_deposit` climbs the
+refinement ladder of :func:`segjax.refined_intensity` (front stations with moving z nodes,
+512 × 64 … 4096 × 512) until both estimates are within their tolerances:
+
+- I_d: e_k of ``segjax._refine.error_estimate`` (1.25 or 3 × |I_k − I_{k−1}|);
+- the deposit, in L1 (∫₀¹ |c_k − c_conv| dx, the piecewise-linear deposit between its
+  stations, as a fit interpolates it)::
+
+      d_k = ∫₀¹ |c_k − c_{k−1}| dx
+      E_k = 1.25 d_k   where d_{k−1} ≥ 2 d_k (three grids, at least first order)
+      E_k = 3 d_k      otherwise, or with two grids only
+
+  the I_d rule with norms in place of signed differences: a norm has no sign, so "monotone"
+  is the halving of the difference alone.
+
+The integral of |c_k − c_{k−1}| is exact for the two piecewise-linear deposits (their stations
+merged; on each interval the difference is linear, and where it changes sign the two
+triangles are integrated separately).
+
+As for I_d, a point whose status on its grid says ``resolved`` needs no estimate (at
+tolerances ≥ the validated 1e-3 and 2e-3 only; below them every point climbs): measured on
+the 12 × 12 (Λ, Pe) plane against 8192 × 1024 (``benchmarks/refined_deposit.py``), no
+resolved point of the default grid has a deposit off by more than 2e-3 in L1.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import numpy as np
+from tqdm.auto import tqdm
+
+from ._grid import Grid
+from ._refine import (
+    THREE_GRID_FACTOR,
+    TWO_GRID_FACTOR,
+    accepted,
+    default_ladder,
+    error_estimate,
+    estimate_grids,
+)
+from ._refined import PADDED_BATCHES, check_refine_inputs
+from ._solve import SolveStatus
+from ._solve import solve as solve_heap
+from ._validate import check_range
+
+DEPOSIT_TOLERANCE = 2e-3
+"""Default L1 tolerance of the deposit, ∫₀¹ |c − c_conv| dx."""
+
+DEPOSIT_STATUS_TOLERANCE = 2e-3
+"""The deposit L1 error that ``SolveStatus.resolved`` was measured to bound on the 12 × 12
+(Λ, Pe) plane (``benchmarks/refined_deposit.py``); below it every point needs an estimate."""
+
+
+class RefinedDeposit(NamedTuple):
+    """Deposits (and I_d) refined to tolerances.
+
+    Per-point arrays have the broadcast shape of (Λ, Pe); ``x``, ``weights`` and ``deposit``
+    are tuples with one NumPy array per point, in the C order of that shape (the grids differ
+    from point to point, and with them the number of deposit points).
+
+    Attributes:
+        x: each heap's deposit points x_n / L.
+        weights: their quadrature weights (Σ = 1; I_d = Σ w (c − c̄)² / (c̄ (1 − c̄))).
+        deposit: c(x_n, −1) of the species solved for.
+        intensity: I_d of that solve.
+        intensity_error: the estimated |I_d error| (NaN: the first grid's status accepted it).
+        deposit_error: the estimated ∫ |c − c_conv| dx (NaN likewise).
+        resolved: True where both are accepted: I_d as in :func:`segjax.refined_intensity`
+            (its estimate within ``tolerance``, or at a tolerance ≥ 1e-3 its grid's status
+            says resolved), and the deposit likewise (its estimate within
+            ``deposit_tolerance``, or at a deposit tolerance ≥ 2e-3 that status).
+        level: which grid gave each point: 0 the first grid, k the k-th of the ladder.
+        status: the :class:`segjax.SolveStatus` of that solve.
+        tolerance, deposit_tolerance: what was asked for.
+        grids: the first grid, then the ladder (``grids[level]`` gave each point).
+    """
+
+    x: tuple
+    weights: tuple
+    deposit: tuple
+    intensity: np.ndarray
+    intensity_error: np.ndarray
+    deposit_error: np.ndarray
+    resolved: np.ndarray
+    level: np.ndarray
+    status: SolveStatus
+    tolerance: float
+    deposit_tolerance: float
+    grids: tuple
+
+
+def deposit_distance(x_a, c_a, x_b, c_b) -> float:
+    """∫₀¹ |c_a − c_b| dx of two piecewise-linear deposits on their own points (exact)."""
+    x = np.union1d(x_a, x_b)
+    diff = np.interp(x, x_a, c_a) - np.interp(x, x_b, c_b)
+    left, right, dx = diff[:-1], diff[1:], np.diff(x)
+    same = left * right >= 0.0
+    size = np.abs(left) + np.abs(right)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        crossing = np.where(size > 0.0, (left**2 + right**2) / (2.0 * size), 0.0)
+    return float(np.sum(dx * np.where(same, 0.5 * size, crossing)))
+
+
+def deposit_estimate(finer, lower, lowest=None) -> np.ndarray:
+    """E_k of the module docstring from the L1 distances ``finer`` = d_k and ``lower`` =
+    d_{k−1} (arrays; ``lower`` None: two grids only)."""
+    estimate = TWO_GRID_FACTOR * np.asarray(finer)
+    if lower is None:
+        return estimate
+    converging = np.asarray(lower) >= 2.0 * np.asarray(finer)
+    return np.where(converging, THREE_GRID_FACTOR * np.asarray(finer), estimate)
+
+
+@functools.lru_cache(maxsize=16)
+def _deposit_solver(grid: Grid):
+    def heaps(lam, pe, c0):
+        s = solve_heap(lam, pe, c0=c0, grid=grid, warn=False)
+        return s.x, s.weights, s.deposit, s.intensity, s.status
+
+    return jax.jit(heaps)
+
+
+def _solve_deposits(lam, pe, c0, grid: Grid, progress=False):
+    """(x, weights, deposit) as lists of per-point arrays, I_d and status (NumPy) at flat
+    (Λ, Pe) on ``grid``, in padded batches (at most four compiled sizes per grid)."""
+    size = next((b for b in PADDED_BATCHES if b >= lam.size), PADDED_BATCHES[-1])
+    padded = -(-lam.size // size) * size
+    inputs = [np.pad(a, (0, padded - a.size), mode="edge") for a in (lam, pe)]
+    solver = _deposit_solver(grid)
+    parts = []
+    with tqdm(total=lam.size, unit="pt", leave=False, disable=not progress,
+              desc=f"deposits on {grid.num_x} × {grid.num_z}") as bar:
+        for k in range(0, padded, size):
+            parts.append(jax.device_get(solver(inputs[0][k:k + size], inputs[1][k:k + size],
+                                               np.full(size, c0))))
+            bar.update(min(size, lam.size - k))
+    x, weights, deposit = ([np.broadcast_to(row, (size, row.shape[-1])) for row in
+                            (p[i] for p in parts)] for i in range(3))
+    x, weights, deposit = (list(np.concatenate(rows)[:lam.size]) for rows in (x, weights, deposit))
+    intensity = np.concatenate([p[3] for p in parts])[:lam.size]
+    status = SolveStatus(*(np.concatenate([p[4][i] for p in parts])[:lam.size]
+                           for i in range(len(parts[0][4]))))
+    return x, weights, deposit, intensity, status
+
+
+def refined_deposit(lam, pe, *, c0=0.5, species="small", tolerance=1e-3,
+                    deposit_tolerance=DEPOSIT_TOLERANCE, grid: Grid | None = None,
+                    ladder=None, progress=False) -> RefinedDeposit:
+    """Deposits c(x, −1) at (Λ, Pe), each on the coarsest grid that reaches both tolerances.
+
+    Args:
+        lam, pe, c0, species, grid, ladder: as in :func:`segjax.refined_intensity`.
+        tolerance: the I_d error to reach, in (0, 1) (default 1e-3).
+        deposit_tolerance: the deposit's L1 error ∫₀¹ |c − c_conv| dx to reach, in (0, 1)
+            (default 2e-3).
+        progress: show a progress bar per grid.
+
+    Returns:
+        :class:`RefinedDeposit`.
+
+    Host-side (concrete inputs only; for gradients solve on one fixed grid with
+    :func:`segjax.solve`). Cost: the solves of :func:`segjax.refined_intensity` with the
+    deposit kept (num_x + 1 values per point), and a first call's compilation per grid.
+
+    Example:
+        At (Λ, Pe) = (3, 50) the default grid's deposit is off by 1e-2 in L1:
+
+        >>> import segjax
+        >>> r = segjax.refined_deposit(3.0, 50.0)  # doctest: +SKIP
+        >>> float(r.deposit_error) <= 2e-3, int(r.level) > 0  # doctest: +SKIP
+        (True, True)
+    """
+    lam, pe, signed, shape, grid, ladder = check_refine_inputs(
+        lam, pe, c0=c0, species=species, tolerance=tolerance, grid=grid,
+        ladder=default_ladder() if ladder is None else ladder)
+    check_range("deposit_tolerance", deposit_tolerance, low=0.0, high=1.0)
+    pe = pe.ravel()
+    c0 = float(c0)
+    x, weights, deposit, value, status = _solve_deposits(signed, pe, c0, grid, progress)
+    fields = [np.array(a) for a in status]
+    n = value.size
+    i_error = np.full(n, np.nan)
+    d_error = np.full(n, np.nan)
+    level = np.zeros(n, int)
+    def accept(resolved, i_err, d_err):
+        trusted = np.asarray(resolved, bool) & (deposit_tolerance >= DEPOSIT_STATUS_TOLERANCE)
+        with np.errstate(invalid="ignore"):
+            return accepted(resolved, i_err, tolerance) & (trusted | (d_err <= deposit_tolerance))
+
+    pending = ~accept(status.resolved, i_error, d_error)
+    below = None  # at the pending points: (I_{k−1}, I_{k−2}, deposits k − 1, d_{k−1})
+    for k, rung in enumerate(ladder, start=1):
+        where = np.nonzero(pending)[0]
+        if where.size == 0:
+            break
+        if below is None:
+            quarter, half = estimate_grids(ladder)[:2]
+            low = _solve_deposits(signed[where], pe[where], c0, half, progress)
+            lowest_i, lower_d = None, None
+            if quarter is not None:
+                lowest = _solve_deposits(signed[where], pe[where], c0, quarter, progress)
+                lowest_i = lowest[3]
+                lower_d = np.array([deposit_distance(low[0][j], low[2][j], lowest[0][j],
+                                                     lowest[2][j]) for j in range(where.size)])
+            below = (low[3], lowest_i, (low[0], low[2]), lower_d)
+        fx, fw, fd, fi, fs = _solve_deposits(signed[where], pe[where], c0, rung, progress)
+        lower_i, lowest_i, (lx, ld), lower_d = below
+        distance = np.array([deposit_distance(fx[j], fd[j], lx[j], ld[j])
+                             for j in range(where.size)])
+        ie = error_estimate(fi, lower_i, lowest_i)
+        de = deposit_estimate(distance, lower_d)
+        for j, point in enumerate(where):
+            x[point], weights[point], deposit[point] = fx[j], fw[j], fd[j]
+        value[where], i_error[where], d_error[where], level[where] = fi, ie, de, k
+        for field, new in zip(fields, fs, strict=True):
+            field[where] = np.asarray(new)
+        done = accept(fs.resolved, ie, de) & np.isfinite(fi)
+        pending[where[done]] = False
+        keep = ~done
+        below = (fi[keep], lower_i[keep], ([fx[j] for j in np.nonzero(keep)[0]],
+                                           [fd[j] for j in np.nonzero(keep)[0]]),
+                 distance[keep])
+    resolved = accept(SolveStatus(*fields).resolved, i_error, d_error)
+    return RefinedDeposit(
+        x=tuple(x), weights=tuple(weights), deposit=tuple(deposit),
+        intensity=value.reshape(shape), intensity_error=i_error.reshape(shape),
+        deposit_error=d_error.reshape(shape), resolved=resolved.reshape(shape),
+        level=level.reshape(shape), status=SolveStatus(*(f.reshape(shape) for f in fields)),
+        tolerance=float(tolerance), deposit_tolerance=float(deposit_tolerance),
+        grids=(grid, *ladder))
