@@ -55,6 +55,7 @@ def _solve(cache: Path, *flags):
     return json.loads(result.stdout)
 
 
+@pytest.mark.slow  # 11 s (three commands); the library's switch is checked above by default
 def test_command_writes_the_cache_unless_told_not_to(tmp_path):
     uncached = _solve(tmp_path / "off", "--no-cache")
     assert not (tmp_path / "off").exists()  # --no-cache: nothing read or written
