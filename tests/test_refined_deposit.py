@@ -103,6 +103,21 @@ def test_large_species_deposit_is_the_complement(refined):
         np.testing.assert_allclose(large_c, 1.0 - small_c, rtol=0, atol=1e-9)
 
 
+def test_extreme_cases_stay_bounded_and_say_where_they_are_not_resolved():
+    """Λ to 1e3, Pe to 1e5 on the cheap ladder: deposits in [0, 1] to 1e-9 with the fed mass,
+    finite estimates; a point the top rung leaves above the tolerance is not resolved."""
+    lam, pe = np.array([1e3, 1e3, 1e-4, 1e-2]), np.array([1e5, 1e-2, 1e5, 1e-2])
+    r = segjax.refined_deposit(lam, pe, **CHEAP)
+    for w, c in zip(r.weights, r.deposit, strict=True):
+        assert np.all(np.isfinite(c)) and -1e-9 <= c.min() and c.max() <= 1 + 1e-9
+        assert float(np.sum(w * c)) == pytest.approx(0.5, abs=1e-12)
+    top = r.level == len(LADDER)
+    with np.errstate(invalid="ignore"):
+        over = (r.intensity_error > 1e-3) | (r.deposit_error > 2e-3)
+    assert np.any(top & over) and not np.any(r.resolved[top & over])
+    assert np.all(np.isfinite(r.deposit_error[r.level > 0]))
+
+
 @pytest.mark.parametrize("options, name", [
     (dict(deposit_tolerance=0.0), "deposit_tolerance"),
     (dict(deposit_tolerance=1.5), "deposit_tolerance"),
@@ -120,7 +135,7 @@ def test_traced_input_is_refused():
         jax.jit(lambda a: segjax.refined_deposit(a, 10.0, **CHEAP).intensity)(1.0)
 
 
-@pytest.mark.slow  # ≈ 60 s: the real ladder's compilation
+@pytest.mark.slow  # ≈ 30 s: the real ladder's compilation
 def test_stiff_deposit_within_tolerance_on_the_real_ladder():
     top = default_ladder()[-1]
     lam, pe = 3.0, 50.0
