@@ -120,6 +120,12 @@ def estimate_grids(ladder) -> list:
     return [half.coarsened() if _has_half_grid(half) else None, half, *ladder]
 
 
+PADDED_BATCHES = (8, 32, 128, 512)
+"""Batch sizes that the host-side refinements' solves with deposits or tangents are compiled
+for (a batch is padded up to one of them, or split into the largest), so that a grid
+compiles at most four times."""
+
+
 MIN_RUNG_BATCH = 8
 """Smallest batch a rung pads a small request to: a point on a rung costs 10–900 ms (2-core
 CPU), more than padding is worth (see ``segjax._phase._batch_size``; at most four batch

@@ -21,11 +21,8 @@ each value on the grid that gave it.
 
 from __future__ import annotations
 
-import functools
 from typing import NamedTuple
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
 from ._constants import GRAVITY
@@ -35,8 +32,8 @@ from ._kinematics import DEFAULT_HEAP_ANGLE_DEG
 from ._limits import check_map
 from ._phase import solve_points
 from ._refine import accepted, check_ladder, default_ladder, refine_points
+from ._refined_derivatives import derivatives_on, refine_derivatives
 from ._solve import SPECIES, SolveStatus
-from ._solve import intensity as solve_intensity
 from ._validate import check_choice, check_positive, check_range, concrete
 
 REFINED_CHUNK_SIZE = 256
@@ -61,6 +58,9 @@ class RefinedIntensity(NamedTuple):
         d_lam, d_pe: with ``derivatives=True``, ∂I_d/∂Λ and ∂I_d/∂Pe of each value: forward
             mode through the march on the grid that gave it (not a derivative of the
             refinement, which is host-side). None otherwise.
+        d_lam_error, d_pe_error: with ``derivative_tolerance``, the estimated errors of
+            d_lam and d_pe (``segjax._refined_derivatives``; NaN where the status of the
+            grid was trusted). None otherwise.
     """
 
     intensity: np.ndarray
@@ -72,6 +72,8 @@ class RefinedIntensity(NamedTuple):
     grids: tuple
     d_lam: np.ndarray | None = None
     d_pe: np.ndarray | None = None
+    d_lam_error: np.ndarray | None = None
+    d_pe_error: np.ndarray | None = None
 
 
 def _concrete(name, value):
@@ -82,42 +84,6 @@ def _concrete(name, value):
                          "not differentiable; under jit or grad use segjax.intensity on one "
                          "grid)")
     return array
-
-
-PADDED_BATCHES = (8, 32, 128, 512)
-"""Batch sizes the derivatives (and ``segjax.refined_deposit``'s solves) are compiled for (a
-batch is padded up to one of them, or split into the largest), so that a grid compiles at
-most four times."""
-
-
-@functools.lru_cache(maxsize=16)
-def _derivative_solver(grid: Grid):
-    """(∂I_d/∂Λ, ∂I_d/∂Pe) of a batch on ``grid`` by two forward-mode tangents (the columns
-    are independent, so a tangent of ones gives every point its own derivative)."""
-
-    def tangents(lam, pe, c0):
-        def value(a, b):
-            return solve_intensity(a, b, c0=c0, grid=grid, warn=False)
-
-        ones, zeros = jnp.ones_like(lam), jnp.zeros_like(lam)
-        _, d_lam = jax.jvp(value, (lam, pe), (ones, zeros))
-        _, d_pe = jax.jvp(value, (lam, pe), (zeros, ones))
-        return d_lam, d_pe
-
-    return jax.jit(tangents)
-
-
-def _derivatives(lam, pe, c0, grid: Grid):
-    """∂I_d/∂Λ, ∂I_d/∂Pe (NumPy) at flat (Λ, Pe) on ``grid``, in padded batches."""
-    size = next((b for b in PADDED_BATCHES if b >= lam.size), PADDED_BATCHES[-1])
-    padded = -(-lam.size // size) * size
-    inputs = [np.pad(a, (0, padded - a.size), mode="edge") for a in (lam, pe)]
-    solver = _derivative_solver(grid)
-    parts = [solver(jnp.asarray(inputs[0][k:k + size]), jnp.asarray(inputs[1][k:k + size]),
-                    jnp.full(size, c0)) for k in range(0, padded, size)]
-    d_lam, d_pe = (np.concatenate([np.asarray(p[i]) for p in parts])[:lam.size]
-                   for i in (0, 1))
-    return d_lam, d_pe
 
 
 def check_refine_inputs(lam, pe, *, c0, species, tolerance, grid, ladder):
@@ -144,7 +110,8 @@ def check_refine_inputs(lam, pe, *, c0, species, tolerance, grid, ladder):
 
 def refined_intensity(lam, pe, *, c0=0.5, species="small", tolerance=1e-3,
                       grid: Grid | None = None, ladder=None, chunk_size=REFINED_CHUNK_SIZE,
-                      devices=None, progress=False, derivatives=False) -> RefinedIntensity:
+                      devices=None, progress=False, derivatives=False,
+                      derivative_tolerance=None) -> RefinedIntensity:
     """I_d at (Λ, Pe), each point on the coarsest grid that reaches ``tolerance``.
 
     Args:
@@ -167,6 +134,11 @@ def refined_intensity(lam, pe, *, c0=0.5, species="small", tolerance=1e-3,
             (30, 10): ∂I_d/∂Pe within 4.6 % on 512 × 64, 2.5 % on ``Grid.stiff()``, 0.4 % on
             2048 × 256 (the default grid: −60 % to −100 %: lost where its numerical
             diffusion replaces 1/Pe).
+        derivative_tolerance: with it (a relative error in (0, 1), e.g. 0.02) the
+            derivatives are refined as well: each point climbs the ladder until estimates of
+            both derivatives' errors are within it (or, for derivatives near zero, within
+            1e-4 in p ∂I_d/∂p; ``segjax._refined_derivatives``); ``resolved`` then requires
+            this too. Implies ``derivatives=True``.
 
     Returns:
         :class:`RefinedIntensity`.
@@ -190,6 +162,9 @@ def refined_intensity(lam, pe, *, c0=0.5, species="small", tolerance=1e-3,
         ladder=default_ladder() if ladder is None else ladder)
     if not isinstance(derivatives, bool):
         raise ValueError(f"derivatives must be True or False; got {derivatives!r}")
+    if derivative_tolerance is not None:
+        check_range("derivative_tolerance", derivative_tolerance, low=0.0, high=1.0)
+        derivatives = True
     setup = make_setup(("lam", "pe"), {}, feed={}, alpha_deg=DEFAULT_HEAP_ANGLE_DEG,
                        constants=None, g=GRAVITY, c0=float(c0), grid=grid,
                        chunk_size=chunk_size, devices=devices)
@@ -199,20 +174,31 @@ def refined_intensity(lam, pe, *, c0=0.5, species="small", tolerance=1e-3,
     refined = refine_points(setup, signed, pe.ravel(), value, status, tolerance=tolerance,
                             ladder=ladder, solve=solve_points, progress=progress)
     extra = {}
+    flat_pe = pe.ravel()
+    level, value, error, status = refined.level, refined.intensity, refined.error, refined.status
+    derivatives_ok = True
     if derivatives:
         grids = (grid, *ladder)
         d_lam, d_pe = np.empty(lam.size), np.empty(lam.size)
-        for k in np.unique(refined.level):
-            at = refined.level == k
-            d_lam[at], d_pe[at] = _derivatives(signed[at], pe.ravel()[at], float(c0),
-                                               grids[int(k)])
+        for k in np.unique(level):
+            at = level == k
+            _, _, d_lam[at], d_pe[at] = derivatives_on(grids[int(k)], signed[at], flat_pe[at],
+                                                       float(c0))
+        if derivative_tolerance is not None:
+            (level, value, error, status, d_lam, d_pe, e_lam, e_pe,
+             derivatives_ok) = refine_derivatives(
+                signed, flat_pe, float(c0), ladder=ladder, level=level, intensity=value,
+                error=error, status=status, tolerance=tolerance,
+                derivative_tolerance=float(derivative_tolerance), d_lam=d_lam, d_pe=d_pe)
+            extra.update(d_lam_error=e_lam.reshape(shape), d_pe_error=e_pe.reshape(shape))
         if species == "large":  # the solve saw −Λ
             d_lam = -d_lam
-        extra = dict(d_lam=d_lam.reshape(shape), d_pe=d_pe.reshape(shape))
+        extra.update(d_lam=d_lam.reshape(shape), d_pe=d_pe.reshape(shape))
+    resolved = accepted(status.resolved, error, tolerance) & derivatives_ok
     return RefinedIntensity(
-        intensity=refined.intensity.reshape(shape),
-        error=refined.error.reshape(shape),
-        resolved=accepted(refined.status.resolved, refined.error, tolerance).reshape(shape),
-        level=refined.level.reshape(shape),
-        status=SolveStatus(*(np.reshape(a, shape) for a in refined.status)),
+        intensity=value.reshape(shape),
+        error=error.reshape(shape),
+        resolved=resolved.reshape(shape),
+        level=level.reshape(shape),
+        status=SolveStatus(*(np.reshape(a, shape) for a in status)),
         tolerance=float(tolerance), grids=(grid, *ladder), **extra)

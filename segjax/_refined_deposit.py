@@ -39,6 +39,7 @@ from tqdm.auto import tqdm
 
 from ._grid import Grid
 from ._refine import (
+    PADDED_BATCHES,
     THREE_GRID_FACTOR,
     TWO_GRID_FACTOR,
     accepted,
@@ -46,7 +47,7 @@ from ._refine import (
     error_estimate,
     estimate_grids,
 )
-from ._refined import PADDED_BATCHES, check_refine_inputs
+from ._refined import check_refine_inputs
 from ._solve import SolveStatus
 from ._solve import solve as solve_heap
 from ._validate import check_range

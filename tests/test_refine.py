@@ -285,3 +285,79 @@ def test_refined_derivative_in_pe_is_the_converged_one_at_1_300():
 
     _, plain = jax.jvp(lambda p: segjax.intensity(1.0, p, warn=False), (300.0,), (1.0,))
     assert abs(float(plain)) < 1e-20  # the default grid's
+
+
+# -- derivatives refined to a tolerance ------------------------------------------------------
+DERIVATIVE_POINTS = (np.array([0.1, 1.0, 3.0, 1.0]), np.array([10.0, 30.0, 50.0, 300.0]))
+
+
+@pytest.fixture(scope="module")
+def tight_derivatives():
+    lam, pe = DERIVATIVE_POINTS
+    plain = segjax.refined_intensity(lam, pe, grid=BASE, ladder=LADDER, chunk_size=16,
+                                     derivatives=True)
+    tight = segjax.refined_intensity(lam, pe, grid=BASE, ladder=LADDER, chunk_size=16,
+                                     derivative_tolerance=0.02)
+    return plain, tight
+
+
+def test_derivative_estimates_are_those_of_the_rungs(tight_derivatives):
+    """Each point with a derivative estimate sits on a rung at least as fine as its I_d
+    needed; its I_d, status and derivatives are that rung's own forward-mode solve, and its
+    estimates are ``error_estimate`` of the derivatives on that rung and the two below (for
+    the first rung: its half and quarter grids)."""
+    from segjax._refine import estimate_grids
+    from segjax._refined_derivatives import derivative_accepted, derivatives_on
+
+    plain, tight = tight_derivatives
+    lam, pe = DERIVATIVE_POINTS
+    assert np.all(tight.level >= plain.level)
+    estimated = np.isfinite(tight.d_pe_error)
+    assert estimated.any() and np.array_equal(estimated, np.isfinite(tight.d_lam_error))
+    chain = estimate_grids(LADDER)  # rung k at k + 1
+    for j in np.nonzero(estimated)[0]:
+        k = int(tight.level[j])
+        solves = [derivatives_on(g, lam[j:j + 1], pe[j:j + 1], 0.5) if g is not None else None
+                  for g in chain[k - 1:k + 2]]
+        finer, lower, lowest = solves[2], solves[1], solves[0]
+        assert tight.intensity[j] == pytest.approx(float(finer[0][0]), abs=1e-13)
+        assert tight.d_pe[j] == pytest.approx(float(finer[3][0]), rel=1e-10, abs=1e-16)
+        for index, error in ((2, tight.d_lam_error[j]), (3, tight.d_pe_error[j])):
+            expected = error_estimate(finer[index], lower[index],
+                                      None if lowest is None else lowest[index])[0]
+            assert error == pytest.approx(float(expected), rel=1e-8, abs=1e-18)
+        ok = (derivative_accepted(tight.d_lam_error[j], tight.d_lam[j], lam[j], 0.02)
+              & derivative_accepted(tight.d_pe_error[j], tight.d_pe[j], pe[j], 0.02))
+        assert bool(tight.resolved[j]) == bool(ok and (tight.error[j] <= 1e-3
+                                                       or tight.status.resolved[j]))
+    # where no estimate was made the grid's status vouched for the derivatives
+    assert np.all(np.asarray(tight.status.resolved)[~estimated])
+
+
+def test_a_tighter_derivative_tolerance_climbs_and_says_where_it_fails():
+    lam, pe = DERIVATIVE_POINTS
+    loose = segjax.refined_intensity(lam, pe, grid=BASE, ladder=LADDER, chunk_size=16,
+                                     derivative_tolerance=0.02)
+    tight = segjax.refined_intensity(lam, pe, grid=BASE, ladder=LADDER, chunk_size=16,
+                                     derivative_tolerance=1e-5)
+    assert np.all(tight.level >= loose.level) and np.any(tight.level > loose.level)
+    assert np.all(np.isfinite(tight.d_pe_error))  # below 2 % the status vouches for nothing
+    failed = ~tight.resolved
+    assert failed.any() and np.all(tight.level[failed] == len(LADDER))
+
+
+@pytest.mark.parametrize("value", [0.0, 1.5, -0.1])
+def test_a_bad_derivative_tolerance_names_it(value):
+    with pytest.raises(ValueError, match="derivative_tolerance"):
+        segjax.refined_intensity(1.0, 10.0, grid=BASE, ladder=LADDER,
+                                 derivative_tolerance=value)
+
+
+@pytest.mark.slow  # ≈ 100 s: tangents on four grids of the real ladder
+def test_refined_derivatives_reach_the_converged_ones_at_stiff_cases():
+    """With derivative_tolerance=0.02 the ∂I_d/∂Pe at (1, 300) and (0.1, 1000) are within 1 %
+    of the converged 3.58e-5 and 1.82e-5 (512 × 64, which gives I_d within 1e-3 there, is
+    4.6 % and 3.9 % off)."""
+    r = segjax.refined_intensity([1.0, 0.1], [300.0, 1000.0], derivative_tolerance=0.02)
+    assert np.all(r.resolved) and np.all(np.isfinite(r.d_pe_error))
+    np.testing.assert_allclose(r.d_pe, [3.58e-5, 1.82e-5], rtol=0.01)

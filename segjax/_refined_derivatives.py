@@ -1,0 +1,159 @@
+"""∂I_d/∂Λ and ∂I_d/∂Pe of refined values, and their refinement to a relative tolerance.
+
+``segjax.refined_intensity(..., derivatives=True)`` returns the derivatives of each value by
+forward mode on the grid that gave it. Where the default grid's numerical diffusion replaces
+1/Pe its ∂I_d/∂Pe is lost (7e−32 at (Λ, Pe) = (1, 300) against the converged 3.58e−5), and a
+grid that gives I_d within 1e−3 need not give its derivatives within a few per cent (512 × 64:
++4.6 % at (1, 300)). With ``derivative_tolerance=r`` the derivatives get an estimate of their
+own and a point climbs the ladder until both are within it:
+
+    E_k = 1.25 |D_k − D_{k−1}|   (three rungs converging monotonically, at least first order)
+    E_k = 3 |D_k − D_{k−1}|      (otherwise)
+
+(the I_d rule of ``segjax._refine.error_estimate``, applied to D = ∂I_d/∂Λ and ∂I_d/∂Pe on
+rungs k, k − 1, k − 2: for the first rung its half and quarter grids), and a derivative is
+accepted where
+
+    E_k ≤ r |D_k|   or   E_k |p| ≤ LOG_DERIVATIVE_FLOOR   (p = Λ or Pe)
+
+— the second for derivatives near zero (I_d saturated at 0 or 1), where a relative error has
+no meaning and an error of 1e−4 in ∂I_d/∂ln p moves I_d by 1e−6 per per cent of p. A point
+that climbs past the grid that gave its I_d takes that rung's I_d, status and I_d estimate
+too (the value and its derivatives come from one grid). Where the grid's status says
+``resolved`` (at r ≥ 2 %) no estimate is made: at the 61 resolved points of the 12 × 12
+(Λ, Pe) plane with converged derivatives, the default grid's were within 0.6 % (Λ) and 1.2 %
+(Pe).
+"""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._grid import Grid
+from ._refine import PADDED_BATCHES, error_estimate, estimate_grids
+from ._solve import SolveStatus
+from ._solve import intensity as solve_intensity
+
+DERIVATIVE_STATUS_TOLERANCE = 0.02
+"""The relative derivative error that ``SolveStatus.resolved`` is trusted to bound (see the
+module docstring); below it every point needs an estimate."""
+
+LOG_DERIVATIVE_FLOOR = 1e-4
+"""Absolute floor on the estimated error of p ∂I_d/∂p (p = Λ, Pe): below it a derivative is
+accepted whatever its relative error (near-zero derivatives, saturated I_d)."""
+
+
+@functools.lru_cache(maxsize=16)
+def _tangent_solver(grid: Grid):
+    """(I_d, status, ∂I_d/∂Λ, ∂I_d/∂Pe) of a batch on ``grid`` by two forward-mode tangents
+    (the columns are independent, so a tangent of ones gives every point its own
+    derivative)."""
+
+    def tangents(lam, pe, c0):
+        def value(a, b):
+            out, status = solve_intensity(a, b, c0=c0, grid=grid, warn=False,
+                                          return_status=True)
+            return out, status
+
+        ones, zeros = jnp.ones_like(lam), jnp.zeros_like(lam)
+        value_out, d_lam, status = jax.jvp(value, (lam, pe), (ones, zeros), has_aux=True)
+        _, d_pe, _ = jax.jvp(value, (lam, pe), (zeros, ones), has_aux=True)
+        return value_out, status, d_lam, d_pe
+
+    return jax.jit(tangents)
+
+
+def derivatives_on(grid: Grid, lam, pe, c0):
+    """(I_d, status, ∂I_d/∂Λ, ∂I_d/∂Pe) (NumPy) at flat (Λ, Pe) on ``grid``, in padded
+    batches (at most four compiled sizes per grid)."""
+    size = next((b for b in PADDED_BATCHES if b >= lam.size), PADDED_BATCHES[-1])
+    padded = -(-lam.size // size) * size
+    inputs = [np.pad(a, (0, padded - a.size), mode="edge") for a in (lam, pe)]
+    solver = _tangent_solver(grid)
+    parts = [jax.device_get(solver(jnp.asarray(inputs[0][k:k + size]),
+                                   jnp.asarray(inputs[1][k:k + size]), jnp.full(size, c0)))
+             for k in range(0, padded, size)]
+    value, d_lam, d_pe = (np.concatenate([p[i] for p in parts])[:lam.size] for i in (0, 2, 3))
+    status = SolveStatus(*(np.concatenate([p[1][i] for p in parts])[:lam.size]
+                           for i in range(len(parts[0][1]))))
+    return value, status, d_lam, d_pe
+
+
+def derivative_accepted(estimate, derivative, parameter, tolerance) -> np.ndarray:
+    """Where an estimated derivative error is accepted (module docstring)."""
+    with np.errstate(invalid="ignore"):
+        return ((estimate <= tolerance * np.abs(derivative))
+                | (estimate * np.abs(parameter) <= LOG_DERIVATIVE_FLOOR))
+
+
+class _Rungs:
+    """Solves with tangents on the ladder's grids, each point's computed once per grid."""
+
+    def __init__(self, ladder, lam, pe, c0):
+        self.chain = estimate_grids(ladder)  # rung k at index k + 1
+        self.lam, self.pe, self.c0 = lam, pe, c0
+        self.known = {}
+
+    def at(self, index, points):
+        """(I_d, d_lam, d_pe, status fields) of ``points`` on chain[index] (None: no grid)."""
+        grid = self.chain[index] if index >= 0 else None
+        if grid is None:
+            return None
+        table = self.known.setdefault(index, {})
+        todo = np.array([p for p in points if p not in table], int)
+        if todo.size:
+            value, status, d_lam, d_pe = derivatives_on(grid, self.lam[todo], self.pe[todo],
+                                                        self.c0)
+            for j, p in enumerate(todo):
+                table[p] = (value[j], d_lam[j], d_pe[j], tuple(a[j] for a in status))
+        rows = [table[p] for p in points]
+        return (np.array([r[0] for r in rows]), np.array([r[1] for r in rows]),
+                np.array([r[2] for r in rows]), [r[3] for r in rows])
+
+
+def refine_derivatives(lam, pe, c0, *, ladder, level, intensity, error, status, tolerance,
+                       derivative_tolerance, d_lam, d_pe):
+    """Climb each point whose derivatives are not yet accepted (flat NumPy arrays in, updated
+    copies out): returns (level, intensity, error, status fields, d_lam, d_pe, d_lam_error,
+    d_pe_error, derivatives_accepted)."""
+    n = lam.size
+    level, intensity, error = level.copy(), intensity.copy(), error.copy()
+    fields = [np.array(a) for a in status]
+    d_lam, d_pe = d_lam.copy(), d_pe.copy()
+    e_lam, e_pe = np.full(n, np.nan), np.full(n, np.nan)
+    trusted = np.asarray(status.resolved, bool) & (
+        derivative_tolerance >= DERIVATIVE_STATUS_TOLERANCE)
+    done = trusted.copy()
+    rungs = _Rungs(ladder, lam, pe, c0)
+    rung = np.maximum(level, 1)
+    while True:
+        pending = np.nonzero(~done & (rung <= len(ladder)))[0]
+        if pending.size == 0:
+            break
+        for k in np.unique(rung[pending]):
+            points = pending[rung[pending] == k]
+            finer = rungs.at(k + 1, points)
+            lower = rungs.at(k, points)
+            lowest = rungs.at(k - 1, points)  # None: the first rung's half has no half
+            low = (None,) * 4 if lowest is None else lowest
+            est_lam = error_estimate(finer[1], lower[1], low[1])
+            est_pe = error_estimate(finer[2], lower[2], low[2])
+            moved = k > level[points]  # past the grid of its I_d: take that rung's I_d
+            for j, p in enumerate(points):
+                d_lam[p], d_pe[p], e_lam[p], e_pe[p] = (finer[1][j], finer[2][j],
+                                                        est_lam[j], est_pe[j])
+                if moved[j]:
+                    level[p], intensity[p] = k, finer[0][j]
+                    error[p] = error_estimate(finer[0][j:j + 1], lower[0][j:j + 1],
+                                              None if lowest is None else low[0][j:j + 1])[0]
+                    for field, value in zip(fields, finer[3][j], strict=True):
+                        field[p] = value
+            ok = (derivative_accepted(est_lam, finer[1], lam[points], derivative_tolerance)
+                  & derivative_accepted(est_pe, finer[2], pe[points], derivative_tolerance))
+            done[points[ok]] = True
+            rung[points[~ok]] += 1
+    return (level, intensity, error, SolveStatus(*fields), d_lam, d_pe, e_lam, e_pe, done)
