@@ -353,7 +353,7 @@ def test_a_bad_derivative_tolerance_names_it(value):
                                  derivative_tolerance=value)
 
 
-@pytest.mark.slow  # ≈ 100 s: tangents on four grids of the real ladder
+@pytest.mark.slow  # ≈ 80 s: tangents on four grids of the real ladder
 def test_refined_derivatives_reach_the_converged_ones_at_stiff_cases():
     """With derivative_tolerance=0.02 the ∂I_d/∂Pe at (1, 300) and (0.1, 1000) are within 1 %
     of the converged 3.58e-5 and 1.82e-5 (512 × 64, which gives I_d within 1e-3 there, is
