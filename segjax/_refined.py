@@ -16,7 +16,8 @@ accepted point of the 40 × 40 (Λ, Pe) plane off by more than it); below 1e-3 i
 It runs on the host between compiled batch solves: the values are concrete and carry no
 derivative through the choice of grid (for gradients inside ``jax.grad``, solve on one fixed
 grid with :func:`segjax.intensity`); ``derivatives=True`` returns ∂I_d/∂Λ and ∂I_d/∂Pe of
-each value on the grid that gave it.
+each value on the grid that gave it, and ``derivative_tolerance`` refines those too, each with
+an estimate (``segjax._refined_derivatives``).
 """
 
 from __future__ import annotations
@@ -49,8 +50,9 @@ class RefinedIntensity(NamedTuple):
         error: the estimated |I_d error| of that value (``segjax._refine.error_estimate``);
             NaN where the first grid resolved the point (its status accepted it).
         resolved: True where the value is accepted: the estimate is within ``tolerance``, or
-            (tolerance ≥ 1e-3) the status of its grid says resolved. False only where even
-            the ladder's top grid did not reach the tolerance.
+            (tolerance ≥ 1e-3) the status of its grid says resolved; with
+            ``derivative_tolerance``, the derivatives' estimates too. False only where even
+            the ladder's top grid did not reach the tolerances.
         level: which grid gave each value: 0 the first grid, k the k-th grid of ``grids``.
         status: the :class:`segjax.SolveStatus` of the solve that gave each value.
         tolerance: the tolerance asked for.
