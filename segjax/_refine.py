@@ -44,7 +44,9 @@ from __future__ import annotations
 
 import dataclasses
 
+import jax
 import numpy as np
+from tqdm.auto import tqdm
 
 from ._grid import Grid
 from ._solve import SolveStatus, _has_half_grid
@@ -124,6 +126,24 @@ PADDED_BATCHES = (8, 32, 128, 512)
 """Batch sizes that the host-side refinements' solves with deposits or tangents are compiled
 for (a batch is padded up to one of them, or split into the largest), so that a grid
 compiles at most four times."""
+
+
+def padded_calls(solver, lam, pe, c0, *, progress=False, description=""):
+    """``solver(lam, pe, c0)`` over flat (Λ, Pe) in batches of a :data:`PADDED_BATCHES` size
+    (the last padded by repeating its last point): the batches' outputs on the host, each
+    leaf (batch axis first) concatenated and cut to the points."""
+    size = next((b for b in PADDED_BATCHES if b >= lam.size), PADDED_BATCHES[-1])
+    padded = -(-lam.size // size) * size
+    inputs = [np.pad(np.asarray(a, float), (0, padded - a.size), mode="edge") for a in (lam, pe)]
+    parts = []
+    with tqdm(total=lam.size, unit="pt", leave=False, disable=not progress,
+              desc=description) as bar:
+        for k in range(0, padded, size):
+            parts.append(jax.device_get(solver(inputs[0][k:k + size], inputs[1][k:k + size],
+                                               np.full(size, c0))))
+            bar.update(min(size, lam.size - k))
+
+    return jax.tree_util.tree_map(lambda *rows: np.concatenate(rows)[:lam.size], *parts)
 
 
 MIN_RUNG_BATCH = 8

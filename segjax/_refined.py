@@ -33,7 +33,7 @@ from ._kinematics import DEFAULT_HEAP_ANGLE_DEG
 from ._limits import check_map
 from ._phase import solve_points
 from ._refine import accepted, check_ladder, default_ladder, refine_points
-from ._refined_derivatives import derivatives_on, refine_derivatives
+from ._refined_derivatives import derivatives_on, derivatives_trusted, refine_derivatives
 from ._solve import SPECIES, SolveStatus
 from ._validate import check_choice, check_positive, check_range, concrete
 
@@ -181,17 +181,20 @@ def refined_intensity(lam, pe, *, c0=0.5, species="small", tolerance=1e-3,
     derivatives_ok = True
     if derivatives:
         grids = (grid, *ladder)
-        d_lam, d_pe = np.empty(lam.size), np.empty(lam.size)
-        for k in np.unique(level):
-            at = level == k
+        d_lam, d_pe = np.full(lam.size, np.nan), np.full(lam.size, np.nan)
+        # With a derivative tolerance, the points it does not trust are solved in the climb.
+        here = (np.ones(lam.size, bool) if derivative_tolerance is None
+                else derivatives_trusted(status, derivative_tolerance))
+        for k in np.unique(level[here]):
+            at = here & (level == k)
             _, _, d_lam[at], d_pe[at] = derivatives_on(grids[int(k)], signed[at], flat_pe[at],
                                                        float(c0))
         if derivative_tolerance is not None:
             (level, value, error, status, d_lam, d_pe, e_lam, e_pe,
              derivatives_ok) = refine_derivatives(
                 signed, flat_pe, float(c0), ladder=ladder, level=level, intensity=value,
-                error=error, status=status, tolerance=tolerance,
-                derivative_tolerance=float(derivative_tolerance), d_lam=d_lam, d_pe=d_pe)
+                error=error, status=status, derivative_tolerance=float(derivative_tolerance),
+                d_lam=d_lam, d_pe=d_pe)
             extra.update(d_lam_error=e_lam.reshape(shape), d_pe_error=e_pe.reshape(shape))
         if species == "large":  # the solve saw −Λ
             d_lam = -d_lam

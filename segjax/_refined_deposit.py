@@ -34,18 +34,18 @@ import functools
 from typing import NamedTuple
 
 import jax
+import jax.numpy as jnp
 import numpy as np
-from tqdm.auto import tqdm
 
 from ._grid import Grid
 from ._refine import (
-    PADDED_BATCHES,
     THREE_GRID_FACTOR,
     TWO_GRID_FACTOR,
     accepted,
     default_ladder,
     error_estimate,
     estimate_grids,
+    padded_calls,
 )
 from ._refined import check_refine_inputs
 from ._solve import SolveStatus
@@ -124,7 +124,8 @@ def deposit_estimate(finer, lower, lowest=None) -> np.ndarray:
 def _deposit_solver(grid: Grid):
     def heaps(lam, pe, c0):
         s = solve_heap(lam, pe, c0=c0, grid=grid, warn=False)
-        return s.x, s.weights, s.deposit, s.intensity, s.status
+        x = jnp.broadcast_to(s.x, s.deposit.shape)  # stations shared by the batch, or not
+        return x, s.weights, s.deposit, s.intensity, s.status
 
     return jax.jit(heaps)
 
@@ -132,24 +133,10 @@ def _deposit_solver(grid: Grid):
 def _solve_deposits(lam, pe, c0, grid: Grid, progress=False):
     """(x, weights, deposit) as lists of per-point arrays, I_d and status (NumPy) at flat
     (Λ, Pe) on ``grid``, in padded batches (at most four compiled sizes per grid)."""
-    size = next((b for b in PADDED_BATCHES if b >= lam.size), PADDED_BATCHES[-1])
-    padded = -(-lam.size // size) * size
-    inputs = [np.pad(a, (0, padded - a.size), mode="edge") for a in (lam, pe)]
-    solver = _deposit_solver(grid)
-    parts = []
-    with tqdm(total=lam.size, unit="pt", leave=False, disable=not progress,
-              desc=f"deposits on {grid.num_x} × {grid.num_z}") as bar:
-        for k in range(0, padded, size):
-            parts.append(jax.device_get(solver(inputs[0][k:k + size], inputs[1][k:k + size],
-                                               np.full(size, c0))))
-            bar.update(min(size, lam.size - k))
-    x, weights, deposit = ([np.broadcast_to(row, (size, row.shape[-1])) for row in
-                            (p[i] for p in parts)] for i in range(3))
-    x, weights, deposit = (list(np.concatenate(rows)[:lam.size]) for rows in (x, weights, deposit))
-    intensity = np.concatenate([p[3] for p in parts])[:lam.size]
-    status = SolveStatus(*(np.concatenate([p[4][i] for p in parts])[:lam.size]
-                           for i in range(len(parts[0][4]))))
-    return x, weights, deposit, intensity, status
+    x, weights, deposit, intensity, status = padded_calls(
+        _deposit_solver(grid), lam, pe, c0, progress=progress,
+        description=f"deposits on {grid.num_x} × {grid.num_z}")
+    return list(x), list(weights), list(deposit), intensity, SolveStatus(*status)
 
 
 def refined_deposit(lam, pe, *, c0=0.5, species="small", tolerance=1e-3,

@@ -34,7 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._grid import Grid
-from ._refine import PADDED_BATCHES, error_estimate, estimate_grids
+from ._refine import error_estimate, estimate_grids, padded_calls
 from ._solve import SolveStatus
 from ._solve import intensity as solve_intensity
 
@@ -70,17 +70,8 @@ def _tangent_solver(grid: Grid):
 def derivatives_on(grid: Grid, lam, pe, c0):
     """(I_d, status, ∂I_d/∂Λ, ∂I_d/∂Pe) (NumPy) at flat (Λ, Pe) on ``grid``, in padded
     batches (at most four compiled sizes per grid)."""
-    size = next((b for b in PADDED_BATCHES if b >= lam.size), PADDED_BATCHES[-1])
-    padded = -(-lam.size // size) * size
-    inputs = [np.pad(a, (0, padded - a.size), mode="edge") for a in (lam, pe)]
-    solver = _tangent_solver(grid)
-    parts = [jax.device_get(solver(jnp.asarray(inputs[0][k:k + size]),
-                                   jnp.asarray(inputs[1][k:k + size]), jnp.full(size, c0)))
-             for k in range(0, padded, size)]
-    value, d_lam, d_pe = (np.concatenate([p[i] for p in parts])[:lam.size] for i in (0, 2, 3))
-    status = SolveStatus(*(np.concatenate([p[1][i] for p in parts])[:lam.size]
-                           for i in range(len(parts[0][1]))))
-    return value, status, d_lam, d_pe
+    value, status, d_lam, d_pe = padded_calls(_tangent_solver(grid), lam, pe, c0)
+    return value, SolveStatus(*status), d_lam, d_pe
 
 
 def derivative_accepted(estimate, derivative, parameter, tolerance) -> np.ndarray:
@@ -115,19 +106,25 @@ class _Rungs:
                 np.array([r[2] for r in rows]), [r[3] for r in rows])
 
 
-def refine_derivatives(lam, pe, c0, *, ladder, level, intensity, error, status, tolerance,
+def derivatives_trusted(status, derivative_tolerance) -> np.ndarray:
+    """Where the status of a point's grid vouches for its derivatives (no estimate made):
+    resolved, at a tolerance of at least :data:`DERIVATIVE_STATUS_TOLERANCE`."""
+    return np.asarray(status.resolved, bool) & (
+        derivative_tolerance >= DERIVATIVE_STATUS_TOLERANCE)
+
+
+def refine_derivatives(lam, pe, c0, *, ladder, level, intensity, error, status,
                        derivative_tolerance, d_lam, d_pe):
-    """Climb each point whose derivatives are not yet accepted (flat NumPy arrays in, updated
-    copies out): returns (level, intensity, error, status fields, d_lam, d_pe, d_lam_error,
-    d_pe_error, derivatives_accepted)."""
+    """Climb each point whose derivatives are not trusted (:func:`derivatives_trusted`)
+    until they are accepted (flat NumPy arrays in, updated copies out; ``d_lam``, ``d_pe``
+    need to hold only the trusted points'): returns (level, intensity, error, status,
+    d_lam, d_pe, d_lam_error, d_pe_error, derivatives_accepted)."""
     n = lam.size
     level, intensity, error = level.copy(), intensity.copy(), error.copy()
     fields = [np.array(a) for a in status]
     d_lam, d_pe = d_lam.copy(), d_pe.copy()
     e_lam, e_pe = np.full(n, np.nan), np.full(n, np.nan)
-    trusted = np.asarray(status.resolved, bool) & (
-        derivative_tolerance >= DERIVATIVE_STATUS_TOLERANCE)
-    done = trusted.copy()
+    done = derivatives_trusted(status, derivative_tolerance)
     rungs = _Rungs(ladder, lam, pe, c0)
     rung = np.maximum(level, 1)
     while True:
