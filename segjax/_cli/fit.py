@@ -55,7 +55,8 @@ def add_fit_parser(commands):
     fit.add_argument("--refined-grid", action="store_true",
                      help="choose the forward model's grids by refinement: each solved "
                           "condition on the coarsest grid that gives it an estimated I_d error "
-                          "within 1e-3, at the initial constants and at the optimum (for data "
+                          "within 1e-3 (and a condition with a profile a deposit within 2e-3 "
+                          "in L1), at the initial constants and at the optimum (for data "
                           "beyond the paper's band; not with the other grid options)")
     bayes = fit.add_argument_group("posterior (needs segjax[bayes])")
     bayes.add_argument("--posterior", action="store_true",
