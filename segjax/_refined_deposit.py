@@ -24,8 +24,8 @@ triangles are integrated separately).
 
 As for I_d, a point whose status on its grid says ``resolved`` needs no estimate (at
 tolerances ≥ the validated 1e-3 and 2e-3 only; below them every point climbs): measured on
-the 12 × 12 (Λ, Pe) plane against 8192 × 1024 (``benchmarks/refined_deposit.py``), no
-resolved point of the default grid has a deposit off by more than 2e-3 in L1.
+the 40 × 40 (Λ, Pe) plane against 4096 × 512 (``benchmarks/status_deposit.py``), the 674
+deposits the default grid calls resolved are within 1.2e-3 in L1 (99 % within 8.6e-4).
 """
 
 from __future__ import annotations
@@ -56,8 +56,8 @@ DEPOSIT_TOLERANCE = 2e-3
 """Default L1 tolerance of the deposit, ∫₀¹ |c − c_conv| dx."""
 
 DEPOSIT_STATUS_TOLERANCE = 2e-3
-"""The deposit L1 error that ``SolveStatus.resolved`` was measured to bound on the 12 × 12
-(Λ, Pe) plane (``benchmarks/refined_deposit.py``); below it every point needs an estimate."""
+"""The deposit L1 error that ``SolveStatus.resolved`` was measured to bound on the 40 × 40
+(Λ, Pe) plane (``benchmarks/status_deposit.py``); below it every point needs an estimate."""
 
 
 class RefinedDeposit(NamedTuple):

@@ -1,0 +1,77 @@
+"""Does ``SolveStatus.resolved`` bound the deposit's L1 error? The resolved points of a plane.
+
+``segjax.refined_deposit`` keeps a deposit without an estimate where its grid's status says
+resolved (at a deposit tolerance ≥ 2e-3). This checks that on the (Λ, Pe) plane of
+``benchmarks/plane.py`` (Λ ∈ [1e-2, 1e2] × Pe ∈ [1, 1e3], ``--size`` per axis, log-spaced,
+c0 = 0.5): every point the default grid calls resolved is solved on 4096 × 512 (front
+stations, moving z nodes; its own uncertainty, the L1 distance to 2048 × 256, is printed),
+and the default grid's L1 error ∫₀¹ |c − c_ref| dx is tabulated.
+
+    python benchmarks/status_deposit.py --size 40 --out benchmarks/results/status_deposit_40.md
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import jax
+import numpy as np
+from _fingerprint import solver_fingerprint
+from _output import add_out_options, emit, refuse_existing_out
+
+import segjax
+from segjax._refine import default_ladder
+from segjax._refined_deposit import DEPOSIT_STATUS_TOLERANCE, deposit_distance
+
+jax.config.update("jax_enable_x64", True)
+
+
+def deposits(lam, pe, grid, batch=32):
+    xs, cs = [], []
+    for k in range(0, lam.size, batch):
+        s = segjax.solve(lam[k:k + batch], pe[k:k + batch], grid=grid, warn=False)
+        xs += list(np.broadcast_to(np.asarray(s.x), np.shape(s.deposit)))
+        cs += list(np.asarray(s.deposit))
+    return xs, cs
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--size", type=int, default=40)
+    add_out_options(parser)
+    args = parser.parse_args()
+    refuse_existing_out(parser, args)
+    axis_lam, axis_pe = np.logspace(-2, 2, args.size), np.logspace(0, 3, args.size)
+    lam, pe = (a.ravel() for a in np.meshgrid(axis_lam, axis_pe, indexing="ij"))
+    start = time.perf_counter()
+    solved = segjax.solve(lam, pe, warn=False)
+    resolved = np.asarray(solved.status.resolved)
+    lam, pe = lam[resolved], pe[resolved]
+    dx = list(np.broadcast_to(np.asarray(solved.x), np.shape(solved.deposit))[resolved])
+    dc = list(np.asarray(solved.deposit)[resolved])
+    top = default_ladder()[-1]
+    rx, rc = deposits(lam, pe, top)
+    hx, hc = deposits(lam, pe, top.coarsened())
+    seconds = time.perf_counter() - start
+    error = np.array([deposit_distance(*a) for a in zip(dx, dc, rx, rc, strict=True)])
+    uncertainty = np.array([deposit_distance(*a) for a in zip(rx, rc, hx, hc, strict=True)])
+    worst = int(np.argmax(error))
+    quantiles = np.quantile(error, [0.5, 0.9, 0.99])
+    lines = [f"# The default grid's resolved deposits, {args.size} × {args.size} (Λ, Pe) plane",
+             "", f"`python benchmarks/status_deposit.py --size {args.size}`. Solver fingerprint "
+             f"{solver_fingerprint()}; {seconds:.0f} s (2-core CPU, compilation included). "
+             f"Reference: {top.num_x} × {top.num_z}, front stations, moving z nodes; its "
+             f"uncertainty (L1 distance to {top.num_x // 2} × {top.num_z // 2}): worst "
+             f"{uncertainty.max():.1e}, median {np.median(uncertainty):.1e}.", "",
+             "| resolved points | L1 error: median | 90 % | 99 % | worst | at (Λ, Pe) "
+             f"| above {DEPOSIT_STATUS_TOLERANCE:g} |", "|---|---|---|---|---|---|---|",
+             f"| {int(resolved.sum())} of {resolved.size} | {quantiles[0]:.1e} | "
+             f"{quantiles[1]:.1e} | {quantiles[2]:.1e} | {error[worst]:.1e} | "
+             f"({lam[worst]:.3g}, {pe[worst]:.3g}) | "
+             f"{int(np.sum(error > DEPOSIT_STATUS_TOLERANCE))} |"]
+    emit("\n".join(lines) + "\n", args.out)
+
+
+if __name__ == "__main__":
+    main()
