@@ -30,35 +30,19 @@ import time
 
 import jax
 import numpy as np
+from _deposits import deposits, distances
 from _fingerprint import solver_fingerprint
 from _output import add_out_options, emit, refuse_existing_out
 
 import segjax
 from segjax import Grid
 from segjax._refine import default_ladder
-from segjax._refined_deposit import DEPOSIT_TOLERANCE, deposit_distance
+from segjax._refined_deposit import DEPOSIT_TOLERANCE
 
 jax.config.update("jax_enable_x64", True)
 
 STIFF_CASES = ((0.3, 200.0), (1.0, 300.0), (0.1, 1000.0), (3.0, 50.0), (30.0, 10.0),
                (10.0, 1000.0), (10.0, 100.0), (30.0, 1000.0))
-
-
-def deposits(lam, pe, grid, batch=8):
-    """(x rows, deposit rows, seconds) on ``grid`` in batches of ``batch``."""
-    xs, cs = [], []
-    start = time.perf_counter()
-    for k in range(0, lam.size, batch):
-        s = segjax.solve(lam[k:k + batch], pe[k:k + batch], grid=grid, warn=False)
-        x = np.broadcast_to(np.asarray(s.x), np.shape(s.deposit))
-        xs += list(x)
-        cs += list(np.asarray(s.deposit))
-    return xs, cs, time.perf_counter() - start
-
-
-def distances(xa, ca, xb, cb):
-    return np.array([deposit_distance(a, b, c, d) for a, b, c, d in zip(xa, ca, xb, cb,
-                                                                          strict=True)])
 
 
 def row(label, error, accepted, uncertainty, tolerance, seconds, ratio=np.nan, counts="–"):
@@ -83,8 +67,8 @@ def main():
     top = default_ladder()[-1]
     finest = dataclasses.replace(top, num_x=2 * top.num_x, num_z=2 * top.num_z)
     start = time.perf_counter()
-    rx, rc, _ = deposits(lam, pe, finest)
-    hx, hc, _ = deposits(lam, pe, top)
+    rx, rc = deposits(lam, pe, finest)
+    hx, hc = deposits(lam, pe, top)
     reference_seconds = time.perf_counter() - start
     uncertainty = distances(rx, rc, hx, hc)
 
@@ -113,8 +97,10 @@ def main():
                      uncertainty, tolerance, seconds))
 
     stiff = Grid.stiff()
-    sx, sc, seconds = deposits(lam, pe, stiff)
-    kx, kc, half_seconds = deposits(lam, pe, stiff.coarsened())
+    start = time.perf_counter()
+    sx, sc = deposits(lam, pe, stiff)
+    kx, kc = deposits(lam, pe, stiff.coarsened())
+    seconds = time.perf_counter() - start
     status = segjax.solve(lam, pe, grid=stiff, warn=False).status
     estimate = 3.0 * distances(sx, sc, kx, kc)
     stiff_error = distances(sx, sc, rx, rc)
@@ -122,7 +108,7 @@ def main():
     big = stiff_error > tolerance
     ratio = float(np.max(stiff_error[big] / estimate[big])) if big.any() else np.nan
     lines.append(row("Grid.stiff() and its half grid at every point", stiff_error, accepted,
-                     uncertainty, tolerance, seconds + half_seconds, ratio))
+                     uncertainty, tolerance, seconds, ratio))
 
     start = time.perf_counter()
     refined = segjax.refined_deposit(lam, pe, deposit_tolerance=tolerance)

@@ -17,23 +17,15 @@ import time
 
 import jax
 import numpy as np
+from _deposits import deposits, distances
 from _fingerprint import solver_fingerprint
 from _output import add_out_options, emit, refuse_existing_out
 
 import segjax
 from segjax._refine import default_ladder
-from segjax._refined_deposit import DEPOSIT_STATUS_TOLERANCE, deposit_distance
+from segjax._refined_deposit import DEPOSIT_STATUS_TOLERANCE
 
 jax.config.update("jax_enable_x64", True)
-
-
-def deposits(lam, pe, grid, batch=32):
-    xs, cs = [], []
-    for k in range(0, lam.size, batch):
-        s = segjax.solve(lam[k:k + batch], pe[k:k + batch], grid=grid, warn=False)
-        xs += list(np.broadcast_to(np.asarray(s.x), np.shape(s.deposit)))
-        cs += list(np.asarray(s.deposit))
-    return xs, cs
 
 
 def main():
@@ -51,11 +43,11 @@ def main():
     dx = list(np.broadcast_to(np.asarray(solved.x), np.shape(solved.deposit))[resolved])
     dc = list(np.asarray(solved.deposit)[resolved])
     top = default_ladder()[-1]
-    rx, rc = deposits(lam, pe, top)
-    hx, hc = deposits(lam, pe, top.coarsened())
+    rx, rc = deposits(lam, pe, top, batch=32)
+    hx, hc = deposits(lam, pe, top.coarsened(), batch=32)
     seconds = time.perf_counter() - start
-    error = np.array([deposit_distance(*a) for a in zip(dx, dc, rx, rc, strict=True)])
-    uncertainty = np.array([deposit_distance(*a) for a in zip(rx, rc, hx, hc, strict=True)])
+    error = distances(dx, dc, rx, rc)
+    uncertainty = distances(rx, rc, hx, hc)
     worst = int(np.argmax(error))
     quantiles = np.quantile(error, [0.5, 0.9, 0.99])
     lines = [f"# The default grid's resolved deposits, {args.size} × {args.size} (Λ, Pe) plane",

@@ -1,0 +1,26 @@
+"""Deposits of many heaps on one grid, for the deposit benchmarks (``refined_deposit.py``,
+``status_deposit.py``), and their L1 distances."""
+
+from __future__ import annotations
+
+import numpy as np
+
+import segjax
+from segjax._refined_deposit import deposit_distance
+
+
+def deposits(lam, pe, grid, batch=8):
+    """(x rows, deposit rows): each heap's deposit points and c(x, −1) on ``grid``, solved in
+    batches of ``batch`` (a fine grid's batch stays small in memory)."""
+    xs, cs = [], []
+    for k in range(0, lam.size, batch):
+        s = segjax.solve(lam[k:k + batch], pe[k:k + batch], grid=grid, warn=False)
+        xs += list(np.broadcast_to(np.asarray(s.x), np.shape(s.deposit)))
+        cs += list(np.asarray(s.deposit))
+    return xs, cs
+
+
+def distances(xa, ca, xb, cb) -> np.ndarray:
+    """∫₀¹ |c_a − c_b| dx of each pair of rows."""
+    return np.array([deposit_distance(a, b, c, d) for a, b, c, d in zip(xa, ca, xb, cb,
+                                                                          strict=True)])
