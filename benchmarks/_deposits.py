@@ -1,12 +1,11 @@
 """Deposits of many heaps on one grid, for the deposit benchmarks (``refined_deposit.py``,
-``status_deposit.py``), and their L1 distances."""
+``status_deposit.py``); their L1 distances: ``segjax._refined_deposit.deposit_distances``."""
 
 from __future__ import annotations
 
 import numpy as np
 
 import segjax
-from segjax._refined_deposit import deposit_distance
 
 
 def deposits(lam, pe, grid, batch=8):
@@ -18,9 +17,3 @@ def deposits(lam, pe, grid, batch=8):
         xs += list(np.broadcast_to(np.asarray(s.x), np.shape(s.deposit)))
         cs += list(np.asarray(s.deposit))
     return xs, cs
-
-
-def distances(xa, ca, xb, cb) -> np.ndarray:
-    """∫₀¹ |c_a − c_b| dx of each pair of rows."""
-    return np.array([deposit_distance(a, b, c, d) for a, b, c, d in zip(xa, ca, xb, cb,
-                                                                          strict=True)])

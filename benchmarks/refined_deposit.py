@@ -30,14 +30,14 @@ import time
 
 import jax
 import numpy as np
-from _deposits import deposits, distances
+from _deposits import deposits
 from _fingerprint import solver_fingerprint
 from _output import add_out_options, emit, refuse_existing_out
 
 import segjax
 from segjax import Grid
 from segjax._refine import default_ladder
-from segjax._refined_deposit import DEPOSIT_TOLERANCE
+from segjax._refined_deposit import DEPOSIT_TOLERANCE, deposit_distances
 
 jax.config.update("jax_enable_x64", True)
 
@@ -70,7 +70,7 @@ def main():
     rx, rc = deposits(lam, pe, finest)
     hx, hc = deposits(lam, pe, top)
     reference_seconds = time.perf_counter() - start
-    uncertainty = distances(rx, rc, hx, hc)
+    uncertainty = deposit_distances(rx, rc, hx, hc)
 
     lines = [f"# Deposits refined to {tolerance:g} in L1: the {args.size} × {args.size} "
              f"(Λ, Pe) plane and {len(STIFF_CASES)} stiff cases, c0 = 0.5", "",
@@ -91,7 +91,7 @@ def main():
     solved = segjax.solve(lam, pe, warn=False)
     seconds = time.perf_counter() - start
     dx = np.broadcast_to(np.asarray(solved.x), np.shape(solved.deposit))
-    default_error = distances(list(dx), list(np.asarray(solved.deposit)), rx, rc)
+    default_error = deposit_distances(list(dx), list(np.asarray(solved.deposit)), rx, rc)
     default_resolved = np.asarray(solved.status.resolved)
     lines.append(row("default grid, 96 × 48 (status)", default_error, default_resolved,
                      uncertainty, tolerance, seconds))
@@ -102,8 +102,8 @@ def main():
     kx, kc = deposits(lam, pe, stiff.coarsened())
     seconds = time.perf_counter() - start
     status = segjax.solve(lam, pe, grid=stiff, warn=False).status
-    estimate = 3.0 * distances(sx, sc, kx, kc)
-    stiff_error = distances(sx, sc, rx, rc)
+    estimate = 3.0 * deposit_distances(sx, sc, kx, kc)
+    stiff_error = deposit_distances(sx, sc, rx, rc)
     accepted = np.asarray(status.resolved) | (estimate <= tolerance)
     big = stiff_error > tolerance
     ratio = float(np.max(stiff_error[big] / estimate[big])) if big.any() else np.nan
@@ -113,7 +113,7 @@ def main():
     start = time.perf_counter()
     refined = segjax.refined_deposit(lam, pe, deposit_tolerance=tolerance)
     seconds = time.perf_counter() - start
-    error = distances(refined.x, refined.deposit, rx, rc)
+    error = deposit_distances(refined.x, refined.deposit, rx, rc)
     carries = refined.level > 0
     big = (error > tolerance) & carries
     ratio = float(np.max(error[big] / refined.deposit_error[big])) if big.any() else np.nan

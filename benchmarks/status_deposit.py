@@ -17,13 +17,13 @@ import time
 
 import jax
 import numpy as np
-from _deposits import deposits, distances
+from _deposits import deposits
 from _fingerprint import solver_fingerprint
 from _output import add_out_options, emit, refuse_existing_out
 
 import segjax
 from segjax._refine import default_ladder
-from segjax._refined_deposit import DEPOSIT_STATUS_TOLERANCE
+from segjax._refined_deposit import DEPOSIT_STATUS_TOLERANCE, deposit_distances
 
 jax.config.update("jax_enable_x64", True)
 
@@ -46,8 +46,8 @@ def main():
     rx, rc = deposits(lam, pe, top, batch=32)
     hx, hc = deposits(lam, pe, top.coarsened(), batch=32)
     seconds = time.perf_counter() - start
-    error = distances(dx, dc, rx, rc)
-    uncertainty = distances(rx, rc, hx, hc)
+    error = deposit_distances(dx, dc, rx, rc)
+    uncertainty = deposit_distances(rx, rc, hx, hc)
     worst = int(np.argmax(error))
     quantiles = np.quantile(error, [0.5, 0.9, 0.99])
     lines = [f"# The default grid's resolved deposits, {args.size} × {args.size} (Λ, Pe) plane",

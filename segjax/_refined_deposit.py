@@ -72,7 +72,8 @@ class RefinedDeposit(NamedTuple):
         weights: their quadrature weights (Σ = 1; I_d = Σ w (c − c̄)² / (c̄ (1 − c̄))).
         deposit: c(x_n, −1) of the species solved for.
         intensity: I_d of that solve.
-        intensity_error: the estimated |I_d error| (NaN: the first grid's status accepted it).
+        error: the estimated |I_d error| (NaN: the grid's status accepted it), as in
+            :class:`segjax.RefinedIntensity`.
         deposit_error: the estimated ∫ |c − c_conv| dx (NaN likewise).
         resolved: True where both are accepted: I_d as in :func:`segjax.refined_intensity`
             (its estimate within ``tolerance``, or at a tolerance ≥ 1e-3 its grid's status
@@ -88,7 +89,7 @@ class RefinedDeposit(NamedTuple):
     weights: tuple
     deposit: tuple
     intensity: np.ndarray
-    intensity_error: np.ndarray
+    error: np.ndarray
     deposit_error: np.ndarray
     resolved: np.ndarray
     level: np.ndarray
@@ -108,6 +109,11 @@ def deposit_distance(x_a, c_a, x_b, c_b) -> float:
     with np.errstate(invalid="ignore", divide="ignore"):
         crossing = np.where(size > 0.0, (left**2 + right**2) / (2.0 * size), 0.0)
     return float(np.sum(dx * np.where(same, 0.5 * size, crossing)))
+
+
+def deposit_distances(x_a, c_a, x_b, c_b) -> np.ndarray:
+    """:func:`deposit_distance` of each pair of rows (sequences of per-heap arrays)."""
+    return np.array([deposit_distance(*rows) for rows in zip(x_a, c_a, x_b, c_b, strict=True)])
 
 
 def deposit_estimate(finer, lower, lowest=None) -> np.ndarray:
@@ -196,13 +202,11 @@ def refined_deposit(lam, pe, *, c0=0.5, species="small", tolerance=1e-3,
             if quarter is not None:
                 lowest = _solve_deposits(signed[where], pe[where], c0, quarter, progress)
                 lowest_i = lowest[3]
-                lower_d = np.array([deposit_distance(low[0][j], low[2][j], lowest[0][j],
-                                                     lowest[2][j]) for j in range(where.size)])
+                lower_d = deposit_distances(low[0], low[2], lowest[0], lowest[2])
             below = (low[3], lowest_i, (low[0], low[2]), lower_d)
         fx, fw, fd, fi, fs = _solve_deposits(signed[where], pe[where], c0, rung, progress)
         lower_i, lowest_i, (lx, ld), lower_d = below
-        distance = np.array([deposit_distance(fx[j], fd[j], lx[j], ld[j])
-                             for j in range(where.size)])
+        distance = deposit_distances(fx, fd, lx, ld)
         ie = error_estimate(fi, lower_i, lowest_i)
         de = deposit_estimate(distance, lower_d)
         for j, point in enumerate(where):
@@ -219,7 +223,7 @@ def refined_deposit(lam, pe, *, c0=0.5, species="small", tolerance=1e-3,
     resolved = accept(SolveStatus(*fields).resolved, i_error, d_error)
     return RefinedDeposit(
         x=tuple(x), weights=tuple(weights), deposit=tuple(deposit),
-        intensity=value.reshape(shape), intensity_error=i_error.reshape(shape),
+        intensity=value.reshape(shape), error=i_error.reshape(shape),
         deposit_error=d_error.reshape(shape), resolved=resolved.reshape(shape),
         level=level.reshape(shape), status=SolveStatus(*(f.reshape(shape) for f in fields)),
         tolerance=float(tolerance), deposit_tolerance=float(deposit_tolerance),

@@ -81,13 +81,13 @@ def test_values_and_estimates_are_those_of_the_rungs(refined):
         d_before = deposit_distance(lower[0][j], lower[1][j], lowest[0][j], lowest[1][j])
         assert refined.deposit_error[j] == pytest.approx(
             float(deposit_estimate([d_k], [d_before])[0]), rel=1e-9)
-        assert refined.intensity_error[j] == pytest.approx(
+        assert refined.error[j] == pytest.approx(
             float(error_estimate(np.array([value[j]]), np.array([lower[2][j]]),
                                  np.array([lowest[2][j]]))[0]), rel=1e-9)
     status = [_direct(([BASE, *LADDER])[int(k)], lam, pe)[3]
               for k, lam, pe in zip(refined.level, LAM, PE, strict=True)]
     with np.errstate(invalid="ignore"):
-        accepted = (refined.intensity_error <= 1e-3) & (refined.deposit_error <= 2e-3)
+        accepted = (refined.error <= 1e-3) & (refined.deposit_error <= 2e-3)
     np.testing.assert_array_equal(refined.resolved, np.ravel(status) | accepted)
 
 
@@ -113,7 +113,7 @@ def test_extreme_cases_stay_bounded_and_say_where_they_are_not_resolved():
         assert float(np.sum(w * c)) == pytest.approx(0.5, abs=1e-12)
     top = r.level == len(LADDER)
     with np.errstate(invalid="ignore"):
-        over = (r.intensity_error > 1e-3) | (r.deposit_error > 2e-3)
+        over = (r.error > 1e-3) | (r.deposit_error > 2e-3)
     assert np.any(top & over) and not np.any(r.resolved[top & over])
     assert np.all(np.isfinite(r.deposit_error[r.level > 0]))
 

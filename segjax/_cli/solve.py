@@ -165,7 +165,7 @@ def run_solve(args):
                 "converged": bool(status.converged)},
     )
     if refined is not None:
-        error = float(refined.error if png is None else refined.intensity_error)
+        error = float(refined.error)
         result["refinement"] = {
             "tolerance": tolerance, "first_grid": f"{grid.num_x} x {grid.num_z}",
             # null where the first grid resolved the condition (no estimate made)
