@@ -18,9 +18,10 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ._climb import estimate_grids
 from ._controls import groups
 from ._phase import PhaseMap, solve_points
-from ._refine import MIN_RUNG_BATCH, accepted, error_estimate, estimate_grids, rung_setup
+from ._refine import MIN_RUNG_BATCH, accepted, error_estimate, rung_setup
 from ._solve import SolveStatus
 from ._validate import check_positive_int, check_range
 

@@ -48,8 +48,9 @@ import jax
 import numpy as np
 from tqdm.auto import tqdm
 
+from ._climb import climb
 from ._grid import Grid
-from ._solve import SolveStatus, _has_half_grid
+from ._solve import SolveStatus
 
 TWO_GRID_FACTOR = 3.0
 """Safety factor on |I_k − I_{k−1}| where two grids are all the evidence (see the module
@@ -112,14 +113,6 @@ def check_ladder(ladder) -> tuple[Grid, ...]:
                 f"(the estimate compares neighbouring rungs); got {lower.num_x} × {lower.num_z} "
                 f"then {upper.num_x} × {upper.num_z}")
     return ladder
-
-
-def estimate_grids(ladder) -> list:
-    """The ladder with the grids its first estimate needs below it: ``[quarter, half,
-    G_1, G_2, …]`` (quarter None where the half grid has no half grid). Rung k's grid is at
-    index k + 1, the grid below it at k and the one below that at k − 1."""
-    half = ladder[0].coarsened()
-    return [half.coarsened() if _has_half_grid(half) else None, half, *ladder]
 
 
 PADDED_BATCHES = (8, 32, 128, 512)
@@ -186,7 +179,7 @@ class Refinement:
 def refine_points(setup, lam, pe, intensity, status, *, tolerance, ladder, solve,
                   progress=False) -> Refinement:
     """Refine the unresolved points of a solve up ``ladder`` until each is within
-    ``tolerance`` (see the module docstring).
+    ``tolerance`` (see the module docstring; the climb is ``segjax._climb.climb``).
 
     Args:
         setup: the map's :class:`segjax._controls.Setup` (its c0, chunk size and devices
@@ -197,7 +190,7 @@ def refine_points(setup, lam, pe, intensity, status, *, tolerance, ladder, solve
         ladder: grids, each the previous one doubled (:func:`check_ladder`).
         solve: ``solve(setup, lam, pe, progress=..., description=..., min_batch=...)
             -> (I_d, status)``, the chunked solve of ``segjax._phase``.
-        progress: show a progress bar per rung.
+        progress: show a progress bar per grid.
     """
     ladder = check_ladder(ladder)
     lam, pe = np.ravel(lam), np.ravel(pe)
@@ -205,34 +198,22 @@ def refine_points(setup, lam, pe, intensity, status, *, tolerance, ladder, solve
     fields = [np.array(a).ravel() for a in status]
     error = np.full(value.shape, np.nan)
     level = np.zeros(value.shape, int)
-    pending = ~accepted(np.ravel(status.resolved), error, tolerance)
-    below = None  # (I_{k−1}, I_{k−2} or None) at the points still pending
-    for k, grid in enumerate(ladder, start=1):
-        where = np.nonzero(pending)[0]
-        if where.size == 0:
-            break
-        rung = rung_setup(setup, grid, k)
-        name = f"refining {where.size} point(s) on {grid.num_x} × {grid.num_z}"
-        if below is None:  # the first rung's half and, where it exists, quarter grid
-            quarter, half = estimate_grids(ladder)[:2]
-            lower, _ = solve(dataclasses.replace(rung, grid=half), lam[where], pe[where],
-                             progress=progress, description=name + " (half grid)",
-                             min_batch=MIN_RUNG_BATCH)
-            lowest = None
-            if quarter is not None:
-                lowest, _ = solve(dataclasses.replace(rung, grid=quarter), lam[where],
-                                  pe[where], progress=progress,
-                                  description=name + " (quarter grid)",
-                                  min_batch=MIN_RUNG_BATCH)
-            below = (lower, lowest)
-        finer, finer_status = solve(rung, lam[where], pe[where], progress=progress,
-                                    description=name, min_batch=MIN_RUNG_BATCH)
-        estimate = error_estimate(finer, *below)
-        value[where], error[where], level[where] = finer, estimate, k
+    start = np.where(accepted(np.ravel(status.resolved), error, tolerance), 0, 1)
+
+    def solve_on(k, grid, points):
+        return solve(rung_setup(setup, grid, max(k, 1)), lam[points], pe[points],
+                     progress=progress, min_batch=MIN_RUNG_BATCH,
+                     description=f"refining {points.size} point(s) on {grid.num_x} × "
+                                 f"{grid.num_z}")
+
+    def judge(k, points, finer, lower, lowest):
+        finer, finer_status = finer
+        estimate = error_estimate(finer, lower[0], None if lowest is None else lowest[0])
+        value[points], error[points], level[points] = finer, estimate, k
         for field, new in zip(fields, finer_status, strict=True):
-            field[where] = np.asarray(new)
-        done = accepted(finer_status.resolved, estimate, tolerance) & np.isfinite(finer)
-        pending[where[done]] = False
-        below = (finer[~done], below[0][~done])
+            field[points] = new
+        return accepted(finer_status.resolved, estimate, tolerance) & np.isfinite(finer)
+
+    climb(ladder, solve_on, start, judge)
     return Refinement(intensity=value, status=SolveStatus(*fields), error=error, level=level,
                       tolerance=float(tolerance), grids=ladder)

@@ -37,6 +37,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._climb import climb
 from ._grid import Grid
 from ._refine import (
     THREE_GRID_FACTOR,
@@ -44,7 +45,6 @@ from ._refine import (
     accepted,
     default_ladder,
     error_estimate,
-    estimate_grids,
     padded_calls,
 )
 from ._refined import check_refine_inputs
@@ -137,12 +137,12 @@ def _deposit_solver(grid: Grid):
 
 
 def _solve_deposits(lam, pe, c0, grid: Grid, progress=False):
-    """(x, weights, deposit) as lists of per-point arrays, I_d and status (NumPy) at flat
-    (Λ, Pe) on ``grid``, in padded batches (at most four compiled sizes per grid)."""
+    """(x, weights, deposit, I_d, status) (NumPy, points first) at flat (Λ, Pe) on ``grid``,
+    in padded batches (at most four compiled sizes per grid)."""
     x, weights, deposit, intensity, status = padded_calls(
         _deposit_solver(grid), lam, pe, c0, progress=progress,
         description=f"deposits on {grid.num_x} × {grid.num_z}")
-    return list(x), list(weights), list(deposit), intensity, SolveStatus(*status)
+    return x, weights, deposit, intensity, SolveStatus(*status)
 
 
 def refined_deposit(lam, pe, *, c0=0.5, species="small", tolerance=1e-3,
@@ -179,47 +179,38 @@ def refined_deposit(lam, pe, *, c0=0.5, species="small", tolerance=1e-3,
     pe = pe.ravel()
     c0 = float(c0)
     x, weights, deposit, value, status = _solve_deposits(signed, pe, c0, grid, progress)
+    x, weights, deposit = list(x), list(weights), list(deposit)  # per point: grids differ
     fields = [np.array(a) for a in status]
     n = value.size
     i_error = np.full(n, np.nan)
     d_error = np.full(n, np.nan)
     level = np.zeros(n, int)
+
     def accept(resolved, i_err, d_err):
         trusted = np.asarray(resolved, bool) & (deposit_tolerance >= DEPOSIT_STATUS_TOLERANCE)
         with np.errstate(invalid="ignore"):
             return accepted(resolved, i_err, tolerance) & (trusted | (d_err <= deposit_tolerance))
 
-    pending = ~accept(status.resolved, i_error, d_error)
-    below = None  # at the pending points: (I_{k−1}, I_{k−2}, deposits k − 1, d_{k−1})
-    for k, rung in enumerate(ladder, start=1):
-        where = np.nonzero(pending)[0]
-        if where.size == 0:
-            break
-        if below is None:
-            quarter, half = estimate_grids(ladder)[:2]
-            low = _solve_deposits(signed[where], pe[where], c0, half, progress)
-            lowest_i, lower_d = None, None
-            if quarter is not None:
-                lowest = _solve_deposits(signed[where], pe[where], c0, quarter, progress)
-                lowest_i = lowest[3]
-                lower_d = deposit_distances(low[0], low[2], lowest[0], lowest[2])
-            below = (low[3], lowest_i, (low[0], low[2]), lower_d)
-        fx, fw, fd, fi, fs = _solve_deposits(signed[where], pe[where], c0, rung, progress)
-        lower_i, lowest_i, (lx, ld), lower_d = below
+    def solve_on(k, rung, points):
+        return _solve_deposits(signed[points], pe[points], c0, rung, progress)
+
+    def judge(k, points, finer, lower, lowest):
+        fx, fw, fd, fi, fs = finer
+        lx, _, ld, li, _ = lower
         distance = deposit_distances(fx, fd, lx, ld)
-        ie = error_estimate(fi, lower_i, lowest_i)
-        de = deposit_estimate(distance, lower_d)
-        for j, point in enumerate(where):
+        lower_distance = None if lowest is None else deposit_distances(lx, ld, lowest[0],
+                                                                       lowest[2])
+        ie = error_estimate(fi, li, None if lowest is None else lowest[3])
+        de = deposit_estimate(distance, lower_distance)
+        for j, point in enumerate(points):
             x[point], weights[point], deposit[point] = fx[j], fw[j], fd[j]
-        value[where], i_error[where], d_error[where], level[where] = fi, ie, de, k
+        value[points], i_error[points], d_error[points], level[points] = fi, ie, de, k
         for field, new in zip(fields, fs, strict=True):
-            field[where] = np.asarray(new)
-        done = accept(fs.resolved, ie, de) & np.isfinite(fi)
-        pending[where[done]] = False
-        keep = ~done
-        below = (fi[keep], lower_i[keep], ([fx[j] for j in np.nonzero(keep)[0]],
-                                           [fd[j] for j in np.nonzero(keep)[0]]),
-                 distance[keep])
+            field[points] = np.asarray(new)
+        return accept(fs.resolved, ie, de) & np.isfinite(fi)
+
+    start = np.where(accept(status.resolved, i_error, d_error), 0, 1)
+    climb(ladder, solve_on, start, judge)
     resolved = accept(SolveStatus(*fields).resolved, i_error, d_error)
     return RefinedDeposit(
         x=tuple(x), weights=tuple(weights), deposit=tuple(deposit),

@@ -33,8 +33,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._climb import climb
 from ._grid import Grid
-from ._refine import error_estimate, estimate_grids, padded_calls
+from ._refine import error_estimate, padded_calls
 from ._solve import SolveStatus
 from ._solve import intensity as solve_intensity
 
@@ -81,31 +82,6 @@ def derivative_accepted(estimate, derivative, parameter, tolerance) -> np.ndarra
                 | (estimate * np.abs(parameter) <= LOG_DERIVATIVE_FLOOR))
 
 
-class _Rungs:
-    """Solves with tangents on the ladder's grids, each point's computed once per grid."""
-
-    def __init__(self, ladder, lam, pe, c0):
-        self.chain = estimate_grids(ladder)  # rung k at index k + 1
-        self.lam, self.pe, self.c0 = lam, pe, c0
-        self.known = {}
-
-    def at(self, index, points):
-        """(I_d, d_lam, d_pe, status fields) of ``points`` on chain[index] (None: no grid)."""
-        grid = self.chain[index] if index >= 0 else None
-        if grid is None:
-            return None
-        table = self.known.setdefault(index, {})
-        todo = np.array([p for p in points if p not in table], int)
-        if todo.size:
-            value, status, d_lam, d_pe = derivatives_on(grid, self.lam[todo], self.pe[todo],
-                                                        self.c0)
-            for j, p in enumerate(todo):
-                table[p] = (value[j], d_lam[j], d_pe[j], tuple(a[j] for a in status))
-        rows = [table[p] for p in points]
-        return (np.array([r[0] for r in rows]), np.array([r[1] for r in rows]),
-                np.array([r[2] for r in rows]), [r[3] for r in rows])
-
-
 def derivatives_trusted(status, derivative_tolerance) -> np.ndarray:
     """Where the status of a point's grid vouches for its derivatives (no estimate made):
     resolved, at a tolerance of at least :data:`DERIVATIVE_STATUS_TOLERANCE`."""
@@ -116,41 +92,37 @@ def derivatives_trusted(status, derivative_tolerance) -> np.ndarray:
 def refine_derivatives(lam, pe, c0, *, ladder, level, intensity, error, status,
                        derivative_tolerance, d_lam, d_pe):
     """Climb each point whose derivatives are not trusted (:func:`derivatives_trusted`)
-    until they are accepted (flat NumPy arrays in, updated copies out; ``d_lam``, ``d_pe``
-    need to hold only the trusted points'): returns (level, intensity, error, status,
-    d_lam, d_pe, d_lam_error, d_pe_error, derivatives_accepted)."""
+    from the rung of its I_d (the first rung for a point of the first grid) until they are
+    accepted (``segjax._climb.climb``; flat NumPy arrays in, updated copies out; ``d_lam``,
+    ``d_pe`` need to hold only the trusted points'): returns (level, intensity, error,
+    status, d_lam, d_pe, d_lam_error, d_pe_error, derivatives_accepted)."""
     n = lam.size
     level, intensity, error = level.copy(), intensity.copy(), error.copy()
     fields = [np.array(a) for a in status]
     d_lam, d_pe = d_lam.copy(), d_pe.copy()
     e_lam, e_pe = np.full(n, np.nan), np.full(n, np.nan)
-    done = derivatives_trusted(status, derivative_tolerance)
-    rungs = _Rungs(ladder, lam, pe, c0)
-    rung = np.maximum(level, 1)
-    while True:
-        pending = np.nonzero(~done & (rung <= len(ladder)))[0]
-        if pending.size == 0:
-            break
-        for k in np.unique(rung[pending]):
-            points = pending[rung[pending] == k]
-            finer = rungs.at(k + 1, points)
-            lower = rungs.at(k, points)
-            lowest = rungs.at(k - 1, points)  # None: the first rung's half has no half
-            low = (None,) * 4 if lowest is None else lowest
-            est_lam = error_estimate(finer[1], lower[1], low[1])
-            est_pe = error_estimate(finer[2], lower[2], low[2])
-            moved = k > level[points]  # past the grid of its I_d: take that rung's I_d
-            for j, p in enumerate(points):
-                d_lam[p], d_pe[p], e_lam[p], e_pe[p] = (finer[1][j], finer[2][j],
-                                                        est_lam[j], est_pe[j])
-                if moved[j]:
-                    level[p], intensity[p] = k, finer[0][j]
-                    error[p] = error_estimate(finer[0][j:j + 1], lower[0][j:j + 1],
-                                              None if lowest is None else low[0][j:j + 1])[0]
-                    for field, value in zip(fields, finer[3][j], strict=True):
-                        field[p] = value
-            ok = (derivative_accepted(est_lam, finer[1], lam[points], derivative_tolerance)
-                  & derivative_accepted(est_pe, finer[2], pe[points], derivative_tolerance))
-            done[points[ok]] = True
-            rung[points[~ok]] += 1
+    trusted = derivatives_trusted(status, derivative_tolerance)
+
+    def solve_on(k, grid, points):
+        return derivatives_on(grid, lam[points], pe[points], c0)
+
+    def judge(k, points, finer, lower, lowest):
+        value, finer_status, finer_lam, finer_pe = finer
+        low = (None,) * 4 if lowest is None else lowest
+        est_lam = error_estimate(finer_lam, lower[2], low[2])
+        est_pe = error_estimate(finer_pe, lower[3], low[3])
+        d_lam[points], d_pe[points], e_lam[points], e_pe[points] = (finer_lam, finer_pe,
+                                                                    est_lam, est_pe)
+        moved = k > level[points]  # past the grid of its I_d: take that rung's I_d
+        if moved.any():
+            at = points[moved]
+            level[at], intensity[at] = k, value[moved]
+            error[at] = error_estimate(value[moved], lower[0][moved],
+                                       None if lowest is None else low[0][moved])
+            for field, new in zip(fields, finer_status, strict=True):
+                field[at] = np.asarray(new)[moved]
+        return (derivative_accepted(est_lam, finer_lam, lam[points], derivative_tolerance)
+                & derivative_accepted(est_pe, finer_pe, pe[points], derivative_tolerance))
+
+    done = climb(ladder, solve_on, np.where(trusted, 0, np.maximum(level, 1)), judge)
     return (level, intensity, error, SolveStatus(*fields), d_lam, d_pe, e_lam, e_pe, done)

@@ -306,7 +306,7 @@ def test_derivative_estimates_are_those_of_the_rungs(tight_derivatives):
     needed; its I_d, status and derivatives are that rung's own forward-mode solve, and its
     estimates are ``error_estimate`` of the derivatives on that rung and the two below (for
     the first rung: its half and quarter grids)."""
-    from segjax._refine import estimate_grids
+    from segjax._climb import estimate_grids
     from segjax._refined_derivatives import derivative_accepted, derivatives_on
 
     plain, tight = tight_derivatives
