@@ -20,9 +20,10 @@ accepted where
 no meaning and an error of 1e−4 in ∂I_d/∂ln p moves I_d by 1e−6 per per cent of p. A point
 that climbs past the grid that gave its I_d takes that rung's I_d, status and I_d estimate
 too (the value and its derivatives come from one grid). Where the grid's status says
-``resolved`` (at r ≥ 2 %) no estimate is made: at the 61 resolved points of the 12 × 12
-(Λ, Pe) plane with converged derivatives, the default grid's were within 0.6 % (Λ) and 1.2 %
-(Pe).
+``resolved`` (at r ≥ 2 %) no estimate is made: at the 674 points of the 40 × 40 (Λ, Pe) plane
+that the default grid resolves, its derivatives were within 0.7 % (Λ) and 1.9 % (Pe) of
+``Grid.accurate()`` extrapolated against its half grid (``benchmarks/status_derivatives.py``;
+the worst of both at (0.215, 143)); 2 % is the smallest tolerance that evidence supports.
 """
 
 from __future__ import annotations
