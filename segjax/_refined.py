@@ -33,7 +33,7 @@ from ._kinematics import DEFAULT_HEAP_ANGLE_DEG
 from ._limits import check_map
 from ._phase import solve_points
 from ._refine import accepted, check_ladder, default_ladder, refine_points
-from ._refined_derivatives import derivatives_on, derivatives_trusted, refine_derivatives
+from ._refined_derivatives import derivatives_on, refined_with_derivatives
 from ._solve import SPECIES, SolveStatus
 from ._validate import check_choice, check_positive, check_range, concrete
 
@@ -128,7 +128,9 @@ def refined_intensity(lam, pe, *, c0=0.5, species="small", tolerance=1e-3,
         ladder: the grids above it, each the previous one with num_x and num_z doubled
             (default: ``segjax._refine.default_ladder()``).
         chunk_size: points per compiled batch on the first grid.
-        devices: JAX devices the batches are sharded over (default: all).
+        devices: JAX devices the batches are sharded over (default: all). (With
+            ``derivative_tolerance`` every solve carries tangents and runs in padded batches
+            of up to 512 points on the default device; these two are then not used.)
         progress: show a progress bar per grid.
         derivatives: also return ∂I_d/∂Λ and ∂I_d/∂Pe of each value, on the grid that gave
             it (about 2–3 solves more per point). Measured on the ladder's grids against
@@ -171,35 +173,33 @@ def refined_intensity(lam, pe, *, c0=0.5, species="small", tolerance=1e-3,
                        constants=None, g=GRAVITY, c0=float(c0), grid=grid,
                        chunk_size=chunk_size, devices=devices)
     check_map(lam.size, setup.chunk_size, grid.num_x, grid.num_z)
-    value, status = solve_points(setup, signed, pe.ravel(), progress=progress,
-                                 description=f"I_d on {grid.num_x} × {grid.num_z}")
-    refined = refine_points(setup, signed, pe.ravel(), value, status, tolerance=tolerance,
-                            ladder=ladder, solve=solve_points, progress=progress)
-    extra = {}
     flat_pe = pe.ravel()
-    level, value, error, status = refined.level, refined.intensity, refined.error, refined.status
-    derivatives_ok = True
+    extra = {}
+    if derivative_tolerance is not None:  # I_d and derivatives climb together
+        (level, value, error, status, d_lam, d_pe, e_lam, e_pe,
+         resolved) = refined_with_derivatives(
+            signed, flat_pe, float(c0), grid=grid, ladder=ladder, tolerance=tolerance,
+            derivative_tolerance=float(derivative_tolerance), progress=progress)
+        extra.update(d_lam_error=e_lam.reshape(shape), d_pe_error=e_pe.reshape(shape))
+    else:
+        value, status = solve_points(setup, signed, flat_pe, progress=progress,
+                                     description=f"I_d on {grid.num_x} × {grid.num_z}")
+        refined = refine_points(setup, signed, flat_pe, value, status, tolerance=tolerance,
+                                ladder=ladder, solve=solve_points, progress=progress)
+        level, value, error, status = (refined.level, refined.intensity, refined.error,
+                                       refined.status)
+        resolved = accepted(status.resolved, error, tolerance)
+        if derivatives:  # on the grid that gave each value
+            grids = (grid, *ladder)
+            d_lam, d_pe = np.full(lam.size, np.nan), np.full(lam.size, np.nan)
+            for k in np.unique(level):
+                at = level == k
+                _, _, d_lam[at], d_pe[at] = derivatives_on(grids[int(k)], signed[at],
+                                                           flat_pe[at], float(c0))
     if derivatives:
-        grids = (grid, *ladder)
-        d_lam, d_pe = np.full(lam.size, np.nan), np.full(lam.size, np.nan)
-        # With a derivative tolerance, the points it does not trust are solved in the climb.
-        here = (np.ones(lam.size, bool) if derivative_tolerance is None
-                else derivatives_trusted(status, derivative_tolerance))
-        for k in np.unique(level[here]):
-            at = here & (level == k)
-            _, _, d_lam[at], d_pe[at] = derivatives_on(grids[int(k)], signed[at], flat_pe[at],
-                                                       float(c0))
-        if derivative_tolerance is not None:
-            (level, value, error, status, d_lam, d_pe, e_lam, e_pe,
-             derivatives_ok) = refine_derivatives(
-                signed, flat_pe, float(c0), ladder=ladder, level=level, intensity=value,
-                error=error, status=status, derivative_tolerance=float(derivative_tolerance),
-                d_lam=d_lam, d_pe=d_pe)
-            extra.update(d_lam_error=e_lam.reshape(shape), d_pe_error=e_pe.reshape(shape))
         if species == "large":  # the solve saw −Λ
             d_lam = -d_lam
         extra.update(d_lam=d_lam.reshape(shape), d_pe=d_pe.reshape(shape))
-    resolved = accepted(status.resolved, error, tolerance) & derivatives_ok
     return RefinedIntensity(
         intensity=value.reshape(shape),
         error=error.reshape(shape),

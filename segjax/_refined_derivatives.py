@@ -5,7 +5,9 @@ forward mode on the grid that gave it. Where the default grid's numerical diffus
 1/Pe its ∂I_d/∂Pe is lost (7e−32 at (Λ, Pe) = (1, 300) against the converged 3.58e−5), and a
 grid that gives I_d within 1e−3 need not give its derivatives within a few per cent (512 × 64:
 +4.6 % at (1, 300)). With ``derivative_tolerance=r`` the derivatives get an estimate of their
-own and a point climbs the ladder until both are within it:
+own, and I_d and both derivatives climb the ladder together (tangent solves on every rung,
+whose primal is the I_d) until, on one rung, the I_d estimate is within its tolerance and
+both derivatives are within r:
 
     E_k = 1.25 |D_k − D_{k−1}|   (three rungs converging monotonically, at least first order)
     E_k = 3 |D_k − D_{k−1}|      (otherwise)
@@ -17,13 +19,14 @@ accepted where
     E_k ≤ r |D_k|   or   E_k |p| ≤ LOG_DERIVATIVE_FLOOR   (p = Λ or Pe)
 
 — the second for derivatives near zero (I_d saturated at 0 or 1), where a relative error has
-no meaning and an error of 1e−4 in ∂I_d/∂ln p moves I_d by 1e−6 per per cent of p. A point
-that climbs past the grid that gave its I_d takes that rung's I_d, status and I_d estimate
-too (the value and its derivatives come from one grid). Where the grid's status says
-``resolved`` (at r ≥ 2 %) no estimate is made: at the 674 points of the 40 × 40 (Λ, Pe) plane
-that the default grid resolves, its derivatives were within 0.7 % (Λ) and 1.9 % (Pe) of
-``Grid.accurate()`` extrapolated against its half grid (``benchmarks/status_derivatives.py``;
-the worst of both at (0.215, 143)); 2 % is the smallest tolerance that evidence supports.
+no meaning and an error of 1e−4 in ∂I_d/∂ln p moves I_d by 1e−6 per per cent of p. The
+value, its derivatives and their estimates all come from the rung that accepted them. Where
+the first grid's status says ``resolved`` (at r ≥ 2 %) the derivatives need no estimate, and
+on a rung its status stands in for their estimates likewise: at the 674 points of the 40 × 40
+(Λ, Pe) plane that the default grid resolves, its derivatives were within 0.7 % (Λ) and 1.9 %
+(Pe) of ``Grid.accurate()`` extrapolated against its half grid
+(``benchmarks/status_derivatives.py``; the worst of both at (0.215, 143)): 2 % is the
+smallest tolerance that evidence supports.
 """
 
 from __future__ import annotations
@@ -36,7 +39,7 @@ import numpy as np
 
 from ._climb import climb
 from ._grid import Grid
-from ._refine import error_estimate, padded_calls
+from ._refine import accepted, error_estimate, padded_calls
 from ._solve import SolveStatus
 from ._solve import intensity as solve_intensity
 
@@ -69,10 +72,12 @@ def _tangent_solver(grid: Grid):
     return jax.jit(tangents)
 
 
-def derivatives_on(grid: Grid, lam, pe, c0):
+def derivatives_on(grid: Grid, lam, pe, c0, progress=False):
     """(I_d, status, ∂I_d/∂Λ, ∂I_d/∂Pe) (NumPy) at flat (Λ, Pe) on ``grid``, in padded
     batches (at most four compiled sizes per grid)."""
-    value, status, d_lam, d_pe = padded_calls(_tangent_solver(grid), lam, pe, c0)
+    value, status, d_lam, d_pe = padded_calls(
+        _tangent_solver(grid), lam, pe, c0, progress=progress,
+        description=f"I_d and derivatives on {grid.num_x} × {grid.num_z}")
     return value, SolveStatus(*status), d_lam, d_pe
 
 
@@ -83,47 +88,57 @@ def derivative_accepted(estimate, derivative, parameter, tolerance) -> np.ndarra
                 | (estimate * np.abs(parameter) <= LOG_DERIVATIVE_FLOOR))
 
 
-def derivatives_trusted(status, derivative_tolerance) -> np.ndarray:
-    """Where the status of a point's grid vouches for its derivatives (no estimate made):
-    resolved, at a tolerance of at least :data:`DERIVATIVE_STATUS_TOLERANCE`."""
-    return np.asarray(status.resolved, bool) & (
-        derivative_tolerance >= DERIVATIVE_STATUS_TOLERANCE)
+def derivatives_trusted(resolved, derivative_tolerance) -> np.ndarray:
+    """Where the status of a point's grid vouches for its derivatives (no estimate needed):
+    ``resolved``, at a tolerance of at least :data:`DERIVATIVE_STATUS_TOLERANCE`."""
+    return np.asarray(resolved, bool) & (derivative_tolerance >= DERIVATIVE_STATUS_TOLERANCE)
 
 
-def refine_derivatives(lam, pe, c0, *, ladder, level, intensity, error, status,
-                       derivative_tolerance, d_lam, d_pe):
-    """Climb each point whose derivatives are not trusted (:func:`derivatives_trusted`)
-    from the rung of its I_d (the first rung for a point of the first grid) until they are
-    accepted (``segjax._climb.climb``; flat NumPy arrays in, updated copies out; ``d_lam``,
-    ``d_pe`` need to hold only the trusted points'): returns (level, intensity, error,
-    status, d_lam, d_pe, d_lam_error, d_pe_error, derivatives_accepted)."""
+def refined_with_derivatives(lam, pe, c0, *, grid, ladder, tolerance, derivative_tolerance,
+                             progress=False):
+    """I_d and both derivatives refined together (flat NumPy arrays of the points).
+
+    Every point is solved with tangents on ``grid``; where that grid's status does not settle
+    both the value and the derivatives it climbs ``ladder`` (``segjax._climb.climb``, tangent
+    solves on every rung) until, on one rung, its I_d estimate is within ``tolerance`` (or, at
+    a tolerance ≥ 1e-3, the rung's status says resolved: ``segjax._refine.accepted``) and both
+    derivatives are accepted (:func:`derivative_accepted`, or at ``derivative_tolerance``
+    ≥ 2 % that status). Value, derivatives and estimates all come from that rung.
+
+    Returns:
+        (level, intensity, error, status, d_lam, d_pe, d_lam_error, d_pe_error, resolved):
+        the estimates NaN where the first grid's status settled the point.
+    """
+    value, status, d_lam, d_pe = derivatives_on(grid, lam, pe, c0, progress=progress)
     n = lam.size
-    level, intensity, error = level.copy(), intensity.copy(), error.copy()
     fields = [np.array(a) for a in status]
-    d_lam, d_pe = d_lam.copy(), d_pe.copy()
-    e_lam, e_pe = np.full(n, np.nan), np.full(n, np.nan)
-    trusted = derivatives_trusted(status, derivative_tolerance)
+    error, e_lam, e_pe = (np.full(n, np.nan) for _ in range(3))
+    level = np.zeros(n, int)
 
-    def solve_on(k, grid, points):
-        return derivatives_on(grid, lam[points], pe[points], c0)
+    def settled(points, resolved, i_err, lam_err, pe_err, dl, dp):
+        trusted = derivatives_trusted(resolved, derivative_tolerance)
+        both = (derivative_accepted(lam_err, dl, lam[points], derivative_tolerance)
+                & derivative_accepted(pe_err, dp, pe[points], derivative_tolerance))
+        return accepted(resolved, i_err, tolerance) & (trusted | both)
+
+    def solve_on(k, rung, points):
+        return derivatives_on(rung, lam[points], pe[points], c0, progress=progress)
 
     def judge(k, points, finer, lower, lowest):
-        value, finer_status, finer_lam, finer_pe = finer
+        finer_value, finer_status, finer_lam, finer_pe = finer
         low = (None,) * 4 if lowest is None else lowest
-        est_lam = error_estimate(finer_lam, lower[2], low[2])
-        est_pe = error_estimate(finer_pe, lower[3], low[3])
-        d_lam[points], d_pe[points], e_lam[points], e_pe[points] = (finer_lam, finer_pe,
-                                                                    est_lam, est_pe)
-        moved = k > level[points]  # past the grid of its I_d: take that rung's I_d
-        if moved.any():
-            at = points[moved]
-            level[at], intensity[at] = k, value[moved]
-            error[at] = error_estimate(value[moved], lower[0][moved],
-                                       None if lowest is None else low[0][moved])
-            for field, new in zip(fields, finer_status, strict=True):
-                field[at] = np.asarray(new)[moved]
-        return (derivative_accepted(est_lam, finer_lam, lam[points], derivative_tolerance)
-                & derivative_accepted(est_pe, finer_pe, pe[points], derivative_tolerance))
+        estimates = [error_estimate(f, lw, lo) for f, lw, lo in zip(
+            (finer_value, finer_lam, finer_pe), (lower[0], lower[2], lower[3]),
+            (low[0], low[2], low[3]), strict=True)]
+        value[points], d_lam[points], d_pe[points] = finer_value, finer_lam, finer_pe
+        error[points], e_lam[points], e_pe[points] = estimates
+        level[points] = k
+        for field, new in zip(fields, finer_status, strict=True):
+            field[points] = np.asarray(new)
+        return settled(points, finer_status.resolved, *estimates, finer_lam,
+                       finer_pe) & np.isfinite(finer_value)
 
-    done = climb(ladder, solve_on, np.where(trusted, 0, np.maximum(level, 1)), judge)
-    return (level, intensity, error, SolveStatus(*fields), d_lam, d_pe, e_lam, e_pe, done)
+    everything = np.arange(n)
+    start = np.where(settled(everything, status.resolved, error, e_lam, e_pe, d_lam, d_pe), 0, 1)
+    resolved = climb(ladder, solve_on, start, judge)
+    return (level, value, error, SolveStatus(*fields), d_lam, d_pe, e_lam, e_pe, resolved)

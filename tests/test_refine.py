@@ -304,8 +304,8 @@ def tight_derivatives():
 def test_derivative_estimates_are_those_of_the_rungs(tight_derivatives):
     """Each point with a derivative estimate sits on a rung at least as fine as its I_d
     needed; its I_d, status and derivatives are that rung's own forward-mode solve, and its
-    estimates are ``error_estimate`` of the derivatives on that rung and the two below (for
-    the first rung: its half and quarter grids)."""
+    three estimates (I_d, ∂/∂Λ, ∂/∂Pe) are ``error_estimate`` on that rung and the two below
+    (for the first rung: its half and quarter grids): value and estimates from one rung."""
     from segjax._climb import estimate_grids
     from segjax._refined_derivatives import derivative_accepted, derivatives_on
 
@@ -322,7 +322,8 @@ def test_derivative_estimates_are_those_of_the_rungs(tight_derivatives):
         finer, lower, lowest = solves[2], solves[1], solves[0]
         assert tight.intensity[j] == pytest.approx(float(finer[0][0]), abs=1e-13)
         assert tight.d_pe[j] == pytest.approx(float(finer[3][0]), rel=1e-10, abs=1e-16)
-        for index, error in ((2, tight.d_lam_error[j]), (3, tight.d_pe_error[j])):
+        for index, error in ((0, tight.error[j]), (2, tight.d_lam_error[j]),
+                             (3, tight.d_pe_error[j])):
             expected = error_estimate(finer[index], lower[index],
                                       None if lowest is None else lowest[index])[0]
             assert error == pytest.approx(float(expected), rel=1e-8, abs=1e-18)
