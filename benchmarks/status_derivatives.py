@@ -12,7 +12,8 @@ uncertainty |D_h − D_2h|/3 is printed). A derivative counts as accepted under 
 refinement: relative error ≤ 2 %, or |p| |ΔD| ≤ 1e-4 (``LOG_DERIVATIVE_FLOOR``, for
 derivatives near zero where I_d saturates).
 
-    python benchmarks/status_derivatives.py --size 40 --out benchmarks/results/status_derivatives_40.md
+    python benchmarks/status_derivatives.py --size 40 \
+        --out benchmarks/results/status_derivatives_40.md
 """
 
 from __future__ import annotations
@@ -25,7 +26,6 @@ import numpy as np
 from _fingerprint import solver_fingerprint
 from _output import add_out_options, emit, refuse_existing_out
 
-import segjax
 from segjax import Grid
 from segjax._refined_derivatives import (
     DERIVATIVE_STATUS_TOLERANCE,

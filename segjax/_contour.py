@@ -23,7 +23,7 @@ from ._controls import groups
 from ._phase import PhaseMap, solve_points
 from ._refine import MIN_RUNG_BATCH, accepted, error_estimate, rung_setup
 from ._solve import SolveStatus
-from ._validate import check_positive_int, check_range
+from ._validate import check_number, check_positive_int, check_range
 
 
 class Contour(NamedTuple):
@@ -123,7 +123,7 @@ def intensity_contour(phase_map: PhaseMap, level, *, along="x", tolerance=1e-5,
     check_range("level", levels, low=0.0, high=1.0)
     if levels.ndim != 1:
         raise ValueError(f"level must be a number or a 1D sequence; got shape {levels.shape}")
-    check_range("tolerance", tolerance, low=0.0, high=1.0)
+    check_number("tolerance", tolerance, low=0.0, high=1.0)
     check_positive_int("max_iterations", max_iterations)
     if along not in ("x", "y"):
         raise ValueError(f"along must be 'x' or 'y'; got {along!r}")

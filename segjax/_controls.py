@@ -161,9 +161,17 @@ def make_setup(axes, fixed: dict, *, feed, alpha_deg, constants, g, c0, grid, ch
     grid = Grid() if grid is None else grid
     if not isinstance(grid, Grid):
         raise ValueError(f"grid must be a segjax.Grid; got {grid!r}")
+    if isinstance(devices, jax.Device):
+        devices = (devices,)
+    if isinstance(devices, str) or not (devices is None or hasattr(devices, "__iter__")):
+        raise ValueError("devices must be a sequence of JAX devices (e.g. jax.devices()), or "
+                         f"None for all; got {devices!r}")
     devices = tuple(jax.devices() if devices is None else devices)
     if not devices:
         raise ValueError("devices must name at least one JAX device; got none")
+    if not all(isinstance(device, jax.Device) for device in devices):
+        raise ValueError("devices must be a sequence of JAX devices (e.g. jax.devices()); got "
+                         f"{devices!r}")
     return Setup(
         fixed=tuple((k, float(v)) for k, v in fixed.items()),
         feed=tuple((n, float(feed[n])) for n in FEED_NAMES if feed.get(n) is not None),

@@ -29,7 +29,7 @@ from ._grid import Grid
 from ._intensity import MIXED_THRESHOLD
 from ._kinematics import DEFAULT_HEAP_ANGLE_DEG, dimensionless, flow_rate_from_rise_velocity
 from ._solve import intensity as solve_intensity
-from ._validate import check_positive, check_positive_int, check_range
+from ._validate import check_number, check_positive, check_positive_int, check_range
 
 COVARIANCE_SPACES = ("constants", "log")
 
@@ -139,7 +139,7 @@ def critical_rise_velocity(d_s, d_l, L, level=MIXED_THRESHOLD, *, alpha_deg=DEFA
     check_positive("d_l", d_l, "m")
     check_positive("L", L, "m")
     check_range("level", level, low=0.0, high=1.0)
-    check_range("tolerance", tolerance, low=0.0, high=1.0)
+    check_number("tolerance", tolerance, low=0.0, high=1.0)
     check_positive_int("max_iterations", max_iterations)
     low, high = _check_bracket(bracket, "m/s")
     cov = None if covariance is None else _check_covariance(covariance, covariance_space)

@@ -100,9 +100,18 @@ def default_ladder() -> tuple[Grid, ...]:
                                      num_z=stiff.num_z * 2**k // 2) for k in range(4))
 
 
-def check_ladder(ladder) -> tuple[Grid, ...]:
-    """The ladder as a tuple of grids, each the previous one doubled (ValueError otherwise)."""
-    ladder = tuple(ladder)
+def check_ladder(ladder, above: Grid | None = None) -> tuple[Grid, ...]:
+    """The ladder as a tuple of grids, each the previous one doubled, and — given the first
+    grid ``above`` — reaching beyond it (:func:`first_rung_above`); ValueError otherwise."""
+    if isinstance(ladder, Grid):
+        raise ValueError("ladder must be a sequence of segjax.Grid, each the previous one "
+                         f"doubled; got one Grid ({ladder.num_x} × {ladder.num_z}): for a "
+                         "ladder of one rung pass (grid,)")
+    try:
+        ladder = tuple(ladder)
+    except TypeError:
+        raise ValueError(f"ladder must be a non-empty sequence of segjax.Grid; got {ladder!r}"
+                         ) from None
     if not ladder or not all(isinstance(grid, Grid) for grid in ladder):
         raise ValueError(f"ladder must be a non-empty sequence of segjax.Grid; got {ladder!r}")
     ladder[0].coarsened()  # raises where the first rung has no half grid for its estimate
@@ -112,7 +121,22 @@ def check_ladder(ladder) -> tuple[Grid, ...]:
                 "each grid of the ladder must be the previous one with num_x and num_z doubled "
                 f"(the estimate compares neighbouring rungs); got {lower.num_x} × {lower.num_z} "
                 f"then {upper.num_x} × {upper.num_z}")
+    if above is not None:
+        first_rung_above(above, ladder)
     return ladder
+
+
+def first_rung_above(grid: Grid, ladder) -> int:
+    """The rung (1, 2, …) where a climb from ``grid`` starts: the first grid of ``ladder``
+    with more x stations × z nodes than ``grid`` (a coarser or equal rung cannot improve on
+    it, though it serves as a grid below for the estimate). ValueError where there is none."""
+    for k, rung in enumerate(ladder, start=1):
+        if rung.num_x * rung.num_z > grid.num_x * grid.num_z:
+            return k
+    top = ladder[-1]
+    raise ValueError(f"ladder must reach beyond the first grid ({grid.num_x} × {grid.num_z}): "
+                     "a climb starts on the first rung with more x stations × z nodes; the "
+                     f"ladder's finest is {top.num_x} × {top.num_z}")
 
 
 PADDED_BATCHES = (8, 32, 128, 512)
@@ -198,7 +222,8 @@ def refine_points(setup, lam, pe, intensity, status, *, tolerance, ladder, solve
     fields = [np.array(a).ravel() for a in status]
     error = np.full(value.shape, np.nan)
     level = np.zeros(value.shape, int)
-    start = np.where(accepted(np.ravel(status.resolved), error, tolerance), 0, 1)
+    start = np.where(accepted(np.ravel(status.resolved), error, tolerance), 0,
+                     first_rung_above(setup.grid, ladder))
 
     def solve_on(k, grid, points):
         return solve(rung_setup(setup, grid, max(k, 1)), lam[points], pe[points],

@@ -35,7 +35,14 @@ from ._phase import solve_points
 from ._refine import accepted, check_ladder, default_ladder, refine_points
 from ._refined_derivatives import derivatives_on, refined_with_derivatives
 from ._solve import SPECIES, SolveStatus
-from ._validate import check_choice, check_positive, check_range, concrete
+from ._validate import (
+    check_choice,
+    check_number,
+    check_positive,
+    check_range,
+    concrete,
+    point_shape,
+)
 
 REFINED_CHUNK_SIZE = 256
 """Points per compiled batch on the first grid (the ladder's rungs take fewer: see
@@ -78,33 +85,33 @@ class RefinedIntensity(NamedTuple):
     d_pe_error: np.ndarray | None = None
 
 
-def _concrete(name, value):
+def _concrete(name, value, function):
     """``value`` as a float array (``segjax._validate.concrete``); a tracer is refused."""
-    array = concrete(value)
+    array = concrete(value, name)
     if array is None:
-        raise ValueError(f"{name} must be concrete (refined_intensity runs on the host and is "
-                         "not differentiable; under jit or grad use segjax.intensity on one "
-                         "grid)")
+        raise ValueError(f"{name} must be concrete ({function} runs on the host and is not "
+                         "differentiable; under jit or grad use segjax.intensity or "
+                         "segjax.solve on one grid)")
     return array
 
 
-def check_refine_inputs(lam, pe, *, c0, species, tolerance, grid, ladder):
+def check_refine_inputs(lam, pe, *, c0, species, tolerance, grid, ladder,
+                        function="refined_intensity"):
     """The checked inputs of the refined solves: (Λ, Pe) broadcast, the signed flat Λ of the
     species' equation, the shape, the first grid and the ladder (ValueError naming the
     parameter otherwise)."""
-    lam = _concrete("lam", lam)
-    pe = _concrete("pe", pe)
+    lam = _concrete("lam", lam, function)
+    pe = _concrete("pe", pe, function)
     check_range("lam", lam, unit="(signed; negative = large-particle equation)")
     check_positive("pe", pe)
-    if np.ndim(c0) != 0:
-        raise ValueError(f"c0 must be a number in [0, 1]; got an array of shape {np.shape(c0)}")
-    check_range("c0", c0, low=0.0, high=1.0)
+    check_number("c0", c0, low=0.0, high=1.0)
     check_choice("species", species, SPECIES)
-    check_range("tolerance", tolerance, low=0.0, high=1.0)
+    check_number("tolerance", tolerance, low=0.0, high=1.0)
     grid = Grid() if grid is None else grid
     if not isinstance(grid, Grid):
         raise ValueError(f"grid must be a segjax.Grid; got {grid!r}")
-    ladder = check_ladder(ladder)
+    ladder = check_ladder(ladder, above=grid)
+    point_shape(lam=lam, pe=pe)
     lam, pe = np.broadcast_arrays(lam, pe)
     signed = -lam.ravel() if species == "large" else lam.ravel()
     return lam, pe, signed, lam.shape, grid, ladder
@@ -120,7 +127,8 @@ def refined_intensity(lam, pe, *, c0=0.5, species="small", tolerance=1e-3,
         lam: segregation number Λ, a number or an array (signed, as in
             :func:`segjax.intensity`).
         pe: Péclet number Pe (> 0), broadcast with ``lam``.
-        c0: feed fraction of small particles, a number in [0, 1].
+        c0: feed concentration of the species solved for (the small particles unless
+            ``species="large"`` or Λ < 0), a number in (0, 1).
         species: ``"small"`` or ``"large"``, as in :func:`segjax.intensity`.
         tolerance: the I_d error to reach, in (0, 1) (default 1e-3, the tolerance at which
             the estimate was validated as a bound).
@@ -167,7 +175,7 @@ def refined_intensity(lam, pe, *, c0=0.5, species="small", tolerance=1e-3,
     if not isinstance(derivatives, bool):
         raise ValueError(f"derivatives must be True or False; got {derivatives!r}")
     if derivative_tolerance is not None:
-        check_range("derivative_tolerance", derivative_tolerance, low=0.0, high=1.0)
+        check_number("derivative_tolerance", derivative_tolerance, low=0.0, high=1.0)
         derivatives = True
     setup = make_setup(("lam", "pe"), {}, feed={}, alpha_deg=DEFAULT_HEAP_ANGLE_DEG,
                        constants=None, g=GRAVITY, c0=float(c0), grid=grid,

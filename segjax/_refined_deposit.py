@@ -45,12 +45,13 @@ from ._refine import (
     accepted,
     default_ladder,
     error_estimate,
+    first_rung_above,
     padded_calls,
 )
 from ._refined import check_refine_inputs
 from ._solve import SolveStatus
 from ._solve import solve as solve_heap
-from ._validate import check_range
+from ._validate import check_number
 
 DEPOSIT_TOLERANCE = 2e-3
 """Default L1 tolerance of the deposit, ∫₀¹ |c − c_conv| dx."""
@@ -174,8 +175,8 @@ def refined_deposit(lam, pe, *, c0=0.5, species="small", tolerance=1e-3,
     """
     lam, pe, signed, shape, grid, ladder = check_refine_inputs(
         lam, pe, c0=c0, species=species, tolerance=tolerance, grid=grid,
-        ladder=default_ladder() if ladder is None else ladder)
-    check_range("deposit_tolerance", deposit_tolerance, low=0.0, high=1.0)
+        ladder=default_ladder() if ladder is None else ladder, function="refined_deposit")
+    check_number("deposit_tolerance", deposit_tolerance, low=0.0, high=1.0)
     pe = pe.ravel()
     c0 = float(c0)
     x, weights, deposit, value, status = _solve_deposits(signed, pe, c0, grid, progress)
@@ -209,7 +210,8 @@ def refined_deposit(lam, pe, *, c0=0.5, species="small", tolerance=1e-3,
             field[points] = np.asarray(new)
         return accept(fs.resolved, ie, de) & np.isfinite(fi)
 
-    start = np.where(accept(status.resolved, i_error, d_error), 0, 1)
+    start = np.where(accept(status.resolved, i_error, d_error), 0,
+                     first_rung_above(grid, ladder))
     climb(ladder, solve_on, start, judge)
     resolved = accept(SolveStatus(*fields).resolved, i_error, d_error)
     return RefinedDeposit(

@@ -39,7 +39,7 @@ import numpy as np
 
 from ._climb import climb
 from ._grid import Grid
-from ._refine import accepted, error_estimate, padded_calls
+from ._refine import accepted, error_estimate, first_rung_above, padded_calls
 from ._solve import SolveStatus
 from ._solve import intensity as solve_intensity
 
@@ -139,6 +139,7 @@ def refined_with_derivatives(lam, pe, c0, *, grid, ladder, tolerance, derivative
                        finer_pe) & np.isfinite(finer_value)
 
     everything = np.arange(n)
-    start = np.where(settled(everything, status.resolved, error, e_lam, e_pe, d_lam, d_pe), 0, 1)
+    start = np.where(settled(everything, status.resolved, error, e_lam, e_pe, d_lam, d_pe), 0,
+                     first_rung_above(grid, ladder))
     resolved = climb(ladder, solve_on, start, judge)
     return (level, value, error, SolveStatus(*fields), d_lam, d_pe, e_lam, e_pe, resolved)

@@ -23,7 +23,7 @@ from ._intensity import intensity_from_moments, quadrature_weights
 from ._limits import check_solve
 from ._numerics import Column, Physics, cell_peclet, fitted_march, march
 from ._stations import PREPASS_GRID, PREPASS_SCHEME, front_stations, locate_front
-from ._validate import check_choice, check_positive, check_range, concrete
+from ._validate import check_choice, check_positive, check_range, concrete, point_shape
 
 SPECIES = ("small", "large")
 DEPOSIT_JUMP_LIMIT = 0.1
@@ -179,7 +179,7 @@ def _batched(lam, pe, c0, *, grid: Grid, output: str):
 def _prepare(lam, pe, c0, species, grid, output="intensity"):
     if not isinstance(grid, Grid):
         raise ValueError(f"grid must be a segjax.Grid; got {grid!r}")
-    batch = int(np.prod(np.broadcast_shapes(*(np.shape(a) for a in (lam, pe, c0)))))
+    batch = int(np.prod(point_shape(lam=lam, pe=pe, c0=c0)))
     check_solve(grid.num_x, grid.num_z, batch, output)  # before anything is allocated
     if grid.dtype == "float64" and not jax.config.jax_enable_x64:
         _warn_float32(grid)

@@ -14,14 +14,49 @@ import jax
 import numpy as np
 
 
-def concrete(value):
-    """``value`` as a NumPy array, or ``None`` when it is a JAX tracer."""
+def concrete(value, name=None):
+    """``value`` as a NumPy float array, or ``None`` when it is a JAX tracer; a ValueError
+    (naming ``name``) for what is not numbers: None, text, complex or non-numeric objects."""
     if isinstance(value, jax.core.Tracer):
         return None
+    what = f"{name} must be a number or an array of numbers" if name else (
+        "expected a number or an array of numbers")
+    if value is None or isinstance(value, (str, bytes)):
+        raise ValueError(f"{what}; got {value!r}")
     try:
-        return np.asarray(value, dtype=float)
+        array = np.asarray(value)
+        if array.dtype.kind not in "biuf":  # bool, integers, floats: numbers; text is not
+            raise TypeError(f"entries of dtype {array.dtype}")
+        return array.astype(float)
     except (TypeError, ValueError) as error:
-        raise ValueError(f"expected a number or an array of numbers, got {value!r}") from error
+        raise ValueError(f"{what}; got {value!r}") from error
+
+
+def check_number(name, value, **bounds):
+    """:func:`check_range` for a parameter that must be a single real number (a tolerance, a
+    feed fraction): an array, a list or text is refused by name."""
+    if isinstance(value, jax.core.Tracer):
+        return
+    if (isinstance(value, bool) or not isinstance(value, (numbers.Real, np.ndarray, np.generic))
+            or np.ndim(value) != 0):
+        raise ValueError(f"{name} must be a single number; got {value!r}")
+    check_range(name, value, **bounds)
+
+
+def point_shape(**values) -> tuple:
+    """The broadcast shape of the named inputs (``lam=…, pe=…``), which must broadcast and
+    hold at least one point (ValueError naming them otherwise)."""
+    shapes = {name: np.shape(value) for name, value in values.items()}
+    listed = ", ".join(f"{name} {shape}" for name, shape in shapes.items())
+    try:
+        shape = np.broadcast_shapes(*shapes.values())
+    except ValueError:
+        raise ValueError(f"{', '.join(shapes)} must broadcast to one shape; got the shapes "
+                         f"{listed}") from None
+    if 0 in shape:
+        raise ValueError(f"{', '.join(shapes)} hold no point (broadcast shape {shape}); pass at "
+                         "least one value each")
+    return shape
 
 
 def _describe(array: np.ndarray) -> str:
@@ -32,7 +67,7 @@ def _describe(array: np.ndarray) -> str:
 
 def check_range(name, value, *, low=None, high=None, low_open=True, high_open=True, unit=""):
     """Raise ``ValueError`` unless every entry of ``value`` is finite and within the bounds."""
-    array = concrete(value)
+    array = concrete(value, name)
     if array is None:
         return
     lo = "-inf" if low is None else f"{low:g}"

@@ -375,3 +375,37 @@ def test_more_hostile_inputs_are_one_line_errors(capsys, tmp_path, argv, words):
     code, out, err = run(capsys, *argv)
     assert code == 1 and out == ""
     assert all(w in error_line(err) for w in words), err
+
+
+def test_a_negative_number_in_scientific_notation_is_a_value(capsys):
+    """`--lam -1e-2` (the large-particle equation) was taken for an option: exit 2."""
+    code, out, err = run(capsys, "solve", "--lam", "-1e-2", "--pe", "20", *SMALL, "--json")
+    assert code == 0, err
+    assert json.loads(out)["lam"] == -0.01
+
+
+@pytest.mark.parametrize("argv, option", [
+    (["--refine", "--tolerance", "0"], "--tolerance"),
+    (["--c0", "1"], "--c0"),
+    (["--num-x", "3"], "--num-x"),
+])
+def test_a_library_error_about_an_option_names_the_option(capsys, argv, option):
+    """'tolerance must be in (0, 1)' did not say which option; now '--tolerance: …'."""
+    code, out, err = run(capsys, "solve", "--lam", "0.5", "--pe", "20", *argv)
+    assert code == 1 and out == ""
+    assert error_line(err).startswith(f"segjax: error: {option}: "), err
+
+
+def test_a_value_accepted_by_its_status_above_the_estimate_says_so():
+    """The grid row said 'within the tolerance' whenever the value was accepted, also where
+    the status of its grid accepted it with an estimate above the tolerance."""
+    from segjax._cli.solve import _grid_verdict
+
+    r = {"resolved": True, "grid": {"num_x": 512, "num_z": 64},
+         "refinement": {"tolerance": 1e-3, "first_grid": "96 x 48", "error_estimate": 2.7e-3,
+                        "resolved_by": "status"}}
+    verdict = _grid_verdict(r)
+    assert "accepted by the status" in verdict and "2.7e-03" in verdict
+    assert ": within" not in verdict and "above the tolerance 0.001" in verdict
+    r["refinement"].update(error_estimate=4e-4, resolved_by="estimate")
+    assert "4.0e-04: within the tolerance 0.001" in _grid_verdict(r)

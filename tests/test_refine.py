@@ -230,7 +230,18 @@ def test_refined_intensity_of_the_large_species_is_its_direct_solve():
 
 
 @pytest.mark.parametrize("options, match", [
-    (dict(c0=[0.3, 0.5]), "c0 must be a number"),
+    (dict(c0=[0.3, 0.5]), "c0 must be a single number"),
+    (dict(tolerance="1e-3"), "tolerance must be a single number"),
+    (dict(tolerance=[1e-3]), "tolerance must be a single number"),
+    (dict(derivative_tolerance="0.02"), "derivative_tolerance must be a single number"),
+    (dict(ladder=LADDER[0]), "ladder must be a sequence of segjax.Grid"),
+    (dict(ladder=(Grid(num_x=24, num_z=12), Grid(num_x=48, num_z=24))),
+     "ladder must reach beyond the first grid"),
+    (dict(devices="cpu"), "devices must be a sequence of JAX devices"),
+    (dict(lam=None), "lam must be a number or an array"),
+    (dict(lam="abc"), "lam must be a number or an array"),
+    (dict(lam=[], pe=[]), "lam, pe hold no point"),
+    (dict(lam=[1.0, 2.0], pe=[1.0, 2.0, 3.0]), "lam, pe must broadcast"),
     (dict(c0=1.5), "c0"),
     (dict(pe=-1.0), "pe"),
     (dict(tolerance=0.0), "tolerance"),
@@ -242,6 +253,25 @@ def test_bad_refined_intensity_inputs_name_the_parameter(options, match):
     arguments = dict(lam=1.0, pe=300.0, grid=BASE, ladder=LADDER) | options
     with pytest.raises(ValueError, match=match):
         segjax.refined_intensity(**arguments)
+
+
+def test_the_climb_starts_above_the_first_grid():
+    """With a first grid finer than the ladder's first rungs (``--stiff --refine``) the climb
+    starts on the first rung that does more work; the rungs below only serve its estimate. (It
+    once started on the coarsest rung and returned a value coarser than the first grid's.)"""
+    first = Grid(num_x=96, num_z=48)
+    ladder = (Grid(num_x=48, num_z=24), Grid(num_x=96, num_z=48), Grid(num_x=192, num_z=96))
+    lam, pe = np.array([1.0, 0.1, 3.0]), np.array([300.0, 10.0, 50.0])
+    loose = dict(grid=first, ladder=ladder, tolerance=5e-2)  # the coarse rungs would do
+    r = segjax.refined_intensity(lam, pe, chunk_size=16, **loose)
+    assert set(r.level.tolist()) <= {0, 3} and 3 in r.level
+    for k in np.nonzero(r.level == 3)[0]:
+        direct = segjax.intensity(lam[k], pe[k], grid=ladder[2], warn=False)
+        np.testing.assert_allclose(r.intensity[k], float(direct), rtol=0, atol=1e-12)
+    d = segjax.refined_deposit(lam, pe, deposit_tolerance=5e-2, **loose)
+    assert set(d.level.tolist()) <= {0, 3} and 3 in d.level
+    t = segjax.refined_intensity(lam, pe, derivative_tolerance=0.5, **loose)
+    assert set(t.level.tolist()) <= {0, 3} and 3 in t.level
 
 
 def test_refined_intensity_refuses_traced_inputs_with_a_message():

@@ -38,7 +38,8 @@ def add_grid_options(parser):
     presets.add_argument("--stiff", action="store_true",
                          help="use Grid.stiff(): strong segregation (Λ·Pe up to 1e6), front "
                               "stations and moving z nodes, ≈ 35–140× the default's cost")
-    group.add_argument("--dtype", choices=("float64", "float32"), default="float64")
+    group.add_argument("--dtype", choices=("float64", "float32"), default="float64",
+                       help="floating-point precision of the solve (default float64)")
     group.add_argument("--no-safeguard", action="store_true",
                        help="no backward-Euler retry of ringing Crank–Nicolson steps (compiles "
                             "faster; only for smooth cases, e.g. the paper's physical range)")
@@ -54,7 +55,8 @@ def add_refine_options(parser):
                              "per refined point on one core of a 2-core CPU, and a first run "
                              "up to about 75 s longer (compilation)")
     parser.add_argument("--tolerance", type=number,
-                        help="the I_d error that --refine aims for (default 1e-3)")
+                        help="the I_d error that --refine aims for, in (0, 1) (default 1e-3, "
+                             "the tolerance at which the estimate was validated as a bound)")
 
 
 def refine_tolerance(args) -> float:

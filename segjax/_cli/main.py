@@ -48,6 +48,15 @@ class _Parser(argparse.ArgumentParser):
     argument is a malformed command line, exit code 2.
     """
 
+    # Negative numbers, also in scientific notation (--lam -1e-2: the large-particle equation),
+    # are values, not options; argparse's own pattern knows only -1 and -0.5. (Its private
+    # attribute, read where it tells an option from a value.)
+    _NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = self._NEGATIVE_NUMBER
+
     def error(self, message):
         from .._units import BAD_VALUES
 
@@ -180,6 +189,16 @@ def _exit_promptly_on_ctrl_c(grace=1.0):
     threading.Thread(target=watch, name="segjax-ctrl-c", daemon=True).start()
 
 
+def _name_the_option(message: str, args) -> str:
+    """A library error about a parameter the user gave as an option ("tolerance must be in
+    (0, 1); got 0.0") names the option: "--tolerance: tolerance must be …"."""
+    name = message.split(" ", 1)[0]
+    given = vars(args).get(name)
+    if given is None or given is False or " must " not in message[:len(name) + 7]:
+        return message
+    return f"--{name.replace('_', '-')}: {message}"
+
+
 def main(argv=None) -> int:
     """Entry point of the ``segjax`` command; returns the exit code."""
     import tomllib
@@ -227,7 +246,7 @@ def main(argv=None) -> int:
         if isinstance(error, OSError) and error.filename is not None:
             message = f"{error.filename}: {error.strerror or _one_line(error)}"
         else:
-            message = _one_line(error)
+            message = _name_the_option(_one_line(error), args)
         print(f"segjax: error: {message}", file=sys.stderr)
         return EXIT_INVALID
     except MemoryError as error:

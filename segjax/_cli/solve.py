@@ -79,13 +79,18 @@ def add_solve_parser(commands):
         "solve", help="one condition: Λ, Pe, S, δ, D and I_d (optionally the field as PNG)",
         description="Solve one condition, given in physical units (--d-s, --d-l, one of --q, "
                     "--v-r, --m-dot, and --L) or directly as --lam and --pe.",
-        epilog="Example: segjax solve --d-s 1 --d-l 2 --v-r 1.8 --L 0.5")
+        epilog="Examples: segjax solve --d-s 1 --d-l 2 --v-r 1.8 --L 0.5; "
+               "segjax solve --lam 1 --pe 300 --refine (finer grids until the estimated I_d "
+               "error is within 1e-3)")
     add_condition_options(solve)
     direct = solve.add_argument_group("dimensionless condition")
-    direct.add_argument("--lam", type=number, metavar="X", help="segregation number Λ")
+    direct.add_argument("--lam", type=number, metavar="X",
+                        help="segregation number Λ (negative: the large-particle equation)")
     direct.add_argument("--pe", type=number, metavar="X", help="Péclet number Pe")
     solve.add_argument("--c0", type=number, default=0.5,
-                       help="feed fraction of small particles (default 0.5)")
+                       help="feed concentration, in (0, 1), of the species solved for: the "
+                            "small particles, or the large ones where --lam is negative "
+                            "(default 0.5)")
     add_constants_option(solve)
     add_grid_options(solve)
     add_refine_options(solve)
@@ -170,7 +175,10 @@ def run_solve(args):
             "tolerance": tolerance, "first_grid": f"{grid.num_x} x {grid.num_z}",
             # null where the first grid resolved the condition (no estimate made)
             "error_estimate": error if np.isfinite(error) else None,
-            "resolved_by": "status" if not np.isfinite(error) else "estimate"}
+            # how the value was accepted: its estimate within the tolerance, else the status
+            # of its grid (trusted at tolerances >= 1e-3); null where neither accepted it
+            "resolved_by": (None if not resolved else "estimate" if error <= tolerance
+                            else "status")}
         if png is not None:
             deposit_error = float(refined.deposit_error)
             result["refinement"].update(
@@ -230,7 +238,12 @@ def _grid_verdict(r) -> str:
         return f", resolved on the first grid (within {refinement['tolerance']:g})"
     where = ("" if f"{r['grid']['num_x']} x {r['grid']['num_z']}" == refinement["first_grid"]
              else f", refined from {refinement['first_grid'].replace(' x ', ' × ')}")
-    verdict = ("within" if r["resolved"] else "NOT within, the finest grid of the ladder")
+    if not r["resolved"]:
+        verdict = "NOT within, the finest grid of the ladder"
+    elif refinement["resolved_by"] == "status":  # the estimate is above: the status vouched
+        verdict = "accepted by the status of the grid (resolved), although above"
+    else:
+        verdict = "within"
     deposit = refinement.get("deposit_error_estimate")
     deposit = ("" if deposit is None else f" (deposit: {deposit:.1e} in L1, tolerance "
                f"{refinement['deposit_tolerance']:g})")
