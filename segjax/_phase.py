@@ -232,7 +232,8 @@ def phase_map(x_name: str, x_values, y_name: str, y_values, *, d_s=None, d_l=Non
             (≈ 63 ms per refined point; 132 s with compilation). The front stations compile
             for minutes under ``segjax.configure_cpu(codegen=True)`` (use ``codegen=False``).
         tolerance: the I_d error that refinement aims for (default 1e-3).
-        ladder: the refinement's grids, each the previous one with num_x and num_z doubled.
+        ladder: the refinement's grids, each the previous one with num_x and num_z doubled;
+            points climb from the first rung with more x stations × z nodes than ``grid``.
 
     Returns:
         :class:`PhaseMap`; its ``status``/``resolved`` say where the grid is insufficient

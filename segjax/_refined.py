@@ -134,7 +134,9 @@ def refined_intensity(lam, pe, *, c0=0.5, species="small", tolerance=1e-3,
             the estimate was validated as a bound).
         grid: the first grid (default ``Grid()``); points its status calls resolved are kept.
         ladder: the grids above it, each the previous one with num_x and num_z doubled
-            (default: ``segjax._refine.default_ladder()``).
+            (default: ``segjax._refine.default_ladder()``). A point climbs from the first
+            rung with more x stations × z nodes than ``grid`` (``Grid.stiff()`` as the first
+            grid: from 2048 × 256); rungs below that serve only its estimate.
         chunk_size: points per compiled batch on the first grid.
         devices: JAX devices the batches are sharded over (default: all). (With
             ``derivative_tolerance`` every solve carries tangents and runs in padded batches

@@ -219,7 +219,7 @@ def test_shell_sees_one_line_and_the_exit_code():
     )
     assert result.returncode == 1
     assert result.stderr.strip().splitlines() == [result.stderr.strip()]
-    assert result.stderr.startswith("segjax: error: pe")
+    assert result.stderr.startswith("segjax: error: --pe: pe must be")
 
 
 def test_help_lists_the_subcommands(capsys):
