@@ -46,7 +46,7 @@ from ._limits import check_map
 from ._refine import accepted, check_ladder, default_ladder, refine_points
 from ._solve import SolveStatus
 from ._solve import intensity as solve_intensity
-from ._validate import check_number
+from ._validate import check_bool, check_number
 
 DEFAULT_CHUNK_SIZE = 1024
 """Points solved per compiled call (rounded up to a multiple of the number of devices). On the
@@ -264,8 +264,8 @@ def phase_map(x_name: str, x_values, y_name: str, y_values, *, d_s=None, d_l=Non
     check_map(x.size * y.size, setup.chunk_size, setup.grid.num_x, setup.grid.num_z)
     xx, yy = np.meshgrid(x, y)
     lam, pe = groups(setup, {x_name: xx, y_name: yy})
-    if not isinstance(refine, bool):
-        raise ValueError(f"refine must be True or False; got {refine!r}")
+    check_bool("refine", refine)
+    check_bool("progress", progress)
     if refine:
         check_number("tolerance", tolerance, low=0.0, high=1.0)
         ladder = check_ladder(default_ladder() if ladder is None else ladder, above=setup.grid)

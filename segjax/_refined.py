@@ -36,6 +36,7 @@ from ._refine import accepted, check_ladder, default_ladder, refine_points
 from ._refined_derivatives import derivatives_on, refined_with_derivatives
 from ._solve import SPECIES, SolveStatus
 from ._validate import (
+    check_bool,
     check_choice,
     check_number,
     check_positive,
@@ -174,8 +175,8 @@ def refined_intensity(lam, pe, *, c0=0.5, species="small", tolerance=1e-3,
     lam, pe, signed, shape, grid, ladder = check_refine_inputs(
         lam, pe, c0=c0, species=species, tolerance=tolerance, grid=grid,
         ladder=default_ladder() if ladder is None else ladder)
-    if not isinstance(derivatives, bool):
-        raise ValueError(f"derivatives must be True or False; got {derivatives!r}")
+    check_bool("derivatives", derivatives)
+    check_bool("progress", progress)
     if derivative_tolerance is not None:
         check_number("derivative_tolerance", derivative_tolerance, low=0.0, high=1.0)
         derivatives = True

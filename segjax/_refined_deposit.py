@@ -51,7 +51,7 @@ from ._refine import (
 from ._refined import check_refine_inputs
 from ._solve import SolveStatus
 from ._solve import solve as solve_heap
-from ._validate import check_number
+from ._validate import check_bool, check_number
 
 DEPOSIT_TOLERANCE = 2e-3
 """Default L1 tolerance of the deposit, ∫₀¹ |c − c_conv| dx."""
@@ -177,6 +177,7 @@ def refined_deposit(lam, pe, *, c0=0.5, species="small", tolerance=1e-3,
         lam, pe, c0=c0, species=species, tolerance=tolerance, grid=grid,
         ladder=default_ladder() if ladder is None else ladder, function="refined_deposit")
     check_number("deposit_tolerance", deposit_tolerance, low=0.0, high=1.0)
+    check_bool("progress", progress)
     pe = pe.ravel()
     c0 = float(c0)
     x, weights, deposit, value, status = _solve_deposits(signed, pe, c0, grid, progress)

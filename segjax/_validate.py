@@ -104,6 +104,12 @@ def check_positive_int(name, value):
         raise ValueError(f"{name} must be a positive integer (1, 2, ...); got {value!r}")
 
 
+def check_bool(name, value):
+    """Raise ``ValueError`` unless ``value`` is True or False (a switch, not a truthy value)."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be True or False; got {value!r}")
+
+
 def check_choice(name, value, choices):
     """Raise ``ValueError`` unless ``value`` is one of ``choices``."""
     if value not in choices:

@@ -109,6 +109,7 @@ def test_a_second_refined_map_compiles_nothing(maps):
 
 @pytest.mark.parametrize("options, match", [
     (dict(refine="yes"), "refine must be True or False"),
+    (dict(refine=True, progress="no"), "progress must be True or False"),
     (dict(refine=True, tolerance=0.0), "tolerance"),
     (dict(refine=True, tolerance=2.0), "tolerance"),
     (dict(refine=True, ladder=(Grid(num_x=96, num_z=48), Grid(num_x=128, num_z=96))),
@@ -242,6 +243,7 @@ def test_refined_intensity_of_the_large_species_is_its_direct_solve():
     (dict(lam="abc"), "lam must be a number or an array"),
     (dict(lam=[], pe=[]), "lam, pe hold no point"),
     (dict(lam=[1.0, 2.0], pe=[1.0, 2.0, 3.0]), "lam, pe must broadcast"),
+    (dict(progress="no"), "progress must be True or False"),
     (dict(c0=1.5), "c0"),
     (dict(pe=-1.0), "pe"),
     (dict(tolerance=0.0), "tolerance"),

@@ -124,6 +124,8 @@ def test_extreme_cases_stay_bounded_and_say_where_they_are_not_resolved():
     (dict(tolerance=-1.0), "tolerance"),
     (dict(species="medium"), "species"),
     (dict(grid="fine"), "grid"),
+    (dict(deposit_tolerance="2e-3"), "deposit_tolerance must be a single number"),
+    (dict(progress="no"), "progress must be True or False"),
 ])
 def test_bad_input_names_the_parameter(options, name):
     with pytest.raises(ValueError, match=name):
@@ -131,7 +133,7 @@ def test_bad_input_names_the_parameter(options, name):
 
 
 def test_traced_input_is_refused():
-    with pytest.raises(ValueError, match="concrete"):
+    with pytest.raises(ValueError, match="concrete .refined_deposit runs on the host"):
         jax.jit(lambda a: segjax.refined_deposit(a, 10.0, **CHEAP).intensity)(1.0)
 
 
