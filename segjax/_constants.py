@@ -14,6 +14,8 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
+from ._validate import check_range
+
 GRAVITY = 9.81
 """Gravitational acceleration used by the paper, m/s²."""
 
@@ -53,3 +55,26 @@ PAPER_CONSTANTS = ScalingConstants()
 
 CONSTANT_NAMES = ScalingConstants._fields
 """The field names in order: ('C_S', 'C_delta', 'beta_delta', 'C_D', 'beta_D')."""
+
+
+POSITIVE_CONSTANTS = ("C_S", "C_delta", "C_D")
+"""The prefactors, positive in the model (|S|, δ and D are > 0); the exponents may take any
+finite value."""
+
+
+def check_constants(constants, name="constants") -> ScalingConstants:
+    """``constants`` (None: the paper's) as :class:`ScalingConstants`, checked: a ValueError
+    names (as ``name``) a field that is not finite or a prefactor that is not > 0. Traced
+    fields (under ``jit`` or ``grad``) pass unchecked."""
+    if constants is None:
+        return PAPER_CONSTANTS
+    if not isinstance(constants, ScalingConstants):
+        hint = (" (from a mapping: segjax.ScalingConstants(**values))"
+                if isinstance(constants, dict) else "")
+        raise ValueError(f"{name} must be a segjax.ScalingConstants{hint}; got "
+                         f"{type(constants).__name__} {constants!r}")
+    for field, value in zip(CONSTANT_NAMES, constants, strict=True):
+        check_range(f"{name}.{field}", value,
+                    low=0.0 if field in POSITIVE_CONSTANTS else None)
+    return constants
+

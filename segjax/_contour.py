@@ -119,10 +119,14 @@ def intensity_contour(phase_map: PhaseMap, level, *, along="x", tolerance=1e-5,
         a :class:`Contour` (a list of them for a sequence of levels); empty arrays where the
         map holds no crossing.
     """
+    if not isinstance(phase_map, PhaseMap):
+        raise ValueError("phase_map must be a segjax.PhaseMap (from segjax.phase_map); got "
+                         f"{type(phase_map).__name__} {phase_map!r}")
+    check_range("level", level, low=0.0, high=1.0)
     levels = np.atleast_1d(np.asarray(level, dtype=float))
-    check_range("level", levels, low=0.0, high=1.0)
-    if levels.ndim != 1:
-        raise ValueError(f"level must be a number or a 1D sequence; got shape {levels.shape}")
+    if levels.ndim != 1 or levels.size == 0:
+        raise ValueError("level must be a number or a non-empty 1D sequence; got shape "
+                         f"{np.shape(level)}")
     check_number("tolerance", tolerance, low=0.0, high=1.0)
     check_positive_int("max_iterations", max_iterations)
     if along not in ("x", "y"):

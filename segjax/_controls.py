@@ -19,7 +19,7 @@ import dataclasses
 import jax
 import numpy as np
 
-from ._constants import PAPER_CONSTANTS, ScalingConstants
+from ._constants import ScalingConstants, check_constants
 from ._grid import Grid
 from ._kinematics import dimensionless, flow_rate_from_mass_feed, flow_rate_from_rise_velocity
 from ._validate import check_positive, check_positive_int, check_range
@@ -176,7 +176,7 @@ def make_setup(axes, fixed: dict, *, feed, alpha_deg, constants, g, c0, grid, ch
         fixed=tuple((k, float(v)) for k, v in fixed.items()),
         feed=tuple((n, float(feed[n])) for n in FEED_NAMES if feed.get(n) is not None),
         alpha_deg=float(alpha_deg),
-        constants=PAPER_CONSTANTS if constants is None else constants,
+        constants=check_constants(constants),
         g=g, c0=float(c0), grid=grid, chunk_size=int(chunk_size), devices=devices,
     )
 

@@ -24,7 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._constants import CONSTANT_NAMES, GRAVITY, PAPER_CONSTANTS, ScalingConstants
+from ._constants import CONSTANT_NAMES, GRAVITY, PAPER_CONSTANTS, ScalingConstants, check_constants
 from ._grid import Grid
 from ._intensity import MIXED_THRESHOLD
 from ._kinematics import DEFAULT_HEAP_ANGLE_DEG, dimensionless, flow_rate_from_rise_velocity
@@ -139,7 +139,9 @@ def critical_rise_velocity(d_s, d_l, L, level=MIXED_THRESHOLD, *, alpha_deg=DEFA
     check_positive("d_l", d_l, "m")
     check_positive("L", L, "m")
     check_range("level", level, low=0.0, high=1.0)
+    check_number("c0", c0, low=0.0, high=1.0)
     check_number("tolerance", tolerance, low=0.0, high=1.0)
+    check_constants(constants)
     check_positive_int("max_iterations", max_iterations)
     low, high = _check_bracket(bracket, "m/s")
     cov = None if covariance is None else _check_covariance(covariance, covariance_space)

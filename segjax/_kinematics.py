@@ -27,7 +27,7 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
-from ._constants import GRAVITY, PAPER_CONSTANTS, ScalingConstants
+from ._constants import GRAVITY, ScalingConstants, check_constants
 from ._validate import check_positive, check_range, concrete
 
 DEFAULT_HEAP_ANGLE_DEG = 24.0
@@ -99,7 +99,7 @@ def kinematics(d_s, d_l, q, constants: ScalingConstants | None = None, g=GRAVITY
     _check_sizes(d_s, d_l)
     check_positive("q", q, "m^2/s")
     check_positive("g", g, "m/s^2")
-    c = PAPER_CONSTANTS if constants is None else constants
+    c = check_constants(constants)
     d_s, d_l, q, g = (jnp.asarray(a, dtype=float) for a in (d_s, d_l, q, g))
     d_mean = 0.5 * (d_s + d_l)
     velocity_scale = jnp.sqrt(g * d_mean**3)  # sqrt(g d̄³), m²/s

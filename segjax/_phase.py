@@ -266,8 +266,8 @@ def phase_map(x_name: str, x_values, y_name: str, y_values, *, d_s=None, d_l=Non
     lam, pe = groups(setup, {x_name: xx, y_name: yy})
     check_bool("refine", refine)
     check_bool("progress", progress)
+    check_number("tolerance", tolerance, low=0.0, high=1.0)
     if refine:
-        check_number("tolerance", tolerance, low=0.0, high=1.0)
         ladder = check_ladder(default_ladder() if ladder is None else ladder, above=setup.grid)
     intensity, status = solve_points(setup, lam, pe, progress=progress,
                                      description=f"I_d({x_name}, {y_name})")

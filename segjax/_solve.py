@@ -23,7 +23,15 @@ from ._intensity import intensity_from_moments, quadrature_weights
 from ._limits import check_solve
 from ._numerics import Column, Physics, cell_peclet, fitted_march, march
 from ._stations import PREPASS_GRID, PREPASS_SCHEME, front_stations, locate_front
-from ._validate import check_choice, check_positive, check_range, concrete, point_shape
+from ._validate import (
+    check_bool,
+    check_choice,
+    check_number,
+    check_positive,
+    check_range,
+    concrete,
+    point_shape,
+)
 
 SPECIES = ("small", "large")
 DEPOSIT_JUMP_LIMIT = 0.1
@@ -121,9 +129,13 @@ def _solve_flat(lam, pe, c0, *, grid: Grid, output: str):
     if peclet is None:
         peclet = cell_peclet(column.batch_last(), Physics(*(a[None] for a in physics)), 1.0,
                              segregation=not fitted)
+    # Inputs outside the model's range that arrive traced (under jit, vmap or grad: not
+    # inspectable on the host, ``_prepare``) give NaN and an unconverged, unresolved status
+    # instead of a plausible number (c0 = 1.5 gave I_d = −1.44; Pe < 0 a value near Pe = ∞).
+    valid = jnp.isfinite(lam) & (pe > 0) & jnp.isfinite(pe) & (c0 > 0) & (c0 < 1)
     full_status = SolveStatus(*status[:4], cell_peclet=peclet,
-                              converged=status.newton_increment <= newton_tol)
-    intensity = intensity_from_moments(first, second, physics.c0)
+                              converged=(status.newton_increment <= newton_tol) & valid)
+    intensity = jnp.where(valid, intensity_from_moments(first, second, physics.c0), jnp.nan)
     if output == "intensity":
         return intensity, full_status
     moved = ()  # each station's z nodes, where they move
@@ -141,13 +153,15 @@ def _solve_flat(lam, pe, c0, *, grid: Grid, output: str):
         field = physics.c0[:, None, None] + jnp.concatenate(
             [jnp.zeros((field.shape[0], 1, field.shape[2]), dtype), field], axis=1)
         bottom = field[:, 1:, 0] - physics.c0[:, None]
-    deposit = physics.c0[:, None] + jnp.concatenate(
-        [jnp.zeros((bottom.shape[0], 1), dtype), bottom], axis=1)
+    deposit = jnp.where(valid[:, None], physics.c0[:, None] + jnp.concatenate(
+        [jnp.zeros((bottom.shape[0], 1), dtype), bottom], axis=1), jnp.nan)
     nodes = None
     if moved:  # each station's nodes, (B, num_x + 1, N_z + 1)
         start = jnp.broadcast_to(jnp.asarray(geometry.z_nodes, dtype)[None, :, None],
                                  (1, grid.num_z + 1, physics.lam.shape[0]))
         nodes = jnp.transpose(jnp.concatenate([start, moved[0]]), (2, 0, 1))
+    if output == "field":
+        field = jnp.where(valid[:, None, None], field, jnp.nan)
     return (intensity, full_status, weights, deposit, (field if output == "field" else None),
             None if stations is None else stations.T, nodes)
 
@@ -174,6 +188,14 @@ def _batched(lam, pe, c0, *, grid: Grid, output: str):
     flat = [jnp.broadcast_to(a, shape).reshape(-1) for a in (lam, pe, c0)]
     out = _solve_flat(*flat, grid=grid, output=output)
     return jax.tree_util.tree_map(lambda a: a.reshape(shape + a.shape[1:]), out)
+
+
+def _check_switches(tolerance, **switches):
+    """The options of :func:`solve` and :func:`intensity`: the warning's tolerance in (0, 1),
+    and switches that are True or False (a string such as "no" is truthy: refused)."""
+    check_number("tolerance", tolerance, low=0.0, high=1.0)
+    for name, value in switches.items():
+        check_bool(name, value)
 
 
 def _prepare(lam, pe, c0, species, grid, output="intensity"):
@@ -300,6 +322,7 @@ def solve(lam, pe, *, c0=0.5, species="small", grid: Grid | None = None, return_
         0.5
     """
     grid = Grid() if grid is None else grid
+    _check_switches(tolerance, return_field=return_field, warn=warn)
     output = "field" if return_field else "deposit"
     lam_, pe_, c0_ = _prepare(lam, pe, c0, species, grid, output)
     intensity, status, weights, deposit, field, stations, nodes = _batched(
@@ -349,6 +372,7 @@ def intensity(lam, pe, *, c0=0.5, species="small", grid: Grid | None = None, ret
         (0.0, 0.26, 0.48)
     """
     grid = Grid() if grid is None else grid
+    _check_switches(tolerance, return_status=return_status, warn=warn, richardson=richardson)
     lam_, pe_, c0_ = _prepare(lam, pe, c0, species, grid)
     value, status = _batched(lam_, pe_, c0_, grid=grid, output="intensity")
     if richardson:

@@ -409,3 +409,47 @@ def test_a_value_accepted_by_its_status_above_the_estimate_says_so():
     assert ": within" not in verdict and "above the tolerance 0.001" in verdict
     r["refinement"].update(error_estimate=4e-4, resolved_by="estimate")
     assert "4.0e-04: within the tolerance 0.001" in _grid_verdict(r)
+
+
+def test_out_of_range_input_under_jit_is_nan_and_unresolved():
+    """Traced inputs cannot be checked on the host: c0 = 1.5 gave I_d = −1.44 under jit, and
+    Pe < 0 a plausible value near Pe = ∞. Now NaN, with an unconverged, unresolved status;
+    valid points of the same batch keep their values."""
+    grid = segjax.Grid(num_x=48, num_z=24)
+    solve = jax.jit(lambda lam, pe, c0: segjax.intensity(lam, pe, c0=c0, grid=grid, warn=False,
+                                                         return_status=True))
+    lam = np.array([0.83, 0.83, 0.83, 0.83, np.nan])
+    pe = np.array([19.4, 19.4, -19.4, 19.4, 19.4])
+    c0 = np.array([0.5, 1.5, 0.5, 0.0, 0.5])
+    value, status = solve(lam, pe, c0)
+    value, resolved = np.asarray(value), np.asarray(status.resolved)
+    assert np.all(np.isnan(value[1:])) and not resolved[1:].any()
+    assert not np.asarray(status.converged)[1:].any()
+    np.testing.assert_allclose(value[0], float(segjax.intensity(0.83, 19.4, grid=grid,
+                                                                warn=False)), rtol=0, atol=1e-14)
+    deposit = jax.jit(lambda c: segjax.solve(0.83, 19.4, c0=c, grid=grid, warn=False).deposit)
+    assert np.all(np.isnan(np.asarray(deposit(1.5))))
+
+
+@pytest.mark.parametrize("call, match", [
+    (lambda: segjax.kinematics(1e-3, 2e-3, 8e-4, segjax.ScalingConstants(C_D=-0.055)),
+     r"constants.C_D must be in \(0, inf\)"),
+    (lambda: segjax.kinematics(1e-3, 2e-3, 8e-4, segjax.ScalingConstants(beta_D=np.inf)),
+     "constants.beta_D must be finite"),
+    (lambda: segjax.kinematics(1e-3, 2e-3, 8e-4, {"C_S": 1.0}),
+     "constants must be a segjax.ScalingConstants"),
+    (lambda: segjax.critical_rise_velocity(1e-3, 2e-3, 0.5, c0=1.5), "c0 must be in"),
+    (lambda: segjax.critical_rise_velocity(1e-3, 2e-3, 0.5,
+                                           constants=segjax.ScalingConstants(C_S=-0.26)),
+     "constants.C_S"),
+    (lambda: segjax.fit([], initial={"C_S": 0.3}), "initial must be a segjax.ScalingConstants"),
+    (lambda: segjax.intensity(0.5, 20.0, warn="no"), "warn must be True or False"),
+    (lambda: segjax.intensity(0.5, 20.0, tolerance=-1.0), "tolerance must be in"),
+    (lambda: segjax.solve(0.5, 20.0, return_field="yes"), "return_field must be True or False"),
+    (lambda: segjax.intensity_contour("map", 0.5), "phase_map must be a segjax.PhaseMap"),
+])
+def test_wrong_kinds_of_input_are_named(call, match):
+    """Each was a silent wrong answer (a negative D, NaN with 'widen bracket=', a truthy
+    'no') or a traceback from inside (a dict's AttributeError)."""
+    with pytest.raises(ValueError, match=match):
+        call()

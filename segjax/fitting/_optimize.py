@@ -36,7 +36,7 @@ import numpy as np
 import optax
 from tqdm.auto import tqdm
 
-from .._constants import CONSTANT_NAMES, PAPER_CONSTANTS, ScalingConstants
+from .._constants import CONSTANT_NAMES, ScalingConstants, check_constants
 from .._grid import Grid
 from . import _grid_choice
 from ._data import gather_sets
@@ -285,7 +285,7 @@ def fit(observations, *, initial: ScalingConstants | None = None, fixed=None,
     if not isinstance(grid, Grid):
         raise ValueError(f"grid must be a segjax.Grid, None or {REFINED!r}; got {grid!r}")
     sets = gather_sets(observations)
-    initial = PAPER_CONSTANTS if initial is None else ScalingConstants(*map(float, initial))
+    initial = ScalingConstants(*map(float, check_constants(initial, "initial")))
     for name, value in zip(CONSTANT_NAMES, initial, strict=True):
         if not (np.isfinite(value) and value > 0):
             raise ValueError(f"initial.{name} must be a finite number > 0; got {value!r}")
