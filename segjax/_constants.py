@@ -62,10 +62,11 @@ POSITIVE_CONSTANTS = ("C_S", "C_delta", "C_D")
 finite value."""
 
 
-def check_constants(constants, name="constants") -> ScalingConstants:
+def check_constants(constants, name="constants", positive=POSITIVE_CONSTANTS
+                    ) -> ScalingConstants:
     """``constants`` (None: the paper's) as :class:`ScalingConstants`, checked: a ValueError
-    names (as ``name``) a field that is not finite or a prefactor that is not > 0. Traced
-    fields (under ``jit`` or ``grad``) pass unchecked."""
+    names (as ``name``) a field that is not finite or one of ``positive`` that is not > 0.
+    Traced fields (under ``jit`` or ``grad``) pass unchecked."""
     if constants is None:
         return PAPER_CONSTANTS
     if not isinstance(constants, ScalingConstants):
@@ -75,6 +76,6 @@ def check_constants(constants, name="constants") -> ScalingConstants:
                          f"{type(constants).__name__} {constants!r}")
     for field, value in zip(CONSTANT_NAMES, constants, strict=True):
         check_range(f"{name}.{field}", value,
-                    low=0.0 if field in POSITIVE_CONSTANTS else None)
+                    low=0.0 if field in positive else None)
     return constants
 

@@ -179,7 +179,9 @@ def test_restarts_are_reproducible_with_a_fixed_seed(recovery_fits):
     ({"fixed": {"C_X": 1.0}}, "fixed names a constant that does not exist: 'C_X'"),
     ({"fixed": {"C_D": -1.0}}, "fixed['C_D'] must be a finite number > 0"),
     ({"fixed": list(segjax.CONSTANT_NAMES)}, "nothing is left to fit"),
-    ({"initial": ScalingConstants(C_S=0.0)}, "initial.C_S must be a finite number > 0"),
+    ({"initial": ScalingConstants(C_S=0.0)}, "initial.C_S must be in (0, inf); got 0.0"),
+    ({"initial": ScalingConstants(beta_D=-1.0)}, "initial.beta_D must be in (0, inf)"),
+    ({"initial": (0.26, 4.1, 0.35, 0.055, 1.42)}, "initial must be a segjax.ScalingConstants"),
     ({"on_ridge": "ignore"}, "on_ridge must be 'warn' or 'raise'"),
     ({"restarts": -1}, "restarts must be an integer >= 0"),
 ])

@@ -285,10 +285,9 @@ def fit(observations, *, initial: ScalingConstants | None = None, fixed=None,
     if not isinstance(grid, Grid):
         raise ValueError(f"grid must be a segjax.Grid, None or {REFINED!r}; got {grid!r}")
     sets = gather_sets(observations)
-    initial = ScalingConstants(*map(float, check_constants(initial, "initial")))
-    for name, value in zip(CONSTANT_NAMES, initial, strict=True):
-        if not (np.isfinite(value) and value > 0):
-            raise ValueError(f"initial.{name} must be a finite number > 0; got {value!r}")
+    # all five > 0: the fit moves in their logarithms
+    initial = ScalingConstants(*map(float, check_constants(initial, "initial",
+                                                           positive=CONSTANT_NAMES)))
     spec = _fixed_spec(fixed, initial)
     start = ScalingConstants(*(spec.get(n, v) for n, v in zip(CONSTANT_NAMES, initial,
                                                                 strict=True)))
