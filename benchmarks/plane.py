@@ -46,6 +46,7 @@ import jax.numpy as jnp
 import numpy as np
 from _fingerprint import solver_fingerprint
 from _output import refuse_existing
+from _plane import plane
 from _variants import COMPARED, FINE_MOVING, STIFF
 
 import segjax
@@ -54,19 +55,11 @@ from segjax import Grid
 jax.config.update("jax_enable_x64", True)
 
 C0 = 0.5
-LAM_RANGE = (1e-2, 1e2)
-PE_RANGE = (1.0, 1e3)
 FD_STEP = 1e-3
 RESULTS = Path(__file__).resolve().parent / "results"
 FINGERPRINT = solver_fingerprint()
 
 VARIANTS = {**COMPARED, **FINE_MOVING, **STIFF}
-
-
-def plane(size):
-    lam, pe = np.meshgrid(np.geomspace(*LAM_RANGE, size), np.geomspace(*PE_RANGE, size),
-                          indexing="ij")
-    return lam.ravel(), pe.ravel()
 
 
 def intensity(lam, pe, grid):

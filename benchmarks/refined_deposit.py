@@ -33,6 +33,7 @@ import numpy as np
 from _deposits import deposits
 from _fingerprint import solver_fingerprint
 from _output import add_out_options, emit, refuse_existing_out
+from _plane import plane
 
 import segjax
 from segjax import Grid
@@ -60,8 +61,7 @@ def main():
     args = parser.parse_args()
     refuse_existing_out(parser, args)
     tolerance = args.tolerance
-    axis_lam, axis_pe = np.logspace(-2, 2, args.size), np.logspace(0, 3, args.size)
-    lam, pe = (a.ravel() for a in np.meshgrid(axis_lam, axis_pe, indexing="ij"))
+    lam, pe = plane(args.size)
     lam = np.concatenate([lam, [c[0] for c in STIFF_CASES]])
     pe = np.concatenate([pe, [c[1] for c in STIFF_CASES]])
     top = default_ladder()[-1]

@@ -20,6 +20,7 @@ import numpy as np
 from _deposits import deposits
 from _fingerprint import solver_fingerprint
 from _output import add_out_options, emit, refuse_existing_out
+from _plane import plane
 
 import segjax
 from segjax._refine import default_ladder
@@ -34,8 +35,7 @@ def main():
     add_out_options(parser)
     args = parser.parse_args()
     refuse_existing_out(parser, args)
-    axis_lam, axis_pe = np.logspace(-2, 2, args.size), np.logspace(0, 3, args.size)
-    lam, pe = (a.ravel() for a in np.meshgrid(axis_lam, axis_pe, indexing="ij"))
+    lam, pe = plane(args.size)
     start = time.perf_counter()
     solved = segjax.solve(lam, pe, warn=False)
     resolved = np.asarray(solved.status.resolved)

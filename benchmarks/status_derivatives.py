@@ -25,6 +25,7 @@ import jax
 import numpy as np
 from _fingerprint import solver_fingerprint
 from _output import add_out_options, emit, refuse_existing_out
+from _plane import plane
 
 from segjax import Grid
 from segjax._refined_derivatives import (
@@ -42,8 +43,7 @@ def main():
     add_out_options(parser)
     args = parser.parse_args()
     refuse_existing_out(parser, args)
-    axis_lam, axis_pe = np.logspace(-2, 2, args.size), np.logspace(0, 3, args.size)
-    lam, pe = (a.ravel() for a in np.meshgrid(axis_lam, axis_pe, indexing="ij"))
+    lam, pe = plane(args.size)
     start = time.perf_counter()
     _, status, _, _ = derivatives_on(Grid(), lam, pe, 0.5)
     resolved = np.asarray(status.resolved)

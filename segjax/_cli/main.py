@@ -194,7 +194,7 @@ def _name_the_option(message: str, args) -> str:
     (0, 1); got 0.0") names the option: "--tolerance: tolerance must be …"."""
     name = message.split(" ", 1)[0]
     given = vars(args).get(name)
-    if given is None or given is False or " must " not in message[:len(name) + 7]:
+    if given is None or given is False or not message.startswith(f"{name} must "):
         return message
     return f"--{name.replace('_', '-')}: {message}"
 
