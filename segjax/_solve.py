@@ -62,7 +62,8 @@ class SolveStatus(NamedTuple):
             for the capped flux (above 2 it adds numerical diffusion where the grid cannot
             resolve the layer), Pe |w| Δz for the fitted flux (exact for segregation at any
             cell Péclet number; its advection is central).
-        converged: every step's Newton iteration met its tolerance.
+        converged: every step's Newton iteration met its tolerance (False, with NaN values,
+            for a point outside the model's range that was traced past the input checks).
     """
 
     fallback_steps: jnp.ndarray
