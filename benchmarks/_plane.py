@@ -5,7 +5,10 @@ converged reference; ``refined_deposit.py``, ``status_deposit.py`` and
 
 from __future__ import annotations
 
+import argparse
+
 import numpy as np
+from _output import add_out_options, refuse_existing_out
 
 LAM_RANGE = (1e-2, 1e2)
 PE_RANGE = (1.0, 1e3)
@@ -16,3 +19,17 @@ def plane(size):
     lam, pe = np.meshgrid(np.geomspace(*LAM_RANGE, size), np.geomspace(*PE_RANGE, size),
                           indexing="ij")
     return lam.ravel(), pe.ravel()
+
+
+def plane_arguments(doc: str, default_size: int, configure=None):
+    """The command line of a plane benchmark: ``--size`` (points per axis), ``--out FILE
+    [--overwrite]`` (refused before any work where FILE exists) and what ``configure(parser)``
+    adds; returns (args, Λ, Pe) of the plane."""
+    parser = argparse.ArgumentParser(description=doc.splitlines()[0])
+    parser.add_argument("--size", type=int, default=default_size)
+    if configure is not None:
+        configure(parser)
+    add_out_options(parser)
+    args = parser.parse_args()
+    refuse_existing_out(parser, args)
+    return (args, *plane(args.size))

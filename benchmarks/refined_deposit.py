@@ -24,7 +24,6 @@ per rung and the wall time (first call: compilation included).
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import time
 
@@ -32,8 +31,8 @@ import jax
 import numpy as np
 from _deposits import deposits
 from _fingerprint import solver_fingerprint
-from _output import add_out_options, emit, refuse_existing_out
-from _plane import plane
+from _output import emit
+from _plane import plane_arguments
 
 import segjax
 from segjax import Grid
@@ -54,14 +53,9 @@ def row(label, error, accepted, uncertainty, tolerance, seconds, ratio=np.nan, c
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--size", type=int, default=12)
-    parser.add_argument("--tolerance", type=float, default=DEPOSIT_TOLERANCE)
-    add_out_options(parser)
-    args = parser.parse_args()
-    refuse_existing_out(parser, args)
+    args, lam, pe = plane_arguments(__doc__, 12, lambda parser: parser.add_argument(
+        "--tolerance", type=float, default=DEPOSIT_TOLERANCE))
     tolerance = args.tolerance
-    lam, pe = plane(args.size)
     lam = np.concatenate([lam, [c[0] for c in STIFF_CASES]])
     pe = np.concatenate([pe, [c[1] for c in STIFF_CASES]])
     top = default_ladder()[-1]

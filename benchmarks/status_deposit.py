@@ -12,15 +12,14 @@ and the default grid's L1 error ∫₀¹ |c − c_ref| dx is tabulated.
 
 from __future__ import annotations
 
-import argparse
 import time
 
 import jax
 import numpy as np
 from _deposits import deposits
 from _fingerprint import solver_fingerprint
-from _output import add_out_options, emit, refuse_existing_out
-from _plane import plane
+from _output import emit
+from _plane import plane_arguments
 
 import segjax
 from segjax._refine import default_ladder
@@ -30,12 +29,7 @@ jax.config.update("jax_enable_x64", True)
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--size", type=int, default=40)
-    add_out_options(parser)
-    args = parser.parse_args()
-    refuse_existing_out(parser, args)
-    lam, pe = plane(args.size)
+    args, lam, pe = plane_arguments(__doc__, 40)
     start = time.perf_counter()
     solved = segjax.solve(lam, pe, warn=False)
     resolved = np.asarray(solved.status.resolved)

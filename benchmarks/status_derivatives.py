@@ -18,14 +18,13 @@ derivatives near zero where I_d saturates).
 
 from __future__ import annotations
 
-import argparse
 import time
 
 import jax
 import numpy as np
 from _fingerprint import solver_fingerprint
-from _output import add_out_options, emit, refuse_existing_out
-from _plane import plane
+from _output import emit
+from _plane import plane_arguments
 
 from segjax import Grid
 from segjax._refined_derivatives import (
@@ -38,12 +37,7 @@ jax.config.update("jax_enable_x64", True)
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--size", type=int, default=40)
-    add_out_options(parser)
-    args = parser.parse_args()
-    refuse_existing_out(parser, args)
-    lam, pe = plane(args.size)
+    args, lam, pe = plane_arguments(__doc__, 40)
     start = time.perf_counter()
     _, status, _, _ = derivatives_on(Grid(), lam, pe, 0.5)
     resolved = np.asarray(status.resolved)
