@@ -15,6 +15,7 @@ a ValueError that names the parameter, before anything is compiled.
 from __future__ import annotations
 
 import dataclasses
+import warnings
 
 import jax
 import numpy as np
@@ -133,8 +134,9 @@ def make_setup(axes, fixed: dict, *, feed, alpha_deg, constants, g, c0, grid, ch
     if set(axes) & {"lam", "pe"}:
         if set(axes) != {"lam", "pe"}:
             raise ValueError(f"lam and pe are a plane of their own; got axes {axes!r}")
-        if fixed:
-            raise ValueError(f"a (lam, pe) map takes no control parameters; got {sorted(fixed)}")
+        given = sorted(fixed) + [n for n in FEED_NAMES if feed.get(n) is not None]
+        if given:
+            raise ValueError(f"a (lam, pe) map takes no control parameters; got {given}")
     else:
         for name, value in fixed.items():
             if name in axes:
@@ -156,6 +158,14 @@ def make_setup(axes, fixed: dict, *, feed, alpha_deg, constants, g, c0, grid, ch
             missing = [n for n in FEED_NAMES if feed.get(n) is None]
             if missing:
                 raise ValueError(f"a mass feed m_dot needs rho, f, T, W; missing {missing}")
+        else:
+            unused = [n for n in FEED_NAMES if feed.get(n) is not None]
+            if unused:
+                one = len(unused) == 1
+                warnings.warn(f"{', '.join(unused)} {'is' if one else 'are'} used only to "
+                              "convert a mass feed m_dot into a fill rate; here the fill rate "
+                              f"is {flows[0]}, so {'it has' if one else 'they have'} no effect",
+                              UserWarning, stacklevel=3)
     check_range("c0", c0, low=0.0, high=1.0)
     check_positive_int("chunk_size", chunk_size)
     grid = Grid() if grid is None else grid

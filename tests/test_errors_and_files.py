@@ -453,3 +453,15 @@ def test_wrong_kinds_of_input_are_named(call, match):
     'no') or a traceback from inside (a dict's AttributeError)."""
     with pytest.raises(ValueError, match=match):
         call()
+
+
+def test_feed_parameters_that_a_map_does_not_use_are_named():
+    """rho (f, T, W) convert a mass feed; with a v_r axis they were ignored silently, and a
+    (lam, pe) map, which refuses every control parameter, took them too."""
+    grid = segjax.Grid(num_x=48, num_z=24)
+    with pytest.warns(UserWarning, match="rho is used only to convert a mass feed m_dot"):
+        segjax.phase_map("v_r", np.array([1e-3, 1e-2]), "L", np.array([0.5, 1.0]), d_s=1e-3,
+                         d_l=2e-3, rho=2500.0, grid=grid, progress=False)
+    with pytest.raises(ValueError, match=r"takes no control parameters; got \['rho'\]"):
+        segjax.phase_map("lam", np.array([0.5, 1.0]), "pe", np.array([10.0, 20.0]),
+                         rho=2500.0, grid=grid, progress=False)
