@@ -2,8 +2,9 @@
 
 Refined I_d (maps and :func:`segjax.refined_intensity`), refined deposits
 (:func:`segjax.refined_deposit`) and refined derivatives (``derivative_tolerance``) take the
-same steps. A point that its first grid does not settle is judged on rung k = 1, 2, … of the
-ladder G_1, G_2, … (each grid the previous one with num_x and num_z doubled) from three
+same steps. A point that its first grid does not settle is judged on rung k of the ladder
+G_1, G_2, … (each grid the previous one with num_x and num_z doubled), from the first rung with
+more x stations × z nodes than the first grid (:func:`first_rung_above`) upwards, from three
 solves: on G_k, on the grid below it and on the one below that — for G_1, its own half and
 quarter grids (:func:`estimate_grids`). There the quantity's estimate is made
 (``segjax._refine.error_estimate`` for values, ``segjax._refined_deposit.deposit_estimate``
@@ -75,38 +76,47 @@ class RungSolves:
         return jax.tree_util.tree_map(lambda a: np.asarray(a)[rows], self._rows[index])
 
 
-def climb(ladder, solve: Callable, start, judge: Callable) -> np.ndarray:
-    """Climb each point from its rung ``start`` (0: it does not climb) until ``judge``
-    accepts it or the ladder ends.
+def first_rung_above(grid, ladder) -> int:
+    """The rung (1, 2, …) where a climb from ``grid`` starts: the first grid of ``ladder``
+    with more x stations × z nodes than ``grid`` (a coarser or equal rung cannot improve on
+    it, though it serves as a grid below for the estimate). ValueError where there is none."""
+    for k, rung in enumerate(ladder, start=1):
+        if rung.num_x * rung.num_z > grid.num_x * grid.num_z:
+            return k
+    top = ladder[-1]
+    raise ValueError(f"ladder must reach beyond the first grid ({grid.num_x} × {grid.num_z}): "
+                     "a climb starts on the first rung with more x stations × z nodes; the "
+                     f"ladder's finest is {top.num_x} × {top.num_z}")
+
+
+def climb(ladder, solve: Callable, settled, judge: Callable, *, first_grid) -> np.ndarray:
+    """Climb each point that ``first_grid`` did not settle, from the first rung above it
+    (:func:`first_rung_above`), until ``judge`` accepts it or the ladder ends.
 
     Args:
         ladder: the checked ladder (``segjax._refine.check_ladder``).
         solve: as for :class:`RungSolves`.
-        start: per point (flat), the first rung it is judged on: 1 for a point its first grid
-            did not settle, a higher rung for one that starts higher, 0 for none.
+        settled: per point (flat), True where the first grid's value stands (no climb).
         judge: ``judge(k, points, finer, lower, lowest) -> accepted``: the points (flat
             indices) judged on rung k, with their solves on rung k, k − 1 and k − 2 (None
             where there is no such grid); returns a boolean per point. It records the rung's
             values for the points: a point that goes on is recorded again higher up, so
             what stays is the last rung each point reached.
+        first_grid: the grid that gave the values of the settled points.
 
     Returns:
-        per point, whether it was accepted (True where ``start`` is 0).
+        per point, whether it was accepted (True where ``settled``).
     """
-    rung = np.array(start, int).ravel()
-    if np.any((rung < 0) | (rung > len(ladder))):
-        raise ValueError(f"start must hold rungs 0 to {len(ladder)} (0: no climb) of the "
-                         f"ladder; got values from {rung.min()} to {rung.max()}")
-    done = rung == 0
+    done = np.array(settled, bool).ravel()
+    points = np.nonzero(~done)[0]
     solves = RungSolves(ladder, solve)
-    for k in range(1, len(ladder) + 1):
-        points = np.nonzero(~done & (rung == k))[0]
+    for k in range(first_rung_above(first_grid, ladder), len(ladder) + 1):
         if points.size == 0:
-            continue
+            break
         lowest = solves.on_rung(k - 2, points)
         lower = solves.on_rung(k - 1, points)
         finer = solves.on_rung(k, points)
         ok = np.asarray(judge(k, points, finer, lower, lowest), bool)
         done[points[ok]] = True
-        rung[points[~ok]] = k + 1
+        points = points[~ok]
     return done

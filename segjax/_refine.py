@@ -48,7 +48,7 @@ import jax
 import numpy as np
 from tqdm.auto import tqdm
 
-from ._climb import climb
+from ._climb import climb, first_rung_above
 from ._grid import Grid
 from ._solve import SolveStatus
 
@@ -67,11 +67,11 @@ the (Λ, Pe) plane, the physical band or the stability atlas off by more than it
 smaller tolerance the status accepts nothing: every point needs an estimate."""
 
 
-def accepted(resolved, error, tolerance) -> np.ndarray:
+def accepted(resolved, error, tolerance, status_tolerance=STATUS_TOLERANCE) -> np.ndarray:
     """Where a value counts as within ``tolerance``: its estimate ``error`` is (NaN: none
-    made), or — at a tolerance of at least :data:`STATUS_TOLERANCE` — its status says
-    ``resolved``."""
-    trusted = np.asarray(resolved, bool) & (tolerance >= STATUS_TOLERANCE)
+    made), or — at a tolerance of at least ``status_tolerance``, the error the status was
+    measured to bound (:data:`STATUS_TOLERANCE` for I_d) — its status says ``resolved``."""
+    trusted = np.asarray(resolved, bool) & (tolerance >= status_tolerance)
     with np.errstate(invalid="ignore"):
         return trusted | (np.asarray(error) <= tolerance)
 
@@ -124,19 +124,6 @@ def check_ladder(ladder, above: Grid | None = None) -> tuple[Grid, ...]:
     if above is not None:
         first_rung_above(above, ladder)
     return ladder
-
-
-def first_rung_above(grid: Grid, ladder) -> int:
-    """The rung (1, 2, …) where a climb from ``grid`` starts: the first grid of ``ladder``
-    with more x stations × z nodes than ``grid`` (a coarser or equal rung cannot improve on
-    it, though it serves as a grid below for the estimate). ValueError where there is none."""
-    for k, rung in enumerate(ladder, start=1):
-        if rung.num_x * rung.num_z > grid.num_x * grid.num_z:
-            return k
-    top = ladder[-1]
-    raise ValueError(f"ladder must reach beyond the first grid ({grid.num_x} × {grid.num_z}): "
-                     "a climb starts on the first rung with more x stations × z nodes; the "
-                     f"ladder's finest is {top.num_x} × {top.num_z}")
 
 
 PADDED_BATCHES = (8, 32, 128, 512)
@@ -222,8 +209,6 @@ def refine_points(setup, lam, pe, intensity, status, *, tolerance, ladder, solve
     fields = [np.array(a).ravel() for a in status]
     error = np.full(value.shape, np.nan)
     level = np.zeros(value.shape, int)
-    start = np.where(accepted(np.ravel(status.resolved), error, tolerance), 0,
-                     first_rung_above(setup.grid, ladder))
 
     def solve_on(k, grid, points):
         return solve(rung_setup(setup, grid, max(k, 1)), lam[points], pe[points],
@@ -239,6 +224,7 @@ def refine_points(setup, lam, pe, intensity, status, *, tolerance, ladder, solve
             field[points] = new
         return accepted(finer_status.resolved, estimate, tolerance) & np.isfinite(finer)
 
-    climb(ladder, solve_on, start, judge)
+    climb(ladder, solve_on, accepted(np.ravel(status.resolved), error, tolerance), judge,
+          first_grid=setup.grid)
     return Refinement(intensity=value, status=SolveStatus(*fields), error=error, level=level,
                       tolerance=float(tolerance), grids=ladder)

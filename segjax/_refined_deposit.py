@@ -45,7 +45,6 @@ from ._refine import (
     accepted,
     default_ladder,
     error_estimate,
-    first_rung_above,
     padded_calls,
 )
 from ._refined import check_refine_inputs
@@ -189,9 +188,8 @@ def refined_deposit(lam, pe, *, c0=0.5, species="small", tolerance=1e-3,
     level = np.zeros(n, int)
 
     def accept(resolved, i_err, d_err):
-        trusted = np.asarray(resolved, bool) & (deposit_tolerance >= DEPOSIT_STATUS_TOLERANCE)
-        with np.errstate(invalid="ignore"):
-            return accepted(resolved, i_err, tolerance) & (trusted | (d_err <= deposit_tolerance))
+        return (accepted(resolved, i_err, tolerance)
+                & accepted(resolved, d_err, deposit_tolerance, DEPOSIT_STATUS_TOLERANCE))
 
     def solve_on(k, rung, points):
         return _solve_deposits(signed[points], pe[points], c0, rung, progress)
@@ -211,9 +209,7 @@ def refined_deposit(lam, pe, *, c0=0.5, species="small", tolerance=1e-3,
             field[points] = np.asarray(new)
         return accept(fs.resolved, ie, de) & np.isfinite(fi)
 
-    start = np.where(accept(status.resolved, i_error, d_error), 0,
-                     first_rung_above(grid, ladder))
-    climb(ladder, solve_on, start, judge)
+    climb(ladder, solve_on, accept(status.resolved, i_error, d_error), judge, first_grid=grid)
     resolved = accept(SolveStatus(*fields).resolved, i_error, d_error)
     return RefinedDeposit(
         x=tuple(x), weights=tuple(weights), deposit=tuple(deposit),

@@ -39,7 +39,7 @@ import numpy as np
 
 from ._climb import climb
 from ._grid import Grid
-from ._refine import accepted, error_estimate, first_rung_above, padded_calls
+from ._refine import accepted, error_estimate, padded_calls
 from ._solve import SolveStatus
 from ._solve import intensity as solve_intensity
 
@@ -88,12 +88,6 @@ def derivative_accepted(estimate, derivative, parameter, tolerance) -> np.ndarra
                 | (estimate * np.abs(parameter) <= LOG_DERIVATIVE_FLOOR))
 
 
-def derivatives_trusted(resolved, derivative_tolerance) -> np.ndarray:
-    """Where the status of a point's grid vouches for its derivatives (no estimate needed):
-    ``resolved``, at a tolerance of at least :data:`DERIVATIVE_STATUS_TOLERANCE`."""
-    return np.asarray(resolved, bool) & (derivative_tolerance >= DERIVATIVE_STATUS_TOLERANCE)
-
-
 def refined_with_derivatives(lam, pe, c0, *, grid, ladder, tolerance, derivative_tolerance,
                              progress=False):
     """I_d and both derivatives refined together (flat NumPy arrays of the points).
@@ -116,7 +110,7 @@ def refined_with_derivatives(lam, pe, c0, *, grid, ladder, tolerance, derivative
     level = np.zeros(n, int)
 
     def settled(points, resolved, i_err, lam_err, pe_err, dl, dp):
-        trusted = derivatives_trusted(resolved, derivative_tolerance)
+        trusted = accepted(resolved, np.nan, derivative_tolerance, DERIVATIVE_STATUS_TOLERANCE)
         both = (derivative_accepted(lam_err, dl, lam[points], derivative_tolerance)
                 & derivative_accepted(pe_err, dp, pe[points], derivative_tolerance))
         return accepted(resolved, i_err, tolerance) & (trusted | both)
@@ -138,8 +132,6 @@ def refined_with_derivatives(lam, pe, c0, *, grid, ladder, tolerance, derivative
         return settled(points, finer_status.resolved, *estimates, finer_lam,
                        finer_pe) & np.isfinite(finer_value)
 
-    everything = np.arange(n)
-    start = np.where(settled(everything, status.resolved, error, e_lam, e_pe, d_lam, d_pe), 0,
-                     first_rung_above(grid, ladder))
-    resolved = climb(ladder, solve_on, start, judge)
+    first = settled(np.arange(n), status.resolved, error, e_lam, e_pe, d_lam, d_pe)
+    resolved = climb(ladder, solve_on, first, judge, first_grid=grid)
     return (level, value, error, SolveStatus(*fields), d_lam, d_pe, e_lam, e_pe, resolved)

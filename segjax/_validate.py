@@ -38,7 +38,8 @@ def check_number(name, value, **bounds):
     feed fraction): an array, a list or text is refused by name."""
     if isinstance(value, jax.core.Tracer):
         return
-    if (isinstance(value, bool) or not isinstance(value, (numbers.Real, np.ndarray, np.generic))
+    if (isinstance(value, bool)
+            or not isinstance(value, (numbers.Real, np.ndarray, np.generic, jax.Array))
             or np.ndim(value) != 0):
         raise ValueError(f"{name} must be a single number; got {value!r}")
     check_range(name, value, **bounds)

@@ -27,10 +27,12 @@ class FakeSolver:
                                                    axis=1)
 
 
-def test_points_climb_from_their_start_until_accepted_each_grid_solved_once():
-    # Point p is accepted on rung needed[p] (0: not climbing; 4: on no rung).
+@pytest.mark.parametrize("first_grid, start", [(Grid(num_x=24, num_z=12), 1),
+                                               (Grid(num_x=96, num_z=48), 3)])
+def test_points_climb_from_above_the_first_grid_until_accepted_each_grid_solved_once(
+        first_grid, start):
+    # Point p is accepted on rung needed[p] (0: settled on the first grid; 4: on no rung).
     needed = np.array([0, 1, 2, 3, 4, 2, 3])
-    start = np.array([0, 1, 1, 1, 1, 2, 3])
     solver = FakeSolver()
     judged = collections.defaultdict(list)
 
@@ -48,16 +50,21 @@ def test_points_climb_from_their_start_until_accepted_each_grid_solved_once():
             judged[p].append(k)
         return needed[points] == k
 
-    done = climb(LADDER, solver, start, judge)
+    done = climb(LADDER, solver, needed == 0, judge, first_grid=first_grid)
 
-    np.testing.assert_array_equal(done, needed <= 3)
+    # accepted where settled, or where the rung it needs is one the climb reaches
+    np.testing.assert_array_equal(done, (needed == 0) | ((needed >= start) & (needed <= 3)))
     for p in range(needed.size):
-        top = min(needed[p], 3)
-        assert judged[p] == list(range(start[p], top + 1)) if start[p] else p not in judged
+        if needed[p] == 0:
+            assert p not in judged
+        else:  # judged on each rung from the start up to its own (or the top)
+            top = 3 if needed[p] < start else min(needed[p], 3)
+            assert judged[p] == list(range(start, top + 1))
     assert max(solver.count.values()) == 1  # no point solved twice on one grid
-    # Point 6 starts on rung 3 and needs rungs 2 and 1 below it, not the half grid.
-    assert (24, 6) not in solver.count and (48, 6) in solver.count and (192, 6) in solver.count
-    assert (24, 0) not in solver.count  # a point that does not climb is never solved
+    assert (24, 0) not in solver.count  # a settled point is never solved
+    if start == 3:  # rung 3 needs rungs 2 and 1 below it, not the half grid
+        assert (24, 6) not in solver.count and (48, 6) in solver.count
+        assert (96, 6) in solver.count and (192, 6) in solver.count
 
 
 def test_quarter_grid_absent_when_the_half_grid_has_none():
@@ -68,11 +75,13 @@ def test_quarter_grid_absent_when_the_half_grid_has_none():
         seen.append((k, lowest is None, lower is None))
         return np.zeros(points.size, bool)
 
-    done = climb(ladder, lambda k, grid, points: points * 1.0, np.ones(2, int), judge)
+    done = climb(ladder, lambda k, grid, points: points * 1.0, np.zeros(2, bool), judge,
+                 first_grid=Grid(num_x=4, num_z=4))
     assert not done.any()
     assert seen == [(1, True, False), (2, False, False)]
 
 
-def test_start_must_name_rungs_of_the_ladder_only():
-    with pytest.raises(ValueError, match="start"):
-        climb(LADDER, FakeSolver(), np.array([0, 4]), lambda *a: np.ones(1, bool))
+def test_a_ladder_that_never_passes_the_first_grid_is_refused():
+    with pytest.raises(ValueError, match="ladder must reach beyond the first grid"):
+        climb(LADDER, FakeSolver(), np.zeros(2, bool), lambda *a: np.ones(2, bool),
+              first_grid=Grid(num_x=192, num_z=96))
