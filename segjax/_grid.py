@@ -25,6 +25,8 @@ _TOLERANCES = {"float64": (5e-10, 1e-6), "float32": (1e-5, 1e-3)}  # (bound, New
 GRADINGS = ("quadratic", "cosine", "uniform", "front")
 Z_GRADINGS = ("uniform", "interface")
 DTYPES = ("float64", "float32")
+FINEST_TOLERANCE = 1e-8
+"""The smallest tolerance :meth:`Grid.for_tolerance` accepts (its grid: 28 800 × 14 400)."""
 MIN_SCHEME_STEPS = 2
 """x steps a grid needs beyond its start-up steps; fewer leave I_d meaningless (one x step
 gives I_d = 0 at every condition)."""
@@ -237,10 +239,23 @@ class Grid:
         constant: num ∝ sqrt(9e-4 / tolerance). Below ~1e-5 prefer a coarser grid with
         ``richardson=True``. Cases with unresolved fronts converge at first order (their
         status says so) and need more.
+
+        Raises:
+            ValueError: ``tolerance`` outside [1e-8, 1) (``FINEST_TOLERANCE``: below it the
+                grid, 28 800 × 14 400 at 1e-8, grows past any useful run time; extrapolate
+                a coarser grid with ``richardson=True`` instead).
         """
         if isinstance(tolerance, bool) or not isinstance(tolerance, (int, float)) \
                 or not 0 < tolerance < 1:
             raise ValueError(f"tolerance must be a number in (0, 1); got {tolerance!r}")
+        if tolerance < FINEST_TOLERANCE:
+            refine = math.sqrt(9e-4 / tolerance)
+            raise ValueError(
+                f"tolerance must be at least {FINEST_TOLERANCE:g} for Grid.for_tolerance; got "
+                f"{tolerance:g}, which would need {math.ceil(96 * refine)} × "
+                f"{math.ceil(48 * refine)}, {refine ** 2:.3g} times the default grid's work "
+                "per solve. For smaller errors on a smooth case, extrapolate a coarser grid: "
+                "segjax.intensity(..., richardson=True)")
         refine = max(1.0, math.sqrt(9e-4 / tolerance))
         return cls(num_x=int(math.ceil(96 * refine)), num_z=int(math.ceil(48 * refine)))
 

@@ -34,13 +34,13 @@ from ._limits import check_map
 from ._phase import solve_points
 from ._refine import accepted, check_ladder, default_ladder, refine_points
 from ._refined_derivatives import derivatives_on, refined_with_derivatives
-from ._solve import SPECIES, SolveStatus
+from ._solve import SolveStatus
 from ._validate import (
     check_bool,
-    check_choice,
     check_number,
     check_positive,
     check_range,
+    check_species,
     concrete,
     point_shape,
 )
@@ -106,7 +106,7 @@ def check_refine_inputs(lam, pe, *, c0, species, tolerance, grid, ladder,
     check_range("lam", lam, unit="(signed; negative = large-particle equation)")
     check_positive("pe", pe)
     check_number("c0", c0, low=0.0, high=1.0)
-    check_choice("species", species, SPECIES)
+    check_species(species, lam)
     check_number("tolerance", tolerance, low=0.0, high=1.0)
     grid = Grid() if grid is None else grid
     if not isinstance(grid, Grid):

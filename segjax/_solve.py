@@ -25,15 +25,14 @@ from ._numerics import Column, Physics, cell_peclet, fitted_march, march
 from ._stations import PREPASS_GRID, PREPASS_SCHEME, front_stations, locate_front
 from ._validate import (
     check_bool,
-    check_choice,
     check_number,
     check_positive,
     check_range,
+    check_species,
     concrete,
     point_shape,
 )
 
-SPECIES = ("small", "large")
 DEPOSIT_JUMP_LIMIT = 0.1
 """The largest change of the deposit between consecutive deposit points of a resolved solve.
 
@@ -209,7 +208,7 @@ def _prepare(lam, pe, c0, species, grid, output="intensity"):
     check_range("lam", lam, unit="(signed; negative = large-particle equation)")
     check_positive("pe", pe)
     check_range("c0", c0, low=0.0, high=1.0)
-    check_choice("species", species, SPECIES)
+    check_species(species, lam)
     lam = jnp.asarray(lam, dtype=float)
     if species == "large":
         lam = -lam
@@ -243,8 +242,12 @@ def _advice(grid):
             "segjax.Grid.for_tolerance(...).")
 
 
-def _warn_if_unresolved(lam, pe, c0, species, grid, value, status, tolerance):
-    """Warn, with a Richardson estimate, where an unresolved solve may miss ``tolerance``."""
+def _warn_if_unresolved(lam, pe, c0, species, grid, value, status, tolerance, coarse=None):
+    """Warn, with a Richardson estimate, where an unresolved solve may miss ``tolerance``.
+
+    ``coarse``: I_d on ``grid.coarsened()`` where the caller has it (``richardson=True``);
+    ``value`` is then I_d on ``grid`` itself, not the extrapolation, whose error at an
+    unresolved point (first order: 2/3 |I_h − I_2h|) the estimate 3 |I_h − I_2h| bounds too."""
     resolved = concrete(status.resolved)
     if resolved is not None and not _has_half_grid(grid):
         resolved = np.zeros_like(resolved)  # a grid without a half grid resolves nothing
@@ -262,7 +265,8 @@ def _warn_if_unresolved(lam, pe, c0, species, grid, value, status, tolerance):
                       "resolve or to estimate its error; use a finer grid, e.g. "
                       "segjax.Grid()", stacklevel=3)
         return
-    coarse = intensity(lam, pe, c0=c0, species=species, grid=half, warn=False)
+    if coarse is None:
+        coarse = intensity(lam, pe, c0=c0, species=species, grid=half, warn=False)
     # Resolved and second order, I_h − I ≈ (I_2h − I_h) / 3. Unresolved cases converge at
     # first order at best, and the stability atlas shows the half grid still outside the
     # asymptotic range there (true errors up to ~3.5× |I_h − I_2h|), hence the factor 3.
@@ -376,6 +380,7 @@ def intensity(lam, pe, *, c0=0.5, species="small", grid: Grid | None = None, ret
     _check_switches(tolerance, return_status=return_status, warn=warn, richardson=richardson)
     lam_, pe_, c0_ = _prepare(lam, pe, c0, species, grid)
     value, status = _batched(lam_, pe_, c0_, grid=grid, output="intensity")
+    fine, coarse = value, None
     if richardson:
         coarse, coarse_status = _batched(lam_, pe_, c0_, grid=grid.coarsened(), output="intensity")
         value = (4.0 * value - coarse) / 3.0
@@ -386,6 +391,6 @@ def intensity(lam, pe, *, c0=0.5, species="small", grid: Grid | None = None, ret
             lambda a, b: jnp.maximum(a, b) if a.dtype != jnp.bool_ else a & b,
             status, coarse_status)._replace(deposit_jump=status.deposit_jump)
     if warn:
-        _warn_if_unresolved(lam, pe, c0, species, grid, value, status, tolerance)
+        _warn_if_unresolved(lam, pe, c0, species, grid, fine, status, tolerance, coarse)
     return (value, status) if return_status else value
 

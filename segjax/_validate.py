@@ -100,6 +100,24 @@ def check_positive(name, value, unit=""):
     check_range(name, value, low=0.0, unit=unit)
 
 
+SPECIES = ("small", "large")
+"""The species a solve can be for: c = c_s (small) or c = c_l = 1 − c_s (large)."""
+
+
+def check_species(species, lam):
+    """``species`` is "small" or "large"; with "large" a concrete Λ must not be negative (a
+    negative Λ already selects the large-particle equation: both would flip it back)."""
+    check_choice("species", species, SPECIES)
+    if species != "large":
+        return
+    signed = concrete(lam, "lam")
+    if signed is not None and np.any(signed < 0):
+        raise ValueError(
+            "lam: with species='large' give Λ ≥ 0 (its magnitude |S| L / δ²); a negative Λ "
+            "already selects the large-particle equation, and both together would solve the "
+            f"small-particle one; got lam = {float(np.min(signed)):g}")
+
+
 def check_positive_int(name, value):
     """Raise ``ValueError`` unless ``value`` is an integer ≥ 1 (bool excluded)."""
     if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:

@@ -465,3 +465,43 @@ def test_feed_parameters_that_a_map_does_not_use_are_named():
     with pytest.raises(ValueError, match=r"takes no control parameters; got \['rho'\]"):
         segjax.phase_map("lam", np.array([0.5, 1.0]), "pe", np.array([10.0, 20.0]),
                          rho=2500.0, grid=grid, progress=False)
+
+
+@pytest.mark.parametrize("call", [
+    lambda: segjax.intensity(np.array([0.5, -0.5]), 20.0, species="large"),
+    lambda: segjax.solve(-0.5, 20.0, species="large"),
+    lambda: segjax.refined_intensity(-0.5, 20.0, species="large"),
+])
+def test_large_species_with_a_negative_lambda_is_refused(call):
+    """Both flips together solved the small-particle equation: an answer for the other
+    species, labelled as asked."""
+    with pytest.raises(ValueError, match=r"lam: with species='large' give Λ ≥ 0.*got lam = -0.5"):
+        call()
+
+
+def test_for_tolerance_refuses_a_grid_past_any_run_time():
+    """1e-12 returned a 2 880 000 × 1 440 000 grid: a solve that never ends."""
+    with pytest.raises(ValueError, match=r"tolerance must be at least 1e-08.*got 1e-12.*"
+                                         r"2880000 × 1440000.*richardson=True"):
+        segjax.Grid.for_tolerance(1e-12)
+    finest = segjax.Grid.for_tolerance(1e-8)
+    assert (finest.num_x, finest.num_z) == (28800, 14400)
+
+
+def test_richardson_warning_estimates_from_the_solves_it_made(monkeypatch):
+    """With richardson=True the warning's estimate is 3 |I_h − I_2h| of the two solves the
+    extrapolation made; it solved the half grid a third time and compared it with the
+    extrapolation, 4 |I_h − I_2h|: an overstatement by 4/3 and a wasted solve."""
+    grid = segjax.Grid(num_x=48, num_z=24)
+    lam, pe = 3.0, 300.0  # unresolved on this grid
+    fine = float(segjax.intensity(lam, pe, grid=grid, warn=False))
+    half = float(segjax.intensity(lam, pe, grid=grid.coarsened(), warn=False))
+    calls = []
+    original = segjax._solve.intensity
+    monkeypatch.setattr(segjax._solve, "intensity",
+                        lambda *a, **k: calls.append(k) or original(*a, **k))
+    with pytest.warns(UserWarning, match="estimated I_d error up to") as record:
+        segjax.intensity(lam, pe, grid=grid, richardson=True)
+    quoted = float(str(record[0].message).split("error up to ")[1].split(" ")[0])
+    assert quoted == pytest.approx(3.0 * abs(fine - half), rel=1e-2)
+    assert calls == []  # no further solve for the estimate
