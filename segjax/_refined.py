@@ -153,7 +153,10 @@ def refined_intensity(lam, pe, *, c0=0.5, species="small", tolerance=1e-3,
             derivatives are refined as well: each point climbs the ladder until estimates of
             both derivatives' errors are within it (or, for derivatives near zero, within
             1e-4 in p ∂I_d/∂p; ``segjax._refined_derivatives``); ``resolved`` then requires
-            this too. Implies ``derivatives=True``.
+            this too. At a tolerance ≥ 2 % a grid's resolved status stands in for the
+            estimates where the rising species is at least half of the feed (c0 ≤ 1/2 for
+            Λ > 0; measured: within 1.9 %), not otherwise (up to 4 % off at c0 = 0.9).
+            Implies ``derivatives=True``.
 
     Returns:
         :class:`RefinedIntensity`.

@@ -26,7 +26,11 @@ on a rung its status stands in for their estimates likewise: at the 674 points o
 (Λ, Pe) plane that the default grid resolves, its derivatives were within 0.7 % (Λ) and 1.9 %
 (Pe) of ``Grid.accurate()`` extrapolated against its half grid
 (``benchmarks/status_derivatives.py``; the worst of both at (0.215, 143)): 2 % is the
-smallest tolerance that evidence supports.
+smallest tolerance that evidence supports. It holds where the rising species makes up at
+least half of the feed (``DERIVATIVE_STATUS_MIN_RISING``; c0 ≤ 1/2 for Λ > 0: checked at
+c0 = 0.1, 0.2, 0.5, worst 1.0 %, 1.0 %, 1.9 %), not where it is a minority: at c0 = 0.8 and 0.9
+resolved points were off by up to 2.8 % and 4.0 % in ∂I_d/∂Pe (low Λ, Pe ≈ 120–170, I_d
+≈ 0.01–0.06). There every point gets an estimate.
 """
 
 from __future__ import annotations
@@ -46,6 +50,18 @@ from ._solve import intensity as solve_intensity
 DERIVATIVE_STATUS_TOLERANCE = 0.02
 """The relative derivative error that ``SolveStatus.resolved`` is trusted to bound (see the
 module docstring); below it every point needs an estimate."""
+
+DERIVATIVE_STATUS_MIN_RISING = 0.5
+"""The smallest feed fraction of the rising species (1 − c0 for Λ ≥ 0, c0 for Λ < 0) at which
+the status stands in for derivative estimates (module docstring)."""
+
+
+def status_vouches_for_derivatives(lam, c0) -> np.ndarray:
+    """Where ``SolveStatus.resolved`` may stand in for derivative estimates (at tolerances
+    ≥ ``DERIVATIVE_STATUS_TOLERANCE``): the rising species is at least half of the feed."""
+    rising = np.where(np.asarray(lam) >= 0, 1.0 - c0, c0)
+    return rising >= DERIVATIVE_STATUS_MIN_RISING
+
 
 LOG_DERIVATIVE_FLOOR = 1e-4
 """Absolute floor on the estimated error of p ∂I_d/∂p (p = Λ, Pe): below it a derivative is
@@ -97,7 +113,9 @@ def refined_with_derivatives(lam, pe, c0, *, grid, ladder, tolerance, derivative
     solves on every rung) until, on one rung, its I_d estimate is within ``tolerance`` (or, at
     a tolerance ≥ 1e-3, the rung's status says resolved: ``segjax._refine.accepted``) and both
     derivatives are accepted (:func:`derivative_accepted`, or at ``derivative_tolerance``
-    ≥ 2 % that status). Value, derivatives and estimates all come from that rung.
+    ≥ 2 % that status, where the rising species is at least half of the feed:
+    :func:`status_vouches_for_derivatives`). Value, derivatives and estimates all come from
+    that rung.
 
     Returns:
         (level, intensity, error, status, d_lam, d_pe, d_lam_error, d_pe_error, resolved):
@@ -109,8 +127,11 @@ def refined_with_derivatives(lam, pe, c0, *, grid, ladder, tolerance, derivative
     error, e_lam, e_pe = (np.full(n, np.nan) for _ in range(3))
     level = np.zeros(n, int)
 
+    vouches = status_vouches_for_derivatives(lam, c0)
+
     def settled(points, resolved, i_err, lam_err, pe_err, dl, dp):
-        trusted = accepted(resolved, np.nan, derivative_tolerance, DERIVATIVE_STATUS_TOLERANCE)
+        trusted = accepted(np.asarray(resolved) & vouches[points], np.nan,
+                           derivative_tolerance, DERIVATIVE_STATUS_TOLERANCE)
         both = (derivative_accepted(lam_err, dl, lam[points], derivative_tolerance)
                 & derivative_accepted(pe_err, dp, pe[points], derivative_tolerance))
         return accepted(resolved, i_err, tolerance) & (trusted | both)

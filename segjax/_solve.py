@@ -34,13 +34,31 @@ from ._validate import (
 )
 
 DEPOSIT_JUMP_LIMIT = 0.1
-"""The largest change of the deposit between consecutive deposit points of a resolved solve.
+"""The largest change of the deposit between consecutive deposit points of a resolved solve,
+for a feed in which the rising species makes up at least half (c0 ≤ 1/2 for Λ > 0).
 
 Cell Péclet ≤ 2 says that z resolves the layer; this says that x resolves a front on the bed.
 Chosen from measurements (``benchmarks/plane.py``, ``benchmarks/physical_band.py``, default
 grid): without it 10 of 1600 points of the 40 × 40 (Λ, Pe) plane and 4 of 96 random heaps of
 the physical band were resolved yet off by more than 1e-3 (all with jumps 0.10–0.14); with it
-none, while 5 and 2 points within 1e-3 lost the flag."""
+none, while 5 and 2 points within 1e-3 lost the flag. A smaller rising share needs a smaller
+limit: :func:`deposit_jump_limit`."""
+
+
+def deposit_jump_limit(lam, c0):
+    """The deposit jump that a resolved solve may show, per point:
+    ``DEPOSIT_JUMP_LIMIT`` · √min(1, 2 r), r the feed fraction of the rising species
+    (1 − c0 for Λ ≥ 0, c0 for the large-particle equation, Λ < 0).
+
+    Where the rising species is a minority its deposit, at the end wall, is a short stretch:
+    at c0 = 0.8 and 0.9 the plane's default-grid points with jumps 0.073–0.098 (0.059–0.1)
+    were resolved yet off by up to 1.4e-3 (2.1e-3) in I_d (22 and 44 of ~630 resolved points;
+    ``benchmarks/status_derivatives.py --c0``); under this limit (0.063, 0.045) none was off by
+    more than 1e-3. For r ≥ 1/2 it is the measured 0.1 unchanged."""
+    rising = jnp.where(lam >= 0, 1.0 - c0, c0)
+    return DEPOSIT_JUMP_LIMIT * jnp.sqrt(jnp.minimum(1.0, 2.0 * rising))
+
+
 TRACE_COUNT = {"solve": 0}
 """Number of times the solver has been traced (compiled), for tests and benchmarks."""
 
@@ -63,6 +81,9 @@ class SolveStatus(NamedTuple):
             cell Péclet number; its advection is central).
         converged: every step's Newton iteration met its tolerance (False, with NaN values,
             for a point outside the model's range that was traced past the input checks).
+        deposit_jump_limit: the largest ``deposit_jump`` of a resolved solve at this point's
+            feed (:func:`deposit_jump_limit`: 0.1 where the rising species makes up at least
+            half of the feed, less where it is a minority).
     """
 
     fallback_steps: jnp.ndarray
@@ -71,15 +92,16 @@ class SolveStatus(NamedTuple):
     deposit_jump: jnp.ndarray
     cell_peclet: jnp.ndarray
     converged: jnp.ndarray
+    deposit_jump_limit: jnp.ndarray
 
     @property
     def resolved(self):
         """True where the grid resolved the solution: Newton converged, no step fell back
         to backward Euler, the cell Péclet number stayed ≤ 2 (no added diffusion), and the
-        deposit changed by at most ``DEPOSIT_JUMP_LIMIT`` from one deposit point to the next
+        deposit changed by at most ``deposit_jump_limit`` from one deposit point to the next
         (a front on the bed spread over ≳ 10 x stations)."""
         return (self.converged & (self.fallback_steps == 0) & (self.cell_peclet <= 2.0)
-                & (self.deposit_jump <= DEPOSIT_JUMP_LIMIT))
+                & (self.deposit_jump <= self.deposit_jump_limit))
 
 
 class Solution(NamedTuple):
@@ -134,7 +156,8 @@ def _solve_flat(lam, pe, c0, *, grid: Grid, output: str):
     # instead of a plausible number (c0 = 1.5 gave I_d = −1.44; Pe < 0 a value near Pe = ∞).
     valid = jnp.isfinite(lam) & (pe > 0) & jnp.isfinite(pe) & (c0 > 0) & (c0 < 1)
     full_status = SolveStatus(*status[:4], cell_peclet=peclet,
-                              converged=(status.newton_increment <= newton_tol) & valid)
+                              converged=(status.newton_increment <= newton_tol) & valid,
+                              deposit_jump_limit=deposit_jump_limit(physics.lam, physics.c0))
     intensity = jnp.where(valid, intensity_from_moments(first, second, physics.c0), jnp.nan)
     if output == "intensity":
         return intensity, full_status
@@ -281,7 +304,7 @@ def _warn_if_unresolved(lam, pe, c0, species, grid, value, status, tolerance, co
         f"{float(np.max(concrete(status.cell_peclet))):.3g}, up to "
         f"{int(np.max(concrete(status.fallback_steps)))} backward-Euler fallback steps, "
         f"deposit jumps up to {float(np.max(concrete(status.deposit_jump))):.3g} between x "
-        f"stations (limit {DEPOSIT_JUMP_LIMIT:g}), "
+        f"stations (limit {float(np.min(concrete(status.deposit_jump_limit))):.3g}), "
         f"Newton converged everywhere: {bool(np.all(concrete(status.converged) > 0))}; "
         f"estimated I_d error up to {float(estimate.ravel()[worst]):.2e} (3 × the difference "
         f"to the half grid; tolerance {tolerance:g}). {_advice(grid)}",

@@ -394,3 +394,22 @@ def test_refined_derivatives_reach_the_converged_ones_at_stiff_cases():
     r = segjax.refined_intensity([1.0, 0.1], [300.0, 1000.0], derivative_tolerance=0.02)
     assert np.all(r.resolved) and np.all(np.isfinite(r.d_pe_error))
     np.testing.assert_allclose(r.d_pe, [3.58e-5, 1.82e-5], rtol=0.01)
+
+
+def test_a_minority_rising_species_gets_derivative_estimates():
+    """At c0 = 0.9 the default grid resolves (0.0522, 170) yet its ∂I_d/∂Pe was 4.0 % off
+    (status_derivatives.py --c0 0.9): the status no longer stands in for the derivatives'
+    estimates there, while at c0 = 0.5, where it was measured within 1.9 %, it still does."""
+    point = (0.052233450742668434, 170.1254279852589)
+    status = segjax.intensity(*point, c0=0.9, return_status=True, warn=False)[1]
+    assert bool(status.resolved)
+    for c0, mirrored in ((0.9, False), (0.1, True)):  # the same feed, either equation
+        lam = -point[0] if mirrored else point[0]
+        vouched = segjax._refined_derivatives.status_vouches_for_derivatives(
+            np.array([lam]), c0)
+        assert not vouched.any()
+    half = segjax.refined_intensity(*point, c0=0.5, derivative_tolerance=0.02)
+    assert int(half.level) == 0 and np.isnan(half.d_pe_error)
+    minority = segjax.refined_intensity(*point, c0=0.9, derivative_tolerance=0.02,
+                                        ladder=segjax._refine.default_ladder()[:1])
+    assert np.isfinite(minority.d_pe_error) or int(minority.level) > 0

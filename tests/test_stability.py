@@ -143,6 +143,8 @@ def test_front_crossing_too_few_stations_is_flagged():
     np.testing.assert_allclose(np.asarray(solution.status.deposit_jump), jump, rtol=1e-12)
     resolved = np.asarray(solution.status.resolved)
     assert not np.any(resolved & (jump > segjax._solve.DEPOSIT_JUMP_LIMIT))
+    assert np.all(np.asarray(solution.status.deposit_jump_limit)
+                  == segjax._solve.DEPOSIT_JUMP_LIMIT)  # c0 = 1/2: the rising half
     reference = segjax.intensity(lam, pe, c0=C0, grid=Grid.accurate(), richardson=True,
                                  warn=False)
     error = np.abs(np.asarray(solution.intensity) - np.asarray(reference))
@@ -159,3 +161,32 @@ def test_deposit_jump_of_the_fitted_march_counts_stage_points():
                             warn=False)
     jump = np.max(np.abs(np.diff(np.asarray(solution.deposit), axis=-1)), axis=-1)
     np.testing.assert_allclose(np.asarray(solution.status.deposit_jump), jump, rtol=1e-12)
+
+
+# Default-grid points that the status called resolved when the jump limit did not depend on
+# the feed, yet off by 1.4e-3 (c0 = 0.8) and 2.1e-3 (c0 = 0.9) in I_d: where the rising species
+# is a minority its deposit at the end wall is a short stretch (status_derivatives.py --c0).
+MINORITY_RISING = [(0.889, 20.3, 0.8), (0.702, 24.2, 0.9), (0.346, 49.2, 0.9)]
+
+
+def test_a_minority_rising_species_tightens_the_jump_limit():
+    """At these points resolved is now false, or the value within 1e-3 of a Richardson-
+    extrapolated 1024 × 384 solve; the same limit holds for the large-particle equation of
+    the mirrored feed (the species that rises is what counts), and for c0 ≤ 1/2 it is 0.1."""
+    lam, pe, c0 = (np.array(a) for a in zip(*MINORITY_RISING, strict=True))
+    status = segjax.intensity(lam, pe, c0=c0, return_status=True, warn=False)[1]
+    value = segjax.intensity(lam, pe, c0=c0, warn=False)
+    reference = segjax.intensity(lam, pe, c0=c0, grid=Grid.accurate(), richardson=True,
+                                 warn=False)
+    resolved = np.asarray(status.resolved)
+    error = np.abs(np.asarray(value) - np.asarray(reference))
+    assert np.all(error > ACCURACY)  # what the old limit let through
+    assert not resolved.any()
+    limit = np.asarray(status.deposit_jump_limit)
+    np.testing.assert_allclose(limit, 0.1 * np.sqrt(2.0 * (1.0 - c0)), rtol=1e-12)
+    mirrored = segjax.intensity(lam, pe, c0=1.0 - c0, species="large", return_status=True,
+                                warn=False)[1]
+    np.testing.assert_allclose(np.asarray(mirrored.deposit_jump_limit), limit, rtol=1e-12)
+    half = segjax.intensity(lam, pe, c0=np.array([0.5, 0.3, 0.1]), return_status=True,
+                            warn=False)[1]
+    assert np.all(np.asarray(half.deposit_jump_limit) == 0.1)

@@ -13,7 +13,6 @@ from __future__ import annotations
 import json
 
 from .._intensity import MIXED_THRESHOLD
-from .._solve import DEPOSIT_JUMP_LIMIT
 from .._units import number, quantity
 from .common import (
     EXIT_OK,
@@ -167,6 +166,7 @@ def run_solve(args):
         status={"cell_peclet": float(status.cell_peclet),
                 "fallback_steps": int(status.fallback_steps),
                 "deposit_jump": float(status.deposit_jump),
+                "deposit_jump_limit": float(status.deposit_jump_limit),
                 "converged": bool(status.converged)},
     )
     if refined is not None:
@@ -258,10 +258,10 @@ def _why_unresolved(status, grid) -> str:
     if status["fallback_steps"]:
         reasons.append(f"{status['fallback_steps']} backward-Euler fallback steps (num_x too "
                        "small for the front)")
-    if status["deposit_jump"] > DEPOSIT_JUMP_LIMIT:
+    if status["deposit_jump"] > status["deposit_jump_limit"]:
         reasons.append(f"the deposit jumps by {status['deposit_jump']:.3g} > "
-                       f"{DEPOSIT_JUMP_LIMIT:g} between x stations (num_x too small for the "
-                       "front)")
+                       f"{status['deposit_jump_limit']:.3g} between x stations (num_x too small "
+                       "for the front)")
     if not status["converged"]:
         reasons.append("Newton did not converge")
     if grid["grading"] == "front" and grid["z_grading"] == "interface":
