@@ -8,12 +8,12 @@ import numpy as np
 import segjax
 
 
-def deposits(lam, pe, grid, batch=8):
-    """(x rows, deposit rows): each heap's deposit points and c(x, −1) on ``grid``, solved in
-    batches of ``batch`` (a fine grid's batch stays small in memory)."""
+def deposits(lam, pe, grid, batch=8, c0=0.5):
+    """(x rows, deposit rows): each heap's deposit points and c(x, −1) on ``grid`` at feed
+    ``c0``, solved in batches of ``batch`` (a fine grid's batch stays small in memory)."""
     xs, cs = [], []
     for k in range(0, lam.size, batch):
-        s = segjax.solve(lam[k:k + batch], pe[k:k + batch], grid=grid, warn=False)
+        s = segjax.solve(lam[k:k + batch], pe[k:k + batch], c0=c0, grid=grid, warn=False)
         xs += list(np.broadcast_to(np.asarray(s.x), np.shape(s.deposit)))
         cs += list(np.asarray(s.deposit))
     return xs, cs

@@ -28,9 +28,9 @@ on a rung its status stands in for their estimates likewise: at the 674 points o
 (``benchmarks/status_derivatives.py``; the worst of both at (0.215, 143)): 2 % is the
 smallest tolerance that evidence supports. It holds where the rising species makes up at
 least half of the feed (``DERIVATIVE_STATUS_MIN_RISING``; c0 ≤ 1/2 for Λ > 0: checked at
-c0 = 0.1, 0.2, 0.5, worst 1.0 %, 1.0 %, 1.9 %), not where it is a minority: at c0 = 0.8 and 0.9
-resolved points were off by up to 2.8 % and 4.0 % in ∂I_d/∂Pe (low Λ, Pe ≈ 120–170, I_d
-≈ 0.01–0.06). There every point gets an estimate.
+c0 = 0.1, 0.2, 0.5: worst 0.81 %, 0.99 %, 1.9 % in ∂I_d/∂Pe), not where it is a minority:
+at c0 = 0.8, 0.9 and 0.95 resolved points were off by up to 2.8 %, 4.0 % and 4.8 % in
+∂I_d/∂Pe (low Λ, Pe ≈ 120–170, I_d ≈ 0.01–0.06). There every point gets an estimate.
 """
 
 from __future__ import annotations
