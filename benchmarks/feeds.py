@@ -51,7 +51,7 @@ def main():
 
     args, lam, pe = plane_arguments(__doc__, 8, options)
     tolerance = args.tolerance
-    rows = []
+    rows, notes = [], []
     for c0 in args.c0:
         start = time.perf_counter()
         reference = batched(lam, pe, c0, REFERENCE)
@@ -66,6 +66,12 @@ def main():
         refined_seconds = time.perf_counter() - start
         refined_error = np.abs(refined.intensity - reference)
         refined_silent = refined.resolved & (refined_error > tolerance + uncertainty)
+        for name, where, off in (("default grid", silent, error),
+                                 ("refined map", refined_silent, refined_error)):
+            notes += [f"- c0 = {c0:g}, {name}: silent at (Λ, Pe) = ({lam[k]:.4g}, {pe[k]:.4g}),"
+                      f" off by {off[k]:.2e} (reference uncertainty {uncertainty[k]:.1e}; "
+                      f"level {int(refined.level[k])} of the refined map)"
+                      for k in np.flatnonzero(where)]
         big = (refined_error > tolerance) & (refined.level > 0)
         ratio = (f"{np.max(refined_error[big] / refined.error[big]):.2f}" if big.any()
                  else "–")
@@ -88,7 +94,8 @@ def main():
              "| c0 | default: resolved | within tol. | worst | silent | refined: accepted "
              "| within tol. | worst | silent | error / estimate | reference uncertainty "
              "| s, refined | s, reference |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|", *rows]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|", *rows,
+             *([""] + notes if notes else [])]
     emit("\n".join(lines) + "\n", args.out)
 
 

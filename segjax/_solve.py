@@ -33,16 +33,18 @@ from ._validate import (
     point_shape,
 )
 
-DEPOSIT_JUMP_LIMIT = 0.1
+DEPOSIT_JUMP_LIMIT = 0.09
 """The largest change of the deposit between consecutive deposit points of a resolved solve,
 for a feed in which the rising species makes up at least half (c0 ≤ 1/2 for Λ > 0).
 
 Cell Péclet ≤ 2 says that z resolves the layer; this says that x resolves a front on the bed.
 Chosen from measurements (``benchmarks/plane.py``, ``benchmarks/physical_band.py``, default
 grid): without it 10 of 1600 points of the 40 × 40 (Λ, Pe) plane and 4 of 96 random heaps of
-the physical band were resolved yet off by more than 1e-3 (all with jumps 0.10–0.14); with it
-none, while 5 and 2 points within 1e-3 lost the flag. A smaller rising share needs a smaller
-limit: :func:`deposit_jump_limit`."""
+the physical band were resolved yet off by more than 1e-3 (all with jumps 0.10–0.14). A limit
+of 0.1 left (0.518, 51.8) at c0 = 1/2 resolved and off by 1.02e-3 (jump 0.099;
+``benchmarks/feeds.py``) and the worst of the 40 × 40 plane at 9.96e-4: at 0.09 that plane's
+worst resolved point is off by 8.8e-4, and 9 of its 674 resolved points lose the flag. A
+smaller rising share needs a smaller limit: :func:`deposit_jump_limit`."""
 
 
 def deposit_jump_limit(lam, c0):
@@ -53,8 +55,8 @@ def deposit_jump_limit(lam, c0):
     Where the rising species is a minority its deposit, at the end wall, is a short stretch:
     at c0 = 0.8 and 0.9 the plane's default-grid points with jumps 0.073–0.098 (0.059–0.1)
     were resolved yet off by up to 1.4e-3 (2.1e-3) in I_d (22 and 44 of ~630 resolved points;
-    ``benchmarks/status_derivatives.py --c0``); under this limit (0.063, 0.045) none was off by
-    more than 1e-3. For r ≥ 1/2 it is the measured 0.1 unchanged."""
+    ``benchmarks/status_derivatives.py --c0``); under √min(1, 2r) times 0.1 (0.063, 0.045)
+    none was off by more than 1e-3. For r ≥ 1/2 it is ``DEPOSIT_JUMP_LIMIT``."""
     rising = jnp.where(lam >= 0, 1.0 - c0, c0)
     return DEPOSIT_JUMP_LIMIT * jnp.sqrt(jnp.minimum(1.0, 2.0 * rising))
 

@@ -130,7 +130,8 @@ def test_default_grid_accuracy_over_physical_range():
 # Points of the (Λ, Pe) plane where the default grid passed every other criterion of
 # ``resolved`` (cell Péclet 1.6–2.0, no fallback, Newton converged) yet was off by 1.1–1.2e-3:
 # the x stations were too few for the deposit's front (benchmarks/plane.py, 40 × 40).
-X_LIMITED = [(1.13, 28.9), (0.554, 58.8), (0.889, 34.6)]
+X_LIMITED = [(1.13, 28.9), (0.554, 58.8), (0.889, 34.6),
+             (0.517947467923121, 51.7947467923121)]  # jump 0.099, off by 1.02e-3 (feeds.py)
 
 
 def test_front_crossing_too_few_stations_is_flagged():
@@ -172,7 +173,8 @@ MINORITY_RISING = [(0.889, 20.3, 0.8), (0.702, 24.2, 0.9), (0.346, 49.2, 0.9)]
 def test_a_minority_rising_species_tightens_the_jump_limit():
     """At these points resolved is now false, or the value within 1e-3 of a Richardson-
     extrapolated 1024 × 384 solve; the same limit holds for the large-particle equation of
-    the mirrored feed (the species that rises is what counts), and for c0 ≤ 1/2 it is 0.1."""
+    the mirrored feed (the species that rises is what counts), and for c0 ≤ 1/2 it is
+    ``DEPOSIT_JUMP_LIMIT``."""
     lam, pe, c0 = (np.array(a) for a in zip(*MINORITY_RISING, strict=True))
     status = segjax.intensity(lam, pe, c0=c0, return_status=True, warn=False)[1]
     value = segjax.intensity(lam, pe, c0=c0, warn=False)
@@ -183,10 +185,11 @@ def test_a_minority_rising_species_tightens_the_jump_limit():
     assert np.all(error > ACCURACY)  # what the old limit let through
     assert not resolved.any()
     limit = np.asarray(status.deposit_jump_limit)
-    np.testing.assert_allclose(limit, 0.1 * np.sqrt(2.0 * (1.0 - c0)), rtol=1e-12)
+    np.testing.assert_allclose(limit, segjax._solve.DEPOSIT_JUMP_LIMIT * np.sqrt(2.0 * (1.0 - c0)),
+                               rtol=1e-12)
     mirrored = segjax.intensity(lam, pe, c0=1.0 - c0, species="large", return_status=True,
                                 warn=False)[1]
     np.testing.assert_allclose(np.asarray(mirrored.deposit_jump_limit), limit, rtol=1e-12)
     half = segjax.intensity(lam, pe, c0=np.array([0.5, 0.3, 0.1]), return_status=True,
                             warn=False)[1]
-    assert np.all(np.asarray(half.deposit_jump_limit) == 0.1)
+    assert np.all(np.asarray(half.deposit_jump_limit) == segjax._solve.DEPOSIT_JUMP_LIMIT)

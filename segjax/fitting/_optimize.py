@@ -335,7 +335,8 @@ def _fit_on_refined_grid(sets, how):
                       "optimum: their residuals carry a model error", RuntimeWarning,
                       stacklevel=3)
     return dataclasses.replace(result, grid=groups.finest, grid_selection=selection,
-                               condition_grids=tuple(grids[k] for k in levels))
+                               condition_grids=tuple(grids[k] for k in levels),
+                               unresolved_conditions=unaccepted)
 
 
 def _fit_on_grid(sets, grid, *, initial, spec, start, free, optimizer, learning_rate,

@@ -40,10 +40,12 @@ class FitResult:
         observation_names: the sets, in the order of the residual vector.
         unresolved_conditions, solved_conditions: of the conditions solved by the march, how
             many the grid did not resolve at the optimum (``SolveStatus.resolved``: cell
-            Péclet > 2, a backward-Euler fallback, a deposit jump > 0.1 between x stations, or
-            Newton not converged) — a finer grid
-            should then be checked. On the grids of ``grid="refined"`` the status is
-            conservative where Λ·Pe ≳ 100: the refinement's estimate is what vouches there.
+            Péclet > 2, a backward-Euler fallback, a deposit jump above its limit between x
+            stations, or Newton not converged) — a finer grid should then be checked. With
+            ``grid="refined"``: how many did not reach the refinement's tolerances (estimated
+            I_d error 1e-3, deposit 2e-3 in L1) at the optimum even on the ladder's top grid
+            — the status of those grids is conservative where Λ·Pe ≳ 100, and the
+            refinement's estimate is what vouches there.
         grid_selection: with ``grid="refined"``, how the grids were chosen (None where the
             grid was given).
         condition_grids: with ``grid="refined"``, the grid of each solved condition (deposit
