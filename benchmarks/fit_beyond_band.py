@@ -92,8 +92,9 @@ def main():
         f"({made:.0f} s); 12 I_d points, 18 kinematic "
         "points. Wall times on this machine, first call (compilation included). Each "
         "constant: relative error against the truth (error / the fit's standard error). "
-        "'unresolved': solved conditions whose status is not resolved at the optimum "
-        "(conservative on front-station, moving-node grids).\n\n"
+        "'unresolved': solved conditions whose status is not resolved at the optimum; for "
+        "grid=\"refined\", those that the refinement did not bring within its tolerances "
+        "(the status is conservative on front-station, moving-node grids).\n\n"
         "| fit | grid | s | steps | χ²/dof | unresolved | "
         + " | ".join(segjax.CONSTANT_NAMES) + " |\n|" + "---|" * (6 + 5))
     emit(header + "\n" + "\n".join(rows) + "\n", args.out)

@@ -155,7 +155,7 @@ def refined_intensity(lam, pe, *, c0=0.5, species="small", tolerance=1e-3,
             1e-4 in p ∂I_d/∂p; ``segjax._refined_derivatives``); ``resolved`` then requires
             this too. At a tolerance ≥ 2 % a grid's resolved status stands in for the
             estimates where the rising species is at least half of the feed (c0 ≤ 1/2 for
-            Λ > 0; measured: within 1.9 %), not otherwise (up to 4 % off at c0 = 0.9).
+            Λ > 0; measured: within 1.5 %), not otherwise (up to 4.8 % off at c0 = 0.95).
             Implies ``derivatives=True``.
 
     Returns:

@@ -24,8 +24,9 @@ triangles are integrated separately).
 
 As for I_d, a point whose status on its grid says ``resolved`` needs no estimate (at
 tolerances ≥ the validated 1e-3 and 2e-3 only; below them every point climbs): measured on
-the 40 × 40 (Λ, Pe) plane against 4096 × 512 (``benchmarks/status_deposit.py``), the 674
-deposits the default grid calls resolved are within 1.2e-3 in L1 (99 % within 8.6e-4).
+the 40 × 40 (Λ, Pe) plane against 4096 × 512 (``benchmarks/status_deposit.py``), the 665
+deposits the default grid calls resolved are within 1.1e-3 in L1 (99 % within 7.7e-4) at
+c0 = 1/2, the 526 at c0 = 0.9 within 7.3e-5.
 """
 
 from __future__ import annotations

@@ -22,15 +22,16 @@ accepted where
 no meaning and an error of 1e−4 in ∂I_d/∂ln p moves I_d by 1e−6 per per cent of p. The
 value, its derivatives and their estimates all come from the rung that accepted them. Where
 the first grid's status says ``resolved`` (at r ≥ 2 %) the derivatives need no estimate, and
-on a rung its status stands in for their estimates likewise: at the 674 points of the 40 × 40
-(Λ, Pe) plane that the default grid resolves, its derivatives were within 0.7 % (Λ) and 1.9 %
-(Pe) of ``Grid.accurate()`` extrapolated against its half grid
-(``benchmarks/status_derivatives.py``; the worst of both at (0.215, 143)): 2 % is the
-smallest tolerance that evidence supports. It holds where the rising species makes up at
-least half of the feed (``DERIVATIVE_STATUS_MIN_RISING``; c0 ≤ 1/2 for Λ > 0: checked at
-c0 = 0.1, 0.2, 0.5: worst 0.81 %, 0.99 %, 1.9 % in ∂I_d/∂Pe), not where it is a minority:
-at c0 = 0.8, 0.9 and 0.95 resolved points were off by up to 2.8 %, 4.0 % and 4.8 % in
-∂I_d/∂Pe (low Λ, Pe ≈ 120–170, I_d ≈ 0.01–0.06). There every point gets an estimate.
+on a rung its status stands in for their estimates likewise: at the 665 points of the 40 × 40
+(Λ, Pe) plane that the default grid resolves (c0 = 1/2), its derivatives were within 0.63 % (Λ)
+and 1.5 % (Pe) of ``Grid.accurate()`` extrapolated against its half grid
+(``benchmarks/status_derivatives.py``; the worst of both at (0.17, 170); before the deposit
+jump limit went from 0.1 to 0.09, 674 points and 1.9 % at (0.215, 143)): 2 % is the smallest
+tolerance that evidence supports. It holds where the rising species makes up at least half of
+the feed (``DERIVATIVE_STATUS_MIN_RISING``; c0 ≤ 1/2 for Λ > 0: at c0 = 0.2 within 0.99 % in
+∂I_d/∂Pe, at c0 = 0.1 within 0.81 % under the limit 0.1), not where it is a minority: at
+c0 = 0.8, 0.9 and 0.95 resolved points were off by up to 2.8 %, 4.0 % and 4.8 % in ∂I_d/∂Pe
+(low Λ, Pe ≈ 120–170, I_d ≈ 0.01–0.06). There every point gets an estimate.
 """
 
 from __future__ import annotations
