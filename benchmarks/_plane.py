@@ -21,6 +21,12 @@ def plane(size):
     return lam.ravel(), pe.ravel()
 
 
+def feed_option(parser):
+    """``--c0``: the feed concentration of the small particles (0.5 unless given)."""
+    parser.add_argument("--c0", type=float, default=0.5,
+                        help="feed concentration of the small particles (0.5)")
+
+
 def plane_arguments(doc: str, default_size: int, configure=None):
     """The command line of a plane benchmark: ``--size`` (points per axis), ``--out FILE
     [--overwrite]`` (refused before any work where FILE exists) and what ``configure(parser)``

@@ -21,7 +21,7 @@ import numpy as np
 from _deposits import deposits
 from _fingerprint import solver_fingerprint
 from _output import emit
-from _plane import plane_arguments
+from _plane import feed_option, plane_arguments
 
 import segjax
 from segjax._refine import default_ladder
@@ -31,11 +31,7 @@ jax.config.update("jax_enable_x64", True)
 
 
 def main():
-    def feed(parser):
-        parser.add_argument("--c0", type=float, default=0.5,
-                            help="feed concentration of the small particles (0.5)")
-
-    args, lam, pe = plane_arguments(__doc__, 40, feed)
+    args, lam, pe = plane_arguments(__doc__, 40, feed_option)
     c0 = args.c0
     start = time.perf_counter()
     solved = segjax.solve(lam, pe, c0=c0, warn=False)

@@ -28,7 +28,7 @@ import jax
 import numpy as np
 from _fingerprint import solver_fingerprint
 from _output import emit
-from _plane import plane_arguments
+from _plane import feed_option, plane_arguments
 
 from segjax import Grid
 from segjax._refine import STATUS_TOLERANCE
@@ -43,11 +43,7 @@ jax.config.update("jax_enable_x64", True)
 
 
 def main():
-    def feed(parser):
-        parser.add_argument("--c0", type=float, default=0.5,
-                            help="feed concentration of the small particles (0.5)")
-
-    args, lam, pe = plane_arguments(__doc__, 40, feed)
+    args, lam, pe = plane_arguments(__doc__, 40, feed_option)
     c0 = args.c0
     start = time.perf_counter()
     _, status, _, _ = derivatives_on(Grid(), lam, pe, c0)
