@@ -45,7 +45,7 @@ import numpy as np
 from ._climb import climb
 from ._grid import Grid
 from ._refine import accepted, error_estimate, padded_calls
-from ._solve import SolveStatus
+from ._solve import SolveStatus, rising_share
 from ._solve import intensity as solve_intensity
 
 DERIVATIVE_STATUS_TOLERANCE = 0.02
@@ -60,8 +60,7 @@ the status stands in for derivative estimates (module docstring)."""
 def status_vouches_for_derivatives(lam, c0) -> np.ndarray:
     """Where ``SolveStatus.resolved`` may stand in for derivative estimates (at tolerances
     ≥ ``DERIVATIVE_STATUS_TOLERANCE``): the rising species is at least half of the feed."""
-    rising = np.where(np.asarray(lam) >= 0, 1.0 - c0, c0)
-    return rising >= DERIVATIVE_STATUS_MIN_RISING
+    return np.asarray(rising_share(np.asarray(lam, float), c0)) >= DERIVATIVE_STATUS_MIN_RISING
 
 
 LOG_DERIVATIVE_FLOOR = 1e-4

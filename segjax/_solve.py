@@ -47,18 +47,23 @@ worst resolved point is off by 8.8e-4, and 9 of its 674 resolved points lose the
 smaller rising share needs a smaller limit: :func:`deposit_jump_limit`."""
 
 
+def rising_share(lam, c0):
+    """r, the feed fraction of the species that rises: 1 − c0 for Λ ≥ 0 (c0 is the small,
+    sinking species' feed), c0 for the large-particle equation (Λ < 0)."""
+    return jnp.where(lam >= 0, 1.0 - c0, c0)
+
+
 def deposit_jump_limit(lam, c0):
     """The deposit jump that a resolved solve may show, per point:
     ``DEPOSIT_JUMP_LIMIT`` · √min(1, 2 r), r the feed fraction of the rising species
-    (1 − c0 for Λ ≥ 0, c0 for the large-particle equation, Λ < 0).
+    (:func:`rising_share`).
 
     Where the rising species is a minority its deposit, at the end wall, is a short stretch:
     at c0 = 0.8 and 0.9 the plane's default-grid points with jumps 0.073–0.098 (0.059–0.1)
     were resolved yet off by up to 1.4e-3 (2.1e-3) in I_d (22 and 44 of ~630 resolved points;
     ``benchmarks/status_derivatives.py --c0``); under √min(1, 2r) times 0.1 (0.063, 0.045)
     none was off by more than 1e-3. For r ≥ 1/2 it is ``DEPOSIT_JUMP_LIMIT``."""
-    rising = jnp.where(lam >= 0, 1.0 - c0, c0)
-    return DEPOSIT_JUMP_LIMIT * jnp.sqrt(jnp.minimum(1.0, 2.0 * rising))
+    return DEPOSIT_JUMP_LIMIT * jnp.sqrt(jnp.minimum(1.0, 2.0 * rising_share(lam, c0)))
 
 
 TRACE_COUNT = {"solve": 0}
@@ -84,8 +89,8 @@ class SolveStatus(NamedTuple):
         converged: every step's Newton iteration met its tolerance (False, with NaN values,
             for a point outside the model's range that was traced past the input checks).
         deposit_jump_limit: the largest ``deposit_jump`` of a resolved solve at this point's
-            feed (:func:`deposit_jump_limit`: 0.1 where the rising species makes up at least
-            half of the feed, less where it is a minority).
+            feed (:func:`deposit_jump_limit`: ``DEPOSIT_JUMP_LIMIT`` where the rising species
+            makes up at least half of the feed, less where it is a minority).
     """
 
     fallback_steps: jnp.ndarray
@@ -267,6 +272,12 @@ def _advice(grid):
             "segjax.Grid.for_tolerance(...).")
 
 
+def _limits(limit) -> str:
+    """'limit 0.09', or 'limits 0.0402–0.09' where a batch's feeds give several."""
+    low, high = float(np.min(limit)), float(np.max(limit))
+    return f"limit {low:.3g}" if low == high else f"limits {low:.3g}–{high:.3g}"
+
+
 def _warn_if_unresolved(lam, pe, c0, species, grid, value, status, tolerance, coarse=None):
     """Warn, with a Richardson estimate, where an unresolved solve may miss ``tolerance``.
 
@@ -306,7 +317,7 @@ def _warn_if_unresolved(lam, pe, c0, species, grid, value, status, tolerance, co
         f"{float(np.max(concrete(status.cell_peclet))):.3g}, up to "
         f"{int(np.max(concrete(status.fallback_steps)))} backward-Euler fallback steps, "
         f"deposit jumps up to {float(np.max(concrete(status.deposit_jump))):.3g} between x "
-        f"stations (limit {float(np.min(concrete(status.deposit_jump_limit))):.3g}), "
+        f"stations ({_limits(concrete(status.deposit_jump_limit))}), "
         f"Newton converged everywhere: {bool(np.all(concrete(status.converged) > 0))}; "
         f"estimated I_d error up to {float(estimate.ravel()[worst]):.2e} (3 × the difference "
         f"to the half grid; tolerance {tolerance:g}). {_advice(grid)}",
