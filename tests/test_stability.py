@@ -193,3 +193,38 @@ def test_a_minority_rising_species_tightens_the_jump_limit():
     half = segjax.intensity(lam, pe, c0=np.array([0.5, 0.3, 0.1]), return_status=True,
                             warn=False)[1]
     assert np.all(np.asarray(half.deposit_jump_limit) == segjax._solve.DEPOSIT_JUMP_LIMIT)
+
+
+FINE_Z_CELLS = [(30.0, 100.0), (79.0, 100.0)]
+
+
+@pytest.mark.parametrize("grid", [Grid(num_z=384),
+                                  Grid(num_z=384, flux="fitted", scheme="tr_bdf2")],
+                         ids=["capped-cn", "fitted-tr_bdf2"])
+def test_strong_segregation_on_fine_z_cells_stays_bounded(grid):
+    """96 × 384 at Λ = 30 and 79, Pe = 100: Λ h Δx / Δz ≫ 1, where Newton from the previous
+    column cycles or diverges, the backward-Euler retry's too (before the continuation in
+    the step length: I_d = 1.13 and 1.74, fields outside [0, 1] by 20 and 88, returned with
+    a warning). Now every step converges, the field stays a concentration, the deposit keeps
+    its mass, and I_d lies between the default grid's value and 1 (it rises with num_z
+    towards the converged ≈ 0.999)."""
+    lam, pe = (np.array(a) for a in zip(*FINE_Z_CELLS, strict=True))
+    solution = segjax.solve(lam, pe, c0=C0, grid=grid, warn=False)
+    status = solution.status
+    assert np.all(np.asarray(status.converged))
+    assert np.all(np.asarray(status.bound_violation) <= BOUND_TOL)
+    deposited = np.sum(np.asarray(solution.weights) * np.asarray(solution.deposit), axis=-1)
+    np.testing.assert_allclose(deposited, C0, rtol=0, atol=MASS_TOL)
+    value = np.asarray(segjax.intensity(lam, pe, c0=C0, grid=grid, warn=False))
+    default = np.asarray(segjax.intensity(lam, pe, c0=C0, warn=False))
+    assert np.all((default < value) & (value <= 1.0)), (default, value)
+
+
+def test_start_up_steps_are_checked():
+    """The two backward-Euler start-up steps of Crank–Nicolson were never checked: at
+    (Λ, Pe) = (79, 100) on the default grid the first step's Newton iteration stopped at an
+    increment of 6e-5 (tolerance 1e-6), at 15 % of the 40 × 40 (Λ, Pe) plane somewhere.
+    Now it is redone like any rejected step."""
+    status = segjax.intensity(79.0, 100.0, c0=C0, return_status=True, warn=False)[1]
+    assert bool(status.converged)
+    assert float(status.newton_increment) <= Grid().tolerances()[1]

@@ -37,7 +37,9 @@ gathered in chunks of ⌈B / ``Grid.retry_chunks``⌉, as in ``march``). If it i
 whole step is redone by backward Euler with the fitted flux (first order in x, but 1/Pe kept,
 so the derivative in Pe stays physical), and where that too is rejected by backward Euler
 with the capped flux (``flux``), which is bounded (its face fluxes restart from the capped
-flux of the new column). Both backward-Euler redos count in ``fallback_steps``.
+flux of the new column; where its Newton iteration fails too, it is solved by continuation
+in the step length, ``march.continued_backward_euler``). Both backward-Euler redos count in
+``fallback_steps``.
 
 Derivatives (``Grid.adjoint="implicit"``, the default). The step is evaluated, never
 differentiated through its iterations: each stage's root u = (v, F) of
@@ -67,7 +69,13 @@ from .batching import fold_vmap
 from .column import Column, Physics
 from .fitted_flux import face_relation, feed_flux, net_flux
 from .flux import face_flux
-from .march import MarchStatus, bound_violation, column_step, redo_rejected
+from .march import (
+    MarchStatus,
+    bound_violation,
+    column_step,
+    continued_backward_euler,
+    redo_rejected,
+)
 from .step import StepInputs, theta_residual
 from .tridiagonal import solve_direct, solve_tridiagonal
 
@@ -212,7 +220,9 @@ def _advance(guess, inputs: _StepInputs, grid: Grid):
 
     def fallback(v, physics):
         step_inputs = StepInputs(v, physics, phi_now, phi_next, step_dx, one)
-        v_next, increment = column_step(step_inputs, v, column, grid, retry_iterations)
+        v_next, increment = continued_backward_euler(
+            step_inputs, column_step(step_inputs, v, column, grid, retry_iterations), column,
+            grid, retry_iterations)
         flux_next = face_flux(v_next[:-1], v_next[1:], phi_next, physics, column)[0]
         return v_next, flux_next, increment
 

@@ -46,6 +46,14 @@ from .moving_nodes import need, place_nodes, step_columns, uniform_nodes
 from .newton import newton
 from .step import StepInputs, theta_residual
 
+CONTINUATION_STAGES = 16
+"""A backward-Euler retry whose Newton iteration fails is solved again by continuation in the
+step length, through this many backward-Euler steps from the same column (lengths Δx/16,
+2Δx/16, …, Δx), each started from the last one's solution (:func:`continued_backward_euler`).
+At (Λ, Pe) = (79, 100) on 96 × 768 nodes 8 stages left the Newton iteration of one step
+unconverged (increment 7e-2), 16 converged it; at (1e3, 1e3) on 96 × 1536 16 still fail at
+three steps (flagged: ``status.converged`` false)."""
+
 STAY_ITERATIONS = 3
 """On moving nodes, a step redone on the nodes at rest gets this many times the retry's Newton
 iterations (the last resort, for the columns whose retry failed: at (Λ, Pe) = (100, 1e4),
@@ -96,6 +104,54 @@ def column_step(inputs: StepInputs, guess, column: Column, grid: Grid, iteration
                   rolled=grid.adjoint == "implicit")
 
 
+def step_failed(v, increment, c0, grid: Grid):
+    """Per column of a (N_z + 1, B) batch: whether a step's result is rejected (it leaves
+    [0, 1] by more than the bound tolerance, its last Newton increment is above the Newton
+    tolerance, or it is not finite)."""
+    bound_tol, newton_tol = grid.tolerances()
+    return ((bound_violation(v, c0) > bound_tol) | (increment > newton_tol)
+            | ~jnp.all(jnp.isfinite(v), axis=0))
+
+
+def continued_backward_euler(inputs: StepInputs, attempt, column: Column, grid: Grid,
+                             iterations):
+    """Backward Euler for the columns whose backward-Euler ``attempt`` = (v', increment)
+    failed (:func:`step_failed`), solved again by continuation in the step length.
+
+    The step from x to x' = x + Δx solves R(v'; Δx) = M(x') v' − M(x) v + Δx G(x', v') = 0.
+    Where Λ h Δx / Δz ≫ 1 (strong segregation on fine z cells) Newton from the previous
+    column can cycle between projected iterates or diverge (at (Λ, Pe) = (79, 100) on
+    96 × 384 the march returned I_d = 1.74 from a field 88 outside [0, 1]). The same
+    equation for a shorter step, R(·; sΔx) with x' = x + sΔx, is a backward-Euler step of
+    length sΔx from the same column: bounded (the capped flux is monotone) and closer to v.
+    So for s = 1/16, 2/16, …, 1 (``CONTINUATION_STAGES``) Newton solves R(·; sΔx) = 0 from
+    the solution at the previous s (halving s instead, from s = 1/128, failed more often).
+    The last stage is the step's own residual, so the accepted column is the backward-Euler
+    root that the implicit derivative differentiates; only the path to it changes. Costs
+    nothing unless some column of the batch failed (a ``lax.cond``)."""
+    v_attempt, increment = attempt
+    c0 = inputs.physics.c0
+    failed = step_failed(v_attempt, increment, c0, grid)
+    one = jnp.ones((), v_attempt.dtype)
+
+    def continued(attempt):
+        def stage(guess, fraction):
+            shorter = inputs._replace(phi_next=inputs.phi_now - fraction * inputs.dx,
+                                      dx=fraction * inputs.dx, theta=one)
+            v_stage, _ = column_step(shorter, guess, column, grid, iterations)
+            return jnp.clip(v_stage, -c0, 1.0 - c0), None
+
+        fractions = (jnp.arange(1, CONTINUATION_STAGES, dtype=v_attempt.dtype)
+                     / CONTINUATION_STAGES)
+        guess, _ = jax.lax.scan(stage, inputs.v, fractions)
+        v_new, inc_new = column_step(inputs._replace(theta=one), guess, column, grid,
+                                     iterations)
+        return (jnp.where(failed[None, :], v_new, attempt[0]),
+                jnp.where(failed, inc_new, attempt[1]))
+
+    return jax.lax.cond(jnp.any(failed), continued, lambda attempt: attempt, attempt)
+
+
 def advance(guess, step_inputs, grid: Grid):
     """One x step of a (N_z + 1, B) batch: θ-step Newton from ``guess``, then the safeguard.
 
@@ -128,16 +184,15 @@ def advance(guess, step_inputs, grid: Grid):
     kept = (rejected,) if moving else ()
     if not grid.safeguard:
         return v_next, (increment, theta, rejected, *kept)
-    bound_tol, newton_tol = grid.tolerances()
-    # Crank–Nicolson steps are checked after the start-up, backward-Euler steps always
-    # (a stiff step can need more Newton iterations than the fixed count).
-    # On moving nodes every step is checked: a start-up step can move them far.
-    checked = ~startup if grid.scheme == "crank_nicolson" and not moving else True
-    rejected = checked & (
-        (bound_violation(v_next, physics.c0) > bound_tol)
-        | (increment > newton_tol)
-        | ~jnp.all(jnp.isfinite(v_next), axis=0)
-    )
+    # Every step is checked, the start-up steps too (from the uniform feed column a stiff
+    # step can need more Newton iterations than the fixed count: at (Λ, Pe) = (79, 100) on
+    # 96 × 192 the first step's iteration stalled, unseen, at an increment of 1e-2). Steps
+    # that are backward Euler by design (the start-up of Crank–Nicolson) and only needed
+    # the retry's iterations are not counted as fallback steps: the scheme did not change
+    # (on moving nodes, where a start-up step can move the nodes far, they are).
+    rejected = step_failed(v_next, increment, physics.c0, grid)
+    by_design = grid.scheme == "crank_nicolson" and not moving  # start-up steps: BE anyway
+    scheme_changed = rejected & ~startup if by_design else rejected
     retry_iterations = grid.retry_newton_iterations()
 
     stations = (inputs.phi_now, inputs.phi_next, inputs.dx) if per_column else ()
@@ -152,6 +207,9 @@ def advance(guess, step_inputs, grid: Grid):
         # From the previous column; on moving nodes from its values at the new nodes.
         v_be, inc_be = column_step(sub_inputs, guess_sub if moving else v_sub,
                                    grid_sub if moving else column, grid, iterations)
+        if not moving:
+            v_be, inc_be = continued_backward_euler(sub_inputs, (v_be, inc_be), column, grid,
+                                                    iterations)
         return v_be, inc_be, jnp.ones_like(state[2])
 
     def retry(new):
@@ -162,11 +220,10 @@ def advance(guess, step_inputs, grid: Grid):
     v_next, increment, theta = jax.lax.cond(jnp.any(rejected), retry, lambda new: new,
                                             (v_next, increment, theta))
     if not moving:
-        return v_next, (increment, theta, rejected)
+        return v_next, (increment, theta, scheme_changed)
     # On moving nodes a redone step can still fail (Newton, at Λ ≳ 30 with fine cells): then
     # its nodes stay where they are, and it is redone once more on them by backward Euler.
-    kept = rejected & ((bound_violation(v_next, physics.c0) > bound_tol)
-                       | (increment > newton_tol) | ~jnp.all(jnp.isfinite(v_next), axis=0))
+    kept = rejected & step_failed(v_next, increment, physics.c0, grid)
 
     def stay(new):
         return redo_rejected(functools.partial(redo, iterations=STAY_ITERATIONS * retry_iterations),
@@ -175,7 +232,7 @@ def advance(guess, step_inputs, grid: Grid):
 
     v_next, increment, theta = jax.lax.cond(jnp.any(kept), stay, lambda new: new,
                                             (v_next, increment, theta))
-    return v_next, (increment, theta, rejected, kept)
+    return v_next, (increment, theta, scheme_changed, kept)
 
 
 def redo_rejected(redo, rejected, columns, state, *, chunks):
