@@ -1,0 +1,85 @@
+"""Do grids other than the default stay bounded and converged at the stiff and extreme points?
+
+The stability atlas (``stability_atlas.py``) checks the default grid and one fine grid. A user
+who refines z alone (``Grid(num_z=384)``), coarsens x (``Grid(num_x=24, …)``) or sizes a grid
+with ``Grid.for_tolerance`` gets other ratios Λ h Δx / Δz, and the implicit step's Newton
+iteration is hardest where that ratio is large. This solves the atlas's log-spaced
+(Λ, Pe) ∈ [1e-4, 1e3] × [1e-2, 1e5] points (``--size`` per axis, c0 = 1/2) on each grid of
+``GRIDS`` and counts, per grid: points whose Newton iteration did not converge
+(``status.converged`` false), points whose field leaves [0, 1] by more than 1e-9
+(``status.bound_violation``), points with I_d outside [0, 1], and the largest bound violation.
+Every such point is also ``resolved = False`` (and warned about for concrete inputs); the
+question here is whether the number returned is still a concentration's.
+
+    python benchmarks/grid_robustness.py --size 12 --out benchmarks/results/grid_robustness_12.md
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from _fingerprint import solver_fingerprint
+from _output import add_out_options, emit, refuse_existing_out
+
+import segjax
+from segjax import Grid
+
+jax.config.update("jax_enable_x64", True)
+
+GRIDS = {
+    "Grid()": Grid(),
+    "Grid(num_x=48, num_z=24)": Grid(num_x=48, num_z=24),
+    "Grid(num_z=192)": Grid(num_z=192),
+    "Grid(num_z=384)": Grid(num_z=384),
+    "Grid(num_z=768)": Grid(num_z=768),
+    "Grid(num_x=48, num_z=384)": Grid(num_x=48, num_z=384),
+    "Grid(num_x=24, num_z=384)": Grid(num_x=24, num_z=384),
+    "Grid(num_z=384, flux='fitted', scheme='tr_bdf2')": Grid(num_z=384, flux="fitted",
+                                                             scheme="tr_bdf2"),
+    "Grid.for_tolerance(1e-4)": Grid.for_tolerance(1e-4),
+}
+BOUND = 1e-9
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--size", type=int, default=12, help="points per axis (default 12)")
+    add_out_options(parser)
+    args = parser.parse_args()
+    refuse_existing_out(parser, args)
+    lam, pe = np.meshgrid(np.logspace(-4, 3, args.size), np.logspace(-2, 5, args.size),
+                          indexing="ij")
+    lam, pe = jnp.asarray(lam.ravel()), jnp.asarray(pe.ravel())
+    rows = []
+    start = time.perf_counter()
+    for name, grid in GRIDS.items():
+        t = time.perf_counter()
+        value, status = segjax.intensity(lam, pe, c0=0.5, grid=grid, warn=False,
+                                         return_status=True)
+        value = np.asarray(value)
+        violation = np.asarray(status.bound_violation)
+        unconverged = ~np.asarray(status.converged)
+        worst = (f"({float(lam[np.argmax(violation)]):.3g}, {float(pe[np.argmax(violation)]):.3g})"
+                 if violation.max() > BOUND else "")
+        rows.append(f"| {name} ({grid.num_x} × {grid.num_z}) | {int(unconverged.sum())} | "
+                    f"{int(np.sum(violation > BOUND))} | {int(np.sum((value < 0) | (value > 1)))} | "
+                    f"{violation.max():.1e} {worst} | {int(np.sum(np.asarray(status.resolved)))} | "
+                    f"{time.perf_counter() - t:.1f} |")
+        print(rows[-1], flush=True)
+    lines = [f"# Grids at the stability atlas's points ({args.size} × {args.size})", "",
+             f"`python benchmarks/grid_robustness.py --size {args.size}`. Solver fingerprint "
+             f"{solver_fingerprint()}; {time.perf_counter() - start:.0f} s on the 2-core CPU "
+             "(compilation included). (Λ, Pe) ∈ [1e-4, 1e3] × [1e-2, 1e5], log-spaced, "
+             f"c0 = 0.5; {lam.size} points per grid.", "",
+             "| grid | Newton not converged | field outside [0, 1] by > 1e-9 | I_d outside [0, 1] "
+             "| largest bound violation (at (Λ, Pe)) | resolved | s |",
+             "|---|---|---|---|---|---|---|", *rows]
+    emit("\n".join(lines), args.out)
+
+
+if __name__ == "__main__":
+    main()
