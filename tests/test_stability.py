@@ -228,3 +228,20 @@ def test_start_up_steps_are_checked():
     status = segjax.intensity(79.0, 100.0, c0=C0, return_status=True, warn=False)[1]
     assert bool(status.converged)
     assert float(status.newton_increment) <= Grid().tolerances()[1]
+
+
+def test_steps_solved_by_continuation_keep_their_derivative():
+    """At (Λ, Pe) = (30, 100) on 96 × 384 steps are solved by continuation in the step
+    length; the column it returns is the backward-Euler root, so ``jax.grad`` (the implicit
+    derivative of that root) agrees with central differences of the same grid."""
+    grid = Grid(num_z=384)
+
+    def value(lam, pe):
+        return segjax.intensity(lam, pe, c0=C0, grid=grid, warn=False)
+
+    d_lam, d_pe = jax.grad(value, argnums=(0, 1))(30.0, 100.0)
+    step = 1e-4
+    fd_lam = (value(30.0 * (1 + step), 100.0) - value(30.0 * (1 - step), 100.0)) / (60.0 * step)
+    fd_pe = (value(30.0, 100.0 * (1 + step)) - value(30.0, 100.0 * (1 - step))) / (200.0 * step)
+    np.testing.assert_allclose(float(d_lam), float(fd_lam), rtol=1e-6)
+    np.testing.assert_allclose(float(d_pe), float(fd_pe), rtol=1e-6)
