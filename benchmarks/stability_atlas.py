@@ -1,9 +1,9 @@
 """Stability atlas of the steady heap solver over (Λ, Pe) ∈ [1e-4, 1e3] × [1e-2, 1e5].
 
 The problem (docs/model.md): ∂x(u c) + ∂z [w c − Λ h c (1 − c) − (1/Pe) ∂z c] = 0 on the flowing
-layer x ∈ [0, 1], z ∈ [−1, 0], c(0, z) = c0 = 0.5; the deposit c(x, −1) and Danckwerts'
-I_d = ∫ (c(x, −1) − c̄)² dx / (c̄ (1 − c̄)), all dimensionless. Λ = |S| L / δ² is the
-segregation number and Pe = 2 q δ / (D L) the Péclet number.
+layer x ∈ [0, 1], z ∈ [−1, 0], c(0, z) = c0 (``--c0``, 0.5 unless given); the deposit
+c(x, −1) and Danckwerts' I_d = ∫ (c(x, −1) − c̄)² dx / (c̄ (1 − c̄)), all dimensionless.
+Λ = |S| L / δ² is the segregation number and Pe = 2 q δ / (D L) the Péclet number.
 
 Every point of a log-spaced (Λ, Pe) grid is solved on the default grid ``segjax.Grid()`` and on
 a fine grid (each size times ``--fine-factor``), and the script records:
@@ -27,6 +27,7 @@ unless ``--overwrite``.
 
     python benchmarks/stability_atlas.py --quick       # 12 × 12, ~1 min on 2 cores
     python benchmarks/stability_atlas.py               # 40 × 40, ≲ 10 min on 2 cores
+    python benchmarks/stability_atlas.py --c0 0.9      # the same at a feed of 90 % small
 """
 
 from __future__ import annotations
@@ -76,7 +77,7 @@ def chunks(order: np.ndarray, size: int):
         yield part, np.concatenate([part, np.repeat(part[-1:], size - part.size)])
 
 
-def solve_points(grid: Grid, lam, pe, order, chunk: int, desc: str):
+def solve_points(grid: Grid, lam, pe, order, chunk: int, desc: str, c0: float):
     """Solve every point on ``grid`` with the field; per-point diagnostics as NumPy arrays."""
     n = lam.size
     out = {k: np.full(n, np.nan) for k in (
@@ -86,7 +87,7 @@ def solve_points(grid: Grid, lam, pe, order, chunk: int, desc: str):
     out["resolved"] = np.zeros(n, bool)
     out["converged"] = np.ones(n, bool)
     for part, padded in tqdm(list(chunks(order, chunk)), desc=desc, leave=False):
-        s = segjax.solve(lam[padded], pe[padded], c0=C0, grid=grid, return_field=True,
+        s = segjax.solve(lam[padded], pe[padded], c0=c0, grid=grid, return_field=True,
                          warn=False)
         k = part.size
         field = np.asarray(s.field, float)[:k]
@@ -99,7 +100,7 @@ def solve_points(grid: Grid, lam, pe, order, chunk: int, desc: str):
         out["finite"][part] = finite
         out["field_min"][part] = np.nanmin(field, axis=(1, 2))
         out["field_max"][part] = np.nanmax(field, axis=(1, 2))
-        out["mass_error"][part] = np.abs(np.sum(weights * deposit, axis=1) - C0)
+        out["mass_error"][part] = np.abs(np.sum(weights * deposit, axis=1) - c0)
         status = s.status
         out["fallback"][part] = np.asarray(status.fallback_steps)[:k]
         out["cell_peclet"][part] = np.asarray(status.cell_peclet)[:k]
@@ -113,19 +114,19 @@ def solve_points(grid: Grid, lam, pe, order, chunk: int, desc: str):
     return out
 
 
-def intensities(grid: Grid, lam, pe, order, chunk: int, desc: str):
+def intensities(grid: Grid, lam, pe, order, chunk: int, desc: str, c0: float):
     """I_d alone (lean path) at every point."""
     values = np.full(lam.size, np.nan)
     for part, padded in tqdm(list(chunks(order, chunk)), desc=desc, leave=False):
-        values[part] = np.asarray(segjax.intensity(lam[padded], pe[padded], c0=C0, grid=grid,
+        values[part] = np.asarray(segjax.intensity(lam[padded], pe[padded], c0=c0, grid=grid,
                                                    warn=False), float)[:part.size]
     return values
 
 
-def gradients(grid: Grid, lam, pe, order, chunk: int):
+def gradients(grid: Grid, lam, pe, order, chunk: int, c0: float):
     """∂I_d/∂Λ and ∂I_d/∂Pe by reverse mode, vmapped over the points."""
     def single(lam_, pe_):
-        return segjax.intensity(lam_, pe_, c0=C0, grid=grid, warn=False)
+        return segjax.intensity(lam_, pe_, c0=c0, grid=grid, warn=False)
 
     grad = jax.jit(jax.vmap(jax.grad(single, argnums=(0, 1))))
     d_lam, d_pe = np.full(lam.size, np.nan), np.full(lam.size, np.nan)
@@ -136,14 +137,14 @@ def gradients(grid: Grid, lam, pe, order, chunk: int):
     return d_lam, d_pe
 
 
-def finite_difference(grid, lam, pe, order, chunk):
+def finite_difference(grid, lam, pe, order, chunk, c0):
     """Central differences of I_d in Λ and Pe with relative step ``FD_STEP``."""
     h = FD_STEP
-    up = intensities(grid, lam * (1 + h), pe, order, chunk, "fd Λ+")
-    down = intensities(grid, lam * (1 - h), pe, order, chunk, "fd Λ−")
+    up = intensities(grid, lam * (1 + h), pe, order, chunk, "fd Λ+", c0)
+    down = intensities(grid, lam * (1 - h), pe, order, chunk, "fd Λ−", c0)
     d_lam = (up - down) / (2 * h * lam)
-    up = intensities(grid, lam, pe * (1 + h), order, chunk, "fd Pe+")
-    down = intensities(grid, lam, pe * (1 - h), order, chunk, "fd Pe−")
+    up = intensities(grid, lam, pe * (1 + h), order, chunk, "fd Pe+", c0)
+    down = intensities(grid, lam, pe * (1 - h), order, chunk, "fd Pe−", c0)
     d_pe = (up - down) / (2 * h * pe)
     return d_lam, d_pe
 
@@ -155,7 +156,7 @@ def gradient_mismatch(ad, fd, value_scale):
 
 
 def run_atlas(num_lam, num_pe, fine_factor, chunk_default, chunk_fine, tolerance,
-              base=None):
+              base=None, c0=C0):
     lam_axis = np.geomspace(*LAM_RANGE, num_lam)
     pe_axis = np.geomspace(*PE_RANGE, num_pe)
     lam_grid, pe_grid = np.meshgrid(lam_axis, pe_axis, indexing="ij")
@@ -173,15 +174,16 @@ def run_atlas(num_lam, num_pe, fine_factor, chunk_default, chunk_fine, tolerance
         return result
 
     d = timed("default grid, field", solve_points, default, lam, pe, order, chunk_default,
-              "default grid")
-    f = timed("fine grid, field", solve_points, fine, lam, pe, order, chunk_fine, "fine grid")
+              "default grid", c0)
+    f = timed("fine grid, field", solve_points, fine, lam, pe, order, chunk_fine, "fine grid",
+              c0)
     coarse = timed("half grid, I_d", intensities, default.coarsened(), lam, pe, order,
-                   chunk_default, "half grid")
+                   chunk_default, "half grid", c0)
     single = timed("float32, I_d", intensities, dataclasses.replace(default, dtype="float32"),
-                   lam, pe, order, chunk_default, "float32")
-    g_lam, g_pe = timed("gradients", gradients, default, lam, pe, order, chunk_default)
+                   lam, pe, order, chunk_default, "float32", c0)
+    g_lam, g_pe = timed("gradients", gradients, default, lam, pe, order, chunk_default, c0)
     fd_lam, fd_pe = timed("finite differences", finite_difference, default, lam, pe, order,
-                          chunk_default)
+                          chunk_default, c0)
     delta = np.abs(d["intensity"] - f["intensity"])
     points = dict(
         lam=lam, pe=pe, default=d, fine=f, delta=delta,
@@ -194,7 +196,7 @@ def run_atlas(num_lam, num_pe, fine_factor, chunk_default, chunk_fine, tolerance
         # Non-finite I_d counts as a large error: a NaN must never pass as resolved.
         unflagged=(~(delta <= tolerance)) & d["resolved"],
         shape=(num_lam, num_pe), lam_axis=lam_axis, pe_axis=pe_axis,
-        grids=(default, fine), timings=timings, tolerance=tolerance,
+        grids=(default, fine), timings=timings, tolerance=tolerance, c0=c0,
     )
     return points
 
@@ -240,7 +242,7 @@ def markdown(p, mode, elapsed, worst):
              f"Solver sources fingerprint `{FINGERPRINT}`; segjax {segjax.__version__}, "
              f"jax {jax.__version__}; {p['shape'][0]} × {p['shape'][1]} points, Λ ∈ "
              f"[{LAM_RANGE[0]:g}, {LAM_RANGE[1]:g}], Pe ∈ [{PE_RANGE[0]:g}, {PE_RANGE[1]:g}] "
-             f"(log-spaced), c0 = {C0}. Script wall time {elapsed / 60:.1f} min.", "",
+             f"(log-spaced), c0 = {p['c0']:g}. Script wall time {elapsed / 60:.1f} min.", "",
              f"- default grid: `{default}`",
              f"- fine grid: `{fine}`",
              "- timings (s): " + ", ".join(f"{k} {v:.1f}" for k, v in p["timings"].items()), "",
@@ -396,6 +398,9 @@ def main(argv=None):
     parser.add_argument("--worst", type=int, default=15, help="rows per worst-points table")
     parser.add_argument("--overwrite", action="store_true", help="replace existing outputs")
     parser.add_argument("--out-dir", type=Path, default=RESULTS, help="output folder")
+    parser.add_argument("--c0", type=float, default=C0,
+                        help=f"feed fraction of small particles in (0, 1) (default {C0}); "
+                             "other feeds write stability_atlas[_<variant>]_c0<c0>[_quick].*")
     parser.add_argument("--variant", choices=sorted(VARIANTS), default="default",
                         help="the grid checked (default: Grid()); other variants write "
                              "stability_atlas_<variant>[_quick].*")
@@ -405,8 +410,10 @@ def main(argv=None):
         parser.error(f"--size must be at least 2; got {size}")
     if args.fine_factor < 2:
         parser.error(f"--fine-factor must be at least 2; got {args.fine_factor}")
-    suffix = ("" if args.variant == "default" else f"_{args.variant}") + (
-        "_quick" if args.quick else "")
+    if not 0.0 < args.c0 < 1.0:
+        parser.error(f"--c0 must lie in (0, 1); got {args.c0}")
+    suffix = (("" if args.variant == "default" else f"_{args.variant}")
+              + ("" if args.c0 == C0 else f"_c0{args.c0:g}") + ("_quick" if args.quick else ""))
     outputs = [args.out_dir / f"stability_atlas{suffix}.{ext}" for ext in ("png", "md", "npz")]
     refuse_existing(parser, outputs, args.overwrite)
     args.out_dir.mkdir(parents=True, exist_ok=True)
@@ -416,7 +423,7 @@ def main(argv=None):
     chunk_default = min(n, 400)
     chunk_fine = min(n, max(8, 1600 // args.fine_factor**2))
     points = run_atlas(size, size, args.fine_factor, chunk_default, chunk_fine, args.tolerance,
-                       base=VARIANTS[args.variant])
+                       base=VARIANTS[args.variant], c0=args.c0)
     elapsed = time.perf_counter() - start
     text = markdown(points, "quick" if args.quick else "full", elapsed, args.worst)
     plot(points, outputs[0])

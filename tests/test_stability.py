@@ -245,3 +245,16 @@ def test_steps_solved_by_continuation_keep_their_derivative():
     fd_pe = (value(30.0, 100.0 * (1 + step)) - value(30.0, 100.0 * (1 - step))) / (200.0 * step)
     np.testing.assert_allclose(float(d_lam), float(fd_lam), rtol=1e-6)
     np.testing.assert_allclose(float(d_pe), float(fd_pe), rtol=1e-6)
+
+
+def test_the_default_grid_stays_bounded_at_a_minority_rising_feed():
+    """At c0 = 0.9 the stability atlas's corner Λ = 1e3 left [0, 1] by up to 3.0 on the
+    default grid (its backward-Euler retries did not converge; 21 of 144 points of the atlas's
+    range, all flagged, `benchmarks/grid_robustness.py`): now bounded and converged."""
+    lam, pe = np.array([1e3, 1e3, 231.0]), np.array([3.51, 15.2, 285.0])
+    solution = segjax.solve(lam, pe, c0=0.9, warn=False, return_field=True)
+    field = np.asarray(solution.field)
+    assert np.all(np.asarray(solution.status.converged))
+    assert -BOUND_TOL <= field.min() and field.max() <= 1.0 + BOUND_TOL
+    deposited = np.sum(np.asarray(solution.weights) * np.asarray(solution.deposit), axis=-1)
+    np.testing.assert_allclose(deposited, 0.9, rtol=0, atol=MASS_TOL)

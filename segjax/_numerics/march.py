@@ -46,13 +46,14 @@ from .moving_nodes import need, place_nodes, step_columns, uniform_nodes
 from .newton import newton
 from .step import StepInputs, theta_residual
 
-CONTINUATION_STAGES = 16
+CONTINUATION_STAGES = (16, 128)
 """A backward-Euler retry whose Newton iteration fails is solved again by continuation in the
-step length, through this many backward-Euler steps from the same column (lengths Δx/16,
-2Δx/16, …, Δx), each started from the last one's solution (:func:`continued_backward_euler`).
-At (Λ, Pe) = (79, 100) on 96 × 768 nodes 8 stages left the Newton iteration of one step
-unconverged (increment 7e-2), 16 converged it; at (1e3, 1e3) on 96 × 1536 16 still fail at
-three steps (flagged: ``status.converged`` false)."""
+step length, through n backward-Euler steps from the same column (lengths Δx/n, 2Δx/n, …, Δx),
+each started from the last one's solution (:func:`continued_backward_euler`): n = 16 first,
+and for the columns where that fails too, n = 128. Measured on 96 × 384 at the 144 points of
+the stability atlas: 16 stages alone left 17 (c0 = 0.9) and 16 (c0 = 0.99) points with an
+unconverged step, 64 none; at (Λ, Pe) = (79, 100) on 96 × 768, 8 stages left one step
+unconverged, 16 converged it."""
 
 STAY_ITERATIONS = 3
 """On moving nodes, a step redone on the nodes at rest gets this many times the retry's Newton
@@ -124,32 +125,35 @@ def continued_backward_euler(inputs: StepInputs, attempt, column: Column, grid: 
     96 × 384 the march returned I_d = 1.74 from a field 88 outside [0, 1]). The same
     equation for a shorter step, R(·; sΔx) with x' = x + sΔx, is a backward-Euler step of
     length sΔx from the same column: bounded (the capped flux is monotone) and closer to v.
-    So for s = 1/16, 2/16, …, 1 (``CONTINUATION_STAGES``) Newton solves R(·; sΔx) = 0 from
-    the solution at the previous s (halving s instead, from s = 1/128, failed more often).
+    So for s = 1/n, 2/n, …, 1 Newton solves R(·; sΔx) = 0 from the solution at the previous
+    s, with n = 16, and n = 128 where that fails too (``CONTINUATION_STAGES``; halving s
+    instead, from s = 1/128, failed more often).
     The last stage is the step's own residual, so the accepted column is the backward-Euler
     root that the implicit derivative differentiates; only the path to it changes. Costs
-    nothing unless some column of the batch failed (a ``lax.cond``)."""
-    v_attempt, increment = attempt
+    nothing unless some column of the batch failed (a ``lax.cond`` per level)."""
     c0 = inputs.physics.c0
-    failed = step_failed(v_attempt, increment, c0, grid)
-    one = jnp.ones((), v_attempt.dtype)
+    one = jnp.ones((), inputs.v.dtype)
 
-    def continued(attempt):
+    def continued(attempt, stages):
         def stage(guess, fraction):
             shorter = inputs._replace(phi_next=inputs.phi_now - fraction * inputs.dx,
                                       dx=fraction * inputs.dx, theta=one)
             v_stage, _ = column_step(shorter, guess, column, grid, iterations)
             return jnp.clip(v_stage, -c0, 1.0 - c0), None
 
-        fractions = (jnp.arange(1, CONTINUATION_STAGES, dtype=v_attempt.dtype)
-                     / CONTINUATION_STAGES)
+        fractions = jnp.arange(1, stages, dtype=inputs.v.dtype) / stages
         guess, _ = jax.lax.scan(stage, inputs.v, fractions)
         v_new, inc_new = column_step(inputs._replace(theta=one), guess, column, grid,
                                      iterations)
+        failed = step_failed(*attempt, c0, grid)
         return (jnp.where(failed[None, :], v_new, attempt[0]),
                 jnp.where(failed, inc_new, attempt[1]))
 
-    return jax.lax.cond(jnp.any(failed), continued, lambda attempt: attempt, attempt)
+    for stages in CONTINUATION_STAGES:  # each level only where the one before failed
+        attempt = jax.lax.cond(jnp.any(step_failed(*attempt, c0, grid)),
+                               functools.partial(continued, stages=stages),
+                               lambda attempt: attempt, attempt)
+    return attempt
 
 
 def advance(guess, step_inputs, grid: Grid):
