@@ -13,7 +13,8 @@ a fine grid (each size times ``--fine-factor``), and the script records:
   the bound violation max(−min c, max c − 1, 0);
 - the mass-balance error |Σ_n w_n c(x_n, −1) − c0| with the solver's weights (exact: 0);
 - |ΔI_d| = |I_d(default) − I_d(fine)|, and the estimate a user can get from the solver,
-  3 |I_d(default) − I_d(default.coarsened())| (what the warning of ``segjax.solve`` reports);
+  3 |I_d(default) − I_d(default.coarsened())| (what the warning of ``segjax.solve`` reports),
+  and whether that warning reports the point (``segjax._solve.warned``);
 - whether ∂I_d/∂Λ and ∂I_d/∂Pe (``jax.vmap(jax.grad(segjax.intensity))``, default grid) are
   finite, and how they compare with central differences (relative step 1e-4 in Λ and Pe);
 - the status: ``resolved``, fallback steps, cell Péclet number, Newton increment;
@@ -47,6 +48,7 @@ from tqdm import tqdm
 import segjax
 from segjax import Grid
 from segjax._atomic import Staged, save_figure, write_text
+from segjax._solve import warned
 
 C0 = 0.5
 LAM_RANGE = (1e-4, 1e3)
@@ -187,7 +189,10 @@ def run_atlas(num_lam, num_pe, fine_factor, chunk_default, chunk_fine, tolerance
     delta = np.abs(d["intensity"] - f["intensity"])
     points = dict(
         lam=lam, pe=pe, default=d, fine=f, delta=delta,
-        estimate=3.0 * np.abs(d["intensity"] - coarse),  # the solver's warning rule
+        estimate=3.0 * np.abs(d["intensity"] - coarse),  # the error the warning quotes
+        # which points the warning reports (segjax._solve.warned: the same rule)
+        warned=warned(np.abs(d["intensity"] - coarse), d["resolved"], d["cell_peclet"],
+                      tolerance),
         float32=np.abs(single - d["intensity"]),
         grad_lam=g_lam, grad_pe=g_pe,
         grad_finite=np.isfinite(g_lam) & np.isfinite(g_pe),
@@ -265,8 +270,8 @@ def markdown(p, mode, elapsed, worst):
              f"| … of which **unflagged** (resolved true: silent wrong number) | "
              f"{int(np.sum(p['unflagged']))} | "
              f"{fmt(np.nanmax(np.where(p['unflagged'], p['delta'], np.nan))) if np.any(p['unflagged']) else ''} |",  # noqa: E501
-             f"| flagged large error whose half-grid estimate is below {tol:g} (the warning "
-             f"stays silent) | {int(np.sum(large & ~d['resolved'] & (p['estimate'] <= tol)))} | |",
+             "| flagged large error that the warning does not report (`segjax._solve.warned`) "
+             f"| {int(np.sum(large & ~d['resolved'] & ~p['warned']))} | |",
              f"| flagged but abs. ΔI_d ≤ {tol:g} (false alarms) | "
              f"{int(np.sum(~large & ~d['resolved']))} | |",
              f"| Newton not converged (default grid) | {int(np.sum(~d['converged']))} | |",
@@ -278,9 +283,9 @@ def markdown(p, mode, elapsed, worst):
              f"| total points | {n} | |", ""]
     sections = [
         ("Unflagged large errors (every one)", np.flatnonzero(p["unflagged"]), None),
-        ("Flagged errors above the tolerance whose half-grid estimate is not (the warning of "
-         "`segjax.solve` stays silent on them; every one)",
-         np.flatnonzero(large & ~d["resolved"] & (p["estimate"] <= tol)), None),
+        ("Flagged errors above the tolerance that the warning of `segjax.solve` does not "
+         "report (every one)",
+         np.flatnonzero(large & ~d["resolved"] & ~p["warned"]), None),
         ("Errors above the tolerance inside the physical band 2 ≤ Λ·Pe ≤ 40 (every one)",
          np.flatnonzero(large & band), None),
         ("Non-finite values or gradients (every one)",
@@ -400,7 +405,7 @@ def main(argv=None):
     parser.add_argument("--out-dir", type=Path, default=RESULTS, help="output folder")
     parser.add_argument("--c0", type=float, default=C0,
                         help=f"feed fraction of small particles in (0, 1) (default {C0}); "
-                             "other feeds write stability_atlas[_<variant>]_c0<c0>[_quick].*")
+                             "other feeds write stability_atlas[_<variant>]_c<c0>[_quick].*")
     parser.add_argument("--variant", choices=sorted(VARIANTS), default="default",
                         help="the grid checked (default: Grid()); other variants write "
                              "stability_atlas_<variant>[_quick].*")
@@ -413,7 +418,7 @@ def main(argv=None):
     if not 0.0 < args.c0 < 1.0:
         parser.error(f"--c0 must lie in (0, 1); got {args.c0}")
     suffix = (("" if args.variant == "default" else f"_{args.variant}")
-              + ("" if args.c0 == C0 else f"_c0{args.c0:g}") + ("_quick" if args.quick else ""))
+              + ("" if args.c0 == C0 else f"_c{args.c0:g}") + ("_quick" if args.quick else ""))
     outputs = [args.out_dir / f"stability_atlas{suffix}.{ext}" for ext in ("png", "md", "npz")]
     refuse_existing(parser, outputs, args.overwrite)
     args.out_dir.mkdir(parents=True, exist_ok=True)

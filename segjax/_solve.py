@@ -47,6 +47,23 @@ worst resolved point is off by 8.8e-4, and 9 of its 674 resolved points lose the
 smaller rising share needs a smaller limit: :func:`deposit_jump_limit`."""
 
 
+DIFFUSION_DOMINATED_CELL_PECLET = 100.0
+"""Above this cell Péclet number the capped flux's numerical diffusion exceeds 1/Pe some
+50-fold, and the half-grid difference no longer bounds the error of I_d (both grids solve a
+far more diffusive problem than the one asked). Measured over the stability atlas's 1600
+points (default grid against 384 × 192) at feeds c0 = 0.1, 0.5, 0.9, 0.99: the true error
+reached 3.4, 5.2, 6.3 and 184 times |I_h − I_2h| there (at most 2.1, 2.0, 5.2 and 295 at cell
+Péclet 2–100), and the warning's 3 |I_h − I_2h| stayed below 1e-3 at 2 (c0 = 0.9) and 6
+(c0 = 0.99) points off by 1.0e-3 to 2.5e-3, all at cell Péclet 130–1050."""
+
+DIFFUSION_DOMINATED_FACTOR = 30.0
+"""Where the cell Péclet number exceeds ``DIFFUSION_DOMINATED_CELL_PECLET``, the warning
+fires once 30 |I_h − I_2h| exceeds the tolerance (3 |I_h − I_2h| elsewhere): on the atlas
+above, no point off by more than 1e-3 then goes unwarned, at the cost of 10–24 more warnings
+(per 1600 points) where the 384 × 192 grid agrees within 1e-3 (itself far from resolved
+there)."""
+
+
 def rising_share(lam, c0):
     """r, the feed fraction of the species that rises: 1 − c0 for Λ ≥ 0 (c0 is the small,
     sinking species' feed), c0 for the large-particle equation (Λ < 0)."""
@@ -278,6 +295,16 @@ def _limits(limit) -> str:
     return f"limit {low:.3g}" if low == high else f"limits {low:.3g}–{high:.3g}"
 
 
+def warned(difference, resolved, cell_peclet, tolerance):
+    """Per point, whether the unresolved warning reports it (NumPy arrays of one shape):
+    unresolved, and 3 |I_h − I_2h| above ``tolerance`` (``difference`` = |I_h − I_2h|), or
+    30 |I_h − I_2h| where the cell Péclet number exceeds ``DIFFUSION_DOMINATED_CELL_PECLET``.
+    (An unconverged Newton iteration is warned about wherever it occurs.)"""
+    factor = np.where(cell_peclet > DIFFUSION_DOMINATED_CELL_PECLET,
+                      DIFFUSION_DOMINATED_FACTOR, 3.0)
+    return ~resolved & (factor * difference > tolerance)
+
+
 def _warn_if_unresolved(lam, pe, c0, species, grid, value, status, tolerance, coarse=None):
     """Warn, with a Richardson estimate, where an unresolved solve may miss ``tolerance``.
 
@@ -306,11 +333,21 @@ def _warn_if_unresolved(lam, pe, c0, species, grid, value, status, tolerance, co
     # Resolved and second order, I_h − I ≈ (I_2h − I_h) / 3. Unresolved cases converge at
     # first order at best, and the stability atlas shows the half grid still outside the
     # asymptotic range there (true errors up to ~3.5× |I_h − I_2h|), hence the factor 3.
-    estimate = 3.0 * np.abs(np.asarray(value) - np.asarray(coarse))
-    estimate = np.where(resolved, 0.0, estimate)
-    if not np.any(estimate > tolerance) and np.all(concrete(status.converged) > 0):
+    difference = np.abs(np.asarray(value) - np.asarray(coarse))
+    estimate = np.where(resolved, 0.0, 3.0 * difference)
+    cell_peclet = concrete(status.cell_peclet)
+    diffusive = (~resolved & (cell_peclet > DIFFUSION_DOMINATED_CELL_PECLET)
+                 & (DIFFUSION_DOMINATED_FACTOR * difference > tolerance))
+    if (not np.any(warned(difference, resolved, cell_peclet, tolerance))
+            and np.all(concrete(status.converged) > 0)):
         return
     worst = int(np.argmax(estimate))
+    dominated = (
+        f" At {int(np.sum(diffusive))} case(s) the grid's numerical diffusion exceeds 1/Pe "
+        f"more than {DIFFUSION_DOMINATED_CELL_PECLET / 2:g}-fold (cell Péclet above "
+        f"{DIFFUSION_DOMINATED_CELL_PECLET:g}): there the half-grid difference can be far "
+        "below the error (measured: up to 300 times), and I_d hardly depends on Pe."
+        if np.any(diffusive) else "")
     warnings.warn(
         f"the grid (num_x={grid.num_x}, num_z={grid.num_z}) does not resolve "
         f"{int(np.sum(~resolved))} of {resolved.size} case(s): cell Péclet up to "
@@ -320,7 +357,7 @@ def _warn_if_unresolved(lam, pe, c0, species, grid, value, status, tolerance, co
         f"stations ({_limits(concrete(status.deposit_jump_limit))}), "
         f"Newton converged everywhere: {bool(np.all(concrete(status.converged) > 0))}; "
         f"estimated I_d error up to {float(estimate.ravel()[worst]):.2e} (3 × the difference "
-        f"to the half grid; tolerance {tolerance:g}). {_advice(grid)}",
+        f"to the half grid; tolerance {tolerance:g}).{dominated} {_advice(grid)}",
         stacklevel=3,
     )
 

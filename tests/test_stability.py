@@ -258,3 +258,19 @@ def test_the_default_grid_stays_bounded_at_a_minority_rising_feed():
     assert -BOUND_TOL <= field.min() and field.max() <= 1.0 + BOUND_TOL
     deposited = np.sum(np.asarray(solution.weights) * np.asarray(solution.deposit), axis=-1)
     np.testing.assert_allclose(deposited, 0.9, rtol=0, atol=MASS_TOL)
+
+
+DIFFUSION_DOMINATED = [(0.0143, 1.27e4, 0.99), (0.00412, 6.61e4, 0.9)]
+
+
+@pytest.mark.parametrize("lam, pe, c0", DIFFUSION_DOMINATED)
+def test_diffusion_dominated_points_are_warned_about(lam, pe, c0):
+    """At cell Péclet 130–690 the default grid is off by more than 1e-3 (against 384 × 192,
+    itself still too diffusive there) while 3 |I_h − I_2h| stays below 1e-3: the warning was
+    silent. It now reports where the numerical diffusion dominates."""
+    with pytest.warns(UserWarning, match="numerical diffusion exceeds 1/Pe"):
+        value = segjax.intensity(lam, pe, c0=c0)
+    finer = segjax.intensity(lam, pe, c0=c0, grid=Grid(num_x=384, num_z=192), warn=False)
+    half = segjax.intensity(lam, pe, c0=c0, grid=Grid().coarsened(), warn=False)
+    assert abs(float(value) - float(finer)) > ACCURACY
+    assert 3.0 * abs(float(value) - float(half)) < ACCURACY  # what the old rule looked at
