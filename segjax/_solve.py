@@ -336,11 +336,10 @@ def _warn_if_unresolved(lam, pe, c0, species, grid, value, status, tolerance, co
     difference = np.abs(np.asarray(value) - np.asarray(coarse))
     estimate = np.where(resolved, 0.0, 3.0 * difference)
     cell_peclet = concrete(status.cell_peclet)
-    diffusive = (~resolved & (cell_peclet > DIFFUSION_DOMINATED_CELL_PECLET)
-                 & (DIFFUSION_DOMINATED_FACTOR * difference > tolerance))
-    if (not np.any(warned(difference, resolved, cell_peclet, tolerance))
-            and np.all(concrete(status.converged) > 0)):
+    reported = warned(difference, resolved, cell_peclet, tolerance)
+    if not np.any(reported) and np.all(concrete(status.converged) > 0):
         return
+    diffusive = reported & (cell_peclet > DIFFUSION_DOMINATED_CELL_PECLET)
     worst = int(np.argmax(estimate))
     dominated = (
         f" At {int(np.sum(diffusive))} case(s) the grid's numerical diffusion exceeds 1/Pe "

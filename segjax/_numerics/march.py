@@ -190,7 +190,7 @@ def advance(guess, step_inputs, grid: Grid):
         return v_next, (increment, theta, rejected, *kept)
     # Every step is checked, the start-up steps too (from the uniform feed column a stiff
     # step can need more Newton iterations than the fixed count: at (Λ, Pe) = (79, 100) on
-    # 96 × 192 the first step's iteration stalled, unseen, at an increment of 1e-2). Steps
+    # 96 × 192 a start-up step's iteration stalled, unseen, at an increment of 1e-2). Steps
     # that are backward Euler by design (the start-up of Crank–Nicolson) and only needed
     # the retry's iterations are not counted as fallback steps: the scheme did not change
     # (on moving nodes, where a start-up step can move the nodes far, they are).
