@@ -38,7 +38,7 @@ whole step is redone by backward Euler with the fitted flux (first order in x, b
 so the derivative in Pe stays physical), and where that too is rejected by backward Euler
 with the capped flux (``flux``), which is bounded (its face fluxes restart from the capped
 flux of the new column; where its Newton iteration fails too, it is solved by continuation
-in the step length, ``march.continued_backward_euler``). Both backward-Euler redos count in
+in the step length, ``march.backward_euler``). Both backward-Euler redos count in
 ``fallback_steps``.
 
 Derivatives (``Grid.adjoint="implicit"``, the default). The step is evaluated, never
@@ -71,9 +71,8 @@ from .fitted_flux import face_relation, feed_flux, net_flux
 from .flux import face_flux
 from .march import (
     MarchStatus,
+    backward_euler,
     bound_violation,
-    column_step,
-    continued_backward_euler,
     redo_rejected,
 )
 from .step import StepInputs, theta_residual
@@ -220,9 +219,7 @@ def _advance(guess, inputs: _StepInputs, grid: Grid):
 
     def fallback(v, physics):
         step_inputs = StepInputs(v, physics, phi_now, phi_next, step_dx, one)
-        v_next, increment = continued_backward_euler(
-            step_inputs, column_step(step_inputs, v, column, grid, retry_iterations), column,
-            grid, retry_iterations)
+        v_next, increment = backward_euler(step_inputs, column, grid, retry_iterations)
         flux_next = face_flux(v_next[:-1], v_next[1:], phi_next, physics, column)[0]
         return v_next, flux_next, increment
 

@@ -49,8 +49,8 @@ from .step import StepInputs, theta_residual
 CONTINUATION_STAGES = (16, 128)
 """A backward-Euler retry whose Newton iteration fails is solved again by continuation in the
 step length, through n backward-Euler steps from the same column (lengths Δx/n, 2Δx/n, …, Δx),
-each started from the last one's solution (:func:`continued_backward_euler`): n = 16 first,
-and for the columns where that fails too, n = 128. Measured on 96 × 384 at the 144 points of
+each started from the last one's solution (:func:`backward_euler`): n = 16 first, and for
+the columns where that fails too, n = 128. Measured on 96 × 384 at the 144 points of
 the stability atlas: 16 stages alone left 17 (c0 = 0.9) and 16 (c0 = 0.99) points with an
 unconverged step, 64 none; at (Λ, Pe) = (79, 100) on 96 × 768, 8 stages left one step
 unconverged, 16 converged it."""
@@ -114,10 +114,10 @@ def step_failed(v, increment, c0, grid: Grid):
             | ~jnp.all(jnp.isfinite(v), axis=0))
 
 
-def continued_backward_euler(inputs: StepInputs, attempt, column: Column, grid: Grid,
-                             iterations):
-    """Backward Euler for the columns whose backward-Euler ``attempt`` = (v', increment)
-    failed (:func:`step_failed`), solved again by continuation in the step length.
+def backward_euler(inputs: StepInputs, column: Column, grid: Grid, iterations):
+    """The backward-Euler step of the columns ``inputs.v`` (Newton from them), and where its
+    Newton iteration fails (:func:`step_failed`), the same step by continuation in its
+    length. Returns the new columns and their last Newton increments.
 
     The step from x to x' = x + Δx solves R(v'; Δx) = M(x') v' − M(x) v + Δx G(x', v') = 0.
     Where Λ h Δx / Δz ≫ 1 (strong segregation on fine z cells) Newton from the previous
@@ -126,34 +126,62 @@ def continued_backward_euler(inputs: StepInputs, attempt, column: Column, grid: 
     equation for a shorter step, R(·; sΔx) with x' = x + sΔx, is a backward-Euler step of
     length sΔx from the same column: bounded (the capped flux is monotone) and closer to v.
     So for s = 1/n, 2/n, …, 1 Newton solves R(·; sΔx) = 0 from the solution at the previous
-    s, with n = 16, and n = 128 where that fails too (``CONTINUATION_STAGES``; halving s
-    instead, from s = 1/128, failed more often).
-    The last stage is the step's own residual, so the accepted column is the backward-Euler
-    root that the implicit derivative differentiates; only the path to it changes. Costs
-    nothing unless some column of the batch failed (a ``lax.cond`` per level)."""
+    s: n = 1 (the plain step) first, then n = 16 and n = 128 for the columns that failed
+    (``CONTINUATION_STAGES``; halving s instead, from s = 1/128, failed more often). The last
+    stage is the step's own residual, so the accepted column is the backward-Euler root that
+    the implicit derivative differentiates; only the path to it changes.
+
+    With the implicit adjoint (the step is evaluated, never differentiated through) every
+    level runs the same compiled stage loop, a ``lax.while_loop`` over the levels that stops
+    at the first level where no column fails: one copy of Newton in the program, as for a
+    plain step. With ``Grid(adjoint="unrolled")`` the levels are static (a ``lax.cond`` each)."""
     c0 = inputs.physics.c0
     one = jnp.ones((), inputs.v.dtype)
+    inputs = inputs._replace(theta=one)
 
     def continued(attempt, stages):
-        def stage(guess, fraction):
-            shorter = inputs._replace(phi_next=inputs.phi_now - fraction * inputs.dx,
-                                      dx=fraction * inputs.dx, theta=one)
-            v_stage, _ = column_step(shorter, guess, column, grid, iterations)
-            return jnp.clip(v_stage, -c0, 1.0 - c0), None
+        """The level with ``stages`` stages (a number, or a traced integer), merged into
+        ``attempt`` where it failed."""
+        stages_f = jnp.asarray(stages, inputs.v.dtype)
 
-        fractions = jnp.arange(1, stages, dtype=inputs.v.dtype) / stages
-        guess, _ = jax.lax.scan(stage, inputs.v, fractions)
-        v_new, inc_new = column_step(inputs._replace(theta=one), guess, column, grid,
-                                     iterations)
+        def stage(k, state):
+            guess, _, _ = state
+            last = k == stages
+            fraction = jnp.asarray(k, inputs.v.dtype) / stages_f
+            shorter = inputs._replace(
+                phi_next=jnp.where(last, inputs.phi_next, inputs.phi_now - fraction * inputs.dx),
+                dx=jnp.where(last, inputs.dx, fraction * inputs.dx))
+            v_stage, increment = column_step(shorter, guess, column, grid, iterations)
+            return jnp.clip(v_stage, -c0, 1.0 - c0), v_stage, increment
+
+        start = (inputs.v, inputs.v, jnp.zeros_like(attempt[1]))
+        _, v_new, inc_new = jax.lax.fori_loop(1, stages + 1, stage, start)
         failed = step_failed(*attempt, c0, grid)
         return (jnp.where(failed[None, :], v_new, attempt[0]),
                 jnp.where(failed, inc_new, attempt[1]))
 
-    for stages in CONTINUATION_STAGES:  # each level only where the one before failed
-        attempt = jax.lax.cond(jnp.any(step_failed(*attempt, c0, grid)),
-                               functools.partial(continued, stages=stages),
-                               lambda attempt: attempt, attempt)
-    return attempt
+    # No attempt yet: every column "fails" with an infinite increment, so level 0 (the plain
+    # step) solves them all.
+    attempt = (inputs.v, jnp.full(inputs.v.shape[1:], jnp.inf, inputs.v.dtype))
+    levels = (1, *CONTINUATION_STAGES)
+    if grid.adjoint != "implicit":
+        attempt = continued(attempt, 1)
+        for stages in CONTINUATION_STAGES:  # each level only where the one before failed
+            attempt = jax.lax.cond(jnp.any(step_failed(*attempt, c0, grid)),
+                                   functools.partial(continued, stages=stages),
+                                   lambda attempt: attempt, attempt)
+        return attempt
+    stage_counts = jnp.asarray(levels, jnp.int32)
+
+    def more(state):
+        level, attempt = state
+        return (level < len(levels)) & jnp.any(step_failed(*attempt, c0, grid))
+
+    def next_level(state):
+        level, attempt = state
+        return level + 1, continued(attempt, stage_counts[level])
+
+    return jax.lax.while_loop(more, next_level, (jnp.zeros((), jnp.int32), attempt))[1]
 
 
 def advance(guess, step_inputs, grid: Grid):
@@ -209,11 +237,10 @@ def advance(guess, step_inputs, grid: Grid):
             phi_now, phi_next, dx = stations_sub
             sub_inputs = sub_inputs._replace(phi_now=phi_now, phi_next=phi_next, dx=dx)
         # From the previous column; on moving nodes from its values at the new nodes.
-        v_be, inc_be = column_step(sub_inputs, guess_sub if moving else v_sub,
-                                   grid_sub if moving else column, grid, iterations)
-        if not moving:
-            v_be, inc_be = continued_backward_euler(sub_inputs, (v_be, inc_be), column, grid,
-                                                    iterations)
+        if moving:
+            v_be, inc_be = column_step(sub_inputs, guess_sub, grid_sub, grid, iterations)
+        else:
+            v_be, inc_be = backward_euler(sub_inputs, column, grid, iterations)
         return v_be, inc_be, jnp.ones_like(state[2])
 
     def retry(new):
