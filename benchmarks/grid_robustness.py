@@ -43,6 +43,9 @@ GRIDS = {
     "Grid(num_z=384, flux='fitted', scheme='tr_bdf2')": Grid(num_z=384, flux="fitted",
                                                              scheme="tr_bdf2"),
     "Grid.for_tolerance(1e-4)": Grid.for_tolerance(1e-4),
+    "Grid(grading='front', z_grading='interface')": Grid(grading="front",
+                                                         z_grading="interface"),
+    "Grid.stiff()": Grid.stiff(),
 }
 BOUND = 1e-9
 
