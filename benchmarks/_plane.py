@@ -1,7 +1,8 @@
 """The (Λ, Pe) plane of the accuracy benchmarks beyond the paper's band, in one place:
 Λ ∈ [1e-2, 1e2] × Pe ∈ [1, 1e3], ``size`` log-spaced values per axis (``plane.py`` stores its
 converged reference; ``refined_deposit.py``, ``status_deposit.py`` and
-``status_derivatives.py`` sample the same points)."""
+``status_derivatives.py`` sample the same points), and the wider range of the robustness
+checks (``stability_atlas.py``, ``grid_robustness.py``)."""
 
 from __future__ import annotations
 
@@ -12,11 +13,13 @@ from _output import add_out_options, refuse_existing_out
 
 LAM_RANGE = (1e-2, 1e2)
 PE_RANGE = (1.0, 1e3)
+ATLAS_LAM_RANGE = (1e-4, 1e3)
+ATLAS_PE_RANGE = (1e-2, 1e5)
 
 
-def plane(size):
+def plane(size, lam_range=LAM_RANGE, pe_range=PE_RANGE):
     """The plane's points (Λ, Pe), flat, Λ varying slowest."""
-    lam, pe = np.meshgrid(np.geomspace(*LAM_RANGE, size), np.geomspace(*PE_RANGE, size),
+    lam, pe = np.meshgrid(np.geomspace(*lam_range, size), np.geomspace(*pe_range, size),
                           indexing="ij")
     return lam.ravel(), pe.ravel()
 

@@ -26,6 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 from _fingerprint import solver_fingerprint
 from _output import add_out_options, emit, refuse_existing_out
+from _plane import ATLAS_LAM_RANGE, ATLAS_PE_RANGE, plane
 
 import segjax
 from segjax import Grid
@@ -58,9 +59,7 @@ def main():
     add_out_options(parser)
     args = parser.parse_args()
     refuse_existing_out(parser, args)
-    lam, pe = np.meshgrid(np.logspace(-4, 3, args.size), np.logspace(-2, 5, args.size),
-                          indexing="ij")
-    lam, pe = jnp.asarray(lam.ravel()), jnp.asarray(pe.ravel())
+    lam, pe = (jnp.asarray(a) for a in plane(args.size, ATLAS_LAM_RANGE, ATLAS_PE_RANGE))
     rows = []
     start = time.perf_counter()
     for c0 in args.c0:

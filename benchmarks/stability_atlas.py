@@ -43,6 +43,7 @@ import jax.numpy as jnp
 import numpy as np
 from _fingerprint import solver_fingerprint
 from _output import refuse_existing
+from _plane import ATLAS_LAM_RANGE, ATLAS_PE_RANGE
 from tqdm import tqdm
 
 import segjax
@@ -51,8 +52,7 @@ from segjax._atomic import Staged, save_figure, write_text
 from segjax._solve import warned
 
 C0 = 0.5
-LAM_RANGE = (1e-4, 1e3)
-PE_RANGE = (1e-2, 1e5)
+LAM_RANGE, PE_RANGE = ATLAS_LAM_RANGE, ATLAS_PE_RANGE
 RESULTS = Path(__file__).resolve().parent / "results"
 FD_STEP = 1e-4
 

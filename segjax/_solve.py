@@ -51,10 +51,11 @@ DIFFUSION_DOMINATED_CELL_PECLET = 100.0
 """Above this cell Péclet number the capped flux's numerical diffusion exceeds 1/Pe some
 50-fold, and the half-grid difference no longer bounds the error of I_d (both grids solve a
 far more diffusive problem than the one asked). Measured over the stability atlas's 1600
-points (default grid against 384 × 192) at feeds c0 = 0.1, 0.5, 0.9, 0.99: the true error
-reached 3.4, 5.2, 6.3 and 184 times |I_h − I_2h| there (at most 2.1, 2.0, 5.2 and 295 at cell
-Péclet 2–100), and the warning's 3 |I_h − I_2h| stayed below 1e-3 at 2 (c0 = 0.9) and 6
-(c0 = 0.99) points off by 1.0e-3 to 2.5e-3, all at cell Péclet 130–1050."""
+points (default grid against 384 × 192) at feeds c0 = 0.1, 0.5, 0.9, 0.99: at unresolved
+points off by more than 1e-4 the error reached 3.4, 5.2, 6.3 and 184 times |I_h − I_2h|
+there (at most 2.1, 2.0, 5.2 and 295 at cell Péclet 2–100), and the warning's
+3 |I_h − I_2h| stayed below 1e-3 at 2 (c0 = 0.9) and 6 (c0 = 0.99) points off by 1.0e-3 to
+2.5e-3, all at cell Péclet 130–1050."""
 
 DIFFUSION_DOMINATED_FACTOR = 30.0
 """Where the cell Péclet number exceeds ``DIFFUSION_DOMINATED_CELL_PECLET``, the warning
@@ -345,7 +346,7 @@ def _warn_if_unresolved(lam, pe, c0, species, grid, value, status, tolerance, co
         f" At {int(np.sum(diffusive))} case(s) the grid's numerical diffusion exceeds 1/Pe "
         f"more than {DIFFUSION_DOMINATED_CELL_PECLET / 2:g}-fold (cell Péclet above "
         f"{DIFFUSION_DOMINATED_CELL_PECLET:g}): there the half-grid difference can be far "
-        "below the error (measured: up to 300 times), and I_d hardly depends on Pe."
+        "below the error (measured: up to 184 times), and I_d hardly depends on Pe."
         if np.any(diffusive) else "")
     warnings.warn(
         f"the grid (num_x={grid.num_x}, num_z={grid.num_z}) does not resolve "
