@@ -64,6 +64,9 @@ def output_path(path, *, formats=None, default_suffix=None, option="output") -> 
         raise ValueError(f"{option} {raw!r} names a folder; give a file name")
     if path.is_dir():
         raise ValueError(f"{option} {raw!r} is a folder; give a file name")
+    if path.exists() and not path.is_file():  # before a suffix turns /dev/null into a file
+        raise ValueError(f"{option} {raw!r} exists and is not a regular file (a device or a "
+                         "pipe); segjax writes only regular files")
     if default_suffix and not path.suffix:
         path = path.with_name(path.name + default_suffix)
     if formats is not None and path.suffix.lower() not in formats:

@@ -46,7 +46,10 @@ class ScalingConstants(NamedTuple):
 
     @classmethod
     def from_array(cls, values) -> ScalingConstants:
-        """Inverse of :meth:`as_array`."""
+        """Inverse of :meth:`as_array`: five values in the order of ``CONSTANT_NAMES``."""
+        if jnp.shape(values) != (5,):
+            raise ValueError("ScalingConstants.from_array needs five values (C_S, C_delta, "
+                             f"beta_delta, C_D, beta_D); got the shape {jnp.shape(values)}")
         return cls(*(values[i] for i in range(5)))
 
 

@@ -23,7 +23,7 @@ import numpy as np
 from ._constants import ScalingConstants, check_constants
 from ._grid import Grid
 from ._kinematics import dimensionless, flow_rate_from_mass_feed, flow_rate_from_rise_velocity
-from ._validate import check_positive, check_positive_int, check_range
+from ._validate import check_number, check_positive, check_positive_int, check_range
 
 AXES = {
     "v_r": ("rise velocity $v_r$", "m/s"),
@@ -166,7 +166,7 @@ def make_setup(axes, fixed: dict, *, feed, alpha_deg, constants, g, c0, grid, ch
                               "convert a mass feed m_dot into a fill rate; here the fill rate "
                               f"is {flows[0]}, so {'it has' if one else 'they have'} no effect",
                               UserWarning, stacklevel=3)
-    check_range("c0", c0, low=0.0, high=1.0)
+    check_number("c0", c0, low=0.0, high=1.0)
     check_positive_int("chunk_size", chunk_size)
     grid = Grid() if grid is None else grid
     if not isinstance(grid, Grid):
@@ -198,4 +198,11 @@ def axis_values(name, values) -> np.ndarray:
         raise ValueError(f"{name} values must be a 1D array of at least one value; "
                          f"got shape {array.shape}")
     check_range(f"{name} values", array, low=0.0, low_open=name != "lam", unit=AXES[name][1])
+    steps = np.diff(array)
+    if array.size > 1 and not (np.all(steps > 0.0) or np.all(steps < 0.0)):
+        i = int(np.flatnonzero(steps * np.sign(steps[0]) <= 0.0)[0]) if steps[0] != 0 else 0
+        raise ValueError(f"{name} values must increase or decrease strictly (a map's axis, for "
+                         f"its contours and its figure); got {array[i]:g} then "
+                         f"{array[i + 1]:g} at index {i + 1}: sort them and drop repeats "
+                         "(np.unique)")
     return array

@@ -29,7 +29,13 @@ from ._grid import Grid
 from ._intensity import MIXED_THRESHOLD
 from ._kinematics import DEFAULT_HEAP_ANGLE_DEG, dimensionless, flow_rate_from_rise_velocity
 from ._solve import intensity as solve_intensity
-from ._validate import check_number, check_positive, check_positive_int, check_range
+from ._validate import (
+    check_number,
+    check_positive,
+    check_positive_int,
+    check_range,
+    point_shape,
+)
 
 COVARIANCE_SPACES = ("constants", "log")
 
@@ -135,6 +141,7 @@ def critical_rise_velocity(d_s, d_l, L, level=MIXED_THRESHOLD, *, alpha_deg=DEFA
         >>> abs(float(critical.intensity) - segjax.MIXED_THRESHOLD) < 1e-8
         True
     """
+    point_shape(d_s=d_s, d_l=d_l, L=L, level=level, alpha_deg=alpha_deg)
     check_positive("d_s", d_s, "m")
     check_positive("d_l", d_l, "m")
     check_positive("L", L, "m")

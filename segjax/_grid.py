@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 
 import numpy as np
 
@@ -123,10 +124,17 @@ class Grid:
     z_grading: str = "uniform"
 
     def __post_init__(self):
-        check_positive_int("num_x", self.num_x)
-        check_positive_int("num_z", self.num_z)
-        if self.num_z < 2:
-            raise ValueError(f"num_z must be an integer >= 2; got {self.num_z!r}")
+        if isinstance(self.startup_steps, bool) or not isinstance(self.startup_steps, int) \
+                or self.startup_steps < 0:
+            raise ValueError(f"startup_steps must be an integer >= 0; got {self.startup_steps!r}")
+        least = {"num_x": (self.startup_steps + MIN_SCHEME_STEPS,
+                           f" (the {self.startup_steps} backward-Euler start-up steps and "
+                           f"{MIN_SCHEME_STEPS} of the scheme's own)"),
+                 "num_z": (2, "")}
+        for name, (low, why) in least.items():
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < low:
+                raise ValueError(f"{name} must be an integer >= {low}{why}; got {value!r}")
         check_positive_int("newton_iterations", self.newton_iterations)
         check_choice("scheme", self.scheme, SCHEMES)
         check_choice("flux", self.flux, FLUXES)
@@ -138,21 +146,15 @@ class Grid:
             raise ValueError("grading 'front' needs flux='capped'; got "
                              f"flux={self.flux!r}")
         check_choice("dtype", self.dtype, DTYPES)
-        if isinstance(self.startup_steps, bool) or not isinstance(self.startup_steps, int) \
-                or self.startup_steps < 0:
-            raise ValueError(f"startup_steps must be an integer >= 0; got {self.startup_steps!r}")
         if not isinstance(self.safeguard, bool):
             raise ValueError(f"safeguard must be True or False; got {self.safeguard!r}")
-        if self.num_x < self.startup_steps + MIN_SCHEME_STEPS:
-            raise ValueError(
-                f"num_x must be an integer >= {self.startup_steps + MIN_SCHEME_STEPS} (the "
-                f"{self.startup_steps} backward-Euler start-up steps and {MIN_SCHEME_STEPS} of "
-                f"the scheme's own); got {self.num_x!r}")
         for name in ("bound_tolerance", "newton_tolerance"):
             value = getattr(self, name)
             if value is not None and (isinstance(value, bool)
-                                      or not isinstance(value, (int, float)) or not value > 0):
-                raise ValueError(f"{name} must be None or a number > 0; got {value!r}")
+                                      or not isinstance(value, (int, float))
+                                      or not 0 < value < 1):
+                raise ValueError(f"{name} must be None or a number in (0, 1) (an absolute "
+                                 f"distance in concentration); got {value!r}")
         if self.retry_iterations is not None:
             check_positive_int("retry_iterations", self.retry_iterations)
         check_positive_int("retry_chunks", self.retry_chunks)

@@ -11,6 +11,9 @@ from __future__ import annotations
 import math
 
 import jax.numpy as jnp
+import numpy as np
+
+from ._validate import concrete
 
 MIXED_THRESHOLD = 1.0 / math.e
 """I_d = 1/e ≈ 0.3679, the paper's boundary between mixed (below) and segregated (above)
@@ -35,8 +38,53 @@ def intensity_from_moments(first_moment, second_moment, c0):
     return variance / (mean * (1.0 - mean))
 
 
+WEIGHT_SUM_TOLERANCE = 1e-6
+"""How far Σ w may be from 1 in :func:`intensity_of_segregation` (float32 weights sum to 1
+within a few 1e-7)."""
+
+BOUND_TOLERANCE = 1e-6
+"""How far a deposit value may lie outside [0, 1] (a solver's deposit keeps its bounds to
+±1e-9)."""
+
+
+def _check_deposit(deposit, stations):
+    """A concrete deposit: one profile of ``stations`` finite concentrations in [0, 1] (within
+    ``BOUND_TOLERANCE``), returned as a NumPy array; a traced one passes (None)."""
+    array = concrete(deposit, "deposit")
+    if array is None:
+        return
+    if array.shape != (stations,):
+        raise ValueError(f"deposit must be one profile of {stations} values (one per station); "
+                         f"got the shape {array.shape}")
+    bad = ~(np.isfinite(array) & (array >= -BOUND_TOLERANCE) & (array <= 1.0 + BOUND_TOLERANCE))
+    if np.any(bad):
+        raise ValueError("deposit must hold concentrations: finite and in [0, 1]; got "
+                         f"{array[bad].ravel()[0]:g}")
+    return array
+
+
 def intensity_of_segregation(deposit, weights):
-    """I_d of a deposit profile sampled at stations with quadrature ``weights`` (Σ w = 1)."""
+    """I_d of a deposit profile sampled at stations with quadrature ``weights`` (Σ w = 1).
+
+    ``deposit``: one profile of concentrations in [0, 1]; ``weights``: non-negative, one per
+    station, summing to 1."""
+    w = concrete(weights, "weights")
+    if w is not None:
+        if w.ndim != 1 or w.size < 2:
+            raise ValueError("weights must be a 1-D array of one weight per station (at least "
+                             f"2); got the shape {w.shape}")
+        if not (np.all(np.isfinite(w)) and np.all(w >= 0.0)):
+            raise ValueError("weights must be finite and ≥ 0; got "
+                             f"{w[~(np.isfinite(w) & (w >= 0.0))].ravel()[0]:g}")
+        total = float(np.sum(w))
+        if abs(total - 1.0) > WEIGHT_SUM_TOLERANCE:
+            raise ValueError("weights must sum to 1 (quadrature weights of x ∈ [0, 1]); got "
+                             f"Σ w = {total:.8g}")
+        c = _check_deposit(deposit, w.size)
+        if c is not None and not 0.0 < float(np.sum(w * c)) < 1.0:
+            raise ValueError(f"deposit holds one species only (mean {float(np.sum(w * c)):g}): "
+                             "I_d = variance / (c̄ (1 − c̄)) needs 0 < c̄ < 1")
+    weights, deposit = jnp.asarray(weights), jnp.asarray(deposit)
     mean = jnp.sum(weights * deposit)
     return jnp.sum(weights * (deposit - mean) ** 2) / (mean * (1.0 - mean))
 
@@ -47,6 +95,19 @@ def intensity_from_profile(x, deposit):
     For data (a digitized deposit, DEM bins): x must increase and span the layer; the profile
     is renormalised by the length covered, so a profile on [a, b] ⊂ [0, 1] gives its own I_d.
     """
+    points = concrete(x, "x")
+    if points is not None:
+        if points.ndim != 1 or points.size < 2:
+            raise ValueError("x must be a 1-D array of at least 2 positions; got the shape "
+                             f"{points.shape}")
+        if not np.all(np.isfinite(points)):
+            raise ValueError(f"x must be finite; got {points[~np.isfinite(points)][0]:g}")
+        steps = np.diff(points)
+        if np.any(steps <= 0.0):
+            i = int(np.flatnonzero(steps <= 0.0)[0])
+            raise ValueError(f"x must increase strictly; got x[{i}] = {points[i]:g} then "
+                             f"x[{i + 1}] = {points[i + 1]:g}")
+        _check_deposit(deposit, points.size)
     x = jnp.asarray(x, dtype=float)
     deposit = jnp.asarray(deposit, dtype=float)
     dx = jnp.diff(x)

@@ -28,7 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._constants import GRAVITY, ScalingConstants, check_constants
-from ._validate import check_positive, check_range, concrete
+from ._validate import check_positive, check_range, concrete, point_shape
 
 DEFAULT_HEAP_ANGLE_DEG = 24.0
 """Default heap angle α in degrees: the inclination of the DEM bottom wall, which the paper
@@ -96,6 +96,7 @@ def kinematics(d_s, d_l, q, constants: ScalingConstants | None = None, g=GRAVITY
         >>> print(f"{S * 1e3:.3f} mm, {delta * 1e3:.2f} mm, {D * 1e6:.2f} mm²/s")
         0.180 mm, 10.42 mm, 1.76 mm²/s
     """
+    point_shape(d_s=d_s, d_l=d_l, q=q, g=g)
     _check_sizes(d_s, d_l)
     check_positive("q", q, "m^2/s")
     check_positive("g", g, "m/s^2")
@@ -135,6 +136,7 @@ def dimensionless(d_s, d_l, q, L, constants: ScalingConstants | None = None, g=G
         >>> bool(np.all(np.diff(lam) < 0) and np.all(np.diff(pe) > 0))  # faster: less Λ
         True
     """
+    point_shape(d_s=d_s, d_l=d_l, q=q, L=L, g=g)
     check_positive("L", L, "m")
     S, delta, D = kinematics(d_s, d_l, q, constants, g)
     L = jnp.asarray(L, dtype=float)
@@ -157,6 +159,7 @@ def flow_rate_from_rise_velocity(v_r, L, alpha_deg=DEFAULT_HEAP_ANGLE_DEG):
         L: flowing-layer length, m.
         alpha_deg: heap angle α, degrees (default 24°, the DEM wall angle).
     """
+    point_shape(v_r=v_r, L=L, alpha_deg=alpha_deg)
     check_positive("v_r", v_r, "m/s")
     check_positive("L", L, "m")
     cos_alpha = _cos_heap_angle(alpha_deg)
@@ -165,6 +168,7 @@ def flow_rate_from_rise_velocity(v_r, L, alpha_deg=DEFAULT_HEAP_ANGLE_DEG):
 
 def rise_velocity_from_flow_rate(q, L, alpha_deg=DEFAULT_HEAP_ANGLE_DEG):
     """Inverse of :func:`flow_rate_from_rise_velocity`: v_r = q / (L cos α), m/s."""
+    point_shape(q=q, L=L, alpha_deg=alpha_deg)
     check_positive("q", q, "m^2/s")
     check_positive("L", L, "m")
     cos_alpha = _cos_heap_angle(alpha_deg)
@@ -186,6 +190,7 @@ def flow_rate_from_mass_feed(m_dot, L, *, rho, f, T, W, alpha_deg=DEFAULT_HEAP_A
         W: bin width, m.
         alpha_deg: heap angle α, degrees.
     """
+    point_shape(m_dot=m_dot, L=L, rho=rho, f=f, T=T, W=W, alpha_deg=alpha_deg)
     check_positive("m_dot", m_dot, "kg/s")
     check_positive("rho", rho, "kg/m^3")
     check_range("f", f, low=0.0, high=1.0, high_open=False)

@@ -22,10 +22,12 @@ def available_memory() -> float:
     limit = os.environ.get("SEGJAX_MEMORY_LIMIT")
     if limit:
         try:
-            return float(limit)
+            value = float(limit)
         except ValueError:
-            raise ValueError(f"SEGJAX_MEMORY_LIMIT must be a number of bytes; got {limit!r}") \
-                from None
+            value = float("nan")
+        if not value > 0:
+            raise ValueError(f"SEGJAX_MEMORY_LIMIT must be a number of bytes > 0; got {limit!r}")
+        return value
     try:
         with open("/proc/meminfo", encoding="ascii") as file:
             for line in file:

@@ -26,7 +26,6 @@ from ._stations import PREPASS_GRID, PREPASS_SCHEME, front_stations, locate_fron
 from ._validate import (
     check_bool,
     check_number,
-    check_positive,
     check_range,
     check_species,
     concrete,
@@ -45,6 +44,26 @@ of 0.1 left (0.518, 51.8) at c0 = 1/2 resolved and off by 1.02e-3 (jump 0.099;
 ``benchmarks/feeds.py``) and the worst of the 40 × 40 plane at 9.96e-4: at 0.09 that plane's
 worst resolved point is off by 8.8e-4, and 9 of its 674 resolved points lose the flag. A
 smaller rising share needs a smaller limit: :func:`deposit_jump_limit`."""
+
+
+SOLVABLE_LAM = {"float64": 1e12, "float32": 1e6}
+"""The largest |Λ| a solve accepts, per dtype. Beyond it the march no longer keeps the deposit's
+mass (measured on the default, fitted and stiff grids at Pe = 19.4: in float64 the mass error
+is 2e-13 at 1e12, 1e-9 at 1e15, and from about 1e16 on Newton fails or, from 1e25, converges to
+a deposit missing half of the fed grains; in float32 2e-7 at 1e6, NaN from 1e8). Nothing is
+lost: I_d is saturated long before (0.9828 at every |Λ| from 1e4 to 1e12 at Pe = 19.4)."""
+
+SOLVABLE_PE = {"float64": 1e-12, "float32": 1e-4}
+"""The smallest Pe a solve accepts, per dtype (float64: NaN from 1e-14, on ``Grid.stiff()``
+from 1e-13; float32: from 1e-5). Below it the heap is mixed to the last digit: I_d ∝ Pe², about
+2e-26 at Pe = 1e-12 (Λ = 0.83)."""
+
+
+def solvable_range(grid: Grid):
+    """(largest |Λ|, smallest Pe) of a solve on ``grid``, for the dtype it computes in (a
+    float64 grid computes in float32 while JAX's 64-bit mode is off)."""
+    dtype = jnp.zeros((), grid.dtype).dtype.name
+    return SOLVABLE_LAM[dtype], SOLVABLE_PE[dtype]
 
 
 DIFFUSION_DOMINATED_CELL_PECLET = 100.0
@@ -178,8 +197,11 @@ def _solve_flat(lam, pe, c0, *, grid: Grid, output: str):
                              segregation=not fitted)
     # Inputs outside the model's range that arrive traced (under jit, vmap or grad: not
     # inspectable on the host, ``_prepare``) give NaN and an unconverged, unresolved status
-    # instead of a plausible number (c0 = 1.5 gave I_d = −1.44; Pe < 0 a value near Pe = ∞).
-    valid = jnp.isfinite(lam) & (pe > 0) & jnp.isfinite(pe) & (c0 > 0) & (c0 < 1)
+    # instead of a plausible number (c0 = 1.5 gave I_d = −1.44; Pe < 0 a value near Pe = ∞;
+    # |Λ| = 1e30 a converged deposit that had lost half of the fed grains).
+    lam_limit, pe_limit = solvable_range(grid)
+    valid = ((jnp.abs(lam) <= lam_limit) & (pe >= pe_limit) & jnp.isfinite(pe) & (c0 > 0)
+             & (c0 < 1))
     full_status = SolveStatus(*status[:4], cell_peclet=peclet,
                               converged=(status.newton_increment <= newton_tol) & valid,
                               deposit_jump_limit=deposit_jump_limit(physics.lam, physics.c0))
@@ -253,8 +275,13 @@ def _prepare(lam, pe, c0, species, grid, output="intensity"):
     check_solve(grid.num_x, grid.num_z, batch, output)  # before anything is allocated
     if grid.dtype == "float64" and not jax.config.jax_enable_x64:
         _warn_float32(grid)
-    check_range("lam", lam, unit="(signed; negative = large-particle equation)")
-    check_positive("pe", pe)
+    lam_limit, pe_limit = solvable_range(grid)
+    dtype = "float64" if lam_limit == SOLVABLE_LAM["float64"] else "float32"
+    check_range("lam", lam, low=-lam_limit, high=lam_limit, low_open=False, high_open=False,
+                unit=f"(signed; negative = large-particle equation; beyond, a {dtype} solve "
+                     "loses mass, and I_d is saturated long before)")
+    check_range("pe", pe, low=pe_limit, low_open=False,
+                unit=f"(below, a {dtype} solve fails; the heap is mixed there, I_d ∝ Pe²)")
     check_range("c0", c0, low=0.0, high=1.0)
     check_species(species, lam)
     lam = jnp.asarray(lam, dtype=float)
@@ -372,8 +399,9 @@ def solve(lam, pe, *, c0=0.5, species="small", grid: Grid | None = None, return_
 
     Args:
         lam: segregation number Λ = |S| L / δ² (dimensionless). Signed: a negative Λ solves
-            the large-particle ('+') equation, the same as ``species="large"``.
-        pe: Péclet number Pe = 2 q δ / (D L) > 0.
+            the large-particle ('+') equation, the same as ``species="large"``. |Λ| ≤ 1e12
+            (1e6 in float32; ``SOLVABLE_LAM``).
+        pe: Péclet number Pe = 2 q δ / (D L) ≥ 1e-12 (1e-4 in float32; ``SOLVABLE_PE``).
         c0: feed concentration of the species solved for, in (0, 1).
         species: ``"small"`` (c = c_s, default) or ``"large"`` (c = c_l = 1 − c_s; pass the
             large-particle feed fraction as c0).

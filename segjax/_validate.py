@@ -3,8 +3,9 @@
 Concrete values (Python numbers, NumPy arrays, JAX arrays outside a trace) are checked and a
 ``ValueError`` names the parameter, its value and the valid range. Traced values (inside
 ``jit``, ``vmap`` or ``grad``) cannot be inspected and pass these checks; the solver itself
-turns a traced point outside the model's range (Pe ≤ 0, c0 outside (0, 1), a non-finite Λ)
-into NaN with an unconverged status (``segjax._solve._solve_flat``).
+turns a traced point outside the model's range (Pe below ``SOLVABLE_PE``, c0 outside (0, 1),
+|Λ| beyond ``SOLVABLE_LAM`` or not finite; ``segjax._solve``) into NaN with an unconverged
+status (``segjax._solve._solve_flat``).
 """
 
 from __future__ import annotations

@@ -505,3 +505,193 @@ def test_richardson_warning_estimates_from_the_solves_it_made(monkeypatch):
     quoted = float(str(record[0].message).split("error up to ")[1].split(" ")[0])
     assert quoted == pytest.approx(3.0 * abs(fine - half), rel=1e-2)
     assert calls == []  # no further solve for the estimate
+
+
+# -- 6. every public door checks what comes in ------------------------------------------------
+@pytest.mark.parametrize("args, match", [
+    (([], []), "x must be a 1-D array of at least 2"),
+    (([0.5], [0.5]), "x must be a 1-D array of at least 2"),
+    (([0.0, 0.5, 1.0], [1.0, np.nan, 0.0]), "deposit must hold concentrations.*got nan"),
+    (([0.0, 0.5, 1.0], [1.5, 0.5, -0.5]), "deposit must hold concentrations.*got 1.5"),
+    (([0.0, 0.5, 0.2, 0.8, 1.0], [1, 1, 0, 0, 0]), r"x must increase strictly.*x\[1\] = 0.5"),
+    (([0.0, 0.25, 0.5, 0.75, 1.0], [1, 0, 1]), "deposit must be one profile of 5 values"),
+    (([0.0, 0.5, 1.0], [1.0, 1.0, 1.0]), "one species only"),
+])
+def test_a_measured_profile_is_checked(args, match):
+    """Each gave NaN, I_d = 2 (values outside [0, 1]), 0.53 (x not increasing) or a
+    broadcasting error from inside JAX."""
+    with pytest.raises(ValueError, match=match):
+        segjax.intensity_from_profile(*args)
+
+
+@pytest.mark.parametrize("deposit, weights, match", [
+    ([1.0, 0.0], [0.0, 0.0], "weights must sum to 1"),
+    ([1.0, 0.0], [-1.0, 2.0], "weights must be finite and ≥ 0; got -1"),
+    ([1.0, 0.0, 1.0], [0.5, 0.5], "deposit must be one profile of 2 values"),
+])
+def test_weights_of_a_profile_are_checked(deposit, weights, match):
+    with pytest.raises(ValueError, match=match):
+        segjax.intensity_of_segregation(deposit, weights)
+
+
+def test_a_solved_deposit_passes_the_profile_checks_and_traces():
+    """The checks accept a solver's own deposit (bounded to ±1e-9) and stay out of a trace."""
+    solution = segjax.solve(0.83, 19.4, grid=segjax.Grid(num_x=48, num_z=24), warn=False)
+    value = segjax.intensity_of_segregation(solution.deposit, solution.weights)
+    assert float(value) == pytest.approx(float(solution.intensity), abs=1e-14)
+    traced = jax.jit(segjax.intensity_of_segregation)(solution.deposit, solution.weights)
+    assert float(traced) == pytest.approx(float(value), abs=1e-14)
+
+
+@pytest.fixture(scope="module")
+def deposit_set():
+    sets = segjax.load_observations(segjax.fitting.shipped_data_dir())
+    return next(s for s in sets if s.kind == "deposit")
+
+
+@pytest.mark.parametrize("change, match", [
+    (lambda s: dict(values=np.r_[s.values[:-1], np.nan]), "values must be finite; got nan"),
+    (lambda s: dict(sigma=np.zeros_like(s.sigma)), "sigma must be > 0"),
+    (lambda s: dict(c0=2.0), r"c0 must be a number in \(0, 1\); got 2.0"),
+    (lambda s: dict(conditions={**s.conditions, "q": -1.0}), "conditions need.*q = -1 m²/s"),
+    (lambda s: dict(values=np.r_[s.values, 0.5], sigma=np.r_[s.sigma, 0.1]),
+     "x needs one entry per value"),
+    (lambda s: dict(kind="bogus"), "kind must be one of deposit"),
+    (lambda s: dict(conditions={}), "conditions lack 'd_s'"),
+    (lambda s: dict(species="mid"), "species must be 'small' or 'large'"),
+    (lambda s: dict(x=np.array([]), values=np.array([]), sigma=np.array([])),
+     "values must be a 1-D array of at least one number"),
+])
+def test_an_observation_set_built_in_python_is_checked_before_the_fit(deposit_set, change,
+                                                                     match):
+    """A set made with ``dataclasses.replace`` skipped the file checks: NaN, σ = 0, c0 = 2 or
+    q < 0 ended as 'the misfit is not finite … try another initial guess', a wrong length as
+    a JAX broadcasting error, an unknown kind as 'need at least one array to concatenate', no
+    conditions as KeyError 'd_s'; species 'mid' was fitted."""
+    import dataclasses
+
+    bad = dataclasses.replace(deposit_set, **change(deposit_set))
+    with pytest.raises(ValueError, match=f"observation set {deposit_set.name!r}: {match}"):
+        segjax.fit([bad], grid=segjax.Grid(num_x=24, num_z=12), max_steps=1, progress=False)
+
+
+def test_observation_lists_hold_sets_or_paths(deposit_set):
+    import dataclasses
+
+    as_lists = dataclasses.replace(deposit_set, x=list(deposit_set.x),
+                                   values=list(deposit_set.values),
+                                   sigma=list(deposit_set.sigma))
+    from segjax.fitting._data import gather_sets
+
+    (checked,) = gather_sets([as_lists])  # plain lists: converted, as a file would give them
+    np.testing.assert_array_equal(checked.values, deposit_set.values)
+    for observations, match in [(None, "got None"), ([deposit_set, 3], "got 3"),
+                                ([], "observations is empty")]:
+        with pytest.raises(ValueError, match=match):
+            gather_sets(observations)
+    with pytest.raises(ValueError, match="load_observations takes paths"):
+        segjax.load_observations([])
+
+
+def test_lambda_and_pe_beyond_what_the_march_conserves_are_refused():
+    """|Λ| = 1e30 returned a converged deposit that had lost half of the fed grains (I_d =
+    0.35 where it is ≈ 0.98); 1e20 and Pe = 1e-30 gave NaN. Concrete values are refused with
+    the range, traced ones give NaN and an unconverged status."""
+    for lam, pe, match in [(1e30, 19.4, r"lam must be in \[-1e\+12, 1e\+12\]"),
+                           (-1e13, 19.4, r"lam must be in \[-1e\+12, 1e\+12\]"),
+                           (0.83, 1e-30, r"pe must be in \[1e-12, inf\)")]:
+        with pytest.raises(ValueError, match=match):
+            segjax.intensity(lam, pe)
+    with pytest.raises(ValueError, match=r"lam must be in \[-1e\+06, 1e\+06\].*float32"):
+        segjax.intensity(1e7, 19.4, grid=segjax.Grid(dtype="float32"))
+    grid = segjax.Grid(num_x=24, num_z=12)
+    edge = segjax.solve(1e12, 19.4, grid=grid, warn=False)
+    assert float(np.sum(edge.weights * edge.deposit)) == pytest.approx(0.5, abs=1e-11)
+    solve = jax.jit(lambda lam: segjax.intensity(lam, 19.4, grid=grid, warn=False,
+                                                 return_status=True))
+    value, status = solve(np.array([1e12, 1e30]))
+    assert np.isfinite(np.asarray(value)[0]) and np.isnan(np.asarray(value)[1])
+    assert not bool(np.asarray(status.converged)[1])
+
+
+@pytest.mark.parametrize("call", [
+    lambda: segjax.kinematics(np.ones(3) * 1e-3, 2e-3, np.ones(4) * 8e-4),
+    lambda: segjax.dimensionless(1e-3, 2e-3, np.ones(3) * 8e-4, np.ones(4) * 0.5),
+    lambda: segjax.flow_rate_from_rise_velocity(np.ones(3), np.ones(2)),
+    lambda: segjax.critical_rise_velocity(np.ones(3) * 1e-3, 2e-3, np.ones(2) * 0.5),
+])
+def test_physical_inputs_that_do_not_broadcast_are_named(call):
+    """Each was a broadcasting error from inside JAX or NumPy."""
+    with pytest.raises(ValueError, match="must broadcast to one shape; got the shapes"):
+        call()
+
+
+def test_map_axes_increase_and_the_feed_is_one_number():
+    """A non-monotone axis was mapped silently (its contour had duplicate points); an array
+    c0 was a TypeError from inside the controls. A decreasing axis is an axis."""
+    with pytest.raises(ValueError, match=r"v_r values must increase or decrease strictly.*"
+                                         r"0.0001 then 0.003"):
+        segjax.phase_map("v_r", [1e-2, 1e-4, 3e-3], "L", [0.3, 0.5], d_s=1e-3, d_l=2e-3,
+                         progress=False)
+    with pytest.raises(ValueError, match="c0 must be a single number"):
+        segjax.phase_map("lam", [0.1, 1.0], "pe", [1.0, 10.0], c0=np.array([0.3, 0.5]),
+                         progress=False)
+
+
+@pytest.mark.parametrize("options, match", [
+    (dict(newton_tolerance=np.inf), r"newton_tolerance must be None or a number in \(0, 1\)"),
+    (dict(num_x=0), r"num_x must be an integer >= 4 \(the 2 backward-Euler"),
+    (dict(num_z=0), "num_z must be an integer >= 2; got 0"),
+])
+def test_grid_options_name_their_valid_range(options, match):
+    """newton_tolerance = inf switched the convergence check off (I_d = 0.00058 at (10, 300),
+    'converged'); num_x = 0 was 'a positive integer (1, 2, …)' where 4 is the least."""
+    with pytest.raises(ValueError, match=match):
+        segjax.Grid(**options)
+
+
+def test_outputs_that_cannot_be_the_named_file_are_refused(capsys, tmp_path):
+    """--png /dev/null wrote /dev/null.png (the suffix was added before the device check);
+    --csv map.png wrote CSV text into a .png; --out '' gave a pathlib message (paper) or wrote
+    into the current folder (fit)."""
+    if Path("/dev/null").exists():
+        with pytest.raises(ValueError, match="is not a regular file"):
+            _atomic.output_path("/dev/null", default_suffix=".png", option="--png")
+    code, _, err = run(capsys, "phase", "--x", "lam:0.1:1:3", "--y", "pe:1:10:3",
+                       "--csv", tmp_path / "map.png", *SMALL)
+    assert code == 1 and "the format must be one of .csv" in error_line(err)
+    assert not (tmp_path / "map.png").exists()
+    for argv in (["paper", "--out", ""], ["fit", str(tmp_path), "--out", ""]):
+        code, _, err = run(capsys, *argv)
+        assert code == 1 and "--out must name a folder" in error_line(err), argv
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["solve", "--d-s", "1", "--d-l", "2", "--v-r", "2", "--L", "0.5", "--gap", "10"],
+     "--gap convert a mass feed --m-dot into a fill rate; with --v-r they do nothing"),
+    (["fit", ROOT / "fits" / "data" / "paper", "--chains", "2"],
+     "--chains sets the posterior sampler: add --posterior"),
+    (["fit", ROOT / "fits" / "data" / "paper", "--fix", "C_S", "--fix", "C_S=0.3"],
+     "--fix C_S is given twice"),
+])
+def test_options_that_would_do_nothing_or_be_overridden_are_refused(capsys, tmp_path, argv,
+                                                                     words):
+    """Each was accepted and ignored (or the last --fix won) without a word."""
+    if argv[0] == "fit":
+        argv = [*argv, "--out", tmp_path / "report", "--max-steps", "1"]
+    code, _, err = run(capsys, *argv)
+    assert code in (1, 2) and words in error_line(err)
+
+
+def test_library_helpers_name_their_bad_arguments(monkeypatch):
+    """A negative pe_range gave NumPy's log10 warning and 'pe values must be finite … got
+    nan'; from_array of three values an IndexError; a negative memory limit was taken."""
+    from segjax import plotting
+
+    with pytest.raises(ValueError, match=r"pe_range must be two numbers 0 < low < high.*-1"):
+        plotting.figure_lambda_pe(pe_range=(-1, 10), quick=True)
+    with pytest.raises(ValueError, match=r"from_array needs five values.*\(3,\)"):
+        segjax.ScalingConstants.from_array(np.ones(3))
+    monkeypatch.setenv("SEGJAX_MEMORY_LIMIT", "-5")
+    with pytest.raises(ValueError, match="SEGJAX_MEMORY_LIMIT must be a number of bytes > 0"):
+        segjax.intensity(0.83, 19.4)

@@ -62,12 +62,11 @@ def add_fit_parser(commands):
     bayes.add_argument("--posterior", action="store_true",
                        help="also sample the posterior (NUTS) and write its report, corner plot "
                             "and predictive bands")
-    bayes.add_argument("--chains", type=integer, default=4, metavar="N", help="chains (4)")
-    bayes.add_argument("--draws", type=integer, default=1000, metavar="N",
-                       help="draws per chain (1000)")
-    bayes.add_argument("--warmup", type=integer, default=300, metavar="N",
+    bayes.add_argument("--chains", type=integer, metavar="N", help="chains (4)")
+    bayes.add_argument("--draws", type=integer, metavar="N", help="draws per chain (1000)")
+    bayes.add_argument("--warmup", type=integer, metavar="N",
                        help="adaptation steps per chain (300)")
-    bayes.add_argument("--prior-width", type=number, default=1.0, metavar="S",
+    bayes.add_argument("--prior-width", type=number, metavar="S",
                        help="log-width of the default log-normal prior, around the paper's "
                             "constants (1.0: a factor e at one standard deviation)")
     fit.add_argument("--overwrite", action="store_true", help="replace an existing report")
@@ -82,6 +81,8 @@ def _fixed(specs):
     for spec in specs:
         name, equals, value = spec.partition("=")
         name = name.strip()
+        if name in fixed:
+            raise CommandError(f"--fix {name} is given twice")
         if not equals:
             fixed[name] = None
             continue
@@ -92,10 +93,29 @@ def _fixed(specs):
     return fixed
 
 
+POSTERIOR_DEFAULTS = {"chains": 4, "draws": 1000, "warmup": 300, "prior_width": 1.0}
+"""The sampler options of ``fit --posterior`` and their defaults."""
+
+
+def _posterior_options(args):
+    """Fill in the sampler options; given without ``--posterior`` they would do nothing."""
+    given = [name for name in POSTERIOR_DEFAULTS if getattr(args, name) is not None]
+    if given and not args.posterior:
+        options = ", ".join("--" + name.replace("_", "-") for name in given)
+        raise UsageError(f"{options} {'sets' if len(given) == 1 else 'set'} the posterior "
+                         "sampler: add --posterior (or leave out the option)")
+    for name, default in POSTERIOR_DEFAULTS.items():
+        if getattr(args, name) is None:
+            setattr(args, name, default)
+
+
 def run_fit(args):
+    _posterior_options(args)
     from .. import fitting
     from ..fitting._report import check_writable, report_paths, write_report
 
+    if not args.out.strip():
+        raise CommandError("--out must name a folder; got an empty name")
     out_dir = Path(args.out)
     if out_dir.exists() and not out_dir.is_dir():
         raise ValueError(f"--out {out_dir} exists and is not a folder")

@@ -70,6 +70,8 @@ class _Parser(argparse.ArgumentParser):
 def run_paper(args):
     from .paper import interrupted_run, next_free_directory, reproduce_paper
 
+    if not args.out.strip():
+        raise CommandError("--out must name a folder; got an empty name")
     requested = Path(args.out)
     target = requested if args.overwrite else next_free_directory(requested)
     earlier = "an interrupted earlier run" if interrupted_run(requested) else "an earlier run"

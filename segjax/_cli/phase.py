@@ -360,6 +360,7 @@ def run_phase(args):
                                                 formats=(".png",), default_suffix=".png",
                                                 option="--png"),
         "csv": settings["csv"] and check_output(settings["csv"], args.overwrite,
+                                                formats=(".csv",), default_suffix=".csv",
                                                 option="--csv"),
     }
     written = [path for path in outputs.values() if path]

@@ -59,6 +59,13 @@ def _flow_rate(args):
     """q in m²/s from whichever of --q, --v-r, --m-dot was given."""
     import segjax
 
+    unused = [name for name, value in (("--solid-fraction", args.solid_fraction),
+                                       ("--gap", args.gap), ("--width", args.width))
+              if value is not None]
+    if unused and (args.q is not None or args.v_r is not None):
+        raise UsageError(f"{', '.join(unused)} convert a mass feed --m-dot into a fill rate; "
+                         f"with {'--q' if args.q is not None else '--v-r'} they do nothing: "
+                         "leave them out")
     if args.q is not None:
         return args.q
     if args.v_r is not None:

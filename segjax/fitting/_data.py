@@ -268,6 +268,9 @@ def load_observations(*paths) -> list[ObservationSet]:
     """
     sets = []
     for path in paths:
+        if not _is_path(path):
+            raise ValueError("load_observations takes paths of observation files or folders; "
+                             f"got {path!r}")
         path = Path(path)
         if path.is_dir():
             for other in sorted(path.rglob("*")):
@@ -307,11 +310,105 @@ def load_observations(*paths) -> list[ObservationSet]:
     return sets
 
 
+def _is_path(item) -> bool:
+    return isinstance(item, str) or hasattr(item, "__fspath__")
+
+
+def checked_set(observation: ObservationSet) -> ObservationSet:
+    """``observation`` with x, values and sigma as float arrays, after the checks that
+    :func:`load_observation_set` makes of a file (for a set built in Python, e.g. with
+    ``dataclasses.replace``); a ValueError names the set, the field and the value."""
+    where = f"observation set {observation.name!r}"
+    if observation.kind not in KINDS:
+        raise ValueError(f"{where}: kind must be one of {', '.join(KINDS)}; "
+                         f"got {observation.kind!r}")
+    if observation.species not in ("small", "large"):
+        raise ValueError(f"{where}: species must be 'small' or 'large'; "
+                         f"got {observation.species!r}")
+    if not (isinstance(observation.c0, (int, float, np.floating, np.integer))
+            and not isinstance(observation.c0, bool) and 0.0 < observation.c0 < 1.0):
+        raise ValueError(f"{where}: c0 must be a number in (0, 1); got {observation.c0!r}")
+
+    def array(field, value):
+        try:
+            result = np.asarray(value, float)
+        except (TypeError, ValueError):
+            raise ValueError(f"{where}: {field} must be an array of numbers; "
+                             f"got {value!r}") from None
+        if result.ndim != 1 or result.size == 0:
+            raise ValueError(f"{where}: {field} must be a 1-D array of at least one number; "
+                             f"got the shape {result.shape}")
+        if not np.all(np.isfinite(result)):
+            raise ValueError(f"{where}: {field} must be finite; got "
+                             f"{result[~np.isfinite(result)][0]:g} at index "
+                             f"{int(np.flatnonzero(~np.isfinite(result))[0])}")
+        return result
+
+    values = array("values", observation.values)
+    fraction = KIND_DIMENSIONS[observation.kind] == "fraction"
+    bad = np.flatnonzero(((values < 0.0) | (values > 1.0)) if fraction else ~(values > 0.0))
+    if bad.size:
+        rule = "in [0, 1]" if fraction else "> 0"
+        raise ValueError(f"{where}: values of kind {observation.kind!r} must be {rule}; got "
+                         f"{values[bad[0]]:g} at index {int(bad[0])}")
+    sigma = array("sigma", np.broadcast_to(observation.sigma, values.shape)
+                  if np.ndim(observation.sigma) == 0 else observation.sigma)
+    if sigma.shape != values.shape:
+        raise ValueError(f"{where}: sigma needs one entry per value ({values.size}); got "
+                         f"{sigma.size}")
+    if not np.all(sigma > 0.0):
+        raise ValueError(f"{where}: sigma must be > 0; got {sigma[~(sigma > 0.0)][0]:g}")
+    x = None if observation.x is None else array("x", observation.x)
+    if observation.kind == "deposit" and x is None:
+        raise ValueError(f"{where}: a deposit needs x (x/L of each value)")
+    if x is not None and x.shape != values.shape:
+        raise ValueError(f"{where}: x needs one entry per value ({values.size}); got {x.size}")
+    if observation.kind == "deposit" and np.any((x < 0.0) | (x > 1.0)):
+        raise ValueError(f"{where}: x/L of a deposit must be in [0, 1]; got "
+                         f"{x[(x < 0.0) | (x > 1.0)][0]:g}")
+    sweep = observation.sweep
+    if sweep is not None and (observation.kind == "deposit" or sweep not in CONDITION_DIMENSIONS):
+        raise ValueError(f"{where}: sweep must be None for a deposit, else one of "
+                         f"{', '.join(CONDITION_DIMENSIONS)}; got {sweep!r}")
+    if sweep is not None and not np.all(x > 0.0):
+        raise ValueError(f"{where}: the swept {sweep} (x) must be > 0; got {x[~(x > 0.0)][0]:g}")
+    observation = dataclasses.replace(observation, x=x, values=values, sigma=sigma)
+    if not isinstance(observation.conditions, dict):
+        raise ValueError(f"{where}: conditions must be a dict of d_s, d_l, L and one of q, "
+                         f"v_r, m_dot (SI); got {observation.conditions!r}")
+    try:
+        d_s, d_l, q, L = observation.control_parameters()
+    except KeyError as missing:
+        raise ValueError(f"{where}: conditions lack {missing}; they need d_s, d_l, L and one "
+                         "of q, v_r, m_dot (SI)") from None
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"{where}: conditions: {error}") from None
+    ok = (d_s > 0) & (d_l >= d_s) & (q > 0) & ((L > 0) | np.isnan(L))
+    if not np.all(ok):
+        i = int(np.flatnonzero(~ok)[0])
+        raise ValueError(f"{where}: conditions need d_l ≥ d_s > 0, q > 0, L > 0; got d_s = "
+                         f"{d_s[i]:g} m, d_l = {d_l[i]:g} m, q = {q[i]:g} m²/s, "
+                         f"L = {L[i]:g} m")
+    return observation
+
+
 def gather_sets(observations) -> list[ObservationSet]:
-    """:class:`ObservationSet` objects as given, plus those loaded from paths (files or
-    folders) among ``observations`` (a single path may be given alone)."""
-    if isinstance(observations, (str, bytes)) or hasattr(observations, "__fspath__"):
+    """:class:`ObservationSet` objects as given (checked: :func:`checked_set`), plus those
+    loaded from paths (files or folders) among ``observations`` (a single path may be given
+    alone)."""
+    if _is_path(observations) or isinstance(observations, ObservationSet):
         observations = [observations]
-    sets = [s for s in observations if isinstance(s, ObservationSet)]
-    paths = [o for o in observations if not isinstance(o, ObservationSet)]
+    try:
+        items = list(observations)
+    except TypeError:
+        raise ValueError("observations must be observation sets, paths of observation files "
+                         f"or folders, or a list of them; got {observations!r}") from None
+    for item in items:
+        if not (isinstance(item, ObservationSet) or _is_path(item)):
+            raise ValueError("observations must be ObservationSet objects or paths of "
+                             f"observation files or folders; got {item!r}")
+    if not items:
+        raise ValueError("observations is empty: give at least one observation set or path")
+    sets = [checked_set(s) for s in items if isinstance(s, ObservationSet)]
+    paths = [o for o in items if not isinstance(o, ObservationSet)]
     return sets + (load_observations(*paths) if paths else [])

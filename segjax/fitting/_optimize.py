@@ -284,10 +284,10 @@ def fit(observations, *, initial: ScalingConstants | None = None, fixed=None,
     grid = Grid() if grid is None or choose else grid
     if not isinstance(grid, Grid):
         raise ValueError(f"grid must be a segjax.Grid, None or {REFINED!r}; got {grid!r}")
-    sets = gather_sets(observations)
     # all five > 0: the fit moves in their logarithms
     initial = ScalingConstants(*map(float, check_constants(initial, "initial",
                                                            positive=CONSTANT_NAMES)))
+    sets = gather_sets(observations)
     spec = _fixed_spec(fixed, initial)
     start = ScalingConstants(*(spec.get(n, v) for n, v in zip(CONSTANT_NAMES, initial,
                                                                 strict=True)))
