@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import os
 import sys
+import warnings
 from pathlib import Path
 
 CACHE_DIR_ENV = "SEGJAX_CACHE_DIR"
@@ -30,6 +31,9 @@ CACHE_DIR_ENV = "SEGJAX_CACHE_DIR"
 
 CACHE_SWITCH_ENV = "SEGJAX_COMPILATION_CACHE"
 """Environment variable; ``0`` turns the persistent compilation cache off."""
+
+_SWITCH_OFF = {"0", "false", "no", "off"}
+_SWITCH_ON = {"1", "true", "yes", "on"}
 
 MIN_COMPILE_SECONDS = 0.0
 """Compilations shorter than this are not stored (JAX's own default is 1 s; the march's
@@ -51,9 +55,14 @@ def default_cache_dir() -> Path:
 
 
 def cache_enabled_by_environment() -> bool:
-    """False when ``SEGJAX_COMPILATION_CACHE`` is ``0``, ``false``, ``no`` or ``off``."""
-    return os.environ.get(CACHE_SWITCH_ENV, "1").strip().lower() not in {"0", "false", "no",
-                                                                         "off"}
+    """False when ``SEGJAX_COMPILATION_CACHE`` is ``0``, ``false``, ``no`` or ``off``; True
+    for ``1``, ``true``, ``yes``, ``on`` or unset; any other value warns and counts as on."""
+    value = os.environ.get(CACHE_SWITCH_ENV, "1").strip().lower()
+    if value not in _SWITCH_OFF | _SWITCH_ON:
+        warnings.warn(f"{CACHE_SWITCH_ENV}={value!r} is not one of "
+                      f"{', '.join(sorted(_SWITCH_OFF | _SWITCH_ON))}; the compilation cache "
+                      "stays on", stacklevel=2)
+    return value not in _SWITCH_OFF
 
 
 def enable_compilation_cache(path: str | os.PathLike | None = None) -> Path | None:
@@ -76,7 +85,9 @@ def enable_compilation_cache(path: str | os.PathLike | None = None) -> Path | No
     folder = Path(path).expanduser() if path is not None else default_cache_dir()
     try:
         folder.mkdir(parents=True, exist_ok=True)
-    except OSError:
+    except OSError as error:
+        warnings.warn(f"the compilation cache folder {str(folder)!r} cannot be used ({error}); "
+                      "compiling without a persistent cache", stacklevel=2)
         return None
     jax.config.update("jax_compilation_cache_dir", str(folder))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_SECONDS)

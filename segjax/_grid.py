@@ -247,7 +247,7 @@ class Grid:
                 grid, 28 800 × 14 400 at 1e-8, grows past any useful run time; extrapolate
                 a coarser grid with ``richardson=True`` instead).
         """
-        if isinstance(tolerance, bool) or not isinstance(tolerance, (int, float)) \
+        if isinstance(tolerance, bool) or not isinstance(tolerance, numbers.Real) \
                 or not 0 < tolerance < 1:
             raise ValueError(f"tolerance must be a number in (0, 1); got {tolerance!r}")
         if tolerance < FINEST_TOLERANCE:

@@ -52,12 +52,24 @@ class Kinematics(NamedTuple):
     D: jnp.ndarray
 
 
+PLAUSIBLE_DIAMETER = (1e-5, 0.1)
+"""Diameters (m) outside which a warning asks whether the unit is right: grains from 10 µm to
+10 cm (the scaling laws were measured on 1–4 mm glass beads; 1 given for 1 mm is 1 m)."""
+
+
 def _check_sizes(d_s, d_l):
     check_positive("d_s", d_s, "m")
     check_positive("d_l", d_l, "m")
     ds, dl = concrete(d_s), concrete(d_l)
     if ds is None or dl is None:
         return
+    low, high = PLAUSIBLE_DIAMETER
+    for name, d in (("d_s", ds), ("d_l", dl)):
+        odd = (d < low) | (d > high)
+        if np.any(odd):
+            warnings.warn(f"{name} = {float(d[odd].ravel()[0]):g} m is outside {low:g}–{high:g} "
+                          "m: diameters are in metres (the scaling laws were measured on 1–4 mm "
+                          "glass beads)", stacklevel=3)
     ratio = np.broadcast_to(dl / ds, np.broadcast_shapes(ds.shape, dl.shape))
     if np.any(ratio < 1.0):
         raise ValueError(

@@ -683,6 +683,23 @@ def test_options_that_would_do_nothing_or_be_overridden_are_refused(capsys, tmp_
     assert code in (1, 2) and words in error_line(err)
 
 
+def test_settings_that_were_taken_silently_now_say_so(monkeypatch, tmp_path):
+    """A diameter of 1 m (1 given for 1 mm), a cache switch that is no switch and a cache
+    folder that is a file were taken without a word; a float32 tolerance was refused as 'not
+    a number'."""
+    with pytest.warns(UserWarning, match="d_s = 1 m is outside 1e-05–0.1 m: diameters are in"):
+        segjax.kinematics(1.0, 2.0, 8e-4)
+    monkeypatch.setenv("SEGJAX_COMPILATION_CACHE", "maybe")
+    with pytest.warns(UserWarning, match="SEGJAX_COMPILATION_CACHE='maybe' is not one of"):
+        assert segjax._cache.cache_enabled_by_environment()
+    monkeypatch.setenv("SEGJAX_COMPILATION_CACHE", "1")
+    blocker = tmp_path / "a file"
+    blocker.write_text("not a folder")
+    with pytest.warns(UserWarning, match="cannot be used"):
+        assert segjax.enable_compilation_cache(blocker) is None
+    assert segjax.Grid.for_tolerance(np.float32(1e-3)) == segjax.Grid.for_tolerance(1e-3)
+
+
 def test_library_helpers_name_their_bad_arguments(monkeypatch):
     """A negative pe_range gave NumPy's log10 warning and 'pe values must be finite … got
     nan'; from_array of three values an IndexError; a negative memory limit was taken."""
