@@ -59,6 +59,28 @@ from 1e-13; float32: from 1e-5). Below it the heap is mixed to the last digit: I
 2e-26 at Pe = 1e-12 (Λ = 0.83)."""
 
 
+SECONDS_PER_NODE_STEP = 5e-8
+"""The least time one z node of one column takes per x step: 49–110 ns measured on the 2-core
+CPU for the default scheme, warm (96 × 48 in a batch of 1024: 49 ns; 4096 × 512 alone: 96 ns);
+moving nodes and the fitted flux take more."""
+
+LONG_SOLVE_SECONDS = 600.0
+"""A solve whose least run time (``SECONDS_PER_NODE_STEP`` per node and step) exceeds this
+warns before it starts: a mistyped grid size otherwise runs for hours without a word."""
+
+
+def warn_if_long(grid: Grid, batch: int) -> None:
+    """Warn when ``batch`` solves on ``grid`` will take at least ``LONG_SOLVE_SECONDS``."""
+    steps = float(grid.num_x) * float(grid.num_z + 1) * batch
+    least = steps * SECONDS_PER_NODE_STEP
+    if least > LONG_SOLVE_SECONDS:
+        hours = least / 3600.0
+        warnings.warn(f"a solve of {batch} case(s) on a {grid.num_x} × {grid.num_z} grid is "
+                      f"{steps:.2g} node steps: at least {hours:.3g} hours on a CPU core "
+                      f"(≥ {SECONDS_PER_NODE_STEP * 1e9:.0f} ns each); Ctrl-C stops it",
+                      stacklevel=4)
+
+
 def solvable_range(grid: Grid):
     """(largest |Λ|, smallest Pe) of a solve on ``grid``, for the dtype it computes in (a
     float64 grid computes in float32 while JAX's 64-bit mode is off)."""
@@ -273,6 +295,7 @@ def _prepare(lam, pe, c0, species, grid, output="intensity"):
         raise ValueError(f"grid must be a segjax.Grid; got {grid!r}")
     batch = int(np.prod(point_shape(lam=lam, pe=pe, c0=c0)))
     check_solve(grid.num_x, grid.num_z, batch, output)  # before anything is allocated
+    warn_if_long(grid, batch)
     if grid.dtype == "float64" and not jax.config.jax_enable_x64:
         _warn_float32(grid)
     lam_limit, pe_limit = solvable_range(grid)

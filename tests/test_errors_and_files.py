@@ -700,6 +700,20 @@ def test_settings_that_were_taken_silently_now_say_so(monkeypatch, tmp_path):
     assert segjax.Grid.for_tolerance(np.float32(1e-3)) == segjax.Grid.for_tolerance(1e-3)
 
 
+def test_a_solve_that_takes_hours_says_so_before_it_starts(monkeypatch):
+    """Grid(num_x=10**6, num_z=10**6) ran for hours without a word (memory, the only bound,
+    holds one column)."""
+    calls = []
+    monkeypatch.setattr(segjax._solve, "_solve_flat", lambda *a, **k: calls.append(1) or 1 / 0)
+    with pytest.warns(UserWarning, match=r"1e\+12 node steps: at least 13.9 hours"), \
+            pytest.raises(ZeroDivisionError):
+        segjax.intensity(0.83, 19.4, grid=segjax.Grid(num_x=10**6, num_z=10**6))
+    assert calls == [1]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        segjax._solve.warn_if_long(segjax.Grid.sharp_fronts(), 100)  # 8.4e8 node steps: silent
+
+
 def test_library_helpers_name_their_bad_arguments(monkeypatch):
     """A negative pe_range gave NumPy's log10 warning and 'pe values must be finite … got
     nan'; from_array of three values an IndexError; a negative memory limit was taken."""
