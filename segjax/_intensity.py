@@ -107,7 +107,6 @@ def intensity_from_profile(x, deposit):
             i = int(np.flatnonzero(steps <= 0.0)[0])
             raise ValueError(f"x must increase strictly; got x[{i}] = {points[i]:g} then "
                              f"x[{i + 1}] = {points[i + 1]:g}")
-        _check_deposit(deposit, points.size)
     x = jnp.asarray(x, dtype=float)
     deposit = jnp.asarray(deposit, dtype=float)
     dx = jnp.diff(x)

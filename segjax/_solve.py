@@ -50,8 +50,8 @@ SOLVABLE_LAM = {"float64": 1e12, "float32": 1e6}
 """The largest |Λ| a solve accepts, per dtype. Beyond it the march no longer keeps the deposit's
 mass (measured on the default, fitted and stiff grids at Pe = 19.4: in float64 the mass error
 is 2e-13 at 1e12, 1e-9 at 1e15, and from about 1e16 on Newton fails or, from 1e25, converges to
-a deposit missing half of the fed grains; in float32 2e-7 at 1e6, NaN from 1e8). Nothing is
-lost: I_d is saturated long before (0.9828 at every |Λ| from 1e4 to 1e12 at Pe = 19.4)."""
+a deposit holding twice the fed grains; in float32 2e-7 at 1e6, NaN from 1e8). Nothing is lost:
+I_d is saturated long before (0.9828 at every |Λ| from 1e4 to 1e12 at Pe = 19.4)."""
 
 SOLVABLE_PE = {"float64": 1e-12, "float32": 1e-4}
 """The smallest Pe a solve accepts, per dtype (float64: NaN from 1e-14, on ``Grid.stiff()``
@@ -81,11 +81,10 @@ def warn_if_long(grid: Grid, batch: int) -> None:
                       stacklevel=4)
 
 
-def solvable_range(grid: Grid):
-    """(largest |Λ|, smallest Pe) of a solve on ``grid``, for the dtype it computes in (a
-    float64 grid computes in float32 while JAX's 64-bit mode is off)."""
-    dtype = jnp.zeros((), grid.dtype).dtype.name
-    return SOLVABLE_LAM[dtype], SOLVABLE_PE[dtype]
+def computed_dtype(grid: Grid) -> str:
+    """The dtype a solve on ``grid`` computes in: a float64 grid computes in float32 while
+    JAX's 64-bit mode is off."""
+    return jnp.zeros((), grid.dtype).dtype.name
 
 
 DIFFUSION_DOMINATED_CELL_PECLET = 100.0
@@ -220,10 +219,10 @@ def _solve_flat(lam, pe, c0, *, grid: Grid, output: str):
     # Inputs outside the model's range that arrive traced (under jit, vmap or grad: not
     # inspectable on the host, ``_prepare``) give NaN and an unconverged, unresolved status
     # instead of a plausible number (c0 = 1.5 gave I_d = −1.44; Pe < 0 a value near Pe = ∞;
-    # |Λ| = 1e30 a converged deposit that had lost half of the fed grains).
-    lam_limit, pe_limit = solvable_range(grid)
-    valid = ((jnp.abs(lam) <= lam_limit) & (pe >= pe_limit) & jnp.isfinite(pe) & (c0 > 0)
-             & (c0 < 1))
+    # |Λ| = 1e30 a converged deposit that held twice the fed grains).
+    computed = computed_dtype(grid)
+    valid = ((jnp.abs(lam) <= SOLVABLE_LAM[computed]) & (pe >= SOLVABLE_PE[computed])
+             & jnp.isfinite(pe) & (c0 > 0) & (c0 < 1))
     full_status = SolveStatus(*status[:4], cell_peclet=peclet,
                               converged=(status.newton_increment <= newton_tol) & valid,
                               deposit_jump_limit=deposit_jump_limit(physics.lam, physics.c0))
@@ -298,12 +297,12 @@ def _prepare(lam, pe, c0, species, grid, output="intensity"):
     warn_if_long(grid, batch)
     if grid.dtype == "float64" and not jax.config.jax_enable_x64:
         _warn_float32(grid)
-    lam_limit, pe_limit = solvable_range(grid)
-    dtype = "float64" if lam_limit == SOLVABLE_LAM["float64"] else "float32"
-    check_range("lam", lam, low=-lam_limit, high=lam_limit, low_open=False, high_open=False,
-                unit=f"(signed; negative = large-particle equation; beyond, a {dtype} solve "
-                     "loses mass, and I_d is saturated long before)")
-    check_range("pe", pe, low=pe_limit, low_open=False,
+    dtype = computed_dtype(grid)
+    check_range("lam", lam, low=-SOLVABLE_LAM[dtype], high=SOLVABLE_LAM[dtype], low_open=False,
+                high_open=False, unit=f"(signed; negative = large-particle equation; beyond, a "
+                                      f"{dtype} solve no longer conserves mass, and I_d is "
+                                      "saturated long before)")
+    check_range("pe", pe, low=SOLVABLE_PE[dtype], low_open=False,
                 unit=f"(below, a {dtype} solve fails; the heap is mixed there, I_d ∝ Pe²)")
     check_range("c0", c0, low=0.0, high=1.0)
     check_species(species, lam)

@@ -276,11 +276,10 @@ def figure_lambda_pe(*, lam_range=(1e-2, 1e2), pe_range=(1.0, 1e3), quick=False,
     refine = not quick if refine is None else refine
     for name, pair in (("lam_range", lam_range), ("pe_range", pe_range)):
         try:
-            values = np.asarray(pair, dtype=float).ravel() if np.ndim(pair) == 1 else ()
+            low, high = (float(value) for value in pair)
         except (TypeError, ValueError):
-            values = np.array([])
-        values = np.asarray(values)
-        if not (values.size == 2 and np.all(np.isfinite(values)) and 0 < values[0] < values[1]):
+            low = high = math.nan
+        if not 0 < low < high < math.inf:
             raise ValueError(f"{name} must be two numbers 0 < low < high (a log axis); got "
                              f"{pair!r}")
     lam = np.geomspace(*lam_range, samples)

@@ -594,8 +594,8 @@ def test_observation_lists_hold_sets_or_paths(deposit_set):
 
 
 def test_lambda_and_pe_beyond_what_the_march_conserves_are_refused():
-    """|Λ| = 1e30 returned a converged deposit that had lost half of the fed grains (I_d =
-    0.35 where it is ≈ 0.98); 1e20 and Pe = 1e-30 gave NaN. Concrete values are refused with
+    """|Λ| = 1e30 returned a converged deposit holding twice the fed grains (I_d = 0.35 where
+    it is ≈ 0.98); 1e20 and Pe = 1e-30 gave NaN. Concrete values are refused with
     the range, traced ones give NaN and an unconverged status."""
     for lam, pe, match in [(1e30, 19.4, r"lam must be in \[-1e\+12, 1e\+12\]"),
                            (-1e13, 19.4, r"lam must be in \[-1e\+12, 1e\+12\]"),

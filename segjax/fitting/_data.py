@@ -236,17 +236,25 @@ def load_observation_set(path) -> ObservationSet:
         source=str(meta.get("source", "")), path=str(sidecar), uncertainty=meta["uncertainty"],
     )
     try:
-        d_s, d_l, q, L = observation.control_parameters()
-        bad = np.flatnonzero(~((d_s > 0) & (d_l >= d_s) & (q > 0) & ((L > 0) | np.isnan(L))))
+        problem = _condition_problem(*observation.control_parameters())
     except ValueError as error:
         raise DataFormatError(sidecar, line_of(text, "conditions"), str(error)) from error
-    if bad.size:
-        where = (data_path, lines[bad[0]]) if sweep else (sidecar, line_of(text, "conditions"))
-        raise DataFormatError(*where,
-                              "conditions need d_l ≥ d_s > 0, q > 0, L > 0; got d_s = "
-                              f"{d_s[bad[0]]:g} m, d_l = {d_l[bad[0]]:g} m, q = {q[bad[0]]:g} "
-                              f"m²/s, L = {L[bad[0]]:g} m")
+    if problem:
+        index, message = problem
+        where = (data_path, lines[index]) if sweep else (sidecar, line_of(text, "conditions"))
+        raise DataFormatError(*where, message)
     return observation
+
+
+def _condition_problem(d_s, d_l, q, L):
+    """``(index, message)`` of the first point whose conditions break d_l ≥ d_s > 0, q > 0,
+    L > 0 (L may be NaN: δ, D and |S| do not need it), or None."""
+    bad = np.flatnonzero(~((d_s > 0) & (d_l >= d_s) & (q > 0) & ((L > 0) | np.isnan(L))))
+    if not bad.size:
+        return None
+    i = int(bad[0])
+    return i, (f"conditions need d_l ≥ d_s > 0, q > 0, L > 0; got d_s = {d_s[i]:g} m, "
+               f"d_l = {d_l[i]:g} m, q = {q[i]:g} m²/s, L = {L[i]:g} m")
 
 
 def load_observations(*paths) -> list[ObservationSet]:
@@ -377,18 +385,14 @@ def checked_set(observation: ObservationSet) -> ObservationSet:
         raise ValueError(f"{where}: conditions must be a dict of d_s, d_l, L and one of q, "
                          f"v_r, m_dot (SI); got {observation.conditions!r}")
     try:
-        d_s, d_l, q, L = observation.control_parameters()
+        problem = _condition_problem(*observation.control_parameters())
     except KeyError as missing:
         raise ValueError(f"{where}: conditions lack {missing}; they need d_s, d_l, L and one "
                          "of q, v_r, m_dot (SI)") from None
     except (TypeError, ValueError) as error:
         raise ValueError(f"{where}: conditions: {error}") from None
-    ok = (d_s > 0) & (d_l >= d_s) & (q > 0) & ((L > 0) | np.isnan(L))
-    if not np.all(ok):
-        i = int(np.flatnonzero(~ok)[0])
-        raise ValueError(f"{where}: conditions need d_l ≥ d_s > 0, q > 0, L > 0; got d_s = "
-                         f"{d_s[i]:g} m, d_l = {d_l[i]:g} m, q = {q[i]:g} m²/s, "
-                         f"L = {L[i]:g} m")
+    if problem:
+        raise ValueError(f"{where}: {problem[1]}")
     return observation
 
 
