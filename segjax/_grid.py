@@ -151,7 +151,7 @@ class Grid:
         for name in ("bound_tolerance", "newton_tolerance"):
             value = getattr(self, name)
             if value is not None and (isinstance(value, bool)
-                                      or not isinstance(value, (int, float))
+                                      or not isinstance(value, numbers.Real)
                                       or not 0 < value < 1):
                 raise ValueError(f"{name} must be None or a number in (0, 1) (an absolute "
                                  f"distance in concentration); got {value!r}")

@@ -640,6 +640,7 @@ def test_map_axes_increase_and_the_feed_is_one_number():
 
 @pytest.mark.parametrize("options, match", [
     (dict(newton_tolerance=np.inf), r"newton_tolerance must be None or a number in \(0, 1\)"),
+    (dict(bound_tolerance=np.float32(2.0)), r"bound_tolerance must be None or a number in"),
     (dict(num_x=0), r"num_x must be an integer >= 4 \(the 2 backward-Euler"),
     (dict(num_z=0), "num_z must be an integer >= 2; got 0"),
 ])

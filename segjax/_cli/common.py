@@ -67,6 +67,14 @@ def refine_tolerance(args) -> float:
     return 1e-3 if args.tolerance is None else args.tolerance
 
 
+def out_folder(value) -> Path:
+    """The folder of an ``--out`` option; an empty name (the current folder, silently) is
+    refused."""
+    if not str(value).strip():
+        raise CommandError("--out must name a folder; got an empty name")
+    return Path(value)
+
+
 def grid_from(args):
     """The ``segjax.Grid`` of the discretisation options."""
     import segjax

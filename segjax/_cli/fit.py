@@ -23,6 +23,7 @@ from .common import (
     add_grid_options,
     constants_from,
     grid_from,
+    out_folder,
 )
 
 
@@ -114,9 +115,7 @@ def run_fit(args):
     from .. import fitting
     from ..fitting._report import check_writable, report_paths, write_report
 
-    if not args.out.strip():
-        raise CommandError("--out must name a folder; got an empty name")
-    out_dir = Path(args.out)
+    out_dir = out_folder(args.out)
     if out_dir.exists() and not out_dir.is_dir():
         raise ValueError(f"--out {out_dir} exists and is not a folder")
     try:

@@ -24,7 +24,6 @@ import re
 import sys
 import time
 import warnings
-from pathlib import Path
 
 from .._cache import CACHE_DIR_ENV, CACHE_SWITCH_ENV, default_cache_dir, enable_compilation_cache
 from .._cpu import _backends_initialized, configure_cpu
@@ -35,6 +34,7 @@ from .common import (
     CommandError,
     UsageError,
     note,
+    out_folder,
 )
 
 _BAD_VALUE = re.compile(r"^argument (?!COMMAND)[^:]+: (invalid choice|invalid \w+ value)")
@@ -70,9 +70,7 @@ class _Parser(argparse.ArgumentParser):
 def run_paper(args):
     from .paper import interrupted_run, next_free_directory, reproduce_paper
 
-    if not args.out.strip():
-        raise CommandError("--out must name a folder; got an empty name")
-    requested = Path(args.out)
+    requested = out_folder(args.out)
     target = requested if args.overwrite else next_free_directory(requested)
     earlier = "an interrupted earlier run" if interrupted_run(requested) else "an earlier run"
     if target != requested:
