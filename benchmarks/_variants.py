@@ -23,3 +23,19 @@ STIFF = {
     "stiff preset: front stations, moving z nodes, 1024 × 128": Grid.stiff(),
 }
 """``Grid.stiff()``: the preset for strong segregation, at ≈ 200× the default's cost."""
+
+EXTRAPOLATED = {
+    "backward Euler, front stations, moving z nodes, 192 × 48, Richardson in x":
+        Grid(num_x=192, scheme="backward_euler", grading="front", z_grading="interface"),
+}
+"""Solved with ``segjax.intensity(..., richardson=True)``: backward Euler on 192 and on 96
+stations, extrapolated as 2 I_192 − I_96 (``Grid.richardson_half``). Every step is of one
+first-order scheme, so the x error keeps one form where fronts are sharp, and the extrapolation
+removes it (with 96 and 48 stations: 74 % of the 12 × 12 plane within 1e-3, worst 1.1e-2)."""
+
+
+def variants(*groups):
+    """label → (grid, richardson) over the given groups of this module, in order: the grids of
+    ``EXTRAPOLATED`` are solved with ``richardson=True``, the others without."""
+    return {label: (grid, group is EXTRAPOLATED) for group in groups
+            for label, grid in group.items()}

@@ -22,14 +22,14 @@ import jax
 import numpy as np
 from _fingerprint import solver_fingerprint
 from _output import add_out_options, emit, refuse_existing_out
-from _variants import COMPARED, STIFF
+from _variants import COMPARED, EXTRAPOLATED, STIFF, variants
 
 import segjax
 from segjax import Grid
 
 jax.config.update("jax_enable_x64", True)
 
-VARIANTS = {**COMPARED, **STIFF}
+VARIANTS = variants(COMPARED, EXTRAPOLATED, STIFF)
 FD_STEP = 1e-3
 
 
@@ -61,9 +61,11 @@ def main(argv=None):
             - reference(lam, pe * (1 - FD_STEP))) / (2 * FD_STEP * pe)
     reference_seconds = time.perf_counter() - start
     rows = []
-    for label, grid in VARIANTS.items():
-        def call(grid=grid):
-            return segjax.intensity(lam, pe, grid=grid, warn=False)
+    for label, (grid, richardson) in VARIANTS.items():
+        options = dict(grid=grid, warn=False, richardson=richardson)
+
+        def call(options=options):
+            return segjax.intensity(lam, pe, **options)
 
         jax.block_until_ready(call())
         times = []
@@ -71,11 +73,11 @@ def main(argv=None):
             tick = time.perf_counter()
             jax.block_until_ready(call())
             times.append(time.perf_counter() - tick)
-        result, status = segjax.intensity(lam, pe, grid=grid, warn=False, return_status=True)
+        result, status = segjax.intensity(lam, pe, return_status=True, **options)
         error = np.abs(np.asarray(result) - value)
         resolved = np.asarray(status.resolved)
-        grad = jax.vmap(jax.grad(lambda a, b, grid=grid: segjax.intensity(
-            a, b, grid=grid, warn=False), argnums=(0, 1)))(lam, pe)
+        grad = jax.vmap(jax.grad(lambda a, b, options=options: segjax.intensity(
+            a, b, **options), argnums=(0, 1)))(lam, pe)
         rel_lam = np.max(np.abs(np.asarray(grad[0]) / d_lam - 1.0))
         rel_pe = np.max(np.abs(np.asarray(grad[1]) / d_pe - 1.0))
         rows.append(f"| {label} | {error.max():.2e} | {np.median(error):.2e} | "

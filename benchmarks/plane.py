@@ -22,7 +22,9 @@ its size matches):
 Then, for each variant in one run (the default grid beside the stations that follow each
 heap's front, ``Grid(grading="front")``, at 96 × 48 and 72 × 48, the fitted-flux TR-BDF2
 scheme, and the front stations with z nodes that follow the layer,
-``Grid(grading="front", z_grading="interface")``, at 96 × 48 and 384 × 48): the
+``Grid(grading="front", z_grading="interface")``, at 96 × 48 and 384 × 48, the same with
+backward Euler on 192 stations extrapolated in x (``richardson=True``, against 96), and
+``Grid.stiff()``): the
 resolved fraction (``status.resolved``), the worst and median |ΔI_d| over the plane, the
 worst relative error of each derivative (``jax.grad`` through the solver) and the number of
 points where it is below 1e-3 of the reference (a lost derivative), and the wall time
@@ -47,7 +49,7 @@ import numpy as np
 from _fingerprint import solver_fingerprint
 from _output import refuse_existing
 from _plane import plane
-from _variants import COMPARED, FINE_MOVING, STIFF
+from _variants import COMPARED, EXTRAPOLATED, FINE_MOVING, STIFF, variants
 
 import segjax
 from segjax import Grid
@@ -59,7 +61,7 @@ FD_STEP = 1e-3
 RESULTS = Path(__file__).resolve().parent / "results"
 FINGERPRINT = solver_fingerprint()
 
-VARIANTS = {**COMPARED, **FINE_MOVING, **STIFF}
+VARIANTS = variants(COMPARED, FINE_MOVING, EXTRAPOLATED, STIFF)
 
 
 def intensity(lam, pe, grid):
@@ -101,16 +103,16 @@ def compute_reference(size, path, derivatives=True):
     print(f"reference stored in {path} ({time.perf_counter() - start:.0f} s)")
 
 
-def measure(grid, lam, pe, reference):
+def measure(grid, lam, pe, reference, richardson=False):
     lam_j, pe_j = jnp.asarray(lam), jnp.asarray(pe)
-    value, status = segjax.intensity(lam_j, pe_j, c0=C0, grid=grid, warn=False,
-                                     return_status=True)
+    options = dict(c0=C0, grid=grid, warn=False, richardson=richardson)
+    value, status = segjax.intensity(lam_j, pe_j, return_status=True, **options)
     times = []
     for _ in range(3):
         start = time.perf_counter()
-        segjax.intensity(lam_j, pe_j, c0=C0, grid=grid, warn=False).block_until_ready()
+        segjax.intensity(lam_j, pe_j, **options).block_until_ready()
         times.append(time.perf_counter() - start)
-    total = lambda a, b: jnp.sum(segjax.intensity(a, b, c0=C0, grid=grid, warn=False))  # noqa: E731
+    total = lambda a, b: jnp.sum(segjax.intensity(a, b, **options))  # noqa: E731
     if np.any(np.isfinite(reference["d_pe"])):
         d_lam, d_pe = (np.asarray(d) for d in jax.grad(total, argnums=(0, 1))(lam_j, pe_j))
     else:  # a reference without derivatives
@@ -203,8 +205,8 @@ def main():
              "| lost | ms / solve (batch) |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     rows = {}
-    for label, grid in VARIANTS.items():
-        r = rows[label] = measure(grid, lam, pe, reference)
+    for label, (grid, richardson) in VARIANTS.items():
+        r = rows[label] = measure(grid, lam, pe, reference, richardson)
         def cell(value, spec):  # "–" where the reference has no derivatives
             return "–" if np.isnan(value) else format(value, spec)
 

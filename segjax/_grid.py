@@ -42,7 +42,9 @@ class Grid:
         num_z: number of intervals in z (nodes: num_z + 1).
         newton_iterations: fixed Newton iterations per step (3 leave ≲ 1e-12 in I_d).
         scheme: ``"crank_nicolson"`` (second order), ``"backward_euler"`` (first order,
-            L-stable; bounded wherever its Newton iteration converges) or ``"tr_bdf2"``
+            L-stable; bounded wherever its Newton iteration converges; never
+            ``status.resolved``; with ``segjax.intensity(..., richardson=True)`` extrapolated
+            in x, :meth:`richardson_half`) or ``"tr_bdf2"``
             (second order and L-stable, two implicit stages per step; only with
             ``flux="fitted"``).
         flux: the z flux. ``"capped"``: central, with numerical diffusion where the cell
@@ -275,6 +277,30 @@ class Grid:
                 f"(it needs num_x >= {2 * (self.startup_steps + MIN_SCHEME_STEPS)} and "
                 "num_z >= 4)")
         return dataclasses.replace(self, num_x=num_x, num_z=num_z)
+
+    def richardson_half(self) -> tuple[Grid, int]:
+        """The half grid that ``segjax.intensity(..., richardson=True)`` extrapolates against,
+        and the order p of the error it removes: I ≈ (2^p I_h − I_2h) / (2^p − 1).
+
+        Crank–Nicolson and TR-BDF2 are second order in x and z: the half grid halves both and
+        p = 2 (:meth:`coarsened`). Backward Euler is first order in x and second in z: the
+        half grid halves num_x only and p = 1, which removes the x error and leaves the z
+        error as it is (halving z too would double it). Every backward-Euler step is of one
+        scheme, its retries included, so its x error keeps the form C Δx even where fronts
+        are sharp — unlike Crank–Nicolson's, whose steps fall back to backward Euler there
+        and mix two orders.
+
+        Raises:
+            ValueError: the half grid would be below the scheme's minimum.
+        """
+        if self.scheme != "backward_euler":
+            return self.coarsened(), 2
+        num_x = self.num_x // 2
+        if num_x < self.startup_steps + MIN_SCHEME_STEPS:
+            raise ValueError(
+                f"the grid {self.num_x} × {self.num_z} has no half grid for an extrapolation "
+                f"(it needs num_x >= {2 * (self.startup_steps + MIN_SCHEME_STEPS)})")
+        return dataclasses.replace(self, num_x=num_x), 1
 
     # -- derived arrays (NumPy float64, made at trace time) -----------------------------------
     def x_stations(self) -> np.ndarray:

@@ -149,6 +149,10 @@ class SolveStatus(NamedTuple):
         deposit_jump_limit: the largest ``deposit_jump`` of a resolved solve at this point's
             feed (:func:`deposit_jump_limit`: ``DEPOSIT_JUMP_LIMIT`` where the rising species
             makes up at least half of the feed, less where it is a minority).
+        first_order: True where every x step is backward Euler (``scheme="backward_euler"``,
+            with ``richardson=True`` too): its x error ~ C Δx is one the other checks do not
+            see (at (Λ, Pe) = (0.83, 19.4) the 96 × 48 grid is off by 2.2e-2 with no step
+            redone), so such a solve is never called resolved.
     """
 
     fallback_steps: jnp.ndarray
@@ -158,15 +162,18 @@ class SolveStatus(NamedTuple):
     cell_peclet: jnp.ndarray
     converged: jnp.ndarray
     deposit_jump_limit: jnp.ndarray
+    first_order: jnp.ndarray | bool = False
 
     @property
     def resolved(self):
         """True where the grid resolved the solution: Newton converged, no step fell back
-        to backward Euler, the cell Péclet number stayed ≤ 2 (no added diffusion), and the
+        to backward Euler, the cell Péclet number stayed ≤ 2 (no added diffusion), the
         deposit changed by at most ``deposit_jump_limit`` from one deposit point to the next
-        (a front on the bed spread over ≳ 10 x stations)."""
+        (a front on the bed spread over ≳ 10 x stations), and the scheme is not first order
+        throughout (``first_order``)."""
         return (self.converged & (self.fallback_steps == 0) & (self.cell_peclet <= 2.0)
-                & (self.deposit_jump <= self.deposit_jump_limit))
+                & (self.deposit_jump <= self.deposit_jump_limit)
+                & ~jnp.asarray(self.first_order, bool))
 
 
 class Solution(NamedTuple):
@@ -225,7 +232,9 @@ def _solve_flat(lam, pe, c0, *, grid: Grid, output: str):
              & jnp.isfinite(pe) & (c0 > 0) & (c0 < 1))
     full_status = SolveStatus(*status[:4], cell_peclet=peclet,
                               converged=(status.newton_increment <= newton_tol) & valid,
-                              deposit_jump_limit=deposit_jump_limit(physics.lam, physics.c0))
+                              deposit_jump_limit=deposit_jump_limit(physics.lam, physics.c0),
+                              first_order=jnp.full(physics.lam.shape,
+                                                   grid.scheme == "backward_euler"))
     intensity = jnp.where(valid, intensity_from_moments(first, second, physics.c0), jnp.nan)
     if output == "intensity":
         return intensity, full_status
@@ -358,7 +367,8 @@ def warned(difference, resolved, cell_peclet, tolerance):
 def _warn_if_unresolved(lam, pe, c0, species, grid, value, status, tolerance, coarse=None):
     """Warn, with a Richardson estimate, where an unresolved solve may miss ``tolerance``.
 
-    ``coarse``: I_d on ``grid.coarsened()`` where the caller has it (``richardson=True``);
+    ``coarse``: I_d on the Richardson half grid (``grid.richardson_half()``) where the caller
+    has it (``richardson=True``);
     ``value`` is then I_d on ``grid`` itself, not the extrapolation, whose error at an
     unresolved point (first order: 2/3 |I_h − I_2h|) the estimate 3 |I_h − I_2h| bounds too."""
     resolved = concrete(status.resolved)
@@ -405,10 +415,20 @@ def _warn_if_unresolved(lam, pe, c0, species, grid, value, status, tolerance, co
         f"deposit jumps up to {float(np.max(concrete(status.deposit_jump))):.3g} between x "
         f"stations ({_limits(concrete(status.deposit_jump_limit))}), "
         f"Newton converged everywhere: {bool(np.all(concrete(status.converged) > 0))}; "
+        f"{_first_order_clause(status)}"
         f"estimated I_d error up to {float(estimate.ravel()[worst]):.2e} (3 × the difference "
         f"to the half grid; tolerance {tolerance:g}).{dominated} {_advice(grid)}",
         stacklevel=3,
     )
+
+
+def _first_order_clause(status) -> str:
+    """The warning's words for a first-order scheme (``SolveStatus.first_order``), or ''."""
+    first_order = concrete(jnp.asarray(status.first_order))
+    if first_order is None or not np.any(first_order):
+        return ""
+    return ("every x step is backward Euler (scheme 'backward_euler', first order in x: "
+            "never called resolved); ")
 
 
 def solve(lam, pe, *, c0=0.5, species="small", grid: Grid | None = None, return_field=False,
@@ -481,11 +501,16 @@ def intensity(lam, pe, *, c0=0.5, species="small", grid: Grid | None = None, ret
         lam, pe, c0, species, grid: as in :func:`solve`.
         return_status: also return the :class:`SolveStatus`.
         warn, tolerance: as in :func:`solve`.
-        richardson: also solve on ``grid.coarsened()`` (half num_x and num_z, 1/4 of the
-            cost) and return the extrapolation (4 I_h − I_2h)/3, which removes the leading
-            h² error term of the second-order scheme. Worth it where the grid resolves the
-            solution (``status.resolved``); it is ~10–30× more accurate there. Where steps
-            fell back to first order it gains little (and the status says so).
+        richardson: also solve on the half grid of ``grid.richardson_half()`` and return
+            the extrapolation (2^p I_h − I_2h)/(2^p − 1), which removes the leading error
+            term. Crank–Nicolson (the default) and TR-BDF2: half num_x and num_z (1/4 of the
+            cost), p = 2; worth it where the grid resolves the solution
+            (``status.resolved``), ~10–30× more accurate there; where steps fell back to
+            first order it gains little (and the status says so). Backward Euler: half
+            num_x only (1/2 of the cost), p = 1, which removes its x error at sharp fronts
+            too: with ``Grid(scheme="backward_euler", grading="front",
+            z_grading="interface")`` the (Λ, Pe) plane is resolved far beyond the default
+            (docs/measurements.md, "Beyond the paper's band").
 
     Returns:
         I_d with the broadcast shape of the inputs (and the status if asked).
@@ -505,8 +530,9 @@ def intensity(lam, pe, *, c0=0.5, species="small", grid: Grid | None = None, ret
     value, status = _batched(lam_, pe_, c0_, grid=grid, output="intensity")
     fine, coarse = value, None
     if richardson:
-        coarse, coarse_status = _batched(lam_, pe_, c0_, grid=grid.coarsened(), output="intensity")
-        value = (4.0 * value - coarse) / 3.0
+        half, order = grid.richardson_half()
+        coarse, coarse_status = _batched(lam_, pe_, c0_, grid=half, output="intensity")
+        value = (2.0**order * value - coarse) / (2.0**order - 1.0)
         # Both grids must be resolved, except that the deposit-jump limit applies to the
         # grid asked for: the half grid's jump is twice as large wherever the front is
         # resolved, and the extrapolation removes the error it stands for.

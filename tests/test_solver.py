@@ -297,6 +297,42 @@ def test_richardson_removes_leading_error():
     assert abs(extrapolated - fine) < abs(plain - fine) / 10
 
 
+def test_backward_euler_extrapolates_in_x_at_its_own_order():
+    """richardson=True on a backward-Euler grid halves num_x only and extrapolates at first
+    order, 2 I_h − I_2h: the x error goes, and what is left falls faster than first order.
+    The reference is Crank–Nicolson on the same z nodes, x converged (the two θ-schemes share
+    the z discretisation, so their x limits are one). The second-order formula on the half
+    grid in x and z (what richardson=True did for every scheme) stays first order here."""
+    lam, pe, num_z = 0.83, 19.4, 24
+    converged = float(segjax.intensity(lam, pe, grid=segjax.Grid(num_x=1024, num_z=num_z)))
+    errors, plain = [], []
+    for num_x in (48, 96):
+        grid = segjax.Grid(num_x=num_x, num_z=num_z, scheme="backward_euler")
+        assert grid.richardson_half() == (dataclasses.replace(grid, num_x=num_x // 2), 1)
+        value = float(segjax.intensity(lam, pe, grid=grid, richardson=True, warn=False))
+        errors.append(abs(value - converged))
+        plain.append(abs(float(segjax.intensity(lam, pe, grid=grid, warn=False)) - converged))
+    assert errors[0] / errors[1] > 2.5, errors  # measured 3.3 (first order: 2)
+    assert errors[1] < 0.15 * plain[1], (errors, plain)  # measured 1.9e-3 against 2.2e-2
+    assert segjax.Grid(num_x=96, num_z=48).richardson_half() == (
+        segjax.Grid(num_x=48, num_z=24), 2)
+
+
+def test_backward_euler_is_never_called_resolved():
+    """A backward-Euler grid is first order in x throughout: at (0.83, 19.4) on 96 × 48 it is
+    off by 2e-2 with no step redone, no added diffusion and small deposit jumps, the checks
+    a Crank–Nicolson grid is trusted by. Its status says so, and the warning says why."""
+    grid = segjax.Grid(scheme="backward_euler")
+    with pytest.warns(UserWarning, match="every x step is backward Euler"):
+        value, status = segjax.intensity(0.83, 19.4, grid=grid, return_status=True)
+    converged = float(segjax.intensity(0.83, 19.4, grid=segjax.Grid(num_x=512, num_z=48)))
+    assert abs(float(value) - converged) > 1e-2
+    assert int(status.fallback_steps) == 0 and float(status.cell_peclet) < 2
+    assert bool(status.first_order) and not bool(status.resolved)
+    _, default = segjax.intensity(0.83, 19.4, return_status=True)
+    assert not bool(default.first_order) and bool(default.resolved)
+
+
 @pytest.mark.slow
 def test_accurate_preset_reaches_1e6_on_smooth_cases():
     for lam, pe in [(0.83, 19.4), (0.1, 10.0), (1.0, 1.0)]:
