@@ -334,6 +334,31 @@ def test_backward_euler_is_never_called_resolved():
 
 
 @pytest.mark.slow
+def test_backward_euler_on_moving_nodes_is_first_order_at_stiff_heaps():
+    """Why the extrapolation works where fronts are sharp: backward Euler alone, on front
+    stations and moving z nodes, converges at first order in x from 96 stations on at stiff
+    heaps (successive differences halve; measured ratios 1.9–2.2), where Crank–Nicolson's
+    mixture with its fallback does not have one order. Extrapolated from 96/192 and from
+    192/384 stations, I_d agrees to 1e-3 where the plain solves on 192 and 384 do not."""
+    lam, pe = np.array([100.0, 30.0, 3.51]), np.array([6.58, 100.0, 534.0])
+
+    def grid(num_x):
+        return segjax.Grid(num_x=num_x, scheme="backward_euler", grading="front",
+                           z_grading="interface")
+
+    plain = np.array([np.asarray(segjax.intensity(lam, pe, grid=grid(n), warn=False))
+                      for n in (96, 192, 384)])
+    differences = np.diff(plain, axis=0)
+    ratio = differences[0] / differences[1]
+    assert np.all((ratio > 1.6) & (ratio < 2.6)), ratio
+    coarse, fine = (np.asarray(segjax.intensity(lam, pe, grid=grid(n), richardson=True,
+                                                warn=False)) for n in (192, 384))
+    np.testing.assert_allclose(coarse, 2 * plain[1] - plain[0], rtol=0, atol=1e-12)
+    assert np.max(np.abs(fine - coarse)) < 1e-3, fine - coarse
+    assert np.max(np.abs(plain[2] - plain[1])) > 1e-3
+
+
+@pytest.mark.slow
 def test_accurate_preset_reaches_1e6_on_smooth_cases():
     for lam, pe in [(0.83, 19.4), (0.1, 10.0), (1.0, 1.0)]:
         accurate = float(segjax.intensity(lam, pe, grid=segjax.Grid.accurate(), richardson=True))
