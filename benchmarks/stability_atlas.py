@@ -66,6 +66,8 @@ VARIANTS = {
     "interface": Grid(z_grading="interface"),
     "front_interface": Grid(grading="front", z_grading="interface"),
     "stiff": Grid.stiff(),
+    "backward_euler_front_interface": Grid(num_x=192, scheme="backward_euler", grading="front",
+                                           z_grading="interface"),
 }
 """Grids the atlas can check (``--variant``); the fine grid refines the variant's sizes."""
 
