@@ -69,7 +69,11 @@ def _describe(array: np.ndarray) -> str:
 
 
 def check_range(name, value, *, low=None, high=None, low_open=True, high_open=True, unit=""):
-    """Raise ``ValueError`` unless every entry of ``value`` is finite and within the bounds."""
+    """Raise ``ValueError`` unless every entry of ``value`` is finite and within the bounds
+    (True and False are refused: a switch where a number belongs, taken as 1 or 0)."""
+    if not isinstance(value, jax.core.Tracer) and np.asarray(value).dtype == bool:
+        raise ValueError(f"{name} must be a number or an array of numbers, not True or False; "
+                         f"got {value!r}")
     array = concrete(value, name)
     if array is None:
         return

@@ -24,6 +24,7 @@ from ._intensity import MIXED_THRESHOLD
 from ._kinematics import DEFAULT_HEAP_ANGLE_DEG, dimensionless
 from ._phase import DEFAULT_CHUNK_SIZE, phase_map
 from ._solve import solve
+from ._validate import check_number, check_positive, concrete
 
 __all__ = ["QUICK_GRID", "V_R_RANGE", "Explorer", "explore", "figure7", "figure8", "figure9",
            "figure10a", "figure10b", "figure11", "figure_lambda_pe"]
@@ -219,7 +220,12 @@ def figure10a(*, mixtures=((1e-3, 1.3e-3), (1e-3, 1.5e-3), (1e-3, 2e-3), (1e-3, 
 
 
 def _vr_size_ratio_figure(lengths, level, *, d_s, quick, resolution, grid, alpha_deg, constants,
-                          progress, full_samples, quick_samples):
+                          progress, full_samples, quick_samples, name="lengths"):
+    check_positive(name, lengths, unit="(bin lengths L, m)")
+    lengths = np.atleast_1d(concrete(lengths, name))
+    if lengths.ndim != 1 or lengths.size == 0:
+        raise ValueError(f"{name} must be one or more bin lengths L in metres (one contour "
+                         f"each); got {lengths.tolist()!r}")
     grid, samples, chunk = _settings(quick, resolution, grid, full_samples, quick_samples)
     ratios = np.linspace(1.05, 3.0, samples)
     fig = Figure(figsize=(6, 4.5), layout="constrained")
@@ -253,9 +259,10 @@ def figure11(*, d_s=1e-3, L=1.0, level=0.2, quick=False, resolution=None, grid=N
              alpha_deg=DEFAULT_HEAP_ANGLE_DEG, constants=None, progress=False) -> Figure:
     """Fig. 11: the contour I_d = 0.2 in (v_r, R), d_s = 1 mm, L = 1 m (the experimental
     points of the paper are not reproduced: no data ship with the library)."""
-    return _vr_size_ratio_figure((L,), level, d_s=d_s, quick=quick, resolution=resolution,
+    check_number("L", L, low=0.0, unit="(bin length, m)")
+    return _vr_size_ratio_figure(L, level, d_s=d_s, quick=quick, resolution=resolution,
                                  grid=grid, alpha_deg=alpha_deg, constants=constants,
-                                 progress=progress, full_samples=32, quick_samples=10)
+                                 progress=progress, full_samples=32, quick_samples=10, name="L")
 
 
 def figure_lambda_pe(*, lam_range=(1e-2, 1e2), pe_range=(1.0, 1e3), quick=False,

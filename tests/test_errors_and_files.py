@@ -727,3 +727,21 @@ def test_library_helpers_name_their_bad_arguments(monkeypatch):
     monkeypatch.setenv("SEGJAX_MEMORY_LIMIT", "-5")
     with pytest.raises(ValueError, match="SEGJAX_MEMORY_LIMIT must be a number of bytes > 0"):
         segjax.intensity(0.83, 19.4)
+
+
+def test_switches_are_not_numbers_and_figures_need_their_lengths():
+    """lam=True was solved as Λ = 1 (and c0=True refused only as 'outside (0, 1)');
+    figure10b(lengths=()) drew an empty figure, figure11(L=(1, 2)) failed inside NumPy."""
+    from segjax import plotting
+
+    for keywords in (dict(lam=True, pe=19.4), dict(lam=0.8, pe=np.array([True, False])),
+                     dict(lam=0.8, pe=19.4, c0=True)):
+        name = next(k for k, v in keywords.items() if np.asarray(v).dtype == bool)
+        with pytest.raises(ValueError, match=rf"{name} must be a number.*not True or False"):
+            segjax.intensity(**keywords)
+    with pytest.raises(ValueError, match=r"lengths must be one or more bin lengths.*\[\]"):
+        plotting.figure10b(lengths=(), quick=True)
+    with pytest.raises(ValueError, match=r"lengths must be in \(0, inf\).*got 0.0"):
+        plotting.figure10b(lengths=(0.0, 1.0), quick=True)
+    with pytest.raises(ValueError, match=r"L must be a single number; got \(1, 2\)"):
+        plotting.figure11(L=(1, 2), quick=True)
