@@ -508,9 +508,11 @@ def intensity(lam, pe, *, c0=0.5, species="small", grid: Grid | None = None, ret
             (``status.resolved``), ~10–30× more accurate there; where steps fell back to
             first order it gains little (and the status says so). Backward Euler: half
             num_x only (1/2 of the cost), p = 1, which removes its x error at sharp fronts
-            too: with ``Grid(scheme="backward_euler", grading="front",
-            z_grading="interface")`` the (Λ, Pe) plane is resolved far beyond the default
-            (docs/measurements.md, "Beyond the paper's band").
+            too: ``Grid(num_x=192, scheme="backward_euler", grading="front",
+            z_grading="interface")`` extrapolated so is within 1e-3 at 93 % of the 40 × 40
+            (Λ, Pe) plane of docs/measurements.md ("Backward Euler extrapolated in x"; the
+            default grid: 52 %), though never ``status.resolved`` (``first_order``), and the
+            warning's estimate is that of the plain backward-Euler value.
 
     Returns:
         I_d with the broadcast shape of the inputs (and the status if asked).
