@@ -367,8 +367,8 @@ def warned(difference, resolved, cell_peclet, tolerance):
 def _warn_if_unresolved(lam, pe, c0, species, grid, value, status, tolerance, coarse=None):
     """Warn, with a Richardson estimate, where an unresolved solve may miss ``tolerance``.
 
-    ``coarse``: I_d on the Richardson half grid (``grid.richardson_half()``) where the caller
-    has it (``richardson=True``);
+    ``coarse``: I_d on ``grid.coarsened()`` where the caller has it (``richardson=True`` on a
+    second-order scheme; an extrapolation in x alone warns by :func:`_warn_unestimated`);
     ``value`` is then I_d on ``grid`` itself, not the extrapolation, whose error at an
     unresolved point (first order: 2/3 |I_h − I_2h|) the estimate 3 |I_h − I_2h| bounds too."""
     resolved = concrete(status.resolved)
@@ -511,8 +511,8 @@ def intensity(lam, pe, *, c0=0.5, species="small", grid: Grid | None = None, ret
             too: ``Grid(num_x=192, scheme="backward_euler", grading="front",
             z_grading="interface")`` extrapolated so is within 1e-3 at 93 % of the 40 × 40
             (Λ, Pe) plane of docs/measurements.md ("Backward Euler extrapolated in x"; the
-            default grid: 52 %), though never ``status.resolved`` (``first_order``), and the
-            warning's estimate is that of the plain backward-Euler value.
+            default grid: 52 %), but it has no error estimate: never ``status.resolved``
+            (``first_order``), and with ``warn`` it says so instead of estimating.
 
     Returns:
         I_d with the broadcast shape of the inputs (and the status if asked).
@@ -538,10 +538,28 @@ def intensity(lam, pe, *, c0=0.5, species="small", grid: Grid | None = None, ret
         # Both grids must be resolved, except that the deposit-jump limit applies to the
         # grid asked for: the half grid's jump is twice as large wherever the front is
         # resolved, and the extrapolation removes the error it stands for.
+        # (``first_order`` is the grid's own, like the scheme it stands for.)
         status = jax.tree_util.tree_map(
             lambda a, b: jnp.maximum(a, b) if a.dtype != jnp.bool_ else a & b,
-            status, coarse_status)._replace(deposit_jump=status.deposit_jump)
+            status, coarse_status)._replace(deposit_jump=status.deposit_jump,
+                                            first_order=status.first_order)
+        if order == 1:  # the x difference estimates neither the z error nor what is left
+            if warn and concrete(value) is not None:
+                _warn_unestimated(grid)
+            return (value, status) if return_status else value
     if warn:
         _warn_if_unresolved(lam, pe, c0, species, grid, fine, status, tolerance, coarse)
     return (value, status) if return_status else value
+
+
+def _warn_unestimated(grid):
+    """The warning of an extrapolation in x alone (``richardson=True`` on backward Euler)."""
+    warnings.warn(
+        f"richardson=True on the backward-Euler grid (num_x={grid.num_x}, num_z={grid.num_z}) "
+        "extrapolates in x alone: the result has no error estimate (the difference to the half "
+        "grid sees neither the z error nor what the extrapolation leaves; over the 40 × 40 "
+        "(Λ, Pe) plane 3 × it was below the true error at 25 of 1600 points, up to 44-fold) and "
+        "is never called resolved. Measured with Grid(num_x=192, scheme='backward_euler', "
+        "grading='front', z_grading='interface'): within 1e-3 at 93 % of that plane, up to "
+        "8.3e-3 off. For values to a tolerance: segjax.refined_intensity.", stacklevel=3)
 

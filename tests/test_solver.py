@@ -331,6 +331,13 @@ def test_backward_euler_is_never_called_resolved():
     assert bool(status.first_order) and not bool(status.resolved)
     _, default = segjax.intensity(0.83, 19.4, return_status=True)
     assert not bool(default.first_order) and bool(default.resolved)
+    # Extrapolated in x alone, the half-grid difference estimates no z error: no estimate
+    # is offered (3 × it missed the true error over the (Λ, Pe) plane), only the warning.
+    with pytest.warns(UserWarning, match="extrapolates in x alone: the result has no error "
+                                         "estimate"):
+        _, extrapolated = segjax.intensity(0.83, 19.4, grid=grid, richardson=True,
+                                           return_status=True)
+    assert bool(extrapolated.first_order) and not bool(extrapolated.resolved)
 
 
 @pytest.mark.slow
