@@ -56,7 +56,7 @@ def main():
     add_out_options(parser)
     args = parser.parse_args()
     refuse_existing_out(parser, args)
-    segjax.configure_cpu(codegen=False)  # front stations compile for minutes under codegen
+    segjax.configure_cpu()
 
     start = time.perf_counter()
     seed = None if args.noise_free else args.seed

@@ -68,9 +68,7 @@ class Grid:
             (``segjax._stations``; capped flux only); each heap has stations of its own,
             returned in ``Solution.x``. More accurate wherever the deposit has a front
             (``benchmarks/physical_band.py``, ``benchmarks/plane.py``), at 1.0–2.0× the run
-            time and ≈ 1.5–2× the compile time (measured). Known problem: with the code-generation
-            flags of ``segjax.configure_cpu()`` (``codegen=True``) XLA's CPU compiler takes
-            minutes on it; use ``configure_cpu(codegen=False)``.
+            time and ≈ 1.5–2× the compile time (measured).
         dtype: ``"float64"`` (default) or ``"float32"``.
         bound_tolerance: the distance outside [0, 1] beyond which the safeguard rejects a
             Crank–Nicolson column (None: 5e-10 in float64, 1e-5 in float32).
@@ -230,8 +228,6 @@ class Grid:
         batched on a 2-core CPU. ``status.resolved`` stays False wherever
         Λ·Pe ≳ 100 (the interface is thinner than any node interval, and steps fall back to
         backward Euler): on this grid the flag is conservative, not a measure of the error.
-        The front stations compile slowly under ``segjax.configure_cpu(codegen=True)``; the
-        command line turns that code generation off for ``--stiff``.
         """
         return cls(num_x=1024, num_z=128, grading="front", z_grading="interface")
 

@@ -229,8 +229,7 @@ def phase_map(x_name: str, x_values, y_name: str, y_values, *, d_s=None, d_l=Non
             (``segjax._refine``; by default 512 × 64, ``Grid.stiff()``, 2048 × 256 and
             4096 × 512, front stations with moving z nodes). Measured on the 40 × 40
             (Λ, Pe) plane, one core of a 2-core CPU: 935 of 1600 points refined in 39 s
-            (≈ 42 ms per refined point; 72 s with compilation). The front stations compile
-            for minutes under ``segjax.configure_cpu(codegen=True)`` (use ``codegen=False``).
+            (≈ 42 ms per refined point; 72 s with compilation).
         tolerance: the I_d error that refinement aims for (default 1e-3).
         ladder: the refinement's grids, each the previous one with num_x and num_z doubled;
             points climb from the first rung with more x stations × z nodes than ``grid``.

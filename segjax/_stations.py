@@ -36,6 +36,7 @@ about the grid's own error (the derivative does not see the jump).
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
 FRONT_SHARE = 0.5
@@ -153,8 +154,10 @@ def front_stations(num_x, position, width, share, dtype):
         done = jnp.abs(value - target) <= 8.0 * jnp.finfo(dtype).eps
         return jnp.where(done, xi, new), a, b
 
-    state = (start, a, b)
-    for _ in range(_ITERATIONS):  # unrolled: a few vector operations each, quick to compile
-        state = newton(state)
-    xi = state[0].at[0].set(0.0).at[-1].set(1.0)
+    # A loop, not unrolled: unrolled, XLA's CPU loop emitters (``segjax.configure_cpu()``'s
+    # code-generation flags) fuse the iterations into one expression in which each iterate is
+    # recomputed for every use (≈ 870 000 lines of LLVM IR for one fusion; the compile of a
+    # gradient on these stations took over ten minutes, against 4 s).
+    xi = jax.lax.fori_loop(0, _ITERATIONS, lambda _, state: newton(state), (start, a, b))[0]
+    xi = xi.at[0].set(0.0).at[-1].set(1.0)
     return xi * xi, (1.0 - xi) * (1.0 + xi)

@@ -276,8 +276,7 @@ def figure_lambda_pe(*, lam_range=(1e-2, 1e2), pe_range=(1.0, 1e3), quick=False,
     estimated I_d error is within ``tolerance`` (``segjax.phase_map(..., refine=True)``); only
     points that reach it on no grid are hatched. At the full resolution (40 × 40) the refined
     figure took 112 s on the 2-core CPU in a fresh process and 38 s on a second call (the
-    difference is compiling the ladder's grids), against seconds unrefined; its front stations want
-    ``segjax.configure_cpu(codegen=False)``."""
+    difference is compiling the ladder's grids), against seconds unrefined."""
     # 40 × 40 in full: about half of the points are refined, at ≈ 60 ms each (measured).
     grid, samples, chunk = _settings(quick, resolution, grid, 40, 12)
     refine = not quick if refine is None else refine

@@ -5,7 +5,6 @@ The CLI is run in-process through ``segjax.cli.main`` (one JAX compilation per g
 whole file), and once as a subprocess to see what a user's shell sees.
 """
 
-import argparse
 import csv
 import dataclasses
 import importlib.util
@@ -443,16 +442,13 @@ def test_phase_refine_reports_each_points_grid_and_estimate(capsys, tmp_path):
 
 def test_phase_scene_grid_table_takes_refine_and_stiff(capsys, tmp_path):
     """[grid] refine and tolerance act as --refine --tolerance (on a map its grid resolves
-    everywhere no point climbs); the command line reads them before configuring the CPU;
-    a value that is not true/false, or accurate with stiff, is a one-line error."""
-    from segjax._cli.phase import scene_needs_front_stations
-
+    everywhere no point climbs); a value that is not true/false, or accurate with stiff, is a
+    one-line error."""
     scene = tmp_path / "scene.toml"
     body = ("[x]\nname = 'lam'\nmin = 0.1\nmax = 0.3\nnum = 2\n"
             "[y]\nname = 'pe'\nmin = 5\nmax = 10\nnum = 2\n"
             "[grid]\nnum_x = 48\nnum_z = 24\n")
     scene.write_text(body + "refine = true\ntolerance = 2e-3\n")
-    assert scene_needs_front_stations(argparse.Namespace(scene=str(scene)))
     code, out, err = run(capsys, "phase", scene, "--no-progress")
     assert code == 0, err
     assert "refined: 0 point(s)" in out and "≤ 0.002" in out
@@ -462,8 +458,6 @@ def test_phase_scene_grid_table_takes_refine_and_stiff(capsys, tmp_path):
         code, _, err = run(capsys, "phase", scene, "--no-progress")
         assert code == 1 and all(w in err for w in words), err
         assert len(err.strip().splitlines()) == 1
-    scene.write_text(body)
-    assert not scene_needs_front_stations(argparse.Namespace(scene=str(scene)))
 
 
 @needs_phase

@@ -6,6 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import jax
 import numpy as np
 import pytest
 
@@ -23,12 +24,16 @@ import jax
 lam = np.array([0.05, 0.83, 3.0, 10.0, 30.0])
 pe = np.array([5.0, 19.4, 50.0, 100.0, 1000.0])
 values = segjax.intensity(lam, pe, warn=False)
+front = segjax.Grid(grading="front")
+slope = jax.grad(lambda a: segjax.intensity(a, 19.4, grid=front, warn=False))(0.83)
 print(json.dumps({"applied": applied, "devices": jax.device_count(),
-                  "intensity": np.asarray(values).tolist()}))
+                  "intensity": np.asarray(values).tolist(), "front_slope": float(slope)}))
 """
 
 
 def test_configured_process_has_all_devices_and_the_same_results():
+    """Also a gradient on front stations: with the code-generation flags its compile took over
+    ten minutes (the station inversion unrolled; the timeout fails it), now seconds."""
     env = {key: value for key, value in os.environ.items() if key != "XLA_FLAGS"}
     run = subprocess.run([sys.executable, "-c", _CHILD], env=env, cwd=ROOT, check=True,
                          capture_output=True, text=True, timeout=300)
@@ -41,6 +46,9 @@ def test_configured_process_has_all_devices_and_the_same_results():
     # Stiff cases included: a different code generation may round differently, but the
     # safeguard's decisions and the results must stay the same.
     np.testing.assert_allclose(child["intensity"], here, rtol=0, atol=1e-12)
+    front = segjax.Grid(grading="front")
+    slope = jax.grad(lambda a: segjax.intensity(a, 19.4, grid=front, warn=False))(0.83)
+    np.testing.assert_allclose(child["front_slope"], float(slope), rtol=1e-10)
 
 
 def test_flags_keep_what_the_user_set():

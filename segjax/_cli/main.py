@@ -221,17 +221,7 @@ def main(argv=None) -> int:
     except SystemExit as exit_:  # --help and --version
         return exit_.code if isinstance(exit_.code, int) else EXIT_OK
     if os.environ.get("SEGJAX_CPU_DEFAULTS", "1") != "0" and not _backends_initialized():
-        # all cores and the faster CPU code generation (segjax._cpu), except for the front
-        # stations of --stiff, --refine, --refined-grid and the full paper's refined (Λ, Pe)
-        # map, which that code generation compiles for minutes
-        from .phase import run_phase, scene_needs_front_stations
-
-        front = (getattr(args, "stiff", False) or getattr(args, "refine", False)
-                 or getattr(args, "refined_grid", False)
-                 or (getattr(args, "handler", None) is run_phase
-                     and scene_needs_front_stations(args))
-                 or (getattr(args, "handler", None) is run_paper and not args.quick))
-        configure_cpu(codegen=not front)
+        configure_cpu()  # all cores and the faster CPU code generation (segjax._cpu)
     if not args.no_cache:
         enable_compilation_cache()  # a warm start from the second run on (segjax._cache)
     saved = warnings.showwarning

@@ -322,24 +322,6 @@ def _grid_from_scene(args, table, where):
             args.dtype = table["dtype"]
 
 
-def scene_needs_front_stations(args) -> bool:
-    """Whether the scene file of ``segjax phase`` asks for ``stiff`` or ``refine`` in its
-    [grid] table (read before the CPU is configured: front stations compile for minutes under
-    XLA's code-generation flags). A scene that cannot be read says no here; reading it
-    properly, later, reports the error."""
-    if not getattr(args, "scene", None):
-        return False
-    import tomllib
-
-    try:
-        with open(args.scene, "rb") as file:
-            table = tomllib.load(file).get("grid", {})
-        return isinstance(table, dict) and (table.get("stiff") is True
-                                            or table.get("refine") is True)
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
-        return False
-
-
 def _constants_text(table):
     if table is None:
         return None
