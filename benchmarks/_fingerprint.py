@@ -11,7 +11,11 @@ import segjax
 SOLVER_FILES = ("_numerics/column.py", "_numerics/flux.py", "_numerics/step.py",
                 "_numerics/tridiagonal.py", "_numerics/newton.py", "_numerics/march.py",
                 "_numerics/adjoint.py", "_numerics/fitted_flux.py", "_numerics/fitted_march.py",
+                "_numerics/moving_nodes.py", "_numerics/batching.py", "_stations.py",
                 "_solve.py", "_grid.py", "_flow.py")
+"""The modules whose code decides a solve's numbers (the moving nodes, the batching rule and the
+front stations were missing once: a change of the node placement alone left the hash as it
+was)."""
 
 
 def solver_fingerprint() -> str:

@@ -146,7 +146,7 @@ def test_moving_nodes_need_the_capped_flux():
 def test_stiff_preset_within_1e3_at_the_extreme_corner():
     """(Λ, Pe) = (100, 1e4): Λ·Pe = 1e6, an interface ~1e-6 thick. I_d ≤ 1 always, and
     refining the preset's family raises I_d towards the converged value
-    (``benchmarks/stiff_preset.py``: 0.99930 → 0.99975 at 16 384 × 512), so a preset I_d at
+    (``benchmarks/stiff_preset.py``: 0.99942 → 0.99979 at 16 384 × 512), so a preset I_d at
     or above 0.999 that a finer grid confirms from above is within 1e-3. Mass to rounding,
     bounds to 1e-9 on the same solve. Fails if the preset is the default grid (0.982) or
     the 96 × 48 moving-node grid (0.995)."""
