@@ -220,15 +220,14 @@ class Grid:
         default's cost it is within 1e-3 where the default is 2–6e-2 off and
         :meth:`accurate` (≈ 40×) up to 5.6e-3. Measured
         (``benchmarks/stiff_preset.py``, ``benchmarks/plane.py``): at (Λ, Pe) = (100, 1e4)
-        within 6e-4 of the converged value (I_d = 0.99942; refinement rises monotonically
-        towards it and I_d ≤ 1) in ≈ 65–105 ms per solve; within 5e-4 at the stiff corners of
+        within 7e-4 of the converged value (I_d = 0.99930; refinement rises monotonically
+        towards it and I_d ≤ 1) in ≈ 70 ms per solve; within 6e-4 at the stiff corners of
         Λ ≤ 10, Pe ≤ 1000; over the (Λ, Pe) plane [1e-2, 1e2] × [1, 1e3] within 1e-3 of the
-        reference at all 1600 points of a 40 × 40 map (worst 9.5e-4; before the node
-        placement had its curvature term, 4 points at Λ ≈ 2.3, Pe ≈ 600–1000 were up to
-        1.7e-3 off), ≈ 20–35 ms per solve batched on a 2-core CPU. ``status.resolved``
-        stays False wherever Λ·Pe ≳ 100 (the interface is thinner than any node interval,
-        and steps fall back to backward Euler): on this grid the flag is conservative, not a
-        measure of the error.
+        reference at all but 4 of 1600 points (worst 1.7e-3, at Λ ≈ 2.3, Pe ≈ 600–1000,
+        where the mixed layer below the interface wants more nodes), ≈ 20–35 ms per solve
+        batched on a 2-core CPU. ``status.resolved`` stays False wherever
+        Λ·Pe ≳ 100 (the interface is thinner than any node interval, and steps fall back to
+        backward Euler): on this grid the flag is conservative, not a measure of the error.
         """
         return cls(num_x=1024, num_z=128, grading="front", z_grading="interface")
 

@@ -509,7 +509,7 @@ def intensity(lam, pe, *, c0=0.5, species="small", grid: Grid | None = None, ret
             first order it gains little (and the status says so). Backward Euler: half
             num_x only (1/2 of the cost), p = 1, which removes its x error at sharp fronts
             too: ``Grid(num_x=192, scheme="backward_euler", grading="front",
-            z_grading="interface")`` extrapolated so is within 1e-3 at 94 % of the 40 × 40
+            z_grading="interface")`` extrapolated so is within 1e-3 at 93 % of the 40 × 40
             (Λ, Pe) plane of docs/measurements.md ("Backward Euler extrapolated in x"; the
             default grid: 52 %), but it has no error estimate: never ``status.resolved``
             (``first_order``), and with ``warn`` it says so instead of estimating.
@@ -558,8 +558,8 @@ def _warn_unestimated(grid):
         f"richardson=True on the backward-Euler grid (num_x={grid.num_x}, num_z={grid.num_z}) "
         "extrapolates in x alone: the result has no error estimate (the difference to the half "
         "grid sees neither the z error nor what the extrapolation leaves; over the 40 × 40 "
-        "(Λ, Pe) plane 3 × it was below the true error at 25 of 1600 points, up to 39-fold) and "
+        "(Λ, Pe) plane 3 × it was below the true error at 25 of 1600 points, up to 44-fold) and "
         "is never called resolved. Measured with Grid(num_x=192, scheme='backward_euler', "
-        "grading='front', z_grading='interface'): within 1e-3 at 94 % of that plane, up to "
-        "6.5e-3 off. For values to a tolerance: segjax.refined_intensity.", stacklevel=3)
+        "grading='front', z_grading='interface'): within 1e-3 at 93 % of that plane, up to "
+        "8.3e-3 off. For values to a tolerance: segjax.refined_intensity.", stacklevel=3)
 

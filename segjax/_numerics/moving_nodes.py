@@ -10,24 +10,12 @@ where a front crosses the bed and hurt where Λ is small. Here each heap's nodes
 Placement. Before each step the nodes for the new station are chosen from the current column
 c_n(z): the monitor
 
-    M(z) = 1 + β [ |∂z c| / ∫ |∂z c| dz + γ |∂z² c|^{1/3} / ∫ |∂z² c|^{1/3} dz ],
-    β = SHARE · clip((P − 2)/2, 0, 1)
+    M(z) = 1 + β |∂z c| / ∫ |∂z c| dz,   β = SHARE · clip((P − 2)/2, 0, 1)
 
 (P: the heap's cell Péclet number on uniform nodes, Pe max (|w| + |Λ| H) / N_z; so β = 0 and
-the nodes stay uniform wherever uniform nodes resolve the layer). The slope term gathers
-nodes at the interface; the curvature term, γ = ``CURVATURE_SHARE``, gives nodes to the bends
-on either side of it and to the mixed layer between the interface and the bed: |c''|^{1/3} is
-the density that equidistributes the L1 error of piecewise-linear interpolation, ≈ |c''| Δz³
-per interval. Measured over the 40 × 40 plane of ``benchmarks/plane.py`` (within 1e-3 of the
-reference, slope term alone → with γ = 2): ``Grid.stiff()`` 1596 → 1600 of 1600 points (worst
-1.7e-3 → 9.5e-4, median 1.5e-5 → 7.9e-6; the slope term alone left Λ ≈ 2.3, Pe ≈ 590–1000,
-where that mixed layer was on too few nodes and the error fell only 3× per doubling of N_z),
-front stations with these nodes 96 × 48 1042 → 1085, 384 × 48 1473 → 1505, backward Euler
-192 × 48 extrapolated in x 1494 → 1510. In a prototype
-γ = 1 with the exponent 1/2 did less than γ = 2 with 1/3 (on 306 points of that plane, worst
-1.5e-3 against 9.9e-4). The monitor is capped so that no interval is finer than 1/κ of the
-uniform one (``REFINEMENT_LIMIT``); it is piecewise constant over the current intervals and
-smoothed by
+the nodes stay uniform wherever uniform nodes resolve the layer, and half of them follow ∂z c
+from P = 4 on), capped so that no interval is finer than 1/κ of the uniform one
+(``REFINEMENT_LIMIT``), piecewise constant over the current intervals and smoothed by
 ``SMOOTHING_PASSES`` passes of the filter (1, 2, 1)/4, is equidistributed: z_i* = Z(i/N_z),
 Z the inverse of the normalised ∫ M dz. The nodes then move only part of the way,
 z_{n+1} = z_n + r (z* − z_n) with r = min(1, Δx/ℓ), ℓ = ``RELAXATION_LENGTH``: the capped
@@ -68,19 +56,7 @@ from .._flow import AMPLITUDE, SHEAR_DECAY
 from .column import Column
 
 SHARE = 1.0
-"""β: the monitor's weight on the solution's terms (|∂z c| and, γ times, |∂z² c|^{1/3})."""
-
-CURVATURE_SHARE = 2.0
-"""γ: the weight of the curvature term |∂z² c|^{1/3} against the slope term |∂z c|."""
-
-CURVATURE_POWER = 1.0 / 3.0
-"""The exponent of |∂z² c| in the monitor (L1-equidistribution of linear interpolation)."""
-
-BEND_FLOOR = 1e-8
-"""Curvature below this fraction of the column's largest is left out of the monitor. Without
-it the nodes follow rounding: ``vmap`` and the batched call of the same heaps (which round
-differently) differed by 2.3e-5 in I_d at (Λ, Pe) = (1, 300) on 96 × 48; with 1e-8 by 1.2e-9
-(1e-6: 4e-12, but ``Grid.stiff()`` then missed 1e-3 at 2 of the 1600 points of the plane)."""
+"""β: the monitor's weight on |∂z c| (1: half the nodes follow the layer, half are uniform)."""
 
 REFINEMENT_LIMIT = 16.0
 """κ: no interval is placed finer than 1/κ of the uniform one (the monitor's |∂z c| term is
@@ -135,26 +111,14 @@ def place_nodes(v, nodes, dx, share=SHARE):
     ``share`` (β, scalar or (1, B)); not differentiated."""
     v, nodes = jax.lax.stop_gradient(v), jax.lax.stop_gradient(nodes)
     spacing = jnp.diff(nodes, axis=0)
-    slopes = jnp.diff(v, axis=0) / spacing
-    slope = jnp.abs(slopes)
+    slope = jnp.abs(jnp.diff(v, axis=0)) / spacing
     total = jnp.sum(slope * spacing, axis=0, keepdims=True)
-    # |∂z² c| per interval: the change of slope over the two dual cells, averaged to intervals
-    bend = jnp.abs(jnp.diff(slopes, axis=0)) / (0.5 * (spacing[1:] + spacing[:-1]))
-    bend = jnp.concatenate([bend[:1], 0.5 * (bend[1:] + bend[:-1]), bend[-1:]])
-    # below BEND_FLOOR of the column's largest curvature it is left out: rounding there (which
-    # the cube root lifts, 1e-16 to 5e-6) would place nodes (see BEND_FLOOR)
-    largest = jnp.max(bend, axis=0, keepdims=True)
-    bend = jnp.where(bend > BEND_FLOOR * largest, bend, 0.0) ** CURVATURE_POWER
-    bend_total = jnp.sum(bend * spacing, axis=0, keepdims=True)
-    tiny = jnp.finfo(v.dtype).tiny
-    terms = (slope / jnp.maximum(total, tiny)
-             + CURVATURE_SHARE * bend / jnp.maximum(bend_total, tiny))
-    # M ≤ (1 + β (1 + γ)) κ: an interval no finer than 1/κ of the uniform one
-    # (∫ M dz = 1 + β (1 + γ)).
+    # M ≤ (1 + β) κ: an interval no finer than 1/κ of the uniform one (∫ M dz = 1 + β).
     share = jax.lax.stop_gradient(share)
-    cap = (1.0 + share * (1.0 + CURVATURE_SHARE)) * REFINEMENT_LIMIT - 1.0
-    monitor = jnp.minimum(share * terms, cap)
-    monitor = jnp.where(total > 1e-12, 1.0 + monitor, 1.0)  # a flat column: uniform nodes
+    cap = ((1.0 + share) * REFINEMENT_LIMIT - 1.0) / jnp.maximum(share, 1e-12)
+    monitor = 1.0 + share * jnp.minimum(slope / jnp.maximum(total, jnp.finfo(v.dtype).tiny),
+                                        cap)
+    monitor = jnp.where(total > 1e-12, monitor, 1.0)  # a flat column: uniform nodes
     for _ in range(SMOOTHING_PASSES):
         padded = jnp.concatenate([monitor[:1], monitor, monitor[-1:]])
         monitor = 0.25 * padded[:-2] + 0.5 * padded[1:-1] + 0.25 * padded[2:]
