@@ -266,13 +266,17 @@ class Grid:
             ValueError: the half grid would be below the scheme's minimum (then no error
                 estimate exists: the grid is too coarse to mean anything).
         """
-        num_x, num_z = self.num_x // 2, self.num_z // 2
-        if num_x < self.startup_steps + MIN_SCHEME_STEPS or num_z < 2:
+        return self._halved(num_z=True, purpose="an error estimate")
+
+    def _halved(self, *, num_z: bool, purpose: str) -> Grid:
+        """Half num_x (and half num_z if ``num_z``); ValueError below the scheme's minimum."""
+        half_x, half_z = self.num_x // 2, (self.num_z // 2 if num_z else self.num_z)
+        if half_x < self.startup_steps + MIN_SCHEME_STEPS or half_z < 2:
             raise ValueError(
-                f"the grid {self.num_x} × {self.num_z} has no half grid for an error estimate "
-                f"(it needs num_x >= {2 * (self.startup_steps + MIN_SCHEME_STEPS)} and "
-                "num_z >= 4)")
-        return dataclasses.replace(self, num_x=num_x, num_z=num_z)
+                f"the grid {self.num_x} × {self.num_z} has no half grid for {purpose} "
+                f"(it needs num_x >= {2 * (self.startup_steps + MIN_SCHEME_STEPS)}"
+                + (" and num_z >= 4)" if num_z else ")"))
+        return dataclasses.replace(self, num_x=half_x, num_z=half_z)
 
     def richardson_half(self) -> tuple[Grid, int]:
         """The half grid that ``segjax.intensity(..., richardson=True)`` extrapolates against,
@@ -291,12 +295,7 @@ class Grid:
         """
         if self.scheme != "backward_euler":
             return self.coarsened(), 2
-        num_x = self.num_x // 2
-        if num_x < self.startup_steps + MIN_SCHEME_STEPS:
-            raise ValueError(
-                f"the grid {self.num_x} × {self.num_z} has no half grid for an extrapolation "
-                f"(it needs num_x >= {2 * (self.startup_steps + MIN_SCHEME_STEPS)})")
-        return dataclasses.replace(self, num_x=num_x), 1
+        return self._halved(num_z=False, purpose="an extrapolation"), 1
 
     # -- derived arrays (NumPy float64, made at trace time) -----------------------------------
     def x_stations(self) -> np.ndarray:
