@@ -136,6 +136,19 @@ def main():
     lines.append(row(f"default, refined on {ladder}",
                      refined.intensity, refined.resolved, as_map, first, warm, tolerance,
                      counts, ratio))
+    lines += ["", "The refined points of the map (their error against the reference, and "
+              "where the estimate was below it), per grid:", "",
+              "| grid | points that ended there | worst ΔI_d | at (Λ, Pe) "
+              "| estimate below the error | worst error there |", "|---|---|---|---|---|---|"]
+    for k, grid in enumerate(refined.grids, start=1):
+        on = refined.level == k
+        if not on.any():
+            continue
+        j, i = np.unravel_index(np.argmax(np.where(on, error, -1.0)), error.shape)
+        short = on & (error > refined.error)
+        lines.append(f"| {grid.num_x} × {grid.num_z} | {int(on.sum())} | {error[j, i]:.1e} | "
+                     f"({lam_axis[i]:.3g}, {pe_axis[j]:.3g}) | {int(short.sum())} | "
+                     f"{(error[short].max() if short.any() else 0.0):.1e} |")
     left = ~refined.resolved
     lines += ["", f"Points left not accepted by the refined map: {int(left.sum())} of "
               f"{left.size}"]

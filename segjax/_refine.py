@@ -16,13 +16,19 @@ it is needed:
    manner of Roache's grid convergence index::
 
        e_k = 1.25 |I_k − I_{k−1}|   where I_k − I_{k−1} and I_{k−1} − I_{k−2} have one sign
-                                    and |I_{k−1} − I_{k−2}| ≥ 2 |I_k − I_{k−1}|
+                                    and 2 ≤ |I_{k−1} − I_{k−2}| / |I_k − I_{k−1}| ≤ 8
        e_k = 3 |I_k − I_{k−1}|      otherwise
 
    |I_k − I_{k−1}| is the error of I_k for a first-order scheme (the steps at sharp fronts
    fall back to backward Euler), and less for a higher order; three grids that converge
-   monotonically at least at first order earn the small safety factor, two grids alone (or
-   three that do not) the large one. A point leaves the ladder where e_k ≤ tolerance, or
+   monotonically at an observed order between 1 and 3 earn the small safety factor, two grids
+   alone (or three that do not) the large one. The ceiling matters: a ratio above 8 is an
+   order no step of the march has, and where it was seen the lowest grid was not yet
+   converging — at (Λ, Pe) = (1.43, 289) the errors on 128 × 16, 256 × 32 and 512 × 64 are
+   −8.7e-3, +4.9e-4 and +8.8e-4 (ratio 24; the values overshoot, then drift away), and
+   1.25 |I_k − I_{k−1}| = 4.9e-4 was below the error. Over the 40 × 40 plane the ceiling
+   halved the points whose first-rung estimate is below its error (39 → 17; the worst such
+   error 8.8e-4 → 6.7e-4). A point leaves the ladder where e_k ≤ tolerance, or
    (tolerance ≥ 1e-3) where its status on G_k says ``resolved``;
 3. points that leave no rung keep the finest value, with their estimate, and count as not
    resolved.
@@ -57,8 +63,22 @@ TWO_GRID_FACTOR = 3.0
 docstring)."""
 
 THREE_GRID_FACTOR = 1.25
-"""Safety factor on |I_k − I_{k−1}| where three grids show monotone convergence of at least
-first order (see the module docstring)."""
+"""Safety factor on |I_k − I_{k−1}| where three grids show monotone convergence at an observed
+order between 1 and 3 (see the module docstring)."""
+
+CONVERGENCE_RATIOS = (2.0, 8.0)
+"""The ratios |I_{k−1} − I_{k−2}| / |I_k − I_{k−1}| (observed orders 1 to 3) for which three
+grids earn :data:`THREE_GRID_FACTOR`; outside them the lowest grid is taken to be outside the
+range where the differences shrink at the march's order (see the module docstring)."""
+
+
+def converging(step, before) -> np.ndarray:
+    """Where successive differences ``before`` (coarser pair) and ``step`` (finer pair) shrink
+    at an observed order between 1 and 3: ratio |before| / |step| within
+    :data:`CONVERGENCE_RATIOS` (signs are the caller's concern)."""
+    low, high = CONVERGENCE_RATIOS
+    step, before = np.abs(step), np.abs(before)
+    return (before >= low * step) & (before <= high * step)
 
 
 STATUS_TOLERANCE = 1e-3
@@ -80,15 +100,15 @@ def error_estimate(finer, lower, lowest=None):
     """The estimate e_k of the error of ``finer`` = I_k from the rungs below (NumPy arrays).
 
     e_k = 1.25 |I_k − I_{k−1}| where I_k − I_{k−1} and I_{k−1} − I_{k−2} have the same sign
-    and |I_{k−1} − I_{k−2}| ≥ 2 |I_k − I_{k−1}| (monotone, at least first order); otherwise,
-    or without ``lowest`` = I_{k−2}, e_k = 3 |I_k − I_{k−1}|.
+    and 2 ≤ |I_{k−1} − I_{k−2}| / |I_k − I_{k−1}| ≤ 8 (monotone, observed order 1 to 3:
+    :func:`converging`); otherwise, or without ``lowest`` = I_{k−2}, e_k = 3 |I_k − I_{k−1}|.
     """
     step = finer - lower
     estimate = TWO_GRID_FACTOR * np.abs(step)
     if lowest is None:
         return estimate
     before = lower - lowest
-    monotone = (step * before > 0) & (np.abs(before) >= 2.0 * np.abs(step))
+    monotone = (step * before > 0) & converging(step, before)
     return np.where(monotone | (step == 0), THREE_GRID_FACTOR * np.abs(step), estimate)
 
 

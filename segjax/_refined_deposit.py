@@ -12,11 +12,11 @@ refinement ladder of :func:`segjax.refined_intensity` (front stations with movin
   stations, as a fit interpolates it)::
 
       d_k = ∫₀¹ |c_k − c_{k−1}| dx
-      E_k = 1.25 d_k   where d_{k−1} ≥ 2 d_k (three grids, at least first order)
+      E_k = 1.25 d_k   where 2 d_k ≤ d_{k−1} ≤ 8 d_k (three grids, observed order 1 to 3)
       E_k = 3 d_k      otherwise, or with two grids only
 
   the I_d rule with norms in place of signed differences: a norm has no sign, so "monotone"
-  is the halving of the difference alone.
+  is the shrinking of the difference alone (by 2 to 8 per doubling, as for I_d).
 
 The integral of |c_k − c_{k−1}| is exact for the two piecewise-linear deposits (their stations
 merged; on each interval the difference is linear, and where it changes sign the two
@@ -44,6 +44,7 @@ from ._refine import (
     THREE_GRID_FACTOR,
     TWO_GRID_FACTOR,
     accepted,
+    converging,
     default_ladder,
     error_estimate,
     padded_calls,
@@ -123,8 +124,8 @@ def deposit_estimate(finer, lower, lowest=None) -> np.ndarray:
     estimate = TWO_GRID_FACTOR * np.asarray(finer)
     if lower is None:
         return estimate
-    converging = np.asarray(lower) >= 2.0 * np.asarray(finer)
-    return np.where(converging, THREE_GRID_FACTOR * np.asarray(finer), estimate)
+    shrinking = converging(finer, lower)
+    return np.where(shrinking, THREE_GRID_FACTOR * np.asarray(finer), estimate)
 
 
 @functools.lru_cache(maxsize=16)

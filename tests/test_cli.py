@@ -136,6 +136,8 @@ BAD_INPUTS = [
      ["tolerance", "2"]),
     (["solve", "--lam", "1", "--pe", "300", "--tolerance", "1e-4"], 2, ["--tolerance", "--refine"]),
     (["fit", "fits/data", "--refined-grid", "--num-x", "48"], 2, ["--refined-grid", "grid"]),
+    (["fit", "fits/data", "--refined-grid", "--grid", "scheme=backward_euler"], 2,
+     ["--refined-grid", "grid"]),
     (["solve", "--lam", "1", "--pe", "300", "--refine", "--tolerance", "0"], 1,
      ["tolerance", "0"]),
     # (arguments, exit code, words the one-line message must contain)
@@ -159,6 +161,17 @@ BAD_INPUTS = [
     (["solve", "--lam", "1", "--pe", "3", "--c0", "1.5"], 1, ["c0", "1.5"]),
     (["solve", "--lam", "1", "--pe", "3", "--num-x", "0"], 1, ["num_x", "0"]),
     (["solve", "--lam", "1", "--pe", "3", "--num-z", "x"], 1, ["--num-z"]),
+    (["solve", "--lam", "1", "--pe", "3", "--grid", "scheme=rk4"], 1, ["scheme", "'rk4'"]),
+    (["solve", "--lam", "1", "--pe", "3", "--grid", "scheme=tr_bdf2"], 1, ["tr_bdf2", "flux"]),
+    (["solve", "--lam", "1", "--pe", "3", "--grid", "colour=red"], 2, ["--grid", "'colour'"]),
+    (["solve", "--lam", "1", "--pe", "3", "--grid", "num_x=24"], 2, ["--grid", "--num-x"]),
+    (["solve", "--lam", "1", "--pe", "3", "--grid", "newton_iterations=3.5"], 2,
+     ["--grid newton_iterations", "3.5"]),
+    (["solve", "--lam", "1", "--pe", "3", "--grid", "bound_tolerance=x"], 2,
+     ["--grid bound_tolerance", "'x'"]),
+    (["solve", "--lam", "1", "--pe", "3", "--grid", "scheme"], 2, ["--grid", "FIELD=VALUE"]),
+    (["solve", "--lam", "1", "--pe", "3", "--grid", "grading=front", "--grid", "grading=uniform"],
+     2, ["--grid grading", "twice"]),
     (["solve", "--d-s", "1", "--d-l", "2", "--v-r", "1", "--L", "1", "--constants", "C_X=1"], 1,
      ["C_X"]),
     (["solve", "--d-s", "1", "--d-l", "2", "--v-r", "1", "--L", "1", "--constants", "C_S=-1"],
@@ -200,6 +213,28 @@ def test_stiff_option_is_the_preset_and_keeps_its_gradings():
     assert grid_from(build_parser().parse_args(base)) == segjax.Grid.stiff()
     sized = grid_from(build_parser().parse_args([*base, "--num-z", "64"]))
     assert sized == dataclasses.replace(segjax.Grid.stiff(), num_z=64)
+
+
+def test_grid_option_reaches_every_field_of_the_grid(capsys):
+    """``--grid FIELD=VALUE`` sets a field of ``segjax.Grid`` after the preset and the sizes:
+    the value is the library's on that grid, and the JSON names the scheme it used."""
+    from segjax._cli.common import grid_from
+    from segjax._cli.main import build_parser
+
+    args = build_parser().parse_args(["solve", "--lam", "1", "--pe", "1", "--stiff", "--num-x",
+                                      "64", "--grid", "scheme=backward_euler", "--grid",
+                                      "bound_tolerance=1e-6", "--grid", "retry_iterations=none"])
+    assert grid_from(args) == dataclasses.replace(
+        segjax.Grid.stiff(), num_x=64, scheme="backward_euler", bound_tolerance=1e-6)
+    r = solve_json(capsys, "--lam", 0.83, "--pe", 19.4, "--grid", "scheme=backward_euler",
+                   "--grid", "grading=uniform")
+    grid = segjax.Grid(num_x=48, num_z=24, scheme="backward_euler", grading="uniform")
+    assert r["grid"]["scheme"] == "backward_euler" and r["grid"]["grading"] == "uniform"
+    expected = float(segjax.intensity(0.83, 19.4, grid=grid, warn=False))
+    assert r["intensity"] == expected
+    assert abs(expected - float(segjax.intensity(0.83, 19.4, grid=segjax.Grid(num_x=48,
+                                                                             num_z=24),
+                                                 warn=False))) > 1e-4  # the field mattered
 
 
 def test_extrapolation_warning_is_one_line(capsys):

@@ -72,12 +72,17 @@ def test_refined_values_and_estimates_are_those_of_the_rungs(maps):
 
 
 def test_the_estimate_rule():
-    """1.25 |ΔI| after monotone convergence of at least first order, 3 |ΔI| otherwise."""
-    finer, lower = np.array([0.50, 0.50, 0.50, 0.50]), np.array([0.49, 0.49, 0.49, 0.51])
-    lowest = np.array([0.47, 0.485, 0.52, 0.53])  # first order, slower, oscillating, one sign
+    """1.25 |ΔI| after monotone convergence at an observed order between 1 and 3 (differences
+    shrinking 2- to 8-fold), 3 |ΔI| otherwise."""
+    finer = np.full(7, 0.50)
+    lower = np.array([0.49, 0.49, 0.49, 0.51, 0.49, 0.49, 0.49])
+    # first order, slower than first, oscillating, one sign from above, second order, third
+    # order, and faster than any order of the march (at (Λ, Pe) = (1.43, 289) the differences
+    # of 128 × 16 → 256 × 32 → 512 × 64 shrank 24-fold and 1.25 |ΔI| was below the error)
+    lowest = np.array([0.47, 0.485, 0.52, 0.53, 0.45, 0.41, 0.39])
     np.testing.assert_allclose(error_estimate(finer, lower, lowest),
-                               [0.0125, 0.03, 0.03, 0.0125], rtol=1e-12)
-    np.testing.assert_allclose(error_estimate(finer, lower), [0.03] * 4, rtol=1e-12)
+                               [0.0125, 0.03, 0.03, 0.0125, 0.0125, 0.0125, 0.03], rtol=1e-12)
+    np.testing.assert_allclose(error_estimate(finer, lower), [0.03] * 7, rtol=1e-12)
 
 
 def test_resolved_means_status_or_estimate_within_the_tolerance(maps):
@@ -142,6 +147,23 @@ def test_default_ladder_within_the_tolerance_at_the_stiff_corners():
     assert np.all(m.level[0] >= 1) and np.all(m.resolved[0])
     assert np.all(error <= 1e-3), error
     assert np.all(error <= m.error[0]), (error, m.error[0])
+
+
+@pytest.mark.slow  # ≈ 12 s: four grids of the real ladder at one point
+def test_first_rung_estimate_covers_an_error_that_grows_under_refinement():
+    """At (Λ, Pe) = (1.43, 289) the first rung's error grows from 256 × 32 to 512 × 64
+    (measured +4.9e-4, +8.8e-4; 128 × 16 −8.7e-3, so the differences shrink 24-fold): the
+    estimate from 128 × 16, 256 × 32, 512 × 64 must not be below 512 × 64's error against
+    ``Grid.stiff()`` (within 4e-6 of an 8192 × 1024 reference there). With the small safety
+    factor for any ratio above 2 it was 4.9e-4."""
+    lam, pe = 1.4251026703029979, 289.4266124716752
+    ladder = default_ladder()
+    half = ladder[0].coarsened()
+    lowest, lower, finer, reference = (_direct(g, lam, pe)[0]
+                                       for g in (half.coarsened(), half, ladder[0], ladder[1]))
+    error = abs(finer - reference)
+    assert 5e-4 < error < 1.5e-3  # the case is what it was measured to be
+    assert error_estimate(finer, lower, lowest) >= error
 
 
 def test_contour_of_a_refined_map_runs_on_the_grid_its_bracket_needed(maps):

@@ -11,7 +11,7 @@ import json
 import sys
 from pathlib import Path
 
-from .._units import integer, number
+from .._units import UnitError, integer, number, parse_integer, parse_number
 
 EXIT_OK, EXIT_INVALID, EXIT_USAGE = 0, 1, 2
 
@@ -31,8 +31,10 @@ def note(line):
 
 def add_grid_options(parser):
     group = parser.add_argument_group("discretisation")
-    group.add_argument("--num-x", type=integer, metavar="N", help="x steps (default: Grid())")
-    group.add_argument("--num-z", type=integer, metavar="N", help="z intervals (default: Grid())")
+    group.add_argument("--num-x", type=integer, metavar="N",
+                       help="x steps (default: the preset's; without one Grid()'s, 96)")
+    group.add_argument("--num-z", type=integer, metavar="N",
+                       help="z intervals (default: the preset's; without one Grid()'s, 48)")
     presets = group.add_mutually_exclusive_group()
     presets.add_argument("--accurate", action="store_true", help="use Grid.accurate()")
     presets.add_argument("--stiff", action="store_true",
@@ -43,6 +45,10 @@ def add_grid_options(parser):
     group.add_argument("--no-safeguard", action="store_true",
                        help="no backward-Euler retry of ringing Crank–Nicolson steps (compiles "
                             "faster; only for smooth cases, e.g. the paper's physical range)")
+    group.add_argument("--grid", action="append", metavar="FIELD=VALUE", dest="grid_fields",
+                       help="any other field of segjax.Grid, after the preset: e.g. --grid "
+                            "scheme=backward_euler --grid grading=front (repeat the option for "
+                            "several; the fields and their values are Grid's)")
 
 
 def add_refine_options(parser):
@@ -75,21 +81,71 @@ def out_folder(value) -> Path:
     return Path(value)
 
 
+GRID_FIELDS_WITH_OPTIONS = {"num_x": "--num-x", "num_z": "--num-z", "dtype": "--dtype",
+                            "safeguard": "--no-safeguard"}
+"""Fields of ``segjax.Grid`` that have an option of their own (``--grid`` refuses them)."""
+
+
+def grid_field(text) -> tuple[str, object]:
+    """One ``--grid FIELD=VALUE``: the field of ``segjax.Grid`` and its value, parsed by the
+    field's type (a whole number, a number or ``none``, ``true``/``false``, or a name, which
+    Grid itself checks); UsageError naming the option otherwise."""
+    import segjax
+
+    field, sep, value = str(text).partition("=")
+    field, value = field.strip(), value.strip()
+    types = {f.name: str(f.type) for f in dataclasses.fields(segjax.Grid)}
+    if not sep or not field:
+        raise UsageError(f"--grid takes FIELD=VALUE (e.g. scheme=backward_euler); got {text!r}")
+    if field in GRID_FIELDS_WITH_OPTIONS:
+        raise UsageError(f"--grid {field}=...: use {GRID_FIELDS_WITH_OPTIONS[field]}")
+    if field not in types:
+        known = ", ".join(sorted(set(types) - set(GRID_FIELDS_WITH_OPTIONS)))
+        raise UsageError(f"--grid: unknown field {field!r} of segjax.Grid (known: {known})")
+    kind = types[field]
+    try:
+        if kind.endswith("| None") and value.lower() == "none":
+            return field, None
+        if kind.startswith("int"):
+            return field, parse_integer(value)
+        if kind.startswith("float"):
+            return field, parse_number(value)
+        if kind == "bool":
+            if value.lower() not in ("true", "false"):
+                raise UnitError(f"expected true or false; got {value!r}")
+            return field, value.lower() == "true"
+    except UnitError as error:
+        raise UsageError(f"--grid {field}: {error}") from None
+    return field, value
+
+
 def grid_from(args):
-    """The ``segjax.Grid`` of the discretisation options."""
+    """The ``segjax.Grid`` of the discretisation options: the preset (``--stiff``,
+    ``--accurate``, or ``Grid()``), then the sizes, dtype and safeguard, then ``--grid``
+    fields. An invalid combination is a CommandError with Grid's own message."""
     import segjax
 
     if getattr(args, "stiff", False):
         base = segjax.Grid.stiff()
     else:
         base = segjax.Grid.accurate() if args.accurate else segjax.Grid()
-    return dataclasses.replace(
-        base,
-        num_x=base.num_x if args.num_x is None else args.num_x,
-        num_z=base.num_z if args.num_z is None else args.num_z,
-        dtype=args.dtype,
-        safeguard=not args.no_safeguard,
-    )
+    fields = {}
+    for text in getattr(args, "grid_fields", None) or ():
+        field, value = grid_field(text)
+        if field in fields:
+            raise UsageError(f"--grid {field} is given twice ({fields[field]!r} and {value!r})")
+        fields[field] = value
+    try:
+        return dataclasses.replace(
+            base,
+            num_x=base.num_x if args.num_x is None else args.num_x,
+            num_z=base.num_z if args.num_z is None else args.num_z,
+            dtype=args.dtype,
+            safeguard=not args.no_safeguard,
+            **fields,
+        )
+    except ValueError as error:
+        raise CommandError(f"the grid options: {error}") from None
 
 
 def add_constants_option(parser, help=None):

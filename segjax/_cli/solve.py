@@ -169,6 +169,7 @@ def run_solve(args):
         c0=args.c0, intensity=value, resolved=resolved,
         grid={"num_x": grid_used.num_x, "num_z": grid_used.num_z,
               "grading": grid_used.grading, "z_grading": grid_used.z_grading,
+              "scheme": grid_used.scheme, "flux": grid_used.flux,
               "dtype": str(np.asarray(status.cell_peclet).dtype)},  # the dtype computed in
         status={"cell_peclet": float(status.cell_peclet),
                 "fallback_steps": int(status.fallback_steps),
