@@ -157,7 +157,7 @@ class PhaseMap(MapAxes):
         status: :class:`segjax.SolveStatus` of each point (NumPy arrays).
         setup: the fixed parameters, constants and grid, to evaluate further points.
         error: with ``refine=True``, the estimated I_d error of each point that left the
-            map's grid (``segjax._refine.error_estimate``: 1.25 or 3 × |I_k − I_{k−1}|
+            map's grid (``segjax._refine.error_estimate``: about 1.25 or 3 × |I_k − I_{k−1}|
             between neighbouring grids of the ladder); NaN where the map's grid resolved the
             point. None without refinement.
         level: with ``refine=True``, which grid gave each value: 0 the map's grid, k the
@@ -228,8 +228,8 @@ def phase_map(x_name: str, x_values, y_name: str, y_values, *, d_s=None, d_l=Non
             grids until their estimated I_d error is within ``tolerance``
             (``segjax._refine``; by default 512 × 64, ``Grid.stiff()``, 2048 × 256 and
             4096 × 512, front stations with moving z nodes). Measured on the 40 × 40
-            (Λ, Pe) plane, one core of a 2-core CPU: 935 of 1600 points refined in 48 s
-            (≈ 51 ms per refined point; 83 s with compilation).
+            (Λ, Pe) plane, one core of a 2-core CPU: 935 of 1600 points refined in 69 s
+            (≈ 74 ms per refined point; 135 s with compilation).
         tolerance: the I_d error that refinement aims for (default 1e-3).
         ladder: the refinement's grids, each the previous one with num_x and num_z doubled;
             points climb from the first rung with more x stations × z nodes than ``grid``.

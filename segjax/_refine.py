@@ -15,20 +15,25 @@ it is needed:
    of I_k is estimated from the rungs below it (for G_1, its half and quarter grids), in the
    manner of Roache's grid convergence index::
 
-       e_k = 1.25 |I_k − I_{k−1}|   where I_k − I_{k−1} and I_{k−1} − I_{k−2} have one sign
-                                    and 2 ≤ |I_{k−1} − I_{k−2}| / |I_k − I_{k−1}| ≤ 8
-       e_k = 3 |I_k − I_{k−1}|      otherwise
+       Δ_k = I_k − I_{k−1}
+       e_k = 1.25 |Δ_k|                  where Δ_k and Δ_{k−1} have one sign
+                                          and 2 ≤ |Δ_{k−1}| / |Δ_k| ≤ 8
+       e_k = 3 max(|Δ_k|, |Δ_{k−1}| / 8)  otherwise (3 |Δ_k| where there is no I_{k−2})
 
-   |I_k − I_{k−1}| is the error of I_k for a first-order scheme (the steps at sharp fronts
-   fall back to backward Euler), and less for a higher order; three grids that converge
-   monotonically at an observed order between 1 and 3 earn the small safety factor, two grids
-   alone (or three that do not) the large one. The ceiling matters: a ratio above 8 is an
-   order no step of the march has, and where it was seen the lowest grid was not yet
-   converging — at (Λ, Pe) = (1.43, 289) the errors on 128 × 16, 256 × 32 and 512 × 64 are
-   −8.7e-3, +4.9e-4 and +8.8e-4 (ratio 24; the values overshoot, then drift away), and
-   1.25 |I_k − I_{k−1}| = 4.9e-4 was below the error. Over the 40 × 40 plane the ceiling
-   halved the points whose first-rung estimate is below its error (39 → 17; the worst such
-   error 8.8e-4 → 6.7e-4). A point leaves the ladder where e_k ≤ tolerance, or
+   |Δ_k| is the error of I_k for a first-order scheme (the steps at sharp fronts fall back to
+   backward Euler), and less for a higher order; three grids that converge monotonically at an
+   observed order between 1 and 3 earn the small safety factor, two grids alone (or three that
+   do not) the large one. Differences that shrink more than 8-fold (faster than third order,
+   which no step of the march has) mean that the lowest grid was not yet converging, and the
+   small Δ_k may be a crossing, not convergence: at (Λ, Pe) = (1.43, 289) the errors on
+   128 × 16, 256 × 32 and 512 × 64 are −8.7e-3, +4.9e-4 and +8.8e-4 (the values overshoot,
+   then drift away; |Δ_{k−1}| / |Δ_k| = 24), and 1.25 |Δ_k| = 4.9e-4 was below the error. There
+   the estimate takes Δ_k at least as large as third-order convergence from Δ_{k−1} would
+   leave it, |Δ_{k−1}| / 8. Measured over the 40 × 40 plane (first and second rung): estimates
+   below their errors 39 and 33 with the factor 1.25 for any ratio ≥ 2, 17 and 14 with the
+   ceiling at 8 alone, 3 and 1 with the floor |Δ_{k−1}| / 8 as well (the largest such error
+   8.8e-4, 6.7e-4, 2.1e-4), for 336, 366, 398 points on the second rung and 45, 62, 92 on the
+   third (``benchmarks/results/refinement_40.md``). A point leaves the ladder where e_k ≤ tolerance, or
    (tolerance ≥ 1e-3) where its status on G_k says ``resolved``;
 3. points that leave no rung keep the finest value, with their estimate, and count as not
    resolved.
@@ -36,9 +41,10 @@ it is needed:
 Measured on the 40 × 40 plane Λ ∈ [1e-2, 1e2] × Pe ∈ [1, 1e3] against its 8192 × 1024
 reference (``benchmarks/refinement.py``, ``benchmarks/results/refinement_40.md``): at
 tolerance 1e-3 no accepted point is off by more than 1e-3 (plus the reference's own
-uncertainty). The rule is validated at that tolerance only: asked for 3e-4
-(``benchmarks/results/refinement_40_3e-4.md``), 2 of the points it accepted were off by more
-than 3e-4 (up to 3.5× their estimate), so below 1e-3 the estimate is a guide, not a bound.
+uncertainty), and asked for 3e-4 (``benchmarks/results/refinement_40_3e-4.md``) none of the
+93 % of the points it accepted was off by more than 3e-4 (under the first form of the rule,
+without the ceiling and floor above, 2 were, by up to 3.5× their estimate). Below 3e-4 the
+estimate is untested.
 
 Everything here runs on the host between compiled chunk solves (``segjax._phase.solve_points``),
 so it refines concrete values; it is not differentiable (for gradients, solve on one fixed
@@ -67,9 +73,10 @@ THREE_GRID_FACTOR = 1.25
 order between 1 and 3 (see the module docstring)."""
 
 CONVERGENCE_RATIOS = (2.0, 8.0)
-"""The ratios |I_{k−1} − I_{k−2}| / |I_k − I_{k−1}| (observed orders 1 to 3) for which three
-grids earn :data:`THREE_GRID_FACTOR`; outside them the lowest grid is taken to be outside the
-range where the differences shrink at the march's order (see the module docstring)."""
+"""The ratios |Δ_{k−1}| / |Δ_k| of successive differences (observed orders 1 to 3) for which
+three grids earn :data:`THREE_GRID_FACTOR`; above the upper one the lowest grid is taken to be
+outside the range where the differences shrink at the march's order, and |Δ_{k−1}| divided
+by it is the least Δ_k the estimate assumes (see the module docstring)."""
 
 
 def converging(step, before) -> np.ndarray:
@@ -99,17 +106,19 @@ def accepted(resolved, error, tolerance, status_tolerance=STATUS_TOLERANCE) -> n
 def error_estimate(finer, lower, lowest=None):
     """The estimate e_k of the error of ``finer`` = I_k from the rungs below (NumPy arrays).
 
-    e_k = 1.25 |I_k − I_{k−1}| where I_k − I_{k−1} and I_{k−1} − I_{k−2} have the same sign
-    and 2 ≤ |I_{k−1} − I_{k−2}| / |I_k − I_{k−1}| ≤ 8 (monotone, observed order 1 to 3:
-    :func:`converging`); otherwise, or without ``lowest`` = I_{k−2}, e_k = 3 |I_k − I_{k−1}|.
+    With Δ_k = I_k − I_{k−1} and Δ_{k−1} = I_{k−1} − I_{k−2}: e_k = 1.25 |Δ_k| where Δ_k and
+    Δ_{k−1} have the same sign and 2 ≤ |Δ_{k−1}| / |Δ_k| ≤ 8 (monotone, observed order 1 to 3:
+    :func:`converging`); otherwise e_k = 3 max(|Δ_k|, |Δ_{k−1}| / 8), and without
+    ``lowest`` = I_{k−2}, 3 |Δ_k|.
     """
-    step = finer - lower
-    estimate = TWO_GRID_FACTOR * np.abs(step)
+    step = np.abs(finer - lower)
     if lowest is None:
-        return estimate
-    before = lower - lowest
-    monotone = (step * before > 0) & converging(step, before)
-    return np.where(monotone | (step == 0), THREE_GRID_FACTOR * np.abs(step), estimate)
+        return TWO_GRID_FACTOR * step
+    signed, before = finer - lower, lower - lowest
+    monotone = (signed * before > 0) & converging(signed, before)
+    least = np.abs(before) / CONVERGENCE_RATIOS[1]
+    return np.where(monotone, THREE_GRID_FACTOR * step,
+                    TWO_GRID_FACTOR * np.maximum(step, least))
 
 
 def default_ladder() -> tuple[Grid, ...]:

@@ -6,12 +6,14 @@ warning, where that grid may be off. :func:`refined_intensity` goes further for 
 the ladder of ``segjax._refine`` (front stations with moving z nodes, 512 × 64 to
 4096 × 512 by default, each grid the previous one doubled) until the estimate
 
-    e_k = 1.25 |I_k − I_{k−1}|   (three grids converging monotonically, observed order 1 to 3)
-    e_k = 3 |I_k − I_{k−1}|      (otherwise)
+    e_k = 1.25 |Δ_k|                   (three grids converging monotonically, observed order
+                                        1 to 3; Δ_k = I_k − I_{k−1})
+    e_k = 3 max(|Δ_k|, |Δ_{k−1}| / 8)   (otherwise)
 
 is within the tolerance — the rule and the solves of refined phase maps, applied to points
-instead of a map's grid. At the default tolerance of 1e-3 it was measured as a bound (no
-accepted point of the 40 × 40 (Λ, Pe) plane off by more than it); below 1e-3 it is a guide.
+instead of a map's grid. At the default tolerance of 1e-3 and at 3e-4 it was measured as a
+bound (no accepted point of the 40 × 40 (Λ, Pe) plane off by more than the tolerance); below
+3e-4 it is untested.
 
 It runs on the host between compiled batch solves: the values are concrete and carry no
 derivative through the choice of grid (for gradients inside ``jax.grad``, solve on one fixed
@@ -131,8 +133,8 @@ def refined_intensity(lam, pe, *, c0=0.5, species="small", tolerance=1e-3,
         c0: feed concentration of the species solved for (the small particles unless
             ``species="large"`` or Λ < 0), a number in (0, 1).
         species: ``"small"`` or ``"large"``, as in :func:`segjax.intensity`.
-        tolerance: the I_d error to reach, in (0, 1) (default 1e-3, the tolerance at which
-            the estimate was validated as a bound).
+        tolerance: the I_d error to reach, in (0, 1) (default 1e-3; the estimate was
+            measured as a bound at 1e-3 and 3e-4).
         grid: the first grid (default ``Grid()``); points its status calls resolved are kept.
         ladder: the grids above it, each the previous one with num_x and num_z doubled
             (default: ``segjax._refine.default_ladder()``). A point climbs from the first

@@ -7,13 +7,15 @@ wrong place) where ``Grid.stiff()`` is within 8e-5. :func:`refined_deposit` clim
 refinement ladder of :func:`segjax.refined_intensity` (front stations with moving z nodes,
 512 × 64 … 4096 × 512) until both estimates are within their tolerances:
 
-- I_d: e_k of ``segjax._refine.error_estimate`` (1.25 or 3 × |I_k − I_{k−1}|);
+- I_d: e_k of ``segjax._refine.error_estimate`` (1.25 |I_k − I_{k−1}|, or 3 × the larger of
+  it and |I_{k−1} − I_{k−2}| / 8);
 - the deposit, in L1 (∫₀¹ |c_k − c_conv| dx, the piecewise-linear deposit between its
   stations, as a fit interpolates it)::
 
       d_k = ∫₀¹ |c_k − c_{k−1}| dx
-      E_k = 1.25 d_k   where 2 d_k ≤ d_{k−1} ≤ 8 d_k (three grids, observed order 1 to 3)
-      E_k = 3 d_k      otherwise, or with two grids only
+      E_k = 1.25 d_k                  where 2 d_k ≤ d_{k−1} ≤ 8 d_k (three grids, observed
+                                      order 1 to 3)
+      E_k = 3 max(d_k, d_{k−1} / 8)   otherwise (3 d_k with two grids only)
 
   the I_d rule with norms in place of signed differences: a norm has no sign, so "monotone"
   is the shrinking of the difference alone (by 2 to 8 per doubling, as for I_d).
@@ -41,6 +43,7 @@ import numpy as np
 from ._climb import climb
 from ._grid import Grid
 from ._refine import (
+    CONVERGENCE_RATIOS,
     THREE_GRID_FACTOR,
     TWO_GRID_FACTOR,
     accepted,
@@ -124,8 +127,10 @@ def deposit_estimate(finer, lower, lowest=None) -> np.ndarray:
     estimate = TWO_GRID_FACTOR * np.asarray(finer)
     if lower is None:
         return estimate
-    shrinking = converging(finer, lower)
-    return np.where(shrinking, THREE_GRID_FACTOR * np.asarray(finer), estimate)
+    finer, lower = np.asarray(finer), np.asarray(lower)
+    least = lower / CONVERGENCE_RATIOS[1]
+    return np.where(converging(finer, lower), THREE_GRID_FACTOR * finer,
+                    TWO_GRID_FACTOR * np.maximum(finer, least))
 
 
 @functools.lru_cache(maxsize=16)

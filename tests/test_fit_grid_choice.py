@@ -40,13 +40,15 @@ def strong_sets(grid, rng=None, rise=RISE, lengths=(0.5, 2.0)):
 
 @pytest.fixture(scope="module")
 def cheap_fit():
+    # The cheap ladder only for this fit: yielded inside the patch, a module-scoped fixture
+    # kept it for every later test of the module (the refined fit below then ran on it).
     with pytest.MonkeyPatch.context() as patch:
         patch.setattr(_grid_choice, "ladder_grids", lambda: CHEAP)
         sets = strong_sets(CHEAP[2], rise=RISE[1::2], lengths=(0.5,))
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             result = segjax.fit(sets, grid="refined", progress=False)
-        yield sets, result
+    return sets, result
 
 
 @pytest.mark.slow  # 29 s (a fit on the cheap ladder); the grouped model is checked by default

@@ -2,7 +2,7 @@
 
 The refinement keeps every point that the map's grid resolves, re-solves the others on a
 ladder of grids, each the previous one doubled, and accepts a point where its status on a rung
-says resolved or the estimate from the rungs below (1.25 or 3 × |I_k − I_{k−1}|) is within
+says resolved or the estimate from the rungs below (about 1.25 or 3 × |I_k − I_{k−1}|) is within
 the tolerance. Checked here: the
 values and estimates are exactly those of direct solves on the rungs, the acceptance rule,
 that the refined values approach converged I_d at unresolved points, that a second map
@@ -72,17 +72,22 @@ def test_refined_values_and_estimates_are_those_of_the_rungs(maps):
 
 
 def test_the_estimate_rule():
-    """1.25 |ΔI| after monotone convergence at an observed order between 1 and 3 (differences
-    shrinking 2- to 8-fold), 3 |ΔI| otherwise."""
-    finer = np.full(7, 0.50)
-    lower = np.array([0.49, 0.49, 0.49, 0.51, 0.49, 0.49, 0.49])
+    """1.25 |Δ_k| after monotone convergence at an observed order between 1 and 3 (differences
+    shrinking 2- to 8-fold), 3 max(|Δ_k|, |Δ_{k−1}| / 8) otherwise."""
+    finer = np.full(8, 0.50)
+    lower = np.array([0.49, 0.49, 0.49, 0.51, 0.49, 0.49, 0.49, 0.50])
     # first order, slower than first, oscillating, one sign from above, second order, third
-    # order, and faster than any order of the march (at (Λ, Pe) = (1.43, 289) the differences
-    # of 128 × 16 → 256 × 32 → 512 × 64 shrank 24-fold and 1.25 |ΔI| was below the error)
-    lowest = np.array([0.47, 0.485, 0.52, 0.53, 0.45, 0.41, 0.39])
+    # order, faster than any order of the march (at (Λ, Pe) = (1.43, 289) the differences of
+    # 128 × 16 → 256 × 32 → 512 × 64 shrank 24-fold and 1.25 |Δ_k| was below the error), and
+    # two equal values after a large step (no evidence of convergence: Δ_k counts as at least
+    # |Δ_{k−1}| / 8)
+    lowest = np.array([0.47, 0.485, 0.52, 0.53, 0.45, 0.41, 0.39, 0.42])
     np.testing.assert_allclose(error_estimate(finer, lower, lowest),
-                               [0.0125, 0.03, 0.03, 0.0125, 0.0125, 0.0125, 0.03], rtol=1e-12)
-    np.testing.assert_allclose(error_estimate(finer, lower), [0.03] * 7, rtol=1e-12)
+                               [0.0125, 0.03, 0.03, 0.0125, 0.0125, 0.0125, 0.0375, 0.03],
+                               rtol=1e-12)
+    np.testing.assert_allclose(error_estimate(finer, lower), [0.03] * 7 + [0.0], atol=1e-15)
+    same = np.full(3, 0.25)  # a value all grids agree on has no error to estimate
+    np.testing.assert_array_equal(error_estimate(same, same, same), 0.0)
 
 
 def test_resolved_means_status_or_estimate_within_the_tolerance(maps):

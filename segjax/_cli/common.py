@@ -57,12 +57,12 @@ def add_refine_options(parser):
                         help="where the grid does not resolve I_d, re-solve on finer grids "
                              "(512 x 64, Grid.stiff(), 2048 x 256, 4096 x 512) until the "
                              "estimated I_d error is within --tolerance (solve --png: and "
-                             "the deposit's L1 error within 2e-3); measured about 60 ms "
+                             "the deposit's L1 error within 2e-3); measured about 75 ms "
                              "per refined point on one core of a 2-core CPU, and a first run "
-                             "up to about 75 s longer (compilation)")
+                             "up to about 70 s longer (compilation)")
     parser.add_argument("--tolerance", type=number,
-                        help="the I_d error that --refine aims for, in (0, 1) (default 1e-3, "
-                             "the tolerance at which the estimate was validated as a bound)")
+                        help="the I_d error that --refine aims for, in (0, 1) (default 1e-3; "
+                             "the estimate was measured as a bound at 1e-3 and 3e-4)")
 
 
 def refine_tolerance(args) -> float:
