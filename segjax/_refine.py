@@ -33,8 +33,10 @@ it is needed:
    below their errors 39 and 33 with the factor 1.25 for any ratio ≥ 2, 17 and 14 with the
    ceiling at 8 alone, 3 and 1 with the floor |Δ_{k−1}| / 8 as well (the largest such error
    8.8e-4, 6.7e-4, 2.1e-4), for 336, 366, 398 points on the second rung and 45, 62, 92 on the
-   third (``benchmarks/results/refinement_40.md``). A point leaves the ladder where e_k ≤ tolerance, or
-   (tolerance ≥ 1e-3) where its status on G_k says ``resolved``;
+   third (``benchmarks/results/refinement_40.md``).
+
+   A point leaves the ladder where e_k ≤ tolerance, or (tolerance ≥ 1e-3) where its status on
+   G_k says ``resolved``;
 3. points that leave no rung keep the finest value, with their estimate, and count as not
    resolved.
 
