@@ -237,6 +237,21 @@ def test_grid_option_reaches_every_field_of_the_grid(capsys):
                                                  warn=False))) > 1e-4  # the field mattered
 
 
+def test_grid_option_reads_every_field_by_its_type():
+    """Each field of ``segjax.Grid`` that ``--grid`` takes reads back its own default written
+    as text (so every field's type has a reader; a field added with a new type fails here)."""
+    from segjax._cli.common import GRID_FIELDS_WITH_OPTIONS, grid_field
+
+    for field in dataclasses.fields(segjax.Grid):
+        if field.name in GRID_FIELDS_WITH_OPTIONS:
+            continue
+        value = field.default
+        text = ("none" if value is None else str(value).lower() if isinstance(value, bool)
+                else repr(value) if isinstance(value, float) else str(value))
+        name, parsed = grid_field(f"{field.name}={text}")
+        assert name == field.name and parsed == value and type(parsed) is type(value), field
+
+
 def test_extrapolation_warning_is_one_line(capsys):
     """R = 4 > 3: the library warns once, as a single 'segjax: warning:' line."""
     code, _, err = run(capsys, "solve", "--d-s", 1, "--d-l", 4, "--v-r", 2, "--L", 0.5, *GRID)
