@@ -283,8 +283,8 @@ class Grid:
         and the order p of the error it removes: I ≈ (2^p I_h − I_2h) / (2^p − 1).
 
         Crank–Nicolson and TR-BDF2 are second order in x and z: the half grid halves both and
-        p = 2 (:meth:`coarsened`). Backward Euler is first order in x and second in z: the
-        half grid halves num_x only and p = 1, which removes the x error and leaves the z
+        p = 2 (the grid of :meth:`coarsened`). Backward Euler is first order in x and second in
+        z: the half grid halves num_x only and p = 1, which removes the x error and leaves the z
         error as it is (halving z too would double it). Every backward-Euler step is of one
         scheme, its retries included, so its x error keeps the form C Δx even where fronts
         are sharp — unlike Crank–Nicolson's, whose steps fall back to backward Euler there
@@ -294,7 +294,7 @@ class Grid:
             ValueError: the half grid would be below the scheme's minimum.
         """
         if self.scheme != "backward_euler":
-            return self.coarsened(), 2
+            return self._halved(num_z=True, purpose="an extrapolation"), 2
         return self._halved(num_z=False, purpose="an extrapolation"), 1
 
     # -- derived arrays (NumPy float64, made at trace time) -----------------------------------

@@ -170,6 +170,10 @@ BAD_INPUTS = [
     (["solve", "--lam", "1", "--pe", "3", "--grid", "bound_tolerance=x"], 2,
      ["--grid bound_tolerance", "'x'"]),
     (["solve", "--lam", "1", "--pe", "3", "--grid", "scheme"], 2, ["--grid", "FIELD=VALUE"]),
+    (["solve", "--lam", "1", "--pe", "300", "--richardson", "--refine"], 2,
+     ["--richardson", "--refine"]),
+    (["solve", "--lam", "1", "--pe", "3", "--num-x", "5", "--num-z", "4", "--richardson"], 1,
+     ["5 × 4", "no half grid for an extrapolation", "num_x >= 8"]),
     (["solve", "--lam", "1", "--pe", "3", "--grid", "grading=front", "--grid", "grading=uniform"],
      2, ["--grid grading", "twice"]),
     (["solve", "--d-s", "1", "--d-l", "2", "--v-r", "1", "--L", "1", "--constants", "C_X=1"], 1,
@@ -250,6 +254,22 @@ def test_grid_option_reads_every_field_by_its_type():
                 else repr(value) if isinstance(value, float) else str(value))
         name, parsed = grid_field(f"{field.name}={text}")
         assert name == field.name and parsed == value and type(parsed) is type(value), field
+
+
+def test_richardson_option_is_the_librarys_extrapolation(capsys):
+    """``solve --richardson``: I_d is ``intensity(..., richardson=True)`` on the grid, the
+    plain value and the half grid are reported, and the text names both."""
+    grid = segjax.Grid(num_x=48, num_z=24)
+    r = solve_json(capsys, "--lam", 0.83, "--pe", 19.4, "--richardson")
+    expected, status = segjax.intensity(0.83, 19.4, grid=grid, richardson=True,
+                                        return_status=True, warn=False)
+    assert r["intensity"] == float(expected) and r["resolved"] == bool(status.resolved)
+    assert r["richardson"] == {"plain_intensity": float(segjax.intensity(0.83, 19.4, grid=grid,
+                                                                         warn=False)),
+                               "order": 2, "half_grid": "24 x 12"}
+    assert abs(r["intensity"] - r["richardson"]["plain_intensity"]) > 1e-5  # it extrapolated
+    code, out, _ = run(capsys, "solve", "--lam", 0.83, "--pe", 19.4, *GRID, "--richardson")
+    assert code == 0 and "extrapolated (order 2)" in out and "24 × 12" in out
 
 
 def test_extrapolation_warning_is_one_line(capsys):

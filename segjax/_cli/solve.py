@@ -100,6 +100,10 @@ def add_solve_parser(commands):
     add_constants_option(solve)
     add_grid_options(solve)
     add_refine_options(solve)
+    solve.add_argument("--richardson", action="store_true",
+                       help="I_d extrapolated from the grid and its half grid "
+                            "(Grid.richardson_half(): x and z halved for Crank-Nicolson, x "
+                            "only for backward Euler); --png still draws the grid's own field")
     solve.add_argument("--png", metavar="FILE", help="write the field and the deposit as PNG")
     solve.add_argument("--overwrite", action="store_true", help="replace an existing --png")
     solve.add_argument("--json", action="store_true", help="print JSON (SI units) instead")
@@ -115,6 +119,9 @@ def run_solve(args):
     tolerance = refine_tolerance(args)
     png = None if args.png is None else check_output(  # before any work: the path written
         args.png, args.overwrite, formats=(".png",), default_suffix=".png", option="--png")
+    if args.richardson and args.refine:
+        raise UsageError("--richardson and --refine do not go together (the refinement "
+                         "chooses its own grids and estimates)")
     direct = args.lam is not None or args.pe is not None
     physical = any(getattr(args, name) is not None
                    for name in ("d_s", "d_l", "q", "v_r", "m_dot", "L"))
@@ -162,9 +169,18 @@ def run_solve(args):
             lam, pe, c0=args.c0, grid=grid_used, return_field=True, warn=False)
     else:
         grid_used = grid
-        solution = segjax.solve(lam, pe, c0=args.c0, grid=grid, return_field=png is not None)
+        # With --richardson the extrapolated solve below warns, with the merged status.
+        solution = segjax.solve(lam, pe, c0=args.c0, grid=grid, return_field=png is not None,
+                                warn=not args.richardson)
         status = solution.status
         value, resolved = float(solution.intensity), bool(np.asarray(status.resolved))
+        if args.richardson:
+            half, order = grid.richardson_half()
+            extrapolated, status = segjax.intensity(lam, pe, c0=args.c0, grid=grid,
+                                                    richardson=True, return_status=True)
+            result["richardson"] = {"plain_intensity": value, "order": order,
+                                    "half_grid": f"{half.num_x} x {half.num_z}"}
+            value, resolved = float(extrapolated), bool(np.asarray(status.resolved))
     result.update(
         c0=args.c0, intensity=value, resolved=resolved,
         grid={"num_x": grid_used.num_x, "num_z": grid_used.num_z,
@@ -230,6 +246,11 @@ def _format_solve(r) -> str:
         row("grid", f"{r['grid']['num_x']} × {r['grid']['num_z']}", r["grid"]["dtype"]
             + _grid_verdict(r)),
     ]
+    if "richardson" in r:
+        x = r["richardson"]
+        lines.append(f"I_d extrapolated (order {x['order']}) from the grid and its half grid "
+                     f"{x['half_grid'].replace(' x ', ' × ')}; the grid alone gives "
+                     f"{x['plain_intensity']:.6f}")
     if "png" in r:
         lines.append(f"field and deposit written to {r['png']}")
     return "\n".join(lines)
@@ -299,7 +320,7 @@ def _write_field_png(path, solution, result, *, overwrite=False):
     figure.colorbar(mesh, ax=(top, bottom), label="$c_s$", shrink=0.5, anchor=(0.0, 1.0))
     top.set_ylabel(r"$z/\delta$")
     top.set_title(f"Λ = {result['lam']:.4g}, Pe = {result['pe']:.4g}, "
-                  f"I_d = {result['intensity']:.4f}")
+                  f"I_d = {float(solution.intensity):.4f}")  # the drawn field's own
     bottom.plot(x, np.asarray(solution.deposit))
     bottom.set_ylim(-0.02, 1.02)
     bottom.set_xlabel("$x/L$")
