@@ -122,7 +122,8 @@ def grid_field(text) -> tuple[str, object]:
 def grid_from(args):
     """The ``segjax.Grid`` of the discretisation options: the preset (``--stiff``,
     ``--accurate``, or ``Grid()``), then the sizes, dtype and safeguard, then ``--grid``
-    fields. An invalid combination is a CommandError with Grid's own message."""
+    fields. Grid's own ValueError where it refuses the combination (a CommandError naming
+    ``--grid FIELD`` where its message is about a field given so)."""
     import segjax
 
     if getattr(args, "stiff", False):
@@ -145,7 +146,12 @@ def grid_from(args):
             **fields,
         )
     except ValueError as error:
-        raise CommandError(f"the grid options: {error}") from None
+        # Grid's message begins with the field it is about: one given with --grid is named
+        # so here; the others (num_x, …) are named by their options in segjax._cli.main.
+        field = str(error).split(" ", 1)[0]
+        if field in fields:
+            raise CommandError(f"--grid {field}: {error}") from None
+        raise
 
 
 def add_constants_option(parser, help=None):
