@@ -113,14 +113,21 @@ def error_estimate(finer, lower, lowest=None):
     :func:`converging`); otherwise e_k = 3 max(|Δ_k|, |Δ_{k−1}| / 8), and without
     ``lowest`` = I_{k−2}, 3 |Δ_k|.
     """
-    step = np.abs(finer - lower)
+    step = finer - lower
     if lowest is None:
-        return TWO_GRID_FACTOR * step
-    signed, before = finer - lower, lower - lowest
-    monotone = (signed * before > 0) & converging(signed, before)
-    least = np.abs(before) / CONVERGENCE_RATIOS[1]
-    return np.where(monotone, THREE_GRID_FACTOR * step,
-                    TWO_GRID_FACTOR * np.maximum(step, least))
+        return TWO_GRID_FACTOR * np.abs(step)
+    before = lower - lowest
+    return three_grid_estimate(step, before, one_direction=step * before > 0)
+
+
+def three_grid_estimate(step, before, one_direction=True) -> np.ndarray:
+    """1.25 |step| where the grids moved ``one_direction`` and :func:`converging`, else
+    3 max(|step|, |before| / 8): the rule of the module docstring from the finer pair's
+    difference ``step`` and the coarser pair's ``before`` (signed values, or norms)."""
+    step, before = np.abs(step), np.abs(before)
+    small = np.asarray(one_direction) & converging(step, before)
+    return np.where(small, THREE_GRID_FACTOR * step,
+                    TWO_GRID_FACTOR * np.maximum(step, before / CONVERGENCE_RATIOS[1]))
 
 
 def default_ladder() -> tuple[Grid, ...]:

@@ -43,14 +43,12 @@ import numpy as np
 from ._climb import climb
 from ._grid import Grid
 from ._refine import (
-    CONVERGENCE_RATIOS,
-    THREE_GRID_FACTOR,
     TWO_GRID_FACTOR,
     accepted,
-    converging,
     default_ladder,
     error_estimate,
     padded_calls,
+    three_grid_estimate,
 )
 from ._refined import check_refine_inputs
 from ._solve import SolveStatus
@@ -127,10 +125,7 @@ def deposit_estimate(finer, lower, lowest=None) -> np.ndarray:
     estimate = TWO_GRID_FACTOR * np.asarray(finer)
     if lower is None:
         return estimate
-    finer, lower = np.asarray(finer), np.asarray(lower)
-    least = lower / CONVERGENCE_RATIOS[1]
-    return np.where(converging(finer, lower), THREE_GRID_FACTOR * finer,
-                    TWO_GRID_FACTOR * np.maximum(finer, least))
+    return three_grid_estimate(finer, lower)  # norms: no direction to compare
 
 
 @functools.lru_cache(maxsize=16)
