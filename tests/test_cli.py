@@ -583,6 +583,50 @@ def test_phase_bad_input(capsys, argv, code, words):
     _assert_one_line_error(capsys, argv, code, words)
 
 
+def test_phase_scene_grid_table_takes_every_field_of_the_grid(capsys, tmp_path):
+    """A scene's [grid] table sets any field of ``segjax.Grid`` that ``--grid`` takes, as TOML
+    values: the map's CSV is the library's on that grid, ``--grid`` on the command line wins
+    over the scene, and a value of the wrong type, a name or combination that Grid refuses, or
+    an unknown key, is one error line naming the table and the field."""
+    from segjax._cli.common import grid_from
+    from segjax._cli.main import build_parser
+    from segjax._cli.phase import _settings
+
+    scene, csv_path = tmp_path / "scene.toml", tmp_path / "map.csv"
+    body = ("[x]\nname = 'lam'\nmin = 0.83\nmax = 3\nnum = 2\n"
+            "[y]\nname = 'pe'\nmin = 19.4\nmax = 30\nnum = 2\n"
+            "[grid]\nnum_x = 48\nnum_z = 24\n")
+    scene.write_text(body + "scheme = 'backward_euler'\ngrading = 'uniform'\n"
+                            "bound_tolerance = 1e-6\nretry_iterations = 'none'\n")
+    grid = segjax.Grid(num_x=48, num_z=24, scheme="backward_euler", grading="uniform",
+                       bound_tolerance=1e-6, retry_iterations=None)
+    args = build_parser().parse_args(["phase", str(scene)])
+    _settings(args)
+    assert grid_from(args) == grid
+    args = build_parser().parse_args(["phase", str(scene), "--grid", "scheme=crank_nicolson"])
+    _settings(args)
+    assert grid_from(args) == dataclasses.replace(grid, scheme="crank_nicolson")
+    code, _, err = run(capsys, "phase", scene, "--csv", csv_path, "--no-progress")
+    assert code == 0, err
+    rows = np.array([[float(v) for v in r[2:5]]
+                     for r in csv.reader(csv_path.read_text().splitlines()[1:])])
+    assert rows.shape == (4, 3)
+    expected = segjax.intensity(rows[:, 0], rows[:, 1], grid=grid, warn=False)
+    np.testing.assert_allclose(rows[:, 2], expected, rtol=0, atol=1e-12)
+    default = segjax.intensity(rows[:, 0], rows[:, 1], grid=segjax.Grid(num_x=48, num_z=24),
+                               warn=False)
+    assert np.max(np.abs(expected - default)) > 1e-4  # the scene's fields mattered
+    for extra, words in (("scheme = 3\n", ["[grid]", "scheme", "a name"]),
+                         ("newton_iterations = 2.5\n", ["[grid]", "newton_iterations",
+                                                         "whole number"]),
+                         ("scheme = 'rk4'\n", ["[grid]", "scheme", "rk4"]),
+                         ("schema = 'backward_euler'\n", ["[grid]", "'schema'", "scheme"])):
+        scene.write_text(body + extra)
+        code, _, err = run(capsys, "phase", scene, "--no-progress")
+        assert code == 1 and all(w in err for w in words), (extra, err)
+        assert len(err.strip().splitlines()) == 1, err
+
+
 @needs_phase
 def test_phase_bad_scene_file(capsys, tmp_path):
     broken = tmp_path / "broken.toml"

@@ -86,56 +86,94 @@ GRID_FIELDS_WITH_OPTIONS = {"num_x": "--num-x", "num_z": "--num-z", "dtype": "--
 """Fields of ``segjax.Grid`` that have an option of their own (``--grid`` refuses them)."""
 
 
-def grid_field(text) -> tuple[str, object]:
-    """One ``--grid FIELD=VALUE``: the field of ``segjax.Grid`` and its value, parsed by the
-    field's type (a whole number, a number or ``none``, ``true``/``false``, or a name, which
-    Grid itself checks); UsageError naming the option otherwise."""
+def grid_field_types() -> dict[str, str]:
+    """The fields of ``segjax.Grid`` that ``--grid`` and a scene's [grid] table take, with the
+    type of each as written in Grid's annotations (``"int"``, ``"float | None"``, …)."""
     import segjax
 
+    return {f.name: str(f.type) for f in dataclasses.fields(segjax.Grid)
+            if f.name not in GRID_FIELDS_WITH_OPTIONS}
+
+
+def grid_value(field, value, label):
+    """The value of the Grid field ``field`` read by its type from ``value``: text (a whole
+    number, a number or ``none``, ``true``/``false``, or a name, which Grid itself checks) or,
+    from a TOML file, a number or a boolean. ``label`` begins the message of a refusal
+    (``"--grid"``, ``"scene.toml [grid]:"``)."""
+    kind = grid_field_types()[field]
+    try:
+        if isinstance(value, str):
+            text = value.strip()
+            if kind.endswith("| None") and text.lower() == "none":
+                return None
+            if kind.startswith("int"):
+                return parse_integer(text)
+            if kind.startswith("float"):
+                return parse_number(text)
+            if kind == "bool":
+                if text.lower() not in ("true", "false"):
+                    raise UnitError(f"expected true or false; got {value!r}")
+                return text.lower() == "true"
+            return text
+        # A TOML value: its own type, where it is the field's.
+        if kind == "bool" and isinstance(value, bool):
+            return value
+        if kind.startswith("int") and isinstance(value, int) and not isinstance(value, bool):
+            return value
+        if (kind.startswith("float") and isinstance(value, (int, float))
+                and not isinstance(value, bool)):
+            return float(value)
+        wanted = ("true or false" if kind == "bool" else "a whole number" if kind.startswith(
+            "int") else "a number" if kind.startswith("float") else "a name (a string)")
+        if kind.endswith("| None"):
+            wanted += " or 'none'"
+        raise UnitError(f"expected {wanted}; got {value!r}")
+    except UnitError as error:
+        raise CommandError(f"{label} {field}: {error}") from None
+
+
+def grid_field(text) -> tuple[str, object]:
+    """One ``--grid FIELD=VALUE``: the field of ``segjax.Grid`` and its value, parsed by the
+    field's type (:func:`grid_value`); UsageError naming the option otherwise."""
     field, sep, value = str(text).partition("=")
-    field, value = field.strip(), value.strip()
-    types = {f.name: str(f.type) for f in dataclasses.fields(segjax.Grid)}
+    field = field.strip()
+    types = grid_field_types()
     if not sep or not field:
         raise UsageError(f"--grid takes FIELD=VALUE (e.g. scheme=backward_euler); got {text!r}")
     if field in GRID_FIELDS_WITH_OPTIONS:
         raise UsageError(f"--grid {field}=...: use {GRID_FIELDS_WITH_OPTIONS[field]}")
     if field not in types:
-        known = ", ".join(sorted(set(types) - set(GRID_FIELDS_WITH_OPTIONS)))
+        known = ", ".join(sorted(types))
         raise UsageError(f"--grid: unknown field {field!r} of segjax.Grid (known: {known})")
-    kind = types[field]
     try:
-        if kind.endswith("| None") and value.lower() == "none":
-            return field, None
-        if kind.startswith("int"):
-            return field, parse_integer(value)
-        if kind.startswith("float"):
-            return field, parse_number(value)
-        if kind == "bool":
-            if value.lower() not in ("true", "false"):
-                raise UnitError(f"expected true or false; got {value!r}")
-            return field, value.lower() == "true"
-    except UnitError as error:
-        raise UsageError(f"--grid {field}: {error}") from None
-    return field, value
+        return field, grid_value(field, value, "--grid")
+    except CommandError as error:
+        raise UsageError(str(error)) from None
 
 
 def grid_from(args):
     """The ``segjax.Grid`` of the discretisation options: the preset (``--stiff``,
-    ``--accurate``, or ``Grid()``), then the sizes, dtype and safeguard, then ``--grid``
-    fields. Grid's own ValueError where it refuses the combination (a CommandError naming
-    ``--grid FIELD`` where its message is about a field given so)."""
+    ``--accurate``, or ``Grid()``), then the sizes, dtype and safeguard, then the Grid fields
+    of a scene's [grid] table (``args.scene_grid``, where the command has scenes), then
+    ``--grid`` fields (the command line wins over the scene). Grid's own ValueError where it
+    refuses the combination (a CommandError naming ``--grid FIELD``, or the scene's table and
+    the field, where its message is about a field given so)."""
     import segjax
 
     if getattr(args, "stiff", False):
         base = segjax.Grid.stiff()
     else:
         base = segjax.Grid.accurate() if args.accurate else segjax.Grid()
-    fields = {}
+    fields, labels = {}, {}
+    for field, (value, label) in (getattr(args, "scene_grid", None) or {}).items():
+        fields[field], labels[field] = value, label
+    given = set()
     for text in getattr(args, "grid_fields", None) or ():
         field, value = grid_field(text)
-        if field in fields:
+        if field in given:
             raise UsageError(f"--grid {field} is given twice ({fields[field]!r} and {value!r})")
-        fields[field] = value
+        given.add(field)
+        fields[field], labels[field] = value, "--grid"
     try:
         return dataclasses.replace(
             base,
@@ -146,11 +184,12 @@ def grid_from(args):
             **fields,
         )
     except ValueError as error:
-        # Grid's message begins with the field it is about: one given with --grid is named
-        # so here; the others (num_x, …) are named by their options in segjax._cli.main.
+        # Grid's message begins with the field it is about: one given with --grid (or in a
+        # scene) is named so here; the others (num_x, …) are named by their options in
+        # segjax._cli.main.
         field = str(error).split(" ", 1)[0]
         if field in fields:
-            raise CommandError(f"--grid {field}: {error}") from None
+            raise CommandError(f"{labels[field]} {field}: {error}") from None
         raise
 
 

@@ -38,7 +38,9 @@ from .common import (
     add_refine_options,
     check_output,
     constants_from,
+    grid_field_types,
     grid_from,
+    grid_value,
     refine_tolerance,
 )
 
@@ -90,7 +92,8 @@ _SCENE_EXAMPLE = """\
   along = "x"
   [grid]
   num_x = 96
-  num_z = 48                 # also: accurate, stiff, safeguard, refine, tolerance
+  num_z = 48                 # also: accurate, stiff, safeguard, refine, tolerance,
+                             # and the fields of --grid (grading = "front", ...)
   [output]
   png = "fig9.png"
   csv = "fig9.csv"
@@ -163,6 +166,8 @@ def _scene(path):
         if not isinstance(scene[table], dict):
             raise CommandError(f"{path}: [{table}] must be a table ([{table}] then key = "
                                "value lines)")
+        if table == "grid":  # and every other field of segjax.Grid
+            known = known | set(grid_field_types())
         unknown = sorted(set(scene[table]) - known)
         if unknown:
             raise CommandError(f"{path} [{table}]: unknown key {unknown[0]!r} (known: "
@@ -291,7 +296,14 @@ def _scene_number(where, key, value):
 
 
 def _grid_from_scene(args, table, where):
-    """[grid] keys onto the grid options (an option given on the command line wins)."""
+    """[grid] keys onto the grid options (an option given on the command line wins); the
+    other fields of ``segjax.Grid`` (scheme, grading, …) go to ``args.scene_grid``, read by
+    their types, for :func:`segjax._cli.common.grid_from`."""
+    args.scene_grid = {
+        key: (grid_value(key, value, f"{where}:"), f"{where}:")
+        for key, value in table.items()
+        if key in grid_field_types() and key not in SCENE_KEYS["grid"]
+    }
     for key in ("num_x", "num_z"):
         if key in table and getattr(args, key) is None:
             try:
