@@ -46,11 +46,34 @@ def test_stiff_cases_use_the_safeguard():
 
 
 @pytest.mark.parametrize("case", SMOOTH + STIFF)
-def test_grad_single_matches_central_differences_and_unrolled(case):
+def test_grad_single_matches_central_differences(case):
+    x = jnp.asarray(case)
+    implicit = np.asarray(jax.grad(_intensity)(x, IMPLICIT))
+    _assert_close(implicit, _central_jacobian(lambda y: _intensity(y, IMPLICIT), case), 1e-6)
+
+
+@pytest.mark.parametrize("case", [(0.83, 19.4, 0.5), (0.3, 10.0, 0.7)])
+def test_grad_unrolled_without_safeguard_matches_implicit(case):
+    """Differentiating through the Newton iterations (no safeguard: its retry makes the
+    unrolled program compile for ≈ 20–25 s; through it: the slow test below) gives the
+    converged root's derivative to ~ the Newton residual, where every step converges."""
+    _, status = segjax.intensity(*case[:2], c0=case[2], grid=IMPLICIT, warn=False,
+                                 return_status=True)
+    assert int(status.fallback_steps) == 0 and bool(status.converged)
+    x = jnp.asarray(case)
+    implicit = np.asarray(jax.grad(_intensity)(
+        x, dataclasses.replace(IMPLICIT, safeguard=False)))
+    unrolled = np.asarray(jax.grad(_intensity)(
+        x, dataclasses.replace(UNROLLED, safeguard=False)))
+    _assert_close(implicit, unrolled, 1e-8)
+
+
+@pytest.mark.slow  # ≈ 25–40 s: the unrolled program through the safeguard compiles slowly
+@pytest.mark.parametrize("case", SMOOTH + STIFF)
+def test_grad_unrolled_through_the_safeguard_matches_implicit(case):
     x = jnp.asarray(case)
     implicit = np.asarray(jax.grad(_intensity)(x, IMPLICIT))
     unrolled = np.asarray(jax.grad(_intensity)(x, UNROLLED))
-    _assert_close(implicit, _central_jacobian(lambda y: _intensity(y, IMPLICIT), case), 1e-6)
     # Unrolled Newton differs from the converged root's derivative by ~ the Newton residual.
     _assert_close(implicit, unrolled, 1e-8)
 

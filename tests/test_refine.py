@@ -437,6 +437,8 @@ def test_a_minority_rising_species_gets_derivative_estimates():
         assert not vouched.any()
     half = segjax.refined_intensity(*point, c0=0.5, derivative_tolerance=0.02)
     assert int(half.level) == 0 and np.isnan(half.d_pe_error)
+    # One rung above the first grid (uniform nodes: a few seconds to compile, where the real
+    # ladder's first rung, moving nodes on 512 × 64 and two half grids, took ≈ 35 s).
     minority = segjax.refined_intensity(*point, c0=0.9, derivative_tolerance=0.02,
-                                        ladder=segjax._refine.default_ladder()[:1])
+                                        ladder=(Grid(num_x=192, num_z=96),))
     assert np.isfinite(minority.d_pe_error) or int(minority.level) > 0
