@@ -627,6 +627,40 @@ def test_phase_scene_grid_table_takes_every_field_of_the_grid(capsys, tmp_path):
         assert len(err.strip().splitlines()) == 1, err
 
 
+def test_phase_map_picture_centres_cells_on_the_points_and_hatches_the_unresolved():
+    """The PNG's cells: each map point in the middle of its cell (the geometric middle on a
+    log axis, where matplotlib's own edges were arithmetic middles, the first one negative),
+    the axes ending at the outer edges; every point that is not resolved hatched, and counted
+    in the title; log-axis labels plain numbers."""
+    from segjax._cli.phase import cell_edges, map_figure
+    from segjax._phase import phase_map
+
+    values = np.geomspace(1.0, 30.0, 4)
+    edges = cell_edges(values, log=True)
+    np.testing.assert_allclose(np.sqrt(edges[1:] * edges[:-1]), values, rtol=1e-12)
+    assert edges[0] > 0 and np.all(np.diff(np.log(edges)) > 0)
+    np.testing.assert_allclose(np.diff(np.log(edges)), np.log(30.0) / 3, rtol=1e-12)
+    linear = cell_edges(np.array([0.3, 0.5, 1.0]), log=False)
+    np.testing.assert_allclose(linear, [0.2, 0.4, 0.75, 1.25], rtol=1e-12)
+    m = phase_map("lam", np.array([0.3, 30.0]), "pe", np.array([10.0, 1000.0]), grid=SMALL,
+                  progress=False)
+    resolved = np.asarray(m.resolved)
+    assert resolved.any() and not resolved.all()
+    figure = map_figure(m, [])
+    ax = figure.axes[0]
+    hatched = [c for c in ax.collections if c.get_hatch()]
+    assert len(hatched) == 1 and len(hatched[0].get_paths()) == int((~resolved).sum())
+    assert f"{int((~resolved).sum())} of 4" in ax.get_title()
+    for path, (j, i) in zip(hatched[0].get_paths(), np.argwhere(~resolved), strict=True):
+        box = path.get_extents()  # each hatched cell is the cell of its point
+        assert np.sqrt(box.x0 * box.x1) == pytest.approx(float(m.x[i]), rel=1e-12)
+        assert np.sqrt(box.y0 * box.y1) == pytest.approx(float(m.y[j]), rel=1e-12)
+    np.testing.assert_allclose(ax.get_xlim(), cell_edges(np.asarray(m.x), log=True)[[0, -1]])
+    assert ax.xaxis.get_major_formatter()(10.0) == "10"
+    ax.xaxis.get_minor_formatter().set_locs([3.0])
+    assert "10^" not in ax.xaxis.get_minor_formatter()(3.0)
+
+
 @needs_phase
 def test_phase_bad_scene_file(capsys, tmp_path):
     broken = tmp_path / "broken.toml"

@@ -137,7 +137,9 @@ def add_phase_parser(commands):
     add_constants_option(phase)
     add_grid_options(phase)
     add_refine_options(phase)
-    phase.add_argument("--png", metavar="FILE", help="write the map (and contours) as PNG")
+    phase.add_argument("--png", metavar="FILE",
+                       help="write the map (and contours) as PNG; the points that are not "
+                            "resolved are hatched")
     phase.add_argument("--csv", metavar="FILE", help="write the map, or the contour points, "
                                                      "as CSV (SI units)")
     phase.add_argument("--overwrite", action="store_true", help="replace existing outputs")
@@ -458,35 +460,84 @@ def _grid_name(result, j, i) -> str:
     return f"{grid.num_x}x{grid.num_z}"
 
 
-def _write_png(path: Path, result, contours):
-    import matplotlib
+def _is_log_axis(values) -> bool:
+    """Whether an axis's values are log-spaced (positive, one constant ratio)."""
+    values = np.asarray(values, dtype=float)
+    if not np.all(values > 0):
+        return False
+    ratios = values[1:] / values[:-1]
+    return bool(np.allclose(ratios, ratios[0]) and ratios[0] != 1)
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+
+def cell_edges(values, log: bool) -> np.ndarray:
+    """The edges of the map's cells along one axis (num + 1 of them): each value in the middle
+    of its cell — the geometric middle on a log axis, the arithmetic one otherwise — and the
+    outer cells as wide as their neighbours. (matplotlib's ``shading="auto"`` takes arithmetic
+    middles, which on a log axis shift the cells and can give the first one a negative edge.)"""
+    v = np.log(values) if log else np.asarray(values, dtype=float)
+    middles = 0.5 * (v[1:] + v[:-1])
+    edges = np.concatenate([[2 * v[0] - middles[0]], middles, [2 * v[-1] - middles[-1]]])
+    return np.exp(edges) if log else edges
+
+
+def _plain_log_formatter(**kwargs):
+    """Log-axis tick labels as plain numbers (3, 20, 0.05) on the ticks matplotlib chooses to
+    label, instead of "3 × 10⁰" labels that run into each other on a short axis."""
     import matplotlib.ticker
+
+    class PlainLogFormatter(matplotlib.ticker.LogFormatter):
+        def __call__(self, x, pos=None):
+            return f"{x:g}" if super().__call__(x, pos) else ""
+
+    return PlainLogFormatter(**kwargs)
+
+
+def map_figure(result, contours):
+    """The map as a matplotlib Figure: I_d on cells centred on the map's points, the points
+    that are not resolved hatched (and counted in the title), and the contours."""
+    from matplotlib.collections import PolyCollection
+    from matplotlib.figure import Figure
+
+    from .._controls import axis_label
 
     x, x_label = _display(result.x_name, result.x)
     y, y_label = _display(result.y_name, result.y)
-    figure, ax = plt.subplots(figsize=(6.4, 4.8), constrained_layout=True)
-    mesh = ax.pcolormesh(x, y, result.intensity, shading="auto", cmap="viridis", vmin=0, vmax=1)
+    log_x, log_y = _is_log_axis(x), _is_log_axis(y)
+    x_edges, y_edges = cell_edges(x, log_x), cell_edges(y, log_y)
+    figure = Figure(figsize=(6.4, 4.8), layout="constrained")
+    ax = figure.subplots()
+    mesh = ax.pcolormesh(x_edges, y_edges, result.intensity, shading="flat", cmap="viridis",
+                         vmin=0, vmax=1)
     figure.colorbar(mesh, ax=ax, label="$I_d$")
+    unresolved = np.argwhere(~np.asarray(result.resolved, bool))
+    if unresolved.size:
+        cells = [[(x_edges[i], y_edges[j]), (x_edges[i + 1], y_edges[j]),
+                  (x_edges[i + 1], y_edges[j + 1]), (x_edges[i], y_edges[j + 1])]
+                 for j, i in unresolved]
+        ax.add_collection(PolyCollection(cells, facecolors="none", edgecolors="0.2",
+                                         linewidths=0, hatch="//"))
+        ax.set_title(f"hatched: not resolved ({len(cells)} of {result.resolved.size} points)",
+                     fontsize="medium")
     for contour, color in zip(contours, ("w", "r", "orange", "k"), strict=False):
         cx, _ = _display(contour.x_name, contour.x)
         cy, _ = _display(contour.y_name, contour.y)
         order = np.argsort(cy if result.x_name == contour.x_name else cx)
         ax.plot(cx[order], cy[order], "o-", ms=3, color=color,
                 label=f"$I_d$ = {contour.level:.3g}")
-    for axis, values, setter in ((ax.xaxis, result.x, ax.set_xscale),
-                                 (ax.yaxis, result.y, ax.set_yscale)):
-        ratios = values[1:] / values[:-1] if np.all(values > 0) else None
-        if ratios is not None and np.allclose(ratios, ratios[0]) and ratios[0] != 1:
-            setter("log")
-            axis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
-    ax.set_xlabel(x_label)
-    ax.set_ylabel(y_label)
+    for axis, log, edges, set_scale, set_limits in (
+            (ax.xaxis, log_x, x_edges, ax.set_xscale, ax.set_xlim),
+            (ax.yaxis, log_y, y_edges, ax.set_yscale, ax.set_ylim)):
+        if log:
+            set_scale("log")
+            axis.set_major_formatter(_plain_log_formatter())
+            axis.set_minor_formatter(_plain_log_formatter(labelOnlyBase=False))
+        set_limits(edges[0], edges[-1])
+    ax.set_xlabel(axis_label(result.x_name) if result.x_name in ("lam", "pe") else x_label)
+    ax.set_ylabel(axis_label(result.y_name) if result.y_name in ("lam", "pe") else y_label)
     if contours:
         ax.legend(loc="best", fontsize=8)
-    try:
-        figure.savefig(path, format="png", dpi=120)
-    finally:
-        plt.close(figure)
+    return figure
+
+
+def _write_png(path: Path, result, contours):
+    map_figure(result, contours).savefig(path, format="png", dpi=120)
