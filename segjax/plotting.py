@@ -26,8 +26,8 @@ from ._phase import DEFAULT_CHUNK_SIZE, phase_map
 from ._solve import solve
 from ._validate import check_number, check_positive, concrete
 
-__all__ = ["QUICK_GRID", "V_R_RANGE", "Explorer", "explore", "figure7", "figure8", "figure9",
-           "figure10a", "figure10b", "figure11", "figure_lambda_pe"]
+__all__ = ["QUICK_GRID", "V_R_RANGE", "Explorer", "cell_edges", "explore", "figure7", "figure8",
+           "figure9", "figure10a", "figure10b", "figure11", "figure_lambda_pe"]
 
 QUICK_GRID = Grid(num_x=48, num_z=24)
 """The grid of ``quick=True`` figures (I_d to a few 1e-3 on the physical range)."""
@@ -38,6 +38,39 @@ V_R_RANGE = (1e-5, 1e-1)
 MM = 1e3  # m → mm, for the v_r axes
 V_R_LABEL = "rise velocity $v_r$ (mm/s)"
 I_D_LABEL = "intensity of segregation $I_d$ (–)"
+
+
+def cell_edges(values, log: bool = False) -> np.ndarray:
+    """The edges of a map's cells along one axis, for ``pcolormesh(..., shading="flat")``.
+
+    Each of the ``num`` values lies in the middle of its cell — the geometric middle
+    √(e_i e_(i+1)) on a log axis, the arithmetic one otherwise — and the two outer cells are as
+    wide as their neighbours (in log units on a log axis). matplotlib's own
+    ``shading="auto"``/``"nearest"`` takes arithmetic middles, which on a log axis shift the
+    cells off their points and can give the first cell a negative edge (it is then cut off).
+
+    Args:
+        values: the axis's values, increasing (at least two; positive where ``log``).
+        log: whether the axis is drawn on a log scale.
+
+    Returns:
+        ``num + 1`` edges.
+
+    Example:
+        >>> import numpy as np
+        >>> from segjax.plotting import cell_edges
+        >>> tuple(round(float(e), 6) for e in cell_edges(np.array([1.0, 10.0, 100.0]), log=True))
+        (0.316228, 3.162278, 31.622777, 316.227766)
+    """
+    values = np.asarray(values, dtype=float)
+    if values.ndim != 1 or values.size < 2 or not np.all(np.diff(values) > 0):
+        raise ValueError(f"values must be at least two increasing numbers; got {values!r}")
+    if log and not np.all(values > 0):
+        raise ValueError(f"values on a log axis must be positive; got {values!r}")
+    v = np.log(values) if log else values
+    middles = 0.5 * (v[1:] + v[:-1])
+    edges = np.concatenate([[2 * v[0] - middles[0]], middles, [2 * v[-1] - middles[-1]]])
+    return np.exp(edges) if log else edges
 
 
 def _settings(quick, resolution, grid, full_samples, quick_samples):

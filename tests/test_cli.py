@@ -632,16 +632,10 @@ def test_phase_map_picture_centres_cells_on_the_points_and_hatches_the_unresolve
     log axis, where matplotlib's own edges were arithmetic middles, the first one negative),
     the axes ending at the outer edges; every point that is not resolved hatched, and counted
     in the title; log-axis labels plain numbers."""
-    from segjax._cli.phase import cell_edges, map_figure
+    from segjax._cli.phase import map_figure
     from segjax._phase import phase_map
+    from segjax.plotting import cell_edges
 
-    values = np.geomspace(1.0, 30.0, 4)
-    edges = cell_edges(values, log=True)
-    np.testing.assert_allclose(np.sqrt(edges[1:] * edges[:-1]), values, rtol=1e-12)
-    assert edges[0] > 0 and np.all(np.diff(np.log(edges)) > 0)
-    np.testing.assert_allclose(np.diff(np.log(edges)), np.log(30.0) / 3, rtol=1e-12)
-    linear = cell_edges(np.array([0.3, 0.5, 1.0]), log=False)
-    np.testing.assert_allclose(linear, [0.2, 0.4, 0.75, 1.25], rtol=1e-12)
     m = phase_map("lam", np.array([0.3, 30.0]), "pe", np.array([10.0, 1000.0]), grid=SMALL,
                   progress=False)
     resolved = np.asarray(m.resolved)

@@ -30,6 +30,7 @@ DOCTESTED = [  # (module, function) whose docstring examples run here
     ("segjax.fitting._optimize", "fit"),
     ("segjax.fitting._data", "load_observations"),
     ("segjax.plotting", "explore"),
+    ("segjax.plotting", "cell_edges"),
 ]
 PAGES_WITH_EXAMPLES = sorted(p for p in (ROOT / "docs").rglob("*.md")
                              if ">>>" in p.read_text(encoding="utf-8"))

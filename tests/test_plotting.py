@@ -146,3 +146,29 @@ def test_write_paper_figures_refuses_to_overwrite(tmp_path, monkeypatch):
 def test_bad_resolution_names_the_parameter():
     with pytest.raises(ValueError, match="resolution"):
         plotting.figure8(resolution=2)
+
+
+def test_cell_edges_put_each_value_in_the_middle_of_its_cell():
+    """Log axis: each value the geometric middle of its edges, cells of one log width where the
+    values are log-spaced, every edge positive; linear axis: arithmetic middles, the outer cells
+    as wide as their neighbours."""
+    from segjax.plotting import cell_edges
+
+    values = np.geomspace(1.0, 30.0, 4)
+    edges = cell_edges(values, log=True)
+    np.testing.assert_allclose(np.sqrt(edges[1:] * edges[:-1]), values, rtol=1e-12)
+    np.testing.assert_allclose(np.diff(np.log(edges)), np.log(30.0) / 3, rtol=1e-12)
+    assert edges[0] > 0
+    uneven = np.array([0.3, 0.5, 1.0])
+    np.testing.assert_allclose(cell_edges(uneven), [0.2, 0.4, 0.75, 1.25], rtol=1e-12)
+
+
+@pytest.mark.parametrize("values, log, match", [
+    ([1.0], False, "at least two"), ([2.0, 1.0], False, "increasing"),
+    ([[1.0, 2.0]], False, "at least two"), ([0.0, 1.0], True, "positive"),
+])
+def test_cell_edges_refuse_what_is_not_an_axis(values, log, match):
+    from segjax.plotting import cell_edges
+
+    with pytest.raises(ValueError, match=match):
+        cell_edges(np.array(values), log=log)

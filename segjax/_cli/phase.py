@@ -469,17 +469,6 @@ def _is_log_axis(values) -> bool:
     return bool(np.allclose(ratios, ratios[0]) and ratios[0] != 1)
 
 
-def cell_edges(values, log: bool) -> np.ndarray:
-    """The edges of the map's cells along one axis (num + 1 of them): each value in the middle
-    of its cell — the geometric middle on a log axis, the arithmetic one otherwise — and the
-    outer cells as wide as their neighbours. (matplotlib's ``shading="auto"`` takes arithmetic
-    middles, which on a log axis shift the cells and can give the first one a negative edge.)"""
-    v = np.log(values) if log else np.asarray(values, dtype=float)
-    middles = 0.5 * (v[1:] + v[:-1])
-    edges = np.concatenate([[2 * v[0] - middles[0]], middles, [2 * v[-1] - middles[-1]]])
-    return np.exp(edges) if log else edges
-
-
 def _plain_log_formatter(**kwargs):
     """Log-axis tick labels as plain numbers (3, 20, 0.05) on the ticks matplotlib chooses to
     label, instead of "3 × 10⁰" labels that run into each other on a short axis."""
@@ -499,6 +488,7 @@ def map_figure(result, contours):
     from matplotlib.figure import Figure
 
     from .._controls import axis_label
+    from ..plotting import cell_edges
 
     x, x_label = _display(result.x_name, result.x)
     y, y_label = _display(result.y_name, result.y)
