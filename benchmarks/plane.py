@@ -147,13 +147,15 @@ def draw_maps(rows, lam, pe, size, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from segjax.plotting import cell_edges
+
     lam_axis, pe_axis = lam.reshape(size, size)[:, 0], pe.reshape(size, size)[0]
     fig, axes = plt.subplots(1, len(rows), figsize=(5.2 * len(rows), 4.4), sharey=True,
                              constrained_layout=True)
     for ax, (label, row) in zip(np.atleast_1d(axes), rows.items(), strict=True):
         error = np.log10(np.maximum(row["error_map"], 1e-7)).reshape(size, size)
-        mesh = ax.pcolormesh(lam_axis, pe_axis, error.T, cmap="magma_r", vmin=-7, vmax=-1,
-                             shading="nearest")
+        mesh = ax.pcolormesh(cell_edges(lam_axis, log=True), cell_edges(pe_axis, log=True),
+                             error.T, cmap="magma_r", vmin=-7, vmax=-1, shading="flat")
         ax.contour(lam_axis, pe_axis, error.T, levels=[-3], colors="w", linewidths=1.5,
                    linestyles="solid")
         unresolved = ~row["resolved_map"]
