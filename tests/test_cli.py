@@ -653,6 +653,13 @@ def test_phase_map_picture_centres_cells_on_the_points_and_hatches_the_unresolve
     assert ax.xaxis.get_major_formatter()(10.0) == "10"
     ax.xaxis.get_minor_formatter().set_locs([3.0])
     assert "10^" not in ax.xaxis.get_minor_formatter()(3.0)
+    # A contour's points that are not resolved are marked, in the legend too.
+    contour = segjax.intensity_contour(m, 0.9, along="x")
+    loose = ~np.asarray(contour.resolved, bool)
+    assert loose.any()
+    ax = map_figure(m, [contour]).axes[0]
+    marked = [line for line in ax.get_lines() if "not resolved" in line.get_label()]
+    assert len(marked) == 1 and len(marked[0].get_xdata()) == int(loose.sum())
 
 
 @needs_phase

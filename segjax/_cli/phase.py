@@ -504,7 +504,7 @@ def map_figure(result, contours):
         cells = [[(x_edges[i], y_edges[j]), (x_edges[i + 1], y_edges[j]),
                   (x_edges[i + 1], y_edges[j + 1]), (x_edges[i], y_edges[j + 1])]
                  for j, i in unresolved]
-        ax.add_collection(PolyCollection(cells, facecolors="none", edgecolors="0.2",
+        ax.add_collection(PolyCollection(cells, facecolors="none", edgecolors="0.55",
                                          linewidths=0, hatch="//"))
         ax.set_title(f"hatched: not resolved ({len(cells)} of {result.resolved.size} points)",
                      fontsize="medium")
@@ -514,6 +514,10 @@ def map_figure(result, contours):
         order = np.argsort(cy if result.x_name == contour.x_name else cx)
         ax.plot(cx[order], cy[order], "o-", ms=3, color=color,
                 label=f"$I_d$ = {contour.level:.3g}")
+        loose = ~np.asarray(contour.resolved, bool)
+        if loose.any():  # contour points whose root find ended on an unresolved solve
+            ax.plot(cx[loose], cy[loose], "x", ms=7, mew=1.5, color=color,
+                    label=f"$I_d$ = {contour.level:.3g}: not resolved")
     for axis, log, edges, set_scale, set_limits in (
             (ax.xaxis, log_x, x_edges, ax.set_xscale, ax.set_xlim),
             (ax.yaxis, log_y, y_edges, ax.set_yscale, ax.set_ylim)):
