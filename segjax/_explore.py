@@ -18,6 +18,7 @@ import math
 import numpy as np
 from matplotlib.figure import Figure
 
+from ._drawing import field_mesh
 from ._intensity import MIXED_THRESHOLD
 from ._kinematics import dimensionless, flow_rate_from_rise_velocity
 from ._solve import solve
@@ -112,8 +113,8 @@ class Explorer:
         s = self.solution
         fig = Figure(figsize=(7, 5), layout="constrained")
         top, bottom = fig.subplots(2, 1, sharex=True, height_ratios=(2, 1))
-        mesh = top.pcolormesh(np.asarray(s.x), np.asarray(s.z), np.asarray(s.field).T,
-                              vmin=0.0, vmax=1.0, cmap="coolwarm", shading="gouraud")
+        mesh = top.pcolormesh(*field_mesh(s), vmin=0.0, vmax=1.0, cmap="coolwarm",
+                              shading="gouraud")
         fig.colorbar(mesh, ax=top, label="$c_s$ (–)")
         top.set_ylabel(r"depth $z/\delta$ (–)")
         state = "segregated" if self.intensity > MIXED_THRESHOLD else "mixed"

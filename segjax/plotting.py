@@ -18,6 +18,7 @@ from matplotlib.figure import Figure
 
 from ._contour import intensity_contour
 from ._controls import axis_label
+from ._drawing import field_mesh
 from ._explore import Explorer, in_kernel
 from ._grid import Grid
 from ._intensity import MIXED_THRESHOLD
@@ -128,10 +129,10 @@ def figure7(*, quick=False, resolution=None, grid=None, constants=None) -> Figur
     for k, (d_s, d_l, L, q) in enumerate(cases):
         top, bottom = axes[0, k], axes[1, k]
         # each heap's own stations, and nodes (per station where they move with the layer)
-        x, z = np.asarray(solutions[k].x), np.asarray(solutions[k].z)
-        x_mesh, z_mesh = np.broadcast_arrays(x[:, None], z if z.ndim == 2 else z[None, :])
-        mesh = top.pcolormesh(x_mesh, z_mesh, np.asarray(solutions[k].field), vmin=0.0, vmax=1.0,
-                              cmap="coolwarm", shading="gouraud")
+        x_mesh, z_mesh, field = field_mesh(solutions[k])
+        x = x_mesh[:, 0]
+        mesh = top.pcolormesh(x_mesh, z_mesh, field, vmin=0.0, vmax=1.0, cmap="coolwarm",
+                              shading="gouraud")
         top.set_title(f"$d_s$ = {_mm(d_s)}, $d_l$ = {_mm(d_l)}, $L$ = {L:.2f} m\n"
                       f"$q$ = {q:.2g} m$^2$/s: "
                       fr"$\Lambda$ = {float(lam[k]):.3g}, Pe = {float(pe[k]):.3g}",

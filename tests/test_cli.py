@@ -128,6 +128,16 @@ def test_solve_png_written_and_not_overwritten(capsys, tmp_path):
     assert code == 0, err
 
 
+def test_solve_png_on_moving_nodes(capsys, tmp_path):
+    """``solve --png`` on a grid whose nodes move with the layer (``--stiff``'s kind) draws
+    each station on its own nodes (it failed with a TypeError from pcolormesh)."""
+    png = tmp_path / "field.png"
+    code, _, err = run(capsys, "solve", "--lam", 3, "--pe", 300, *GRID, "--grid",
+                       "z_grading=interface", "--png", png)
+    assert code == 0, err
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
 BAD_INPUTS = [
     (["solve", "--lam", "1", "--pe", "1", "--stiff", "--accurate"], 2, ["--stiff", "--accurate"]),
     (["phase", "--x", "lam:0.1:1:3", "--y", "pe:10:100:3", "--tolerance", "1e-4"], 2,

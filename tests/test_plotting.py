@@ -172,3 +172,26 @@ def test_cell_edges_refuse_what_is_not_an_axis(values, log, match):
 
     with pytest.raises(ValueError, match=match):
         cell_edges(np.array(values), log=log)
+
+
+def test_fields_on_moving_nodes_are_drawn_on_each_stations_nodes():
+    """Where the nodes move with the layer (``Grid(z_grading="interface")``, as in
+    ``Grid.stiff()``) the field's mesh is each station's own nodes; on uniform nodes one set
+    for every station. The live explorer's figure draws either (it failed with a TypeError
+    from pcolormesh on moving nodes)."""
+    from segjax._drawing import field_mesh
+
+    moving = segjax.Grid(num_x=48, num_z=24, z_grading="interface")
+    solution = segjax.solve(3.0, 300.0, grid=moving, return_field=True, warn=False)
+    x, z, c = field_mesh(solution)
+    assert x.shape == z.shape == c.shape == (49, 25)
+    np.testing.assert_array_equal(z, np.asarray(solution.z))
+    np.testing.assert_array_equal(x[:, 7], np.asarray(solution.x))
+    assert np.ptp(z[:, 12]) > 0.05  # the nodes did move
+    uniform = segjax.solve(3.0, 300.0, grid=GRID, return_field=True, warn=False)
+    x, z, c = field_mesh(uniform)
+    np.testing.assert_array_equal(z[30], np.asarray(uniform.z))
+    np.testing.assert_array_equal(c, np.asarray(uniform.field))
+    figure = plotting.explore(lam=3.0, pe=300.0, grid=moving).figure()
+    meshes = [a for a in figure.axes[0].collections if isinstance(a, QuadMesh)]
+    assert len(meshes) == 1 and meshes[0].get_coordinates().shape == (49, 25, 2)

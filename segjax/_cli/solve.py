@@ -311,12 +311,14 @@ def _write_field_png(path, solution, result, *, overwrite=False):
     import numpy as np
 
     from .._atomic import save_figure
+    from .._drawing import field_mesh
 
-    x, z = np.asarray(solution.x), np.asarray(solution.z)
-    field = np.asarray(solution.field)
+    x_mesh, z_mesh, field = field_mesh(solution)
+    x = x_mesh[:, 0]
     figure, (top, bottom) = plt.subplots(2, 1, figsize=(6.4, 5.2), sharex=True,
                                          constrained_layout=True)
-    mesh = top.pcolormesh(x, z, field.T, shading="gouraud", cmap="coolwarm_r", vmin=0, vmax=1)
+    mesh = top.pcolormesh(x_mesh, z_mesh, field, shading="gouraud", cmap="coolwarm_r", vmin=0,
+                          vmax=1)
     figure.colorbar(mesh, ax=(top, bottom), label="$c_s$", shrink=0.5, anchor=(0.0, 1.0))
     top.set_ylabel(r"$z/\delta$")
     top.set_title(f"Λ = {result['lam']:.4g}, Pe = {result['pe']:.4g}, "
