@@ -660,6 +660,10 @@ def test_phase_map_picture_centres_cells_on_the_points_and_hatches_the_unresolve
         assert np.sqrt(box.x0 * box.x1) == pytest.approx(float(m.x[i]), rel=1e-12)
         assert np.sqrt(box.y0 * box.y1) == pytest.approx(float(m.y[j]), rel=1e-12)
     np.testing.assert_allclose(ax.get_xlim(), cell_edges(np.asarray(m.x), log=True)[[0, -1]])
+    # Two values on a linear axis are drawn linear (their one ratio is not a log spacing).
+    linear = map_figure(m, [], log=(False, True)).axes[0]
+    assert linear.get_xscale() == "linear" and linear.get_yscale() == "log"
+    np.testing.assert_allclose(linear.get_xlim(), cell_edges(np.asarray(m.x))[[0, -1]])
     assert ax.xaxis.get_major_formatter()(10.0) == "10"
     ax.xaxis.get_minor_formatter().set_locs([3.0])
     assert "10^" not in ax.xaxis.get_minor_formatter()(3.0)

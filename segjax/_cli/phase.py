@@ -381,7 +381,8 @@ def run_phase(args):
         if outputs["csv"]:
             _write_csv(stage.path(outputs["csv"]), result, contours)
         if outputs["png"]:
-            _write_png(stage.path(outputs["png"]), result, contours)
+            _write_png(stage.path(outputs["png"]), result, contours,
+                       log=(x_axis[3] == "log", y_axis[3] == "log"))
         if written:
             stage.commit()
     for path in written:
@@ -481,9 +482,11 @@ def _plain_log_formatter(**kwargs):
     return PlainLogFormatter(**kwargs)
 
 
-def map_figure(result, contours):
+def map_figure(result, contours, log=None):
     """The map as a matplotlib Figure: I_d on cells centred on the map's points, the points
-    that are not resolved hatched (and counted in the title), and the contours."""
+    that are not resolved hatched (and counted in the title), and the contours. ``log``:
+    (x, y) drawn on log scales, as the axes were given (None: where the values are
+    log-spaced)."""
     from matplotlib.collections import PolyCollection
     from matplotlib.figure import Figure
 
@@ -492,7 +495,7 @@ def map_figure(result, contours):
 
     x, x_label = _display(result.x_name, result.x)
     y, y_label = _display(result.y_name, result.y)
-    log_x, log_y = _is_log_axis(x), _is_log_axis(y)
+    log_x, log_y = (_is_log_axis(x), _is_log_axis(y)) if log is None else log
     x_edges, y_edges = cell_edges(x, log_x), cell_edges(y, log_y)
     figure = Figure(figsize=(6.4, 4.8), layout="constrained")
     ax = figure.subplots()
@@ -533,5 +536,5 @@ def map_figure(result, contours):
     return figure
 
 
-def _write_png(path: Path, result, contours):
-    map_figure(result, contours).savefig(path, format="png", dpi=120)
+def _write_png(path: Path, result, contours, log=None):
+    map_figure(result, contours, log).savefig(path, format="png", dpi=120)
