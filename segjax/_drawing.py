@@ -1,4 +1,5 @@
-"""Arrays for drawing a solved field: one place for the shapes a grid gives its nodes."""
+"""Arrays for drawing: a solved field on the nodes its grid used, and a map's cells around its
+points (public as :func:`segjax.plotting.cell_edges`)."""
 
 from __future__ import annotations
 
@@ -17,3 +18,36 @@ def field_mesh(solution) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
                          f"x of shape {x.shape} and field of shape {field.shape}")
     x_mesh, z_mesh = np.broadcast_arrays(x[:, None], z if z.ndim == 2 else z[None, :])
     return x_mesh, z_mesh, field
+
+
+def cell_edges(values, log: bool = False) -> np.ndarray:
+    """The edges of a map's cells along one axis, for ``pcolormesh(..., shading="flat")``.
+
+    Each of the ``num`` values lies in the middle of its cell — the geometric middle
+    √(e_i e_(i+1)) on a log axis, the arithmetic one otherwise — and the two outer cells are as
+    wide as their neighbours (in log units on a log axis). matplotlib's own
+    ``shading="auto"``/``"nearest"`` takes arithmetic middles, which on a log axis shift the
+    cells off their points and can give the first cell a negative edge (it is then cut off).
+
+    Args:
+        values: the axis's values, increasing (at least two; positive where ``log``).
+        log: whether the axis is drawn on a log scale.
+
+    Returns:
+        ``num + 1`` edges.
+
+    Example:
+        >>> import numpy as np
+        >>> from segjax.plotting import cell_edges
+        >>> tuple(round(float(e), 6) for e in cell_edges(np.array([1.0, 10.0, 100.0]), log=True))
+        (0.316228, 3.162278, 31.622777, 316.227766)
+    """
+    values = np.asarray(values, dtype=float)
+    if values.ndim != 1 or values.size < 2 or not np.all(np.diff(values) > 0):
+        raise ValueError(f"values must be at least two increasing numbers; got {values!r}")
+    if log and not np.all(values > 0):
+        raise ValueError(f"values on a log axis must be positive; got {values!r}")
+    v = np.log(values) if log else values
+    middles = 0.5 * (v[1:] + v[:-1])
+    edges = np.concatenate([[2 * v[0] - middles[0]], middles, [2 * v[-1] - middles[-1]]])
+    return np.exp(edges) if log else edges

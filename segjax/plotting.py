@@ -18,7 +18,7 @@ from matplotlib.figure import Figure
 
 from ._contour import intensity_contour
 from ._controls import axis_label
-from ._drawing import field_mesh
+from ._drawing import cell_edges, field_mesh
 from ._explore import Explorer, in_kernel
 from ._grid import Grid
 from ._intensity import MIXED_THRESHOLD
@@ -39,39 +39,6 @@ V_R_RANGE = (1e-5, 1e-1)
 MM = 1e3  # m → mm, for the v_r axes
 V_R_LABEL = "rise velocity $v_r$ (mm/s)"
 I_D_LABEL = "intensity of segregation $I_d$ (–)"
-
-
-def cell_edges(values, log: bool = False) -> np.ndarray:
-    """The edges of a map's cells along one axis, for ``pcolormesh(..., shading="flat")``.
-
-    Each of the ``num`` values lies in the middle of its cell — the geometric middle
-    √(e_i e_(i+1)) on a log axis, the arithmetic one otherwise — and the two outer cells are as
-    wide as their neighbours (in log units on a log axis). matplotlib's own
-    ``shading="auto"``/``"nearest"`` takes arithmetic middles, which on a log axis shift the
-    cells off their points and can give the first cell a negative edge (it is then cut off).
-
-    Args:
-        values: the axis's values, increasing (at least two; positive where ``log``).
-        log: whether the axis is drawn on a log scale.
-
-    Returns:
-        ``num + 1`` edges.
-
-    Example:
-        >>> import numpy as np
-        >>> from segjax.plotting import cell_edges
-        >>> tuple(round(float(e), 6) for e in cell_edges(np.array([1.0, 10.0, 100.0]), log=True))
-        (0.316228, 3.162278, 31.622777, 316.227766)
-    """
-    values = np.asarray(values, dtype=float)
-    if values.ndim != 1 or values.size < 2 or not np.all(np.diff(values) > 0):
-        raise ValueError(f"values must be at least two increasing numbers; got {values!r}")
-    if log and not np.all(values > 0):
-        raise ValueError(f"values on a log axis must be positive; got {values!r}")
-    v = np.log(values) if log else values
-    middles = 0.5 * (v[1:] + v[:-1])
-    edges = np.concatenate([[2 * v[0] - middles[0]], middles, [2 * v[-1] - middles[-1]]])
-    return np.exp(edges) if log else edges
 
 
 def _settings(quick, resolution, grid, full_samples, quick_samples):
@@ -130,7 +97,7 @@ def figure7(*, quick=False, resolution=None, grid=None, constants=None) -> Figur
         top, bottom = axes[0, k], axes[1, k]
         # each heap's own stations, and nodes (per station where they move with the layer)
         x_mesh, z_mesh, field = field_mesh(solutions[k])
-        x = x_mesh[:, 0]
+        x = np.asarray(solutions[k].x)
         mesh = top.pcolormesh(x_mesh, z_mesh, field, vmin=0.0, vmax=1.0, cmap="coolwarm",
                               shading="gouraud")
         top.set_title(f"$d_s$ = {_mm(d_s)}, $d_l$ = {_mm(d_l)}, $L$ = {L:.2f} m\n"

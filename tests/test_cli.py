@@ -650,7 +650,7 @@ def test_phase_map_picture_centres_cells_on_the_points_and_hatches_the_unresolve
                   progress=False)
     resolved = np.asarray(m.resolved)
     assert resolved.any() and not resolved.all()
-    figure = map_figure(m, [])
+    figure = map_figure(m, [], log=(True, True))
     ax = figure.axes[0]
     hatched = [c for c in ax.collections if c.get_hatch()]
     assert len(hatched) == 1 and len(hatched[0].get_paths()) == int((~resolved).sum())
@@ -671,7 +671,7 @@ def test_phase_map_picture_centres_cells_on_the_points_and_hatches_the_unresolve
     contour = segjax.intensity_contour(m, 0.9, along="x")
     loose = ~np.asarray(contour.resolved, bool)
     assert loose.any()
-    ax = map_figure(m, [contour]).axes[0]
+    ax = map_figure(m, [contour], log=(True, True)).axes[0]
     marked = [line for line in ax.get_lines() if "not resolved" in line.get_label()]
     assert len(marked) == 1 and len(marked[0].get_xdata()) == int(loose.sum())
 

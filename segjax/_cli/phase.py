@@ -301,11 +301,10 @@ def _grid_from_scene(args, table, where):
     """[grid] keys onto the grid options (an option given on the command line wins); the
     other fields of ``segjax.Grid`` (scheme, grading, …) go to ``args.scene_grid``, read by
     their types, for :func:`segjax._cli.common.grid_from`."""
-    args.scene_grid = {
-        key: (grid_value(key, value, f"{where}:"), f"{where}:")
-        for key, value in table.items()
-        if key in grid_field_types() and key not in SCENE_KEYS["grid"]
-    }
+    fields = grid_field_types()
+    args.scene_grid = {key: (grid_value(key, value, f"{where}:"), f"{where}:")
+                       for key, value in table.items()
+                       if key in fields and key not in SCENE_KEYS["grid"]}
     for key in ("num_x", "num_z"):
         if key in table and getattr(args, key) is None:
             try:
@@ -461,15 +460,6 @@ def _grid_name(result, j, i) -> str:
     return f"{grid.num_x}x{grid.num_z}"
 
 
-def _is_log_axis(values) -> bool:
-    """Whether an axis's values are log-spaced (positive, one constant ratio)."""
-    values = np.asarray(values, dtype=float)
-    if not np.all(values > 0):
-        return False
-    ratios = values[1:] / values[:-1]
-    return bool(np.allclose(ratios, ratios[0]) and ratios[0] != 1)
-
-
 def _plain_log_formatter(**kwargs):
     """Log-axis tick labels as plain numbers (3, 20, 0.05) on the ticks matplotlib chooses to
     label, instead of "3 × 10⁰" labels that run into each other on a short axis."""
@@ -482,20 +472,19 @@ def _plain_log_formatter(**kwargs):
     return PlainLogFormatter(**kwargs)
 
 
-def map_figure(result, contours, log=None):
+def map_figure(result, contours, log):
     """The map as a matplotlib Figure: I_d on cells centred on the map's points, the points
     that are not resolved hatched (and counted in the title), and the contours. ``log``:
-    (x, y) drawn on log scales, as the axes were given (None: where the values are
-    log-spaced)."""
+    whether (x, y) are drawn on log scales (as the axes were given)."""
     from matplotlib.collections import PolyCollection
     from matplotlib.figure import Figure
 
     from .._controls import axis_label
-    from ..plotting import cell_edges
+    from .._drawing import cell_edges
 
     x, x_label = _display(result.x_name, result.x)
     y, y_label = _display(result.y_name, result.y)
-    log_x, log_y = (_is_log_axis(x), _is_log_axis(y)) if log is None else log
+    log_x, log_y = log
     x_edges, y_edges = cell_edges(x, log_x), cell_edges(y, log_y)
     figure = Figure(figsize=(6.4, 4.8), layout="constrained")
     ax = figure.subplots()
@@ -521,10 +510,10 @@ def map_figure(result, contours, log=None):
         if loose.any():  # contour points whose root find ended on an unresolved solve
             ax.plot(cx[loose], cy[loose], "x", ms=7, mew=1.5, color=color,
                     label=f"$I_d$ = {contour.level:.3g}: not resolved")
-    for axis, log, edges, set_scale, set_limits in (
+    for axis, on_log, edges, set_scale, set_limits in (
             (ax.xaxis, log_x, x_edges, ax.set_xscale, ax.set_xlim),
             (ax.yaxis, log_y, y_edges, ax.set_yscale, ax.set_ylim)):
-        if log:
+        if on_log:
             set_scale("log")
             axis.set_major_formatter(_plain_log_formatter())
             axis.set_minor_formatter(_plain_log_formatter(labelOnlyBase=False))
@@ -536,5 +525,5 @@ def map_figure(result, contours, log=None):
     return figure
 
 
-def _write_png(path: Path, result, contours, log=None):
+def _write_png(path: Path, result, contours, log):
     map_figure(result, contours, log).savefig(path, format="png", dpi=120)

@@ -314,7 +314,7 @@ def _write_field_png(path, solution, result, *, overwrite=False):
     from .._drawing import field_mesh
 
     x_mesh, z_mesh, field = field_mesh(solution)
-    x = x_mesh[:, 0]
+    x = np.asarray(solution.x)
     figure, (top, bottom) = plt.subplots(2, 1, figsize=(6.4, 5.2), sharex=True,
                                          constrained_layout=True)
     mesh = top.pcolormesh(x_mesh, z_mesh, field, shading="gouraud", cmap="coolwarm_r", vmin=0,
