@@ -36,3 +36,18 @@ def emit(text: str, out: Path | None) -> None:
         out.parent.mkdir(parents=True, exist_ok=True)
         write_text(out, text, overwrite=True)  # atomic; refuse_existing checked before work
         print(f"written to {out}")
+
+
+def share(fraction: float) -> str:
+    """A fraction as a percentage for a table: whole percents, but never "100%" or "0%" for a
+    share that is not all or nothing (1596 of 1600 is "99.8%", not "100%")."""
+    if fraction != fraction:  # NaN
+        return "–"
+    text = f"{fraction:.0%}"
+    if (text == "100%" and fraction < 1.0) or (text == "0%" and fraction > 0.0):
+        text = f"{fraction:.1%}"
+        if text == "100.0%":
+            text = ">99.9%"
+        elif text == "0.0%":
+            text = "<0.1%"
+    return text

@@ -27,11 +27,14 @@ STIFF = {
 EXTRAPOLATED = {
     "backward Euler, front stations, moving z nodes, 192 × 48, Richardson in x":
         Grid(num_x=192, scheme="backward_euler", grading="front", z_grading="interface"),
+    "stiff preset, Richardson against its half grid (512 × 64)": Grid.stiff(),
 }
-"""Solved with ``segjax.intensity(..., richardson=True)``: backward Euler on 192 and on 96
-stations, extrapolated as 2 I_192 − I_96 (``Grid.richardson_half``). Every step is of one
+"""Solved with ``segjax.intensity(..., richardson=True)`` (``Grid.richardson_half``).
+Backward Euler on 192 and on 96 stations, extrapolated as 2 I_192 − I_96: every step is of one
 first-order scheme, so the x error keeps one form where fronts are sharp, and the extrapolation
-removes it (with 96 and 48 stations: 74 % of the 12 × 12 plane within 1e-3, worst 1.1e-2)."""
+removes it (with 96 and 48 stations: 74 % of the 12 × 12 plane within 1e-3, worst 1.1e-2).
+``Grid.stiff()`` (Crank–Nicolson) and its half grid in x and z, (4 I_h − I_2h)/3: one fixed pair
+of grids, differentiable, at 1.25× the preset's cost."""
 
 
 def variants(*groups):

@@ -23,8 +23,8 @@ Then, for each variant in one run (the default grid beside the stations that fol
 heap's front, ``Grid(grading="front")``, at 96 × 48 and 72 × 48, the fitted-flux TR-BDF2
 scheme, and the front stations with z nodes that follow the layer,
 ``Grid(grading="front", z_grading="interface")``, at 96 × 48 and 384 × 48, the same with
-backward Euler on 192 stations extrapolated in x (``richardson=True``, against 96), and
-``Grid.stiff()``): the
+backward Euler on 192 stations extrapolated in x (``richardson=True``, against 96),
+``Grid.stiff()``, and ``Grid.stiff()`` extrapolated against its half grid, 512 × 64): the
 resolved fraction (``status.resolved``), the worst and median |ΔI_d| over the plane, the
 worst relative error of each derivative (``jax.grad`` through the solver) and the number of
 points where it is below 1e-3 of the reference (a lost derivative), and the wall time
@@ -47,7 +47,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from _fingerprint import solver_fingerprint
-from _output import refuse_existing
+from _output import refuse_existing, share
 from _plane import plane
 from _variants import COMPARED, EXTRAPOLATED, FINE_MOVING, STIFF, variants
 
@@ -213,10 +213,10 @@ def main():
             return "–" if np.isnan(value) else format(value, spec)
 
         lines.append(
-            f"| {label} | {r['resolved']:.0%} | {r['within']:.0%} | {r['worst']:.1e} | "
+            f"| {label} | {share(r['resolved'])} | {share(r['within'])} | {r['worst']:.1e} | "
             f"{r['median']:.1e} | {r['silent']} | {cell(r['d_lam'], '.2g')} | "
-            f"{cell(r['d_lam_within2'], '.0%')} | {r['d_lam_lost']} | {cell(r['d_pe'], '.2g')} | "
-            f"{cell(r['d_pe_within2'], '.0%')} | {r['d_pe_lost']} | {r['ms']:.2f} |")
+            f"{share(r['d_lam_within2'])} | {r['d_lam_lost']} | {cell(r['d_pe'], '.2g')} | "
+            f"{share(r['d_pe_within2'])} | {r['d_pe_lost']} | {r['ms']:.2f} |")
         print(lines[-1], flush=True)
     out.write_text("\n".join(lines) + "\n")
     draw_maps(rows, lam, pe, args.size, figure)

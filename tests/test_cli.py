@@ -495,6 +495,41 @@ def test_solve_refine_reaches_the_tolerance_at_high_peclet(capsys):
     assert r["refinement"]["resolved_by"] == "estimate"
 
 
+def test_refined_map_summary_says_how_each_point_was_accepted():
+    """A point that its status on a finer grid accepted may carry an estimate above the
+    tolerance (at (Λ, Pe, c0) = (1, 31.6, 0.9): 1.5e-3 on 512 × 64, true error 3.6e-4); the
+    summary gives the largest estimate where the estimate accepted, the status-accepted points
+    apart, and the estimates of the points that missed — not one "largest estimate" above the
+    tolerance beside "0 point(s) did not reach the tolerance"."""
+    import types
+
+    from segjax._cli.phase import _refinement_line
+    from segjax._refine import accepted, default_ladder
+
+    grids = default_ladder()
+    level = np.array([0, 1, 1, 2, 4])
+    error = np.array([np.nan, 4e-4, 1.5e-3, 9e-4, 2e-3])
+    status_resolved = np.array([True, False, True, False, False])
+    result = types.SimpleNamespace(level=level, error=error, tolerance=1e-3, grids=grids,
+                                   resolved=accepted(status_resolved, error, 1e-3))
+    line = _refinement_line(result)
+    assert "refined: 4 point(s)" in line and "(4, 2, 1, 1 per grid)" in line
+    assert "where it accepted the point 9.0e-04" in line
+    assert "1 point(s) accepted by their status on a finer grid" in line
+    assert "up to 1.5e-03" in line
+    assert "1 point(s) did not reach the tolerance (estimates up to 2.0e-03)" in line
+    # all accepted by their estimates: no status clause, nothing missed
+    result.error, result.resolved = error.clip(max=1e-3), np.ones(5, bool)
+    line = _refinement_line(result)
+    assert "status" not in line and line.endswith("0 point(s) did not reach the tolerance")
+    # below 1e-3 the status accepts nothing by itself: every point climbs
+    result.level, result.tolerance = np.array([1, 1, 1, 2, 4]), 5e-4
+    result.error = np.array([3e-4, 4e-4, 1.5e-3, 9e-4, 2e-3])
+    result.resolved = accepted(status_resolved, result.error, 5e-4)
+    line = _refinement_line(result)
+    assert "status" not in line and "3 point(s) did not reach the tolerance" in line
+
+
 @pytest.mark.slow
 def test_phase_refine_reports_each_points_grid_and_estimate(capsys, tmp_path):
     """``--refine`` at Pe ≈ 1000, where the default grid resolves no point: every point is

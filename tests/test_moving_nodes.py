@@ -163,6 +163,22 @@ def test_stiff_preset_within_1e3_at_the_extreme_corner():
     assert -1e-9 <= deposit.min() and deposit.max() <= 1 + 1e-9
 
 
+def test_stiff_preset_extrapolated_reaches_the_points_the_preset_misses():
+    """Where ``Grid.stiff()`` alone misses 1e-3 on the 40 × 40 plane (Λ ≈ 2.29, Pe ≈ 590–1000:
+    the mixed layer under the interface), ``richardson=True`` — (4 I_h − I_2h)/3 against its
+    half grid, 512 × 64 — is within 1e-3. Reference: ``benchmarks/plane.py --size 40``'s
+    8192 × 1024 solves (uncertain by 4.4e-5 and 2.7e-5 from their half grids)."""
+    reference = {(2.2854638641349907, 1000.0): 0.9687111, (2.2854638641349907, 587.8016072274912):
+                 0.9665076}
+    lam, pe = (np.array(a) for a in zip(*reference, strict=True))
+    expected = np.array(list(reference.values()))
+    plain = np.asarray(segjax.intensity(lam, pe, grid=Grid.stiff(), warn=False))
+    extrapolated = np.asarray(segjax.intensity(lam, pe, grid=Grid.stiff(), warn=False,
+                                               richardson=True))
+    assert np.all(np.abs(plain - expected) > 1e-3), plain - expected  # measured 1.7e-3, 1.1e-3
+    assert np.all(np.abs(extrapolated - expected) <= 1e-3), extrapolated - expected
+
+
 def test_stiff_preset_within_1e3_at_the_stiff_corners():
     """Against converged I_d at the corners of Λ ≤ 10, Pe ≤ 1000 (32 768 × 4096 solves,
     ``benchmarks/sharp_front_reference.py``): the preset within 1e-3 at each (measured

@@ -395,6 +395,37 @@ def _display(name, values):
     return np.asarray(values) / factor, (f"{name} ({unit})" if unit else name)
 
 
+def _refinement_line(result) -> str:
+    """What the refinement did: the points per grid, and how each refined point was accepted —
+    by its estimate, or by its status on the grid that gave it (a point may carry an estimate
+    above the tolerance there: the status, not the estimate, was what accepted it) — or not."""
+    refined = result.level > 0
+    tolerance = result.tolerance
+    resolved = result.resolved
+    with np.errstate(invalid="ignore"):
+        by_estimate = refined & (result.error <= tolerance)
+    by_status = refined & resolved & ~by_estimate
+    missed = ~resolved
+
+    def largest(where):
+        return f"{np.nanmax(result.error[where]):.1e}" if where.any() else "–"
+
+    ladder = " → ".join(f"{g.num_x} × {g.num_z}" for g in result.grids)
+    counts = ", ".join(str(int(np.sum(result.level >= k)))
+                       for k in range(1, len(result.grids) + 1))
+    line = (f"refined: {int(refined.sum())} point(s) re-solved on {ladder} ({counts} per "
+            f"grid) to an estimated I_d error ≤ {tolerance:g}; largest estimate where it "
+            f"accepted the point {largest(by_estimate)}")
+    if by_status.any():
+        line += (f"; {int(by_status.sum())} point(s) accepted by their status on a finer grid "
+                 f"(which was measured to bound 1e-3), their estimates up to "
+                 f"{largest(by_status)}")
+    line += f"; {int(missed.sum())} point(s) did not reach the tolerance"
+    if (missed & refined).any():
+        line += f" (estimates up to {largest(missed & refined)})"
+    return line
+
+
 def _summary(result, contours) -> str:
     x, x_label = _display(result.x_name, result.x)
     y, y_label = _display(result.y_name, result.y)
@@ -406,15 +437,7 @@ def _summary(result, contours) -> str:
         f"{resolved.size} points",
     ]
     if result.level is not None:
-        refined = result.level > 0
-        worst = np.nanmax(result.error) if refined.any() else float("nan")
-        ladder = " → ".join(f"{g.num_x} × {g.num_z}" for g in result.grids)
-        counts = ", ".join(str(int(np.sum(result.level >= k)))
-                           for k in range(1, len(result.grids) + 1))
-        lines.append(
-            f"refined: {int(refined.sum())} point(s) re-solved on {ladder} ({counts} per "
-            f"grid) to an estimated I_d error ≤ {result.tolerance:g}; largest estimate "
-            f"{worst:.1e}; {int(np.sum(~resolved))} point(s) did not reach the tolerance")
+        lines.append(_refinement_line(result))
     for contour in contours:
         cx, _ = _display(contour.x_name, contour.x)
         cy, _ = _display(contour.y_name, contour.y)
