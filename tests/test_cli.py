@@ -709,6 +709,20 @@ def test_phase_map_picture_centres_cells_on_the_points_and_hatches_the_unresolve
     ax = map_figure(m, [contour], log=(True, True)).axes[0]
     marked = [line for line in ax.get_lines() if "not resolved" in line.get_label()]
     assert len(marked) == 1 and len(marked[0].get_xdata()) == int(loose.sum())
+    # Every contour is drawn, beyond the palette's five colours too (a sixth one was dropped
+    # when the colours ran out), each with a dark outline (white on yellow cells).
+    from matplotlib import colors, patheffects
+
+    many = [contour._replace(level=level)
+            for level in (0.2, 0.3, 0.4, 0.5, 0.6, 0.7)]
+    ax = map_figure(m, many, log=(True, True)).axes[0]
+    drawn = [line for line in ax.get_lines()
+             if line.get_label().startswith("$I_d$") and "not resolved" not in line.get_label()]
+    assert [line.get_label() for line in drawn] == [f"$I_d$ = {c.level:.3g}" for c in many]
+    for line in drawn:
+        (stroke,) = line.get_path_effects()
+        assert isinstance(stroke, patheffects.withStroke)
+        assert colors.to_rgb(stroke._gc["foreground"]) == (0.0, 0.0, 0.0)
 
 
 @needs_phase

@@ -24,6 +24,7 @@ A scene file holds the same in tables (every key optional except the axes)::
 
 from __future__ import annotations
 
+import itertools
 import math
 from pathlib import Path
 
@@ -495,10 +496,15 @@ def _plain_log_formatter(**kwargs):
     return PlainLogFormatter(**kwargs)
 
 
+CONTOUR_COLOURS = ("w", "r", "orange", "c", "m")
+"""The contours' colours on a map picture, in the order of ``--level`` (repeated beyond five)."""
+
+
 def map_figure(result, contours, log):
     """The map as a matplotlib Figure: I_d on cells centred on the map's points, the points
     that are not resolved hatched (and counted in the title), and the contours. ``log``:
     whether (x, y) are drawn on log scales (as the axes were given)."""
+    from matplotlib import patheffects
     from matplotlib.collections import PolyCollection
     from matplotlib.figure import Figure
 
@@ -523,16 +529,19 @@ def map_figure(result, contours, log):
                                          linewidths=0, hatch="//"))
         ax.set_title(f"hatched: not resolved ({len(cells)} of {result.resolved.size} points)",
                      fontsize="medium")
-    for contour, color in zip(contours, ("w", "r", "orange", "k"), strict=False):
+    # Every contour is drawn (the colours repeat beyond the palette), each line with a dark
+    # outline so that it stands out on any colour of the map, white on yellow too.
+    outline = [patheffects.withStroke(linewidth=3.5, foreground="k")]
+    for contour, color in zip(contours, itertools.cycle(CONTOUR_COLOURS)):
         cx, _ = _display(contour.x_name, contour.x)
         cy, _ = _display(contour.y_name, contour.y)
         order = np.argsort(cy if result.x_name == contour.x_name else cx)
-        ax.plot(cx[order], cy[order], "o-", ms=3, color=color,
+        ax.plot(cx[order], cy[order], "o-", ms=3, color=color, path_effects=outline,
                 label=f"$I_d$ = {contour.level:.3g}")
         loose = ~np.asarray(contour.resolved, bool)
         if loose.any():  # contour points whose root find ended on an unresolved solve
             ax.plot(cx[loose], cy[loose], "x", ms=7, mew=1.5, color=color,
-                    label=f"$I_d$ = {contour.level:.3g}: not resolved")
+                    path_effects=outline, label=f"$I_d$ = {contour.level:.3g}: not resolved")
     for axis, on_log, edges, set_scale, set_limits in (
             (ax.xaxis, log_x, x_edges, ax.set_xscale, ax.set_xlim),
             (ax.yaxis, log_y, y_edges, ax.set_yscale, ax.set_ylim)):
