@@ -400,6 +400,8 @@ def _refinement_line(result) -> str:
     """What the refinement did: the points per grid, and how each refined point was accepted —
     by its estimate, or by its status on the grid that gave it (a point may carry an estimate
     above the tolerance there: the status, not the estimate, was what accepted it) — or not."""
+    from .._refine import STATUS_TOLERANCE
+
     refined = result.level > 0
     tolerance = result.tolerance
     resolved = result.resolved
@@ -419,7 +421,7 @@ def _refinement_line(result) -> str:
             f"accepted the point {largest(by_estimate)}")
     if by_status.any():
         line += (f"; {int(by_status.sum())} point(s) accepted by their status on a finer grid "
-                 f"(which was measured to bound 1e-3), their estimates up to "
+                 f"(which was measured to bound {STATUS_TOLERANCE:g}), their estimates up to "
                  f"{largest(by_status)}")
     line += f"; {int(missed.sum())} point(s) did not reach the tolerance"
     if (missed & refined).any():
