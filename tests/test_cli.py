@@ -690,6 +690,11 @@ def test_phase_map_picture_centres_cells_on_the_points_and_hatches_the_unresolve
     hatched = [c for c in ax.collections if c.get_hatch()]
     assert len(hatched) == 1 and len(hatched[0].get_paths()) == int((~resolved).sum())
     assert f"{int((~resolved).sum())} of 4" in ax.get_title()
+    assert "conservative" not in ax.get_title()
+    # On Grid.stiff() (--stiff) the title says that its status is conservative.
+    stiff = dataclasses.replace(m, setup=dataclasses.replace(m.setup, grid=segjax.Grid.stiff()))
+    title = map_figure(stiff, [], log=(True, True)).axes[0].get_title()
+    assert "Grid.stiff()'s status is conservative" in title and "--refine" in title
     for path, (j, i) in zip(hatched[0].get_paths(), np.argwhere(~resolved), strict=True):
         box = path.get_extents()  # each hatched cell is the cell of its point
         assert np.sqrt(box.x0 * box.x1) == pytest.approx(float(m.x[i]), rel=1e-12)

@@ -512,6 +512,7 @@ def map_figure(result, contours, log):
 
     from .._controls import axis_label
     from .._drawing import cell_edges
+    from .._grid import Grid
 
     x, x_label = _display(result.x_name, result.x)
     y, y_label = _display(result.y_name, result.y)
@@ -529,8 +530,13 @@ def map_figure(result, contours, log):
                  for j, i in unresolved]
         ax.add_collection(PolyCollection(cells, facecolors="none", edgecolors="0.55",
                                          linewidths=0, hatch="//"))
-        ax.set_title(f"hatched: not resolved ({len(cells)} of {result.resolved.size} points)",
-                     fontsize="medium")
+        title = f"hatched: not resolved ({len(cells)} of {result.resolved.size} points)"
+        size = "medium"
+        if result.level is None and result.setup.grid == Grid.stiff():
+            title += ("\nGrid.stiff()'s status is conservative where Λ·Pe ≳ 100\n(measured "
+                      "within ~1e-3 there); --refine estimates each point")
+            size = "small"
+        ax.set_title(title, fontsize=size)
     # Every contour is drawn (the colours repeat beyond the palette), each line with a dark
     # outline so that it stands out on any colour of the map, white on yellow too.
     outline = [patheffects.withStroke(linewidth=3.5, foreground="k")]
