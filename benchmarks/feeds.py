@@ -13,7 +13,9 @@ the (Λ, Pe) plane of ``plane.py`` (``--size`` points per axis):
   uncertainty);
 - the refined map (``segjax.refined_intensity`` at the tolerance): accepted share, silent
   points, worst error, and the worst ratio error / estimate over the points that carry an
-  estimate and are off by more than the tolerance (below 1: the estimate bounds the error).
+  estimate and are off by more than the tolerance (below 1: the estimate bounds the error);
+- ``Grid.stiff()`` extrapolated against its half grid (``richardson=True``; one fixed pair of
+  grids, no estimate per point): share within the tolerance and worst error.
 
     python benchmarks/feeds.py --size 8 --c0 0.2 0.5 0.8 0.9 --out benchmarks/results/feeds_8.md
 """
@@ -25,7 +27,7 @@ import time
 import jax
 import numpy as np
 from _fingerprint import solver_fingerprint
-from _output import emit
+from _output import emit, share
 from _plane import plane_arguments
 
 import segjax
@@ -72,6 +74,9 @@ def main():
                       f" off by {off[k]:.2e} (reference uncertainty {uncertainty[k]:.1e}; "
                       f"level {int(refined.level[k])} of the refined map)"
                       for k in np.flatnonzero(where)]
+        extrapolated = np.asarray(segjax.intensity(lam, pe, c0=c0, grid=Grid.stiff(),
+                                                   richardson=True, warn=False))
+        extrapolated_error = np.abs(extrapolated - reference)
         big = (refined_error > tolerance) & (refined.level > 0)
         ratio = (f"{np.max(refined_error[big] / refined.error[big]):.2f}" if big.any()
                  else "–")
@@ -79,8 +84,9 @@ def main():
             f"| {c0:g} | {resolved.mean():.0%} | {np.mean(error <= tolerance):.0%} | "
             f"{error.max():.1e} | {int(silent.sum())} | {refined.resolved.mean():.0%} | "
             f"{np.mean(refined_error <= tolerance):.0%} | {refined_error.max():.1e} | "
-            f"{int(refined_silent.sum())} | {ratio} | {uncertainty.max():.1e} | "
-            f"{refined_seconds:.0f} | {reference_seconds:.0f} |")
+            f"{int(refined_silent.sum())} | {ratio} | "
+            f"{share(np.mean(extrapolated_error <= tolerance))} | {extrapolated_error.max():.1e} | "
+            f"{uncertainty.max():.1e} | {refined_seconds:.0f} | {reference_seconds:.0f} |")
     lines = [f"# Across feeds: the status and the refined map, {args.size} × {args.size} "
              "(Λ, Pe) plane", "",
              f"`python benchmarks/feeds.py --size {args.size} --c0 "
@@ -92,9 +98,10 @@ def main():
              "uncertainty. 'error / estimate': the worst ratio where a refined value with an "
              f"estimate is off by more than {tolerance:g}.", "",
              "| c0 | default: resolved | within tol. | worst | silent | refined: accepted "
-             "| within tol. | worst | silent | error / estimate | reference uncertainty "
+             "| within tol. | worst | silent | error / estimate "
+             "| `Grid.stiff()` extrapolated: within tol. | worst | reference uncertainty "
              "| s, refined | s, reference |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|", *rows,
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|", *rows,
              *([""] + notes if notes else [])]
     emit("\n".join(lines) + "\n", args.out)
 
