@@ -81,9 +81,9 @@ def main():
         ratio = (f"{np.max(refined_error[big] / refined.error[big]):.2f}" if big.any()
                  else "–")
         rows.append(
-            f"| {c0:g} | {resolved.mean():.0%} | {np.mean(error <= tolerance):.0%} | "
-            f"{error.max():.1e} | {int(silent.sum())} | {refined.resolved.mean():.0%} | "
-            f"{np.mean(refined_error <= tolerance):.0%} | {refined_error.max():.1e} | "
+            f"| {c0:g} | {share(resolved.mean())} | {share(np.mean(error <= tolerance))} | "
+            f"{error.max():.1e} | {int(silent.sum())} | {share(refined.resolved.mean())} | "
+            f"{share(np.mean(refined_error <= tolerance))} | {refined_error.max():.1e} | "
             f"{int(refined_silent.sum())} | {ratio} | "
             f"{share(np.mean(extrapolated_error <= tolerance))} | {extrapolated_error.max():.1e} | "
             f"{uncertainty.max():.1e} | {refined_seconds:.0f} | {reference_seconds:.0f} |")

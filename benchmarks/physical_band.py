@@ -21,7 +21,7 @@ import time
 import jax
 import numpy as np
 from _fingerprint import solver_fingerprint
-from _output import add_out_options, emit, refuse_existing_out
+from _output import add_out_options, emit, refuse_existing_out, share
 from _variants import COMPARED, EXTRAPOLATED, STIFF, variants
 
 import segjax
@@ -81,7 +81,7 @@ def main(argv=None):
         rel_lam = np.max(np.abs(np.asarray(grad[0]) / d_lam - 1.0))
         rel_pe = np.max(np.abs(np.asarray(grad[1]) / d_pe - 1.0))
         rows.append(f"| {label} | {error.max():.2e} | {np.median(error):.2e} | "
-                    f"{int(np.sum(error > 1e-3))} | {np.mean(resolved):.0%} | "
+                    f"{int(np.sum(error > 1e-3))} | {share(np.mean(resolved))} | "
                     f"{int(np.sum(resolved & (error > 1e-3)))} | {rel_lam:.2%} | {rel_pe:.2%} | "
                     f"{1e3 * min(times) / lam.size:.3f} |")
     lines = [
