@@ -231,6 +231,20 @@ class Grid:
         """
         return cls(num_x=1024, num_z=128, grading="front", z_grading="interface")
 
+    def status_is_conservative(self) -> bool:
+        """Whether this grid is :meth:`stiff`'s kind at least as fine as it (front stations,
+        moving z nodes, Crank–Nicolson on the capped flux, num_x ≥ 1024 and num_z ≥ 128).
+
+        On such a grid ``status.resolved`` is False wherever Λ·Pe ≳ 100 although the error there
+        was measured within ~1e-3 (the refinement ladder's 1024 × 128, 2048 × 256 and 4096 × 512
+        rungs over the (Λ, Pe) plane): the flag is conservative. On coarser grids of the same
+        kind it is not (96 × 48: 65 % of that plane within 1e-3, up to 1.6e-2 off).
+        """
+        stiff = Grid.stiff()
+        return (self.grading == stiff.grading and self.z_grading == stiff.z_grading
+                and self.scheme == stiff.scheme and self.flux == stiff.flux
+                and self.num_x >= stiff.num_x and self.num_z >= stiff.num_z)
+
     @classmethod
     def for_tolerance(cls, tolerance: float) -> Grid:
         """A grid whose I_d error on smooth cases is about ``tolerance`` without extrapolation.

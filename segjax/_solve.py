@@ -339,10 +339,15 @@ def _warn_float32(grid):
 
 def _advice(grid):
     """What the unresolved warning recommends for ``grid``."""
-    if grid.grading == "front" and grid.z_grading == "interface":
-        return ("On front stations with moving z nodes (as segjax.Grid.stiff()) the flag is "
-                "conservative where Λ·Pe ≳ 100 (measured within ~1e-3 up to Λ·Pe = 1e6); "
+    if grid.status_is_conservative():
+        return ("On front stations with moving z nodes as fine as segjax.Grid.stiff() the flag "
+                "is conservative where Λ·Pe ≳ 100 (measured within ~1e-3 up to Λ·Pe = 1e6); "
                 "larger num_x and num_z refine it.")
+    if grid.grading == "front" and grid.z_grading == "interface":
+        return ("On front stations with moving z nodes coarser than segjax.Grid.stiff() "
+                "(1024 × 128) the error where Λ·Pe ≳ 100 was measured up to ~1e-2 (96 × 48: "
+                "65 % of the (Λ, Pe) plane within 1e-3); segjax.Grid.stiff() is within ~1e-3 "
+                "there.")
     return ("Use a finer grid: segjax.Grid.stiff() where Λ·Pe ≳ 100 (front stations and moving "
             "z nodes; within ~1e-3 up to Λ·Pe = 1e6), otherwise segjax.Grid.accurate() or "
             "segjax.Grid.for_tolerance(...).")

@@ -449,6 +449,15 @@ def test_phase_map_csv_equals_the_solver(capsys, tmp_path):
     code, _, err = run(capsys, "phase", "--x", "v_r:0.5:20:4", "--y", "L:0.3:1:3",
                        "--d-s", 1, "--d-l", 2, *GRID, "--csv", csv_path)
     assert code == 1 and "exists" in err
+    # On (Λ, Pe) axes no two columns share a name (the header read "lam,pe,lam,pe,…").
+    code, _, err = run(capsys, "phase", "--x", "lam:0.1:1:2", "--y", "pe:10:100:2", *GRID,
+                       "--csv", csv_path, "--overwrite", "--no-progress")
+    assert code == 0, err
+    header, *lines = csv_path.read_text().splitlines()
+    assert header.split(",")[:4] == ["x_lam", "y_pe", "lam", "pe"]
+    rows = np.array([[float(v) for v in r[:4]] for r in csv.reader(lines)])
+    np.testing.assert_array_equal(rows[:, 0], rows[:, 2])
+    np.testing.assert_array_equal(rows[:, 1], rows[:, 3])
 
 
 def test_solve_refine_keeps_a_resolved_condition_on_its_grid(capsys):
@@ -728,6 +737,15 @@ def test_phase_map_picture_centres_cells_on_the_points_and_hatches_the_unresolve
         (stroke,) = line.get_path_effects()
         assert isinstance(stroke, patheffects.withStroke)
         assert colors.to_rgb(stroke._gc["foreground"]) == (0.0, 0.0, 0.0)
+    # A level the map never crosses is named in the legend as such, with no line drawn (it
+    # had an entry that looked like a contour).
+    empty = np.array([])
+    missing = contour._replace(level=0.999, x=empty, y=empty, intensity=empty,
+                               resolved=empty.astype(bool), converged=empty.astype(bool))
+    ax = map_figure(m, [contour, missing], log=(True, True)).axes[0]
+    (entry,) = [line for line in ax.get_lines() if "0.999" in line.get_label()]
+    assert entry.get_label() == "$I_d$ = 0.999: not crossed" and not len(entry.get_xdata())
+    assert "$I_d$ = 0.999: not crossed" in [t.get_text() for t in ax.get_legend().get_texts()]
 
 
 @needs_phase

@@ -7,6 +7,8 @@ bounds, a uniform feed at Λ = 0, reduce to the fixed-node march when the nodes 
 and be more accurate than uniform nodes where the layer is thinner than a cell.
 """
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -189,3 +191,24 @@ def test_stiff_preset_within_1e3_at_the_stiff_corners():
     value = np.asarray(segjax.intensity(lam, pe, grid=Grid.stiff(), warn=False))
     error = value - np.array(list(corners.values()))
     assert np.all(np.abs(error) <= 1e-3), error
+
+
+def test_only_grids_as_fine_as_the_stiff_preset_call_their_status_conservative():
+    """The warning says the flag is conservative (the error within ~1e-3 although unresolved)
+    only on grids of ``Grid.stiff()``'s kind at least as fine as it. At (1, 300) the same kind
+    on 96 × 48 is more than 1e-3 off, and its warning said it was conservative all the same."""
+    from segjax._solve import _advice
+
+    coarse = Grid(grading="front", z_grading="interface")
+    assert Grid.stiff().status_is_conservative()
+    assert dataclasses.replace(Grid.stiff(), num_x=2048, num_z=256).status_is_conservative()
+    for grid in (coarse, Grid(), dataclasses.replace(Grid.stiff(), num_z=64),
+                 dataclasses.replace(Grid.stiff(), grading="quadratic"),
+                 dataclasses.replace(Grid.stiff(), scheme="backward_euler")):
+        assert not grid.status_is_conservative(), grid
+    assert "conservative" in _advice(Grid.stiff())
+    with pytest.warns(UserWarning) as caught:
+        value = float(segjax.intensity(1.0, 300.0, grid=coarse))
+    assert abs(value - CONVERGED[(1.0, 300.0)]) > 1e-3
+    message = " ".join(str(w.message) for w in caught)
+    assert "conservative" not in message and "coarser than segjax.Grid.stiff()" in message

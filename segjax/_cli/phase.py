@@ -467,7 +467,11 @@ def _write_csv(path: Path, result, contours):
                                                  c.converged, errors, strict=True)]
     else:
         refined = result.level is not None
-        rows = [f"{result.x_name},{result.y_name},lam,pe,intensity,resolved"
+        # An axis that is Λ or Pe itself is named x_lam / y_pe, so that no two columns share
+        # a name (the derived lam and pe columns follow, equal to it).
+        axes = [f"{prefix}_{name}" if name in ("lam", "pe") else name
+                for prefix, name in (("x", result.x_name), ("y", result.y_name))]
+        rows = [f"{axes[0]},{axes[1]},lam,pe,intensity,resolved"
                 + (",grid,error_estimate" if refined else "")]
         for j, b in enumerate(result.y):
             rows += [f"{number(a)},{number(b)},{number(result.lam[j, i])},"
@@ -543,6 +547,9 @@ def map_figure(result, contours, log):
     for contour, color in zip(contours, itertools.cycle(CONTOUR_COLOURS)):
         cx, _ = _display(contour.x_name, contour.x)
         cy, _ = _display(contour.y_name, contour.y)
+        if not cx.size:  # a level the map never crosses: said in the legend, nothing drawn
+            ax.plot([], [], " ", label=f"$I_d$ = {contour.level:.3g}: not crossed")
+            continue
         order = np.argsort(cy if result.x_name == contour.x_name else cx)
         ax.plot(cx[order], cy[order], "o-", ms=3, color=color, path_effects=outline,
                 label=f"$I_d$ = {contour.level:.3g}")

@@ -186,6 +186,7 @@ def run_solve(args):
         grid={"num_x": grid_used.num_x, "num_z": grid_used.num_z,
               "grading": grid_used.grading, "z_grading": grid_used.z_grading,
               "scheme": grid_used.scheme, "flux": grid_used.flux,
+              "status_is_conservative": grid_used.status_is_conservative(),
               "dtype": str(np.asarray(status.cell_peclet).dtype)},  # the dtype computed in
         status={"cell_peclet": float(status.cell_peclet),
                 "fallback_steps": int(status.fallback_steps),
@@ -293,11 +294,15 @@ def _why_unresolved(status, grid) -> str:
                        "for the front)")
     if not status["converged"]:
         reasons.append("Newton did not converge")
+    if grid["status_is_conservative"]:
+        return "; ".join(reasons) + (
+            "; on front stations with moving z nodes as fine as --stiff the flag is "
+            "conservative where Λ·Pe ≳ 100: the error there was measured within ~1e-3 up to "
+            "Λ·Pe = 1e6 (larger --num-x, --num-z refine it)")
     if grid["grading"] == "front" and grid["z_grading"] == "interface":
         return "; ".join(reasons) + (
-            "; on front stations with moving z nodes (--stiff) the flag is conservative where "
-            "Λ·Pe ≳ 100: the error there was measured within ~1e-3 up to Λ·Pe = 1e6 (larger "
-            "--num-x, --num-z refine it)")
+            "; front stations with moving z nodes coarser than --stiff (1024 × 128) were "
+            "measured up to ~1e-2 off where Λ·Pe ≳ 100 (--stiff: within ~1e-3)")
     return "; ".join(reasons) + ("; a finer grid resolves it (--stiff where Λ·Pe ≳ 100, "
                                  "--accurate, --num-x, --num-z)")
 
