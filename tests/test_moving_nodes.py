@@ -212,3 +212,20 @@ def test_only_grids_as_fine_as_the_stiff_preset_call_their_status_conservative()
     assert abs(value - CONVERGED[(1.0, 300.0)]) > 1e-3
     message = " ".join(str(w.message) for w in caught)
     assert "conservative" not in message and "coarser than segjax.Grid.stiff()" in message
+
+
+def test_shared_interpolation_is_that_of_jnp_interp():
+    """The march interpolates two columns from one search (``march._interpolation``): it must
+    give what ``jnp.interp`` gives for each, the end nodes and queries at nodes included."""
+    import importlib
+
+    march = importlib.import_module("segjax._numerics.march")
+    rng = np.random.default_rng(7)
+    old, new = _random_nodes(rng, 32, 6), _random_nodes(rng, 32, 6)
+    new = new.at[5:9, 0].set(old[5:9, 0])  # queries exactly at nodes
+    values = jnp.asarray(rng.standard_normal(old.shape))
+    expected = jax.vmap(jnp.interp, in_axes=1, out_axes=1)(new, old, values)
+    np.testing.assert_allclose(march._interpolation(new, old)(values), expected, rtol=0,
+                               atol=1e-15)
+    np.testing.assert_allclose(march._interpolation(old, old)(values), values, rtol=0,
+                               atol=1e-15)

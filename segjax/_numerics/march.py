@@ -16,9 +16,13 @@ damps them, and the switch is counted in the status. Only the rejected columns a
 gathered in chunks (see :func:`march`); a step in which none is rejected pays nothing.
 
 Moving z nodes (``Grid(z_grading="interface")``, ``moving_nodes``). The carry holds each
-heap's nodes; before each step the next station's are placed from the current columns, and the
-step's residual is the θ-step on the two stations' grids. Every step is then checked, the
-start-up ones too, and a column that fails its backward-Euler retry is redone once more on the
+heap's nodes with what its grid takes from them (``moving_nodes.NodeGeometry``: e^{kz} at the
+faces and w at the cell boundaries, evaluated once per station, not once per step and grid);
+before each step the next station's are placed from the current columns, and the step's
+residual is the θ-step on the two stations' grids. The predictor's first iterate and the
+current column (the next step's previous one) are interpolated to the new nodes with one
+search for both (:func:`_interpolation`). Every step is then checked, the start-up ones too,
+and a column that fails its backward-Euler retry is redone once more on the
 nodes of the previous station (which it then keeps).
 
 Derivatives (``Grid.adjoint``). ``"implicit"``: each step's forward solve (Newton and
@@ -36,13 +40,22 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .._grid import Grid
 from .adjoint import SAVED_NAMES, implicit_solve
 from .batching import fold_vmap
 from .column import Column, Physics
 from .flux import cell_peclet
-from .moving_nodes import need, place_nodes, step_columns, uniform_nodes
+from .moving_nodes import (
+    NodeGeometry,
+    columns_at_rest,
+    columns_between,
+    need,
+    node_geometry,
+    place_nodes,
+    uniform_nodes,
+)
 from .newton import newton
 from .step import StepInputs, theta_residual
 
@@ -88,7 +101,8 @@ class _Carry(NamedTuple):
     first_moment: jnp.ndarray  # (B,) Σ weight · v_bottom
     second_moment: jnp.ndarray  # (B,) Σ weight · v_bottom²
     status: MarchStatus  # (B,) each
-    nodes: jnp.ndarray | None = None  # (N_z + 1, B) z nodes of each heap (moving nodes only)
+    # each heap's z nodes, (N_z + 1, B), and what its grid takes from them (moving nodes only)
+    geometry: NodeGeometry | None = None
 
 
 def bound_violation(v, c0):
@@ -303,9 +317,31 @@ def _where_kept(kept, moved, at_rest):
         lambda a, b: a if jnp.ndim(a) == 0 else jnp.where(kept[None, :], b, a), moved, at_rest)
 
 
-def _interpolate(nodes_to, nodes_from, v):
-    """Columns ``v`` at ``nodes_from`` linearly interpolated to ``nodes_to`` (all (N, B))."""
-    return jax.vmap(jnp.interp, in_axes=1, out_axes=1)(nodes_to, nodes_from, v)
+def _interpolation(nodes_to, nodes_from):
+    """Linear interpolation of columns from ``nodes_from`` to ``nodes_to`` (both (N, B), each
+    column sorted), as ``jnp.interp`` computes it (constant beyond the end nodes), with the
+    search for the intervals done once: returns ``values (N, B) -> values at nodes_to``."""
+    size = nodes_from.shape[0]
+    upper = jax.vmap(functools.partial(jnp.searchsorted, side="right"), in_axes=1,
+                     out_axes=1)(nodes_from, nodes_to)
+    upper = jnp.clip(upper, 1, size - 1)
+    lower = upper - 1
+
+    def at(values, index):
+        return jnp.take_along_axis(values, index, axis=0)
+
+    spacing = at(nodes_from, upper) - at(nodes_from, lower)
+    offset = nodes_to - at(nodes_from, lower)
+    tiny = jnp.abs(spacing) <= np.spacing(np.finfo(nodes_from.dtype).eps)
+    fraction = offset / jnp.where(tiny, 1, spacing)
+    below, above = nodes_to < nodes_from[:1], nodes_to > nodes_from[-1:]
+
+    def interpolate(values):
+        low = at(values, lower)
+        inside = jnp.where(tiny, low, low + fraction * (at(values, upper) - low))
+        return jnp.where(above, values[-1:], jnp.where(below, values[:1], inside))
+
+    return interpolate
 
 
 def _own_stations(inputs: StepInputs) -> bool:
@@ -388,18 +424,20 @@ def march(physics: Physics, column: Column, phi, dx, grid: Grid, output):
         step_theta = jnp.where(startup, one, base_theta)  # the same for the whole batch
         inputs = StepInputs(v, physics, phi_now, phi_next, step_dx, step_theta)
         if moving:  # the next station's nodes, placed from the current columns
-            nodes_next = place_nodes(v, carry.nodes, step_dx, share)
-            step_column = (step_columns(carry.nodes, nodes_next, phi_now, phi_next, step_dx),
-                           step_columns(carry.nodes, carry.nodes, phi_now, phi_next, step_dx))
+            nodes = carry.geometry.nodes
+            geometry_next = node_geometry(place_nodes(v, nodes, step_dx, share))
+            step_column = (columns_between(carry.geometry, geometry_next, phi_next, step_dx),
+                           columns_at_rest(carry.geometry))
             # The extrapolation (v_previous is kept at the current nodes), interpolated to
             # the new nodes.
-            guess = _interpolate(nodes_next, carry.nodes, guess)
+            to_next = _interpolation(geometry_next.nodes, nodes)
+            guess = to_next(guess)
         else:
-            nodes_next, step_column = None, column
+            geometry_next, step_column = None, column
         v_next, (increment, theta, rejected, *kept) = solve_step(guess, (inputs, startup,
                                                                          step_column))
         if moving:
-            nodes_next = jnp.where(kept[0][None, :], carry.nodes, nodes_next)
+            geometry_next = _where_kept(kept[0], geometry_next, carry.geometry)
             step_column = _where_kept(kept[0], *step_column)
         fallback = rejected.astype(jnp.int32)
 
@@ -417,19 +455,20 @@ def march(physics: Physics, column: Column, phi, dx, grid: Grid, output):
         )
         new_carry = _Carry(
             v=v_next,
-            v_previous=_interpolate(nodes_next, carry.nodes, v) if moving else v,
+            # v at the new station's nodes (a column kept at rest keeps its nodes and v).
+            v_previous=jnp.where(kept[0][None, :], v, to_next(v)) if moving else v,
             dx_previous=step_dx,
             first_moment=carry.first_moment + w_old * b_old + w_new * b_new,
             second_moment=carry.second_moment + w_old * b_old**2 + w_new * b_new**2,
             status=status,
-            nodes=nodes_next,
+            geometry=geometry_next,
         )
         if output == "intensity":
             return new_carry, None
         if output == "deposit":
             return new_carry, (b_new, theta)
         if moving:
-            return new_carry, (v_next, theta, nodes_next)
+            return new_carry, (v_next, theta, geometry_next.nodes)
         return new_carry, (v_next, theta)
 
     zeros = jnp.zeros((batch,), dtype)
@@ -442,7 +481,7 @@ def march(physics: Physics, column: Column, phi, dx, grid: Grid, output):
         second_moment=zeros,
         status=MarchStatus(jnp.zeros((batch,), jnp.int32), zeros, zeros, zeros,
                            zeros if moving else None),
-        nodes=uniform_nodes(grid.num_z, batch, dtype) if moving else None,
+        geometry=node_geometry(uniform_nodes(grid.num_z, batch, dtype)) if moving else None,
     )
     startup = jnp.arange(dx.shape[0]) < grid.startup_steps
     if grid.adjoint == "implicit":

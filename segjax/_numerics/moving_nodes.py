@@ -136,27 +136,67 @@ def _boundaries(nodes):
     return jnp.concatenate([nodes[:1], 0.5 * (nodes[1:] + nodes[:-1]), nodes[-1:]])
 
 
-def step_columns(nodes_now, nodes_next, phi_now, phi_next, dx) -> ColumnPair:
-    """The two stations' z grids of a step from ``nodes_now`` to ``nodes_next``, with the
-    relative face velocity ω_f = Ω_f/Δx of the step (module docstring)."""
+class NodeGeometry(NamedTuple):
+    """What a station's z grid takes from its nodes, computed once per station: the march
+    carries it from the step that placed the nodes to the step that starts from them (each
+    node set then costs two transcendental evaluations per node instead of a dozen).
+
+    Attributes:
+        nodes: the nodes, (N_z + 1, B).
+        faces: the interior faces z_f, midpoints of the nodes, (N_z, B).
+        growth: e^{k z_f} at the faces, (N_z, B).
+        w_boundaries: w = A (e^{kb} − 1) at the cell boundaries b (the bed, the faces, the
+            free surface), (N_z + 2, B).
+    """
+
+    nodes: jnp.ndarray
+    faces: jnp.ndarray
+    growth: jnp.ndarray
+    w_boundaries: jnp.ndarray
+
+
+def node_geometry(nodes) -> NodeGeometry:
+    """:class:`NodeGeometry` of ``nodes`` (N_z + 1, B)."""
     k, a = float(SHEAR_DECAY), float(AMPLITUDE)  # Python floats: the dtype of the nodes
-    faces_now = 0.5 * (nodes_now[1:] + nodes_now[:-1])
-    faces_next = 0.5 * (nodes_next[1:] + nodes_next[:-1])
+    faces = 0.5 * (nodes[1:] + nodes[:-1])
+    return NodeGeometry(nodes=nodes, faces=faces, growth=jnp.exp(k * faces),
+                        w_boundaries=a * jnp.expm1(k * _boundaries(nodes)))
+
+
+def _column(geometry: NodeGeometry, relative) -> MovingColumn:
+    """The station's grid, with the step's relative face velocity ``relative``."""
+    k, a = float(SHEAR_DECAY), float(AMPLITUDE)
+    return MovingColumn(
+        dz=jnp.diff(geometry.nodes, axis=0), inflow_volume=jnp.diff(geometry.w_boundaries, axis=0),
+        w_faces=relative, shear_faces=a * k**2 * geometry.growth,
+        shear_intervals=None,  # the fitted flux's; moving nodes use the capped one
+        w_bottom=a * jnp.expm1(-k * jnp.ones((), geometry.nodes.dtype)))  # w(−1), as in ``w``
+
+
+def columns_between(now: NodeGeometry, after: NodeGeometry, phi_next, dx) -> ColumnPair:
+    """The two stations' z grids of a step from the nodes of ``now`` to those of ``after``,
+    with the relative face velocity ω_f = Ω_f/Δx of the step (module docstring)."""
+    k, a = float(SHEAR_DECAY), float(AMPLITUDE)
     # Ω/Δx = (φ e^{kb} − φ' e^{kb'}) A/Δx − A, written without cancellation:
     # = A e^{kb} (φ − φ')/Δx − A − φ' A e^{kb} (e^{k(b' − b)} − 1)/Δx, and φ − φ' = Δx.
-    grow = jnp.exp(k * faces_now) * jnp.expm1(k * (faces_next - faces_now))
-    relative = a * jnp.expm1(k * faces_now) - phi_next * a * grow / dx
+    # (A (e^{kb} − 1) at the faces is w there: the interior of w_boundaries.)
+    grow = now.growth * jnp.expm1(k * (after.faces - now.faces))
+    relative = now.w_boundaries[1:-1] - phi_next * a * grow / dx
+    return ColumnPair(_column(now, relative), _column(after, relative))
 
-    def column(nodes, faces):
-        w = a * jnp.expm1(k * _boundaries(nodes))
-        spacing = jnp.diff(nodes, axis=0)
-        return MovingColumn(
-            dz=spacing, inflow_volume=jnp.diff(w, axis=0), w_faces=relative,
-            shear_faces=a * k**2 * jnp.exp(k * faces),
-            shear_intervals=None,  # the fitted flux's; moving nodes use the capped one
-            w_bottom=a * jnp.expm1(-k * jnp.ones((), nodes.dtype)))  # w(−1), as in ``w``
 
-    now = column(nodes_now, faces_now)
+def columns_at_rest(now: NodeGeometry) -> ColumnPair:
+    """The z grid of a step whose nodes do not move, for both stations: ω_f = w_f."""
+    column = _column(now, now.w_boundaries[1:-1])
+    return ColumnPair(column, column)
+
+
+def step_columns(nodes_now, nodes_next, phi_now, phi_next, dx) -> ColumnPair:
+    """The two stations' z grids of a step from ``nodes_now`` to ``nodes_next`` (the same
+    array: nodes at rest), with the relative face velocity ω_f = Ω_f/Δx of the step (module
+    docstring). ``phi_now`` is implied by ``phi_next + dx``."""
+    del phi_now
+    now = node_geometry(nodes_now)
     if nodes_next is nodes_now:  # at rest: one grid for both stations
-        return ColumnPair(now, now)
-    return ColumnPair(now, column(nodes_next, faces_next))
+        return columns_at_rest(now)
+    return columns_between(now, node_geometry(nodes_next), phi_next, dx)
