@@ -195,7 +195,7 @@ def test_stiff_preset_within_1e3_at_the_stiff_corners():
 
 def test_only_grids_as_fine_as_the_stiff_preset_call_their_status_conservative():
     """The warning says the flag is conservative (the error within ~1e-3 although unresolved)
-    only on grids of ``Grid.stiff()``'s kind at least as fine as it. At (1, 300) the same kind
+    only on grids of ``Grid.stiff()``'s kind at least as fine as it. At (10, 1000) the same kind
     on 96 × 48 is more than 1e-3 off, and its warning said it was conservative all the same."""
     from segjax._solve import _advice
 
@@ -208,8 +208,8 @@ def test_only_grids_as_fine_as_the_stiff_preset_call_their_status_conservative()
         assert not grid.status_is_conservative(), grid
     assert "conservative" in _advice(Grid.stiff())
     with pytest.warns(UserWarning) as caught:
-        value = float(segjax.intensity(1.0, 300.0, grid=coarse))
-    assert abs(value - CONVERGED[(1.0, 300.0)]) > 1e-3
+        value = float(segjax.intensity(10.0, 1000.0, grid=coarse))
+    assert abs(value - 0.99959) > 1e-3  # converged (refinement with Richardson extrapolation)
     message = " ".join(str(w.message) for w in caught)
     assert "conservative" not in message and "coarser than segjax.Grid.stiff()" in message
 

@@ -244,26 +244,56 @@ def advance(guess, step_inputs, grid: Grid):
     stations = (inputs.phi_now, inputs.phi_next, inputs.dx) if per_column else ()
     own_grid = column if moving else None
 
-    def redo(columns, state, iterations=retry_iterations):
-        v_sub, lam, inv_pe, c0, stations_sub, grid_sub, guess_sub = columns
+    def redo(columns, state, iterations=retry_iterations, same_scheme_first=True):
+        v_sub, lam, inv_pe, c0, stations_sub, grid_sub, guess_sub, newton_only, first = columns
         sub_inputs = inputs._replace(v=v_sub, physics=Physics(lam, inv_pe, c0), theta=one)
         if per_column:
             phi_now, phi_next, dx = stations_sub
             sub_inputs = sub_inputs._replace(phi_now=phi_now, phi_next=phi_next, dx=dx)
-        # From the previous column; on moving nodes from its values at the new nodes.
-        if moving:
-            v_be, inc_be = column_step(sub_inputs, guess_sub, grid_sub, grid, iterations)
-        else:
-            v_be, inc_be = backward_euler(sub_inputs, column, grid, iterations)
-        return v_be, inc_be, jnp.ones_like(state[2])
+        step_grid = grid_sub if moving else column
+
+        def backward(_):
+            # From the previous column; on moving nodes from its values at the new nodes.
+            if moving:
+                return column_step(sub_inputs, guess_sub, grid_sub, grid, iterations)
+            return backward_euler(sub_inputs, column, grid, iterations)
+
+        if not same_scheme_first:
+            v_be, inc_be = backward(None)
+            return v_be, inc_be, jnp.ones_like(state[2])
+
+        # A column that stayed in [0, 1] and was rejected only because Newton had not
+        # converged is first solved again by the step's own scheme with the retry's
+        # iterations, from the same first iterate: where that converges the step keeps its
+        # order (on moving nodes 650 of the 3516 redone steps of the 12 × 12 plane, 96 × 48,
+        # were such). The others, and those it fails, are redone by backward Euler.
+        def again(_):
+            v_own, inc_own = column_step(sub_inputs._replace(theta=inputs.theta), first,
+                                         step_grid, grid, grid.newton_iterations)
+            return v_own, inc_own, newton_only & ~step_failed(v_own, inc_own, c0, grid)
+
+        def skip(_):
+            return v_sub, jnp.full(newton_only.shape, jnp.inf, v_sub.dtype), newton_only & False
+
+        v_own, inc_own, kept_order = jax.lax.cond(jnp.any(newton_only), again, skip, None)
+        v_be, inc_be = jax.lax.cond(jnp.all(kept_order), lambda _: (v_own, inc_own), backward,
+                                    None)
+        return (jnp.where(kept_order[None, :], v_own, v_be),
+                jnp.where(kept_order, inc_own, inc_be),
+                jnp.where(kept_order, state[2], one))
+
+    bounded = (bound_violation(v_next, physics.c0) <= grid.tolerances()[0]) \
+        & jnp.all(jnp.isfinite(v_next), axis=0)
+    newton_only = rejected & bounded & (inputs.theta < 1)
 
     def retry(new):
-        return redo_rejected(redo, rejected, (inputs.v, *physics, stations, own_grid,
-                                              guess if moving else None), new,
-                             chunks=grid.retry_chunks)
+        return redo_rejected(redo, rejected, (inputs.v, *physics, stations, own_grid, guess,
+                                              newton_only, v_next), new, chunks=grid.retry_chunks)
 
     v_next, increment, theta = jax.lax.cond(jnp.any(rejected), retry, lambda new: new,
                                             (v_next, increment, theta))
+    # A step solved again by its own scheme is no fallback.
+    scheme_changed = scheme_changed & ~(newton_only & (theta == inputs.theta))
     if not moving:
         return v_next, (increment, theta, scheme_changed)
     # On moving nodes a redone step can still fail (Newton, at Λ ≳ 30 with fine cells): then
@@ -271,9 +301,10 @@ def advance(guess, step_inputs, grid: Grid):
     kept = rejected & step_failed(v_next, increment, physics.c0, grid)
 
     def stay(new):
-        return redo_rejected(functools.partial(redo, iterations=STAY_ITERATIONS * retry_iterations),
-                             kept, (inputs.v, *physics, stations, at_rest, inputs.v),
-                             new, chunks=grid.retry_chunks)
+        return redo_rejected(functools.partial(redo, iterations=STAY_ITERATIONS * retry_iterations,
+                                               same_scheme_first=False),
+                             kept, (inputs.v, *physics, stations, at_rest, inputs.v,
+                                    newton_only, v_next), new, chunks=grid.retry_chunks)
 
     v_next, increment, theta = jax.lax.cond(jnp.any(kept), stay, lambda new: new,
                                             (v_next, increment, theta))
