@@ -244,7 +244,7 @@ def advance(guess, step_inputs, grid: Grid):
     stations = (inputs.phi_now, inputs.phi_next, inputs.dx) if per_column else ()
     own_grid = column if moving else None
 
-    def redo(columns, state, iterations=retry_iterations, same_scheme_first=True):
+    def redo(columns, state, iterations=retry_iterations, same_scheme_first=moving):
         v_sub, lam, inv_pe, c0, stations_sub, grid_sub, guess_sub, newton_only, first = columns
         sub_inputs = inputs._replace(v=v_sub, physics=Physics(lam, inv_pe, c0), theta=one)
         if per_column:
@@ -262,11 +262,17 @@ def advance(guess, step_inputs, grid: Grid):
             v_be, inc_be = backward(None)
             return v_be, inc_be, jnp.ones_like(state[2])
 
-        # A column that stayed in [0, 1] and was rejected only because Newton had not
-        # converged is first solved again by the step's own scheme with the retry's
-        # iterations, from the same first iterate: where that converges the step keeps its
-        # order (on moving nodes 650 of the 3516 redone steps of the 12 × 12 plane, 96 × 48,
-        # were such). The others, and those it fails, are redone by backward Euler.
+        # On moving nodes a column that stayed in [0, 1] and was rejected only because Newton
+        # had not converged (the first iterate, interpolated to the new nodes, is poorer
+        # there: 650 of the 3516 redone steps of the 12 × 12 plane, front stations, 96 × 48)
+        # is first continued by the step's own scheme for newton_iterations more: where that
+        # converges the step keeps its order. The others, and those it fails, are redone by
+        # backward Euler. On fixed nodes the rule would keep the order of few steps (55 of the
+        # 3326 redone over that plane on the default grid) and add jumps in I_d where the
+        # continuation converges on one side of a parameter value and not on the other
+        # (3.4e-4 at (Λ, Pe) = (438, 0.27), where the march had been smooth): there every
+        # rejected step is redone by backward Euler. (The moving nodes and the front stations
+        # are not differentiated and jump with the parameters anyway.)
         def again(_):
             v_own, inc_own = column_step(sub_inputs._replace(theta=inputs.theta), first,
                                          step_grid, grid, grid.newton_iterations)
@@ -284,11 +290,13 @@ def advance(guess, step_inputs, grid: Grid):
 
     bounded = (bound_violation(v_next, physics.c0) <= grid.tolerances()[0]) \
         & jnp.all(jnp.isfinite(v_next), axis=0)
-    newton_only = rejected & bounded & (inputs.theta < 1)
+    newton_only = rejected & bounded & (inputs.theta < 1) & moving
 
     def retry(new):
-        return redo_rejected(redo, rejected, (inputs.v, *physics, stations, own_grid, guess,
-                                              newton_only, v_next), new, chunks=grid.retry_chunks)
+        # (fixed nodes: the backward-Euler retry starts from the previous column alone)
+        moving_only = (guess, newton_only, v_next) if moving else (None, None, None)
+        return redo_rejected(redo, rejected, (inputs.v, *physics, stations, own_grid,
+                                              *moving_only), new, chunks=grid.retry_chunks)
 
     v_next, increment, theta = jax.lax.cond(jnp.any(rejected), retry, lambda new: new,
                                             (v_next, increment, theta))
@@ -303,8 +311,8 @@ def advance(guess, step_inputs, grid: Grid):
     def stay(new):
         return redo_rejected(functools.partial(redo, iterations=STAY_ITERATIONS * retry_iterations,
                                                same_scheme_first=False),
-                             kept, (inputs.v, *physics, stations, at_rest, inputs.v,
-                                    newton_only, v_next), new, chunks=grid.retry_chunks)
+                             kept, (inputs.v, *physics, stations, at_rest, inputs.v, None,
+                                    None), new, chunks=grid.retry_chunks)
 
     v_next, increment, theta = jax.lax.cond(jnp.any(kept), stay, lambda new: new,
                                             (v_next, increment, theta))
