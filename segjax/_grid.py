@@ -57,7 +57,10 @@ class Grid:
             iteration has not converged. This is what keeps sharp moving fronts (Λ·Pe ≳ 100)
             bounded; on smooth cases no step is redone. Each redone step is first order, and
             counted in ``status.fallback_steps``. Without it, Crank–Nicolson can overshoot
-            (I_d > 1, or NaN) on stiff cases.
+            (I_d > 1, or NaN) on stiff cases. On moving z nodes a step whose column stayed
+            in [0, 1] and whose Newton iteration alone had not converged is first continued
+            by its own scheme (``newton_iterations`` more); only where that fails too is it
+            redone by backward Euler.
         startup_steps: the first steps taken with backward Euler (Rannacher start-up): the
             uniform inlet column violates the boundary conditions, and CN would carry that
             incompatibility as an undamped oscillation. The x = ξ² steps there are O(num_x⁻²)
@@ -223,8 +226,8 @@ class Grid:
         within 7e-4 of the converged value (I_d = 0.99930; refinement rises monotonically
         towards it and I_d ≤ 1) in ≈ 70 ms per solve; within 6e-4 at the stiff corners of
         Λ ≤ 10, Pe ≤ 1000; over the (Λ, Pe) plane [1e-2, 1e2] × [1, 1e3] within 1e-3 of the
-        reference at all but 4 of 1600 points (worst 1.7e-3, at Λ ≈ 2.3, Pe ≈ 600–1000,
-        where the mixed layer below the interface wants more nodes), ≈ 20–35 ms per solve
+        reference at all but 5 of 1600 points (worst 1.9e-3, at Λ ≈ 2.3, Pe ≈ 600–1000,
+        where the mixed layer below the interface wants more nodes), ≈ 20 ms per solve
         batched on a 2-core CPU. ``status.resolved`` stays False wherever
         Λ·Pe ≳ 100 (the interface is thinner than any node interval, and steps fall back to
         backward Euler): on this grid the flag is conservative, not a measure of the error.
@@ -238,7 +241,7 @@ class Grid:
         On such a grid ``status.resolved`` is False wherever Λ·Pe ≳ 100 although the error there
         was measured within ~1e-3 (the refinement ladder's 1024 × 128, 2048 × 256 and 4096 × 512
         rungs over the (Λ, Pe) plane): the flag is conservative. On coarser grids of the same
-        kind it is not (96 × 48: 65 % of that plane within 1e-3, up to 1.6e-2 off).
+        kind it is not (96 × 48: 70 % of that plane within 1e-3, up to 1.2e-2 off).
         """
         stiff = Grid.stiff()
         return (self.grading == stiff.grading and self.z_grading == stiff.z_grading

@@ -346,7 +346,7 @@ def _advice(grid):
     if grid.grading == "front" and grid.z_grading == "interface":
         return ("On front stations with moving z nodes coarser than segjax.Grid.stiff() "
                 "(1024 × 128) the error where Λ·Pe ≳ 100 was measured up to ~1e-2 (96 × 48: "
-                "65 % of the (Λ, Pe) plane within 1e-3); segjax.Grid.stiff() is within ~1e-3 "
+                "70 % of the (Λ, Pe) plane within 1e-3); segjax.Grid.stiff() is within ~1e-3 "
                 "there.")
     return ("Use a finer grid: segjax.Grid.stiff() where Λ·Pe ≳ 100 (front stations and moving "
             "z nodes; within ~1e-3 up to Λ·Pe = 1e6), otherwise segjax.Grid.accurate() or "
