@@ -76,7 +76,10 @@ def test_mass_and_bounds_on_stiff_cases(lam, pe):
     solution = segjax.solve(lam, pe, grid=Grid(z_grading="interface"), warn=False,
                             return_field=True)
     deposited = float(np.sum(np.asarray(solution.weights) * np.asarray(solution.deposit)))
-    assert abs(deposited - 0.5) <= 1e-13
+    # A few ulps of c0: with the bed's w in the carried node geometry evaluated apart from the
+    # outflow's, the c0 part of the advection no longer cancelled to the last bit (1.2e-15 and
+    # 1.4e-15 here at (10, 1000) and (100, 1e4); measured 2.2e-16 and 0 with one value).
+    assert abs(deposited - 0.5) <= 6e-16
     field = np.asarray(solution.field)
     assert np.all(np.isfinite(field))
     assert bool(solution.status.converged)

@@ -159,8 +159,19 @@ def node_geometry(nodes) -> NodeGeometry:
     """:class:`NodeGeometry` of ``nodes`` (N_z + 1, B)."""
     k, a = float(SHEAR_DECAY), float(AMPLITUDE)  # Python floats: the dtype of the nodes
     faces = 0.5 * (nodes[1:] + nodes[:-1])
+    # The bed's w is set to the very number the outflow uses: the deposit's mass balance
+    # needs the two to agree to the last bit, and XLA may evaluate expm1 to a different ulp
+    # in another fused kernel (carried from step to step, they did not: mass then drifted by
+    # ~1e-14 over a march instead of a few 1e-16).
+    w = a * jnp.expm1(k * _boundaries(nodes))
     return NodeGeometry(nodes=nodes, faces=faces, growth=jnp.exp(k * faces),
-                        w_boundaries=a * jnp.expm1(k * _boundaries(nodes)))
+                        w_boundaries=w.at[0].set(_bed_velocity(nodes.dtype)).at[-1].set(0.0))
+
+
+def _bed_velocity(dtype):
+    """w(−1) = A (e^{−k} − 1): one number for the bed's cell boundary and its outflow."""
+    k, a = float(SHEAR_DECAY), float(AMPLITUDE)
+    return a * jnp.expm1(-k * jnp.ones((), dtype))
 
 
 def _column(geometry: NodeGeometry, relative) -> MovingColumn:
@@ -170,7 +181,7 @@ def _column(geometry: NodeGeometry, relative) -> MovingColumn:
         dz=jnp.diff(geometry.nodes, axis=0), inflow_volume=jnp.diff(geometry.w_boundaries, axis=0),
         w_faces=relative, shear_faces=a * k**2 * geometry.growth,
         shear_intervals=None,  # the fitted flux's; moving nodes use the capped one
-        w_bottom=a * jnp.expm1(-k * jnp.ones((), geometry.nodes.dtype)))  # w(−1), as in ``w``
+        w_bottom=_bed_velocity(geometry.nodes.dtype))
 
 
 def columns_between(now: NodeGeometry, after: NodeGeometry, phi_next, dx) -> ColumnPair:
