@@ -34,7 +34,7 @@ Backward Euler on 192 and on 96 stations, extrapolated as 2 I_192 − I_96: ever
 first-order scheme, so the x error keeps one form where fronts are sharp, and the extrapolation
 removes it (with 96 and 48 stations: 74 % of the 12 × 12 plane within 1e-3, worst 1.1e-2).
 ``Grid.stiff()`` (Crank–Nicolson) and its half grid in x and z, (4 I_h − I_2h)/3: one fixed pair
-of grids, differentiable, at 1.2–1.3× the preset's cost (``plane.py``, ``physical_band.py``)."""
+of grids, differentiable, at about 1.2× the preset's cost (``plane.py``, ``physical_band.py``)."""
 
 
 def variants(*groups):

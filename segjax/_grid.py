@@ -226,7 +226,7 @@ class Grid:
         within 7e-4 of the converged value (I_d = 0.99930; refinement rises monotonically
         towards it and I_d ≤ 1) in ≈ 70 ms per solve; within 6e-4 at the stiff corners of
         Λ ≤ 10, Pe ≤ 1000; over the (Λ, Pe) plane [1e-2, 1e2] × [1, 1e3] within 1e-3 of the
-        reference at all but 5 of 1600 points (worst 1.9e-3, at Λ ≈ 2.3, Pe ≈ 600–1000,
+        reference at all but 5 of 1600 points (worst 1.9e-3, at Λ ≈ 2.3, Pe ≈ 490–1000,
         where the mixed layer below the interface wants more nodes), ≈ 20 ms per solve
         batched on a 2-core CPU. ``status.resolved`` stays False wherever
         Λ·Pe ≳ 100 (the interface is thinner than any node interval, and steps fall back to
