@@ -274,3 +274,20 @@ def test_diffusion_dominated_points_are_warned_about(lam, pe, c0):
     half = segjax.intensity(lam, pe, c0=c0, grid=Grid().coarsened(), warn=False)
     assert abs(float(value) - float(finer)) > ACCURACY
     assert 3.0 * abs(float(value) - float(half)) < ACCURACY  # what the old rule looked at
+
+
+def test_the_default_grid_is_smooth_where_a_newton_only_retry_would_jump():
+    """On fixed nodes every rejected step is redone by backward Euler, including the steps whose
+    Newton iteration alone had not converged. Continued by Crank–Nicolson instead, as on moving
+    nodes, such a step converges for some Λ and not for others: at (438, 0.273) the fallback
+    count went 41 → 45 within a relative change of 1e-4 in Λ, and I_d jumped by 3.4e-4. The
+    atlas's central differences (relative step 1e-4) then missed jax.grad by 100 %. Here they
+    must agree to 1 %."""
+    lam, pe = 437.5479375074189, 0.2728333376486768  # a point of the 40 × 40 atlas
+    step = 1e-4
+    lams = jnp.array([lam * (1 - step), lam, lam * (1 + step)])
+    values, status = segjax.intensity(lams, jnp.full(3, pe), warn=False, return_status=True)
+    assert len(set(np.asarray(status.fallback_steps).tolist())) == 1
+    central = float(values[2] - values[0]) / (2 * step * lam)
+    derivative = float(jax.grad(lambda a: segjax.intensity(a, pe, warn=False))(lam))
+    assert abs(derivative - central) <= 0.01 * abs(derivative), (derivative, central)

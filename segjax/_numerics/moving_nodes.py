@@ -138,8 +138,9 @@ def _boundaries(nodes):
 
 class NodeGeometry(NamedTuple):
     """What a station's z grid takes from its nodes, computed once per station: the march
-    carries it from the step that placed the nodes to the step that starts from them (each
-    node set then costs two transcendental evaluations per node instead of a dozen).
+    carries it from the step that placed the nodes to the step that starts from them (a step
+    then evaluates three transcendental functions per node, where evaluating both stations'
+    grids and the one at rest afresh took twelve).
 
     Attributes:
         nodes: the nodes, (N_z + 1, B).
@@ -205,7 +206,8 @@ def columns_at_rest(now: NodeGeometry) -> ColumnPair:
 def step_columns(nodes_now, nodes_next, phi_now, phi_next, dx) -> ColumnPair:
     """The two stations' z grids of a step from ``nodes_now`` to ``nodes_next`` (the same
     array: nodes at rest), with the relative face velocity ω_f = Ω_f/Δx of the step (module
-    docstring). ``phi_now`` is implied by ``phi_next + dx``."""
+    docstring), from scratch (the march carries the node geometry instead; the tests check
+    the conservation law on this). ``phi_now`` is implied by ``phi_next + dx``."""
     del phi_now
     now = node_geometry(nodes_now)
     if nodes_next is nodes_now:  # at rest: one grid for both stations
