@@ -18,7 +18,13 @@ import segjax
 import segjax._numerics.moving_nodes as moving_nodes
 from segjax import Grid
 from segjax._flow import column_geometry
-from segjax._numerics.moving_nodes import place_nodes, step_columns, uniform_nodes
+from segjax._numerics.moving_nodes import (
+    columns_at_rest,
+    columns_between,
+    node_geometry,
+    place_nodes,
+    uniform_nodes,
+)
 
 MOVING = Grid(num_x=384, z_grading="interface")
 FIXED = Grid(num_x=384)
@@ -38,7 +44,7 @@ def test_moving_faces_keep_the_geometric_conservation_law():
     rng = np.random.default_rng(3)
     now, after = _random_nodes(rng, 24, 5), _random_nodes(rng, 24, 5)
     x, dx = 0.3, 0.02
-    pair = step_columns(now, after, 1.0 - x, 1.0 - x - dx, dx)
+    pair = columns_between(node_geometry(now), node_geometry(after), 1.0 - x - dx, dx)
     mass_now = (1.0 - x) * pair.now.inflow_volume
     mass_next = (1.0 - x - dx) * pair.next.inflow_volume
     zero = jnp.zeros_like(pair.now.w_faces[:1])
@@ -52,7 +58,7 @@ def test_nodes_that_do_not_move_give_the_fixed_grid():
     """With nodes at rest the relative face velocity is w and the cells are the uniform
     ones: the same arrays as the fixed geometry."""
     nodes = uniform_nodes(32, 3, jnp.float64)
-    pair = step_columns(nodes, nodes, 0.8, 0.79, 0.01)
+    pair = columns_at_rest(node_geometry(nodes))
     fixed = column_geometry(32)
     for name in ("inflow_volume", "w_faces", "shear_faces"):
         np.testing.assert_allclose(np.asarray(getattr(pair.next, name))[:, 0],

@@ -250,8 +250,6 @@ def advance(guess, step_inputs, grid: Grid):
         if per_column:
             phi_now, phi_next, dx = stations_sub
             sub_inputs = sub_inputs._replace(phi_now=phi_now, phi_next=phi_next, dx=dx)
-        step_grid = grid_sub if moving else column
-
         def backward(_):
             # From the previous column; on moving nodes from its values at the new nodes.
             if moving:
@@ -275,7 +273,7 @@ def advance(guess, step_inputs, grid: Grid):
         # are not differentiated and jump with the parameters anyway.)
         def again(_):
             v_own, inc_own = column_step(sub_inputs._replace(theta=inputs.theta), first,
-                                         step_grid, grid, grid.newton_iterations)
+                                         grid_sub, grid, grid.newton_iterations)
             return v_own, inc_own, newton_only & ~step_failed(v_own, inc_own, c0, grid)
 
         def skip(_):
@@ -288,9 +286,10 @@ def advance(guess, step_inputs, grid: Grid):
                 jnp.where(kept_order, inc_own, inc_be),
                 jnp.where(kept_order, state[2], one))
 
-    bounded = (bound_violation(v_next, physics.c0) <= grid.tolerances()[0]) \
-        & jnp.all(jnp.isfinite(v_next), axis=0)
-    newton_only = rejected & bounded & (inputs.theta < 1) & moving
+    if moving:  # the columns a continued Newton iteration may keep at their order
+        bounded = (bound_violation(v_next, physics.c0) <= grid.tolerances()[0]) \
+            & jnp.all(jnp.isfinite(v_next), axis=0)
+        newton_only = rejected & bounded & (inputs.theta < 1)
 
     def retry(new):
         # (fixed nodes: the backward-Euler retry starts from the previous column alone)
@@ -300,10 +299,10 @@ def advance(guess, step_inputs, grid: Grid):
 
     v_next, increment, theta = jax.lax.cond(jnp.any(rejected), retry, lambda new: new,
                                             (v_next, increment, theta))
-    # A step solved again by its own scheme is no fallback.
-    scheme_changed = scheme_changed & ~(newton_only & (theta == inputs.theta))
     if not moving:
         return v_next, (increment, theta, scheme_changed)
+    # A step solved again by its own scheme is no fallback.
+    scheme_changed = scheme_changed & ~(newton_only & (theta == inputs.theta))
     # On moving nodes a redone step can still fail (Newton, at Λ ≳ 30 with fine cells): then
     # its nodes stay where they are, and it is redone once more on them by backward Euler.
     kept = rejected & step_failed(v_next, increment, physics.c0, grid)

@@ -201,15 +201,3 @@ def columns_at_rest(now: NodeGeometry) -> ColumnPair:
     """The z grid of a step whose nodes do not move, for both stations: ω_f = w_f."""
     column = _column(now, now.w_boundaries[1:-1])
     return ColumnPair(column, column)
-
-
-def step_columns(nodes_now, nodes_next, phi_now, phi_next, dx) -> ColumnPair:
-    """The two stations' z grids of a step from ``nodes_now`` to ``nodes_next`` (the same
-    array: nodes at rest), with the relative face velocity ω_f = Ω_f/Δx of the step (module
-    docstring), from scratch (the march carries the node geometry instead; the tests check
-    the conservation law on this). ``phi_now`` is implied by ``phi_next + dx``."""
-    del phi_now
-    now = node_geometry(nodes_now)
-    if nodes_next is nodes_now:  # at rest: one grid for both stations
-        return columns_at_rest(now)
-    return columns_between(now, node_geometry(nodes_next), phi_next, dx)
