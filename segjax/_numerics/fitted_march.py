@@ -74,6 +74,7 @@ from .march import (
     backward_euler,
     bound_violation,
     redo_rejected,
+    step_failed,
 )
 from .step import StepInputs, theta_residual
 from .tridiagonal import solve_direct, solve_tridiagonal
@@ -290,8 +291,7 @@ def _advance(guess, inputs: _StepInputs, grid: Grid):
             v, flux, -(phi_now * column.inflow_volume) * v, phi_next * column.inflow_volume,
             step_dx, phi_next, physics=physics, column=column, iterations=retry_iterations,
             min_batch=grid.cyclic_reduction_min_batch, rolled=rolled)
-        bad_fe = ((bound_violation(v_fe, c0) > bound_tol) | (inc_fe > newton_tol)
-                  | ~jnp.all(jnp.isfinite(v_fe), axis=0))
+        bad_fe = step_failed(v_fe, inc_fe, c0, grid)
         v_cb, flux_cb, inc_cb = fallback(v, physics)
         v_be, flux_be, inc_be = (pick(bad_fe, a, b) for a, b in
                                  ((v_cb, v_fe), (flux_cb, flux_fe), (inc_cb, inc_fe)))

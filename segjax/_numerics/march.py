@@ -119,13 +119,16 @@ def column_step(inputs: StepInputs, guess, column: Column, grid: Grid, iteration
                   rolled=grid.adjoint == "implicit")
 
 
+def column_bounded(v, c0, grid: Grid):
+    """Per column of a (N_z + 1, B) batch: finite, and within [0, 1] to the bound tolerance."""
+    return ((bound_violation(v, c0) <= grid.tolerances()[0])
+            & jnp.all(jnp.isfinite(v), axis=0))
+
+
 def step_failed(v, increment, c0, grid: Grid):
-    """Per column of a (N_z + 1, B) batch: whether a step's result is rejected (it leaves
-    [0, 1] by more than the bound tolerance, its last Newton increment is above the Newton
-    tolerance, or it is not finite)."""
-    bound_tol, newton_tol = grid.tolerances()
-    return ((bound_violation(v, c0) > bound_tol) | (increment > newton_tol)
-            | ~jnp.all(jnp.isfinite(v), axis=0))
+    """Per column of a (N_z + 1, B) batch: whether a step's result is rejected (it is not
+    :func:`column_bounded`, or its last Newton increment is above the Newton tolerance)."""
+    return ~column_bounded(v, c0, grid) | (increment > grid.tolerances()[1])
 
 
 def backward_euler(inputs: StepInputs, column: Column, grid: Grid, iterations):
@@ -277,7 +280,8 @@ def advance(guess, step_inputs, grid: Grid):
             return v_own, inc_own, newton_only & ~step_failed(v_own, inc_own, c0, grid)
 
         def skip(_):
-            return v_sub, jnp.full(newton_only.shape, jnp.inf, v_sub.dtype), newton_only & False
+            unconverged = jnp.full(newton_only.shape, jnp.inf, v_sub.dtype)
+            return v_sub, unconverged, jnp.zeros_like(newton_only)
 
         v_own, inc_own, kept_order = jax.lax.cond(jnp.any(newton_only), again, skip, None)
         v_be, inc_be = jax.lax.cond(jnp.all(kept_order), lambda _: (v_own, inc_own), backward,
@@ -287,9 +291,7 @@ def advance(guess, step_inputs, grid: Grid):
                 jnp.where(kept_order, state[2], one))
 
     if moving:  # the columns a continued Newton iteration may keep at their order
-        bounded = (bound_violation(v_next, physics.c0) <= grid.tolerances()[0]) \
-            & jnp.all(jnp.isfinite(v_next), axis=0)
-        newton_only = rejected & bounded & (inputs.theta < 1)
+        newton_only = rejected & column_bounded(v_next, physics.c0, grid) & (inputs.theta < 1)
 
     def retry(new):
         # (fixed nodes: the backward-Euler retry starts from the previous column alone)
