@@ -69,7 +69,8 @@ def parse_number(text) -> float:
         if special:
             raise UnitError(f"{text!r} is not finite")
         raise UnitError(f"{text!r} is not a number (expected e.g. '1.5' or '2e-3')")
-    return _finite(float(text), text)
+    # Stripped first: the pattern's \s takes whitespace (such as '\x1f') that float() refuses.
+    return _finite(float(text.strip()), text)
 
 
 def parse_integer(text) -> int:
@@ -79,7 +80,7 @@ def parse_integer(text) -> int:
     if isinstance(text, int):
         return text
     if isinstance(text, str) and _INTEGER.match(text):
-        return int(text)
+        return int(text.strip())  # as in parse_number
     raise UnitError(f"expected a whole number, got {text!r}")
 
 

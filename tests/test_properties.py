@@ -10,6 +10,7 @@
 
 import json
 import math
+import re
 
 import pytest
 
@@ -83,10 +84,20 @@ def test_integers_are_whole_numbers_only(value):
         number = parse_integer(value)
     except UnitError:
         assert type(value) is not int and not (isinstance(value, str)
-                                                 and value.strip().lstrip("+-").isdigit()
-                                                 and value.strip().isascii())
+                                                 and re.fullmatch(r"[-+]?[0-9]+", value.strip()))
         return
     assert isinstance(number, int) and not isinstance(value, (bool, float))
+    if isinstance(value, str):
+        assert number == int(value.strip())
+
+
+@pytest.mark.parametrize("text", ["0\x1f", " 3\x1e", "\x1c-12\t"])
+def test_whitespace_that_int_refuses_is_stripped(text):
+    """Python's ``re`` takes '\x1c'–'\x1f' for whitespace, ``int`` and ``float`` do not:
+    the parsers strip it, rather than fail deep inside with a bare ValueError."""
+    assert parse_integer(text) == int(text.strip())
+    assert parse_number(text) == float(text.strip())
+    assert parse_number(text + "\x1f") == float(text.strip())
 
 
 # -- the data loader -------------------------------------------------------------------------
