@@ -12,6 +12,7 @@ import json
 import math
 import re
 
+import numpy as np
 import pytest
 
 hypothesis = pytest.importorskip("hypothesis")
@@ -154,3 +155,20 @@ def test_random_sidecar_bytes_are_a_format_error(tmp_path, sidecar):
                      .map(lambda t: t.encode("latin-1"))))
 def test_random_csv_bytes_are_a_format_error(tmp_path, csv):
     _load(tmp_path, json.dumps(SIDECAR).encode(), csv)
+
+
+@pytest.mark.parametrize("odd", ["\x1e", "\x85", "\u2028"])
+def test_data_rows_are_lines_as_an_editor_counts_them(tmp_path, odd):
+    """A character that ``str.splitlines`` breaks at but an editor does not ('\\x1e', '\\x85',
+    '\\u2028', all whitespace to the number parser) stays inside its row: the rows load as
+    written, and a bad row is reported at its own line."""
+    json_path, csv_path = tmp_path / "obs.json", tmp_path / "obs.csv"
+    json_path.write_text(json.dumps(SIDECAR))
+    csv_path.write_text(f"0.1,{odd}0.6\r\n0.5, 0.8\n", encoding="utf-8")
+    observation = load_observation_set(csv_path)
+    np.testing.assert_array_equal(observation.x, [0.1, 0.5])
+    np.testing.assert_array_equal(observation.values, [0.6, 0.8])
+    csv_path.write_text(f"0.1,{odd}0.6\n0.5, 0.8\n0.9, x\n", encoding="utf-8")
+    with pytest.raises(DataFormatError) as caught:
+        load_observation_set(csv_path)
+    assert caught.value.line == 3

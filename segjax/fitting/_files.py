@@ -9,6 +9,7 @@ semicolon, tab or spaces; blank lines skipped) and keeps each row's line number;
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -27,10 +28,21 @@ class DataFormatError(ValueError):
         super().__init__(f"{path}, line {line}: {problem}")
 
 
+_LINE_BREAK = re.compile(r"\r\n|\r|\n")
+
+
+def text_lines(text: str) -> list[str]:
+    """The lines of ``text`` as an editor numbers them: broken at \\n, \\r\\n and \\r only
+    (``str.splitlines`` also breaks at '\\x1c'–'\\x1e', '\\x85', '\\u2028', which would put the
+    rest of a data row on a line of its own and every later line number off by one)."""
+    lines = _LINE_BREAK.split(text)
+    return lines[:-1] if lines and lines[-1] == "" else lines
+
+
 def line_of(text: str, token: str) -> int:
     """First line of ``text`` that holds ``"token"`` (1 if none: the problem is the file)."""
     needle = f'"{token}"'
-    for number, line in enumerate(text.splitlines(), start=1):
+    for number, line in enumerate(text_lines(text), start=1):
         if needle in line:
             return number
     return 1
@@ -80,12 +92,12 @@ def _json_object(path, text):
 
 
 def _line_of_second(text, key):
-    lines = [n for n, line in enumerate(text.splitlines(), 1) if f'"{key}"' in line]
+    lines = [n for n, line in enumerate(text_lines(text), 1) if f'"{key}"' in line]
     return lines[1] if len(lines) > 1 else (lines[0] if lines else 1)
 
 
 def line_of_bare(text, token):
-    for number, line in enumerate(text.splitlines(), start=1):
+    for number, line in enumerate(text_lines(text), start=1):
         if token in line:
             return number
     return 1
@@ -124,7 +136,7 @@ def is_fit_report(path: Path) -> bool:
 
 def parse_csv(csv_path: Path):
     """Two columns of numbers per line (comma, semicolon, tab or spaces); blank lines skipped."""
-    lines = read_text(csv_path, "data", encoding="utf-8-sig").splitlines()
+    lines = text_lines(read_text(csv_path, "data", encoding="utf-8-sig"))
     rows, numbers = [], []
     for number, line in enumerate(lines, start=1):
         if not line.strip():
