@@ -172,3 +172,23 @@ def test_data_rows_are_lines_as_an_editor_counts_them(tmp_path, odd):
     with pytest.raises(DataFormatError) as caught:
         load_observation_set(csv_path)
     assert caught.value.line == 3
+
+
+@pytest.mark.parametrize("newline", ["\n", "\r\n", "\r"])
+def test_every_error_counts_lines_the_same_way(tmp_path, newline):
+    """Invalid JSON and a byte that is not UTF-8 are reported at the line that
+    :func:`text_lines` numbers, whatever the line endings (json and a byte count of b'\\n'
+    alone put both on line 1 of a file with '\\r' endings)."""
+    json_path, csv_path = tmp_path / "obs.json", tmp_path / "obs.csv"
+    sidecar = json.dumps(SIDECAR, indent=1).splitlines()
+    rows = ["0.1, 0.6", "0.5, 0.8", "0.9, 0.7"]
+    csv_path.write_bytes(newline.join(rows).encode())
+    json_path.write_bytes(newline.join(sidecar[:2] + ["  oops,"] + sidecar[2:]).encode())
+    with pytest.raises(DataFormatError) as caught:
+        load_observation_set(csv_path)
+    assert (caught.value.path, caught.value.line) == (str(json_path), 3)
+    json_path.write_bytes(newline.join(sidecar).encode())
+    csv_path.write_bytes(newline.join(rows[:2]).encode() + newline.encode() + b"0.9, \xff")
+    with pytest.raises(DataFormatError) as caught:
+        load_observation_set(csv_path)
+    assert (caught.value.path, caught.value.line) == (str(csv_path), 3)

@@ -39,6 +39,11 @@ def text_lines(text: str) -> list[str]:
     return lines[:-1] if lines and lines[-1] == "" else lines
 
 
+def line_at(text: str, position: int) -> int:
+    """The line of :func:`text_lines` that holds ``text[position]``."""
+    return len(_LINE_BREAK.findall(text, 0, position)) + 1
+
+
 def line_of(text: str, token: str) -> int:
     """First line of ``text`` that holds ``"token"`` (1 if none: the problem is the file)."""
     needle = f'"{token}"'
@@ -62,7 +67,8 @@ def read_text(path: Path, what: str, encoding="utf-8") -> str:
     try:
         return data.decode(encoding)
     except UnicodeDecodeError as error:
-        line = data[:error.start].count(b"\n") + 1
+        before = data[:error.start].decode(encoding)
+        line = line_at(before, len(before))
         raise DataFormatError(path, line, f"byte {data[error.start]:#04x} is not UTF-8 text: "
                               "save the file as UTF-8") from None
 
@@ -86,7 +92,8 @@ def _json_object(path, text):
     try:
         return json.loads(text, object_pairs_hook=pairs, parse_constant=constant)
     except json.JSONDecodeError as error:
-        raise DataFormatError(path, error.lineno, f"not valid JSON: {error.msg}") from error
+        raise DataFormatError(path, line_at(text, error.pos),
+                              f"not valid JSON: {error.msg}") from error
     except RecursionError:
         raise DataFormatError(path, 1, "not valid JSON: nested too deeply") from None
 
