@@ -67,9 +67,9 @@ class Grid:
             long, so the order is kept.
         grading: ``"quadratic"`` (x = ξ², fine near the feed, shared by every heap; the
             default), ``"cosine"``, ``"uniform"``, or ``"front"``: the quadratic stations
-            with a share moved to each heap's deposit front, located by a coarse pre-pass
-            (``segjax._stations``; capped flux only); each heap has stations of its own,
-            returned in ``Solution.x``. More accurate wherever the deposit has a front
+            with a share moved to each heap's deposit front, located by two coarse
+            pre-passes (``segjax._stations``; capped flux only); each heap has stations of
+            its own, returned in ``Solution.x``. More accurate wherever the deposit has a front
             (``benchmarks/physical_band.py``, ``benchmarks/plane.py``), at 1.0–2.0× the run
             time and ≈ 1.5–2× the compile time (measured).
         dtype: ``"float64"`` (default) or ``"float32"``.

@@ -22,7 +22,7 @@ from ._grid import Grid
 from ._intensity import intensity_from_moments, quadrature_weights
 from ._limits import check_solve
 from ._numerics import Column, Physics, cell_peclet, fitted_march, march
-from ._stations import PREPASS_GRID, PREPASS_SCHEME, front_stations, locate_front
+from ._stations import PREPASS_SCHEME, front_stations, locate_front, prepass_grids
 from ._validate import (
     check_bool,
     check_number,
@@ -267,17 +267,19 @@ def _solve_flat(lam, pe, c0, *, grid: Grid, output: str):
 
 
 def _front_stations(physics: Physics, grid: Grid):
-    """Stations that follow each heap's deposit front (``segjax._stations``): a coarse
-    pre-pass locates the front; the stations are piecewise constant in the parameters."""
-    num_x, num_z = PREPASS_GRID
-    prepass = dataclasses.replace(grid, num_x=num_x, num_z=num_z, grading="quadratic",
-                                  z_grading="uniform",
-                                  **PREPASS_SCHEME)
-    # The stations' derivative is zero (``locate_front``): no tangent enters the pre-pass.
+    """Stations that follow each heap's deposit front (``segjax._stations``): two coarse
+    pre-passes locate the front; the stations are piecewise constant in the parameters."""
+    # The stations' derivative is zero (``locate_front``): no tangent enters the pre-passes.
     lam, inv_pe, c0 = (jax.lax.stop_gradient(leaf) for leaf in physics)
-    _, _, _, deposit, _, _, _ = _solve_flat(lam, 1.0 / inv_pe, c0, grid=prepass, output="deposit")
-    x = jnp.asarray(prepass.x_stations(), deposit.dtype)
-    position, width, share = locate_front(x, deposit, c0)
+    located = []
+    for num_x, num_z in prepass_grids():
+        prepass = dataclasses.replace(grid, num_x=num_x, num_z=num_z, grading="quadratic",
+                                      z_grading="uniform", **PREPASS_SCHEME)
+        _, _, _, deposit, _, _, _ = _solve_flat(lam, 1.0 / inv_pe, c0, grid=prepass,
+                                                output="deposit")
+        located += [jnp.asarray(prepass.x_stations(), deposit.dtype), deposit]
+    x, deposit, x_half, deposit_half = located
+    position, width, share = locate_front(x, deposit, c0, x_half, deposit_half)
     return front_stations(grid.num_x, position, width, share, deposit.dtype)
 
 

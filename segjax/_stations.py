@@ -9,11 +9,16 @@ and I_d is 1–5·10⁻² short (measured at Λ·Pe ≥ 100 on the 12 × 12 plan
 ``benchmarks/plane.py``). These stations keep the quadratic grading's resolution of the feed
 and put a share of them around the front, per heap:
 
-1. a pre-pass on a coarse grid (``PREPASS_GRID``: 32 × 16, backward Euler; 1/9 of the
-   default grid's cells) gives the deposit; its front is the steepest descent of
-   y = ±(c − c0) after the maximum of y (the sign that of the first departure: + for the
-   small grains), at x_f;
-   its width is w = ¼ drop / slope, clipped to [``MIN_WIDTH``, ``MAX_WIDTH``];
+1. two pre-passes on coarse grids (``PREPASS_GRID``: 64 × 16, and the same with half the
+   stations, 32 × 16; backward Euler; together 1/3 of the default grid's cells) give the
+   deposit. On each, the front is where y = ±(c − c0) (the sign that of the first departure:
+   + for the small grains) falls through the middle of its drop after its maximum, between
+   the maximum and the lowest value after it (linear interpolation between the stations).
+   Backward Euler is first order in x and its front is late by about C Δx (on 32 × 16 by
+   2·10⁻² at the median of the plane's strong fronts): the two positions extrapolate to
+   x_f = 2 x_64 − x_32 (median error 2·10⁻³ against 2·10⁻² for one pre-pass of 32, measured
+   against 1536 stations on the 12 × 12 plane). The width is w = ¼ drop / slope on the 64
+   stations (the steepest descent), clipped to [``MIN_WIDTH``, ``MAX_WIDTH``];
 2. the stations equidistribute the density ρ(x) = (1 − s) ρ_q(x) + s ρ_f(x), ρ_q = 1/(2√x)
    the quadratic grading's and ρ_f a Cauchy (Lorentz) density of centre x_f and width w
    truncated to [0, 1], with share s = ``FRONT_SHARE`` · min(1, drop): a heap without a front
@@ -25,12 +30,12 @@ and put a share of them around the front, per heap:
    strictly increasing; station n is ξ_n = F⁻¹(n/N) (safeguarded Newton), x_n = ξ_n², and
    1 − x_n = (1 − ξ_n)(1 + ξ_n) without cancellation at the wall.
 
-The stations are a piecewise-constant function of (Λ, Pe, c0): the front's position is the
-midpoint of a coarse interval, its share and width are rounded to a few levels
-(``SHARE_LEVELS``, ``WIDTH_LEVELS``). Between the jumps the stations do not move, so the
+The stations are a piecewise-constant function of (Λ, Pe, c0): the front's position is rounded
+to a multiple of ``POSITION_STEP``, its share and width to a few levels (``SHARE_LEVELS``,
+``WIDTH_LEVELS``). Between the jumps the stations do not move, so the
 derivative of the solve on them (no derivative through the pre-pass, which would double the
 gradient's compile time) is the derivative of the computed I_d, as central differences see
-it. Where a level or the steepest interval changes, the stations jump, and I_d with them by
+it. Where a rounded value changes, the stations jump, and I_d with them by
 about the grid's own error (the derivative does not see the jump).
 """
 
@@ -54,8 +59,17 @@ SHARE_LEVELS = 5
 WIDTH_LEVELS = 8
 """Log-spaced levels of the front's width from ``MIN_WIDTH`` to ``MAX_WIDTH``."""
 
-PREPASS_GRID = (32, 16)
-"""(num_x, num_z) of the pre-pass that locates the front."""
+PREPASS_GRID = (64, 16)
+"""(num_x, num_z) of the finer pre-pass that locates the front; the other has half its
+stations (``prepass_grids``)."""
+
+POSITION_STEP = 2.0**-10
+"""The front's position is rounded to a multiple of this (about a quarter of ``MIN_WIDTH``)."""
+
+EXTRAPOLATION_LIMIT = 0.1
+"""Where the two pre-passes place the front farther apart than this, or the coarser one's drop
+is less than half the finer one's (they saw different fronts, or the coarser one none), the
+finer one's position is taken as it is."""
 
 PREPASS_SCHEME = dict(scheme="backward_euler", safeguard=False, newton_iterations=4)
 """The pre-pass's scheme: backward Euler (bounded wherever its Newton iteration converges)
@@ -69,37 +83,77 @@ _ITERATIONS = 6
 """Safeguarded Newton iterations for each station inside its bracket."""
 
 
-def locate_front(x, deposit, c0):
-    """Position, width and share of the front of coarse deposits.
+def prepass_grids():
+    """(num_x, num_z) of the two pre-passes: ``PREPASS_GRID`` and the same with half the
+    stations."""
+    num_x, num_z = PREPASS_GRID
+    return PREPASS_GRID, (num_x // 2, num_z)
 
-    Args:
-        x: the coarse stations, (P,).
-        deposit: c(x, −1) at them, (B, P).
-        c0: the feed concentration, (B,).
 
-    Returns:
-        ``(position, width, share)``, each (B,): x_f, w and s of the module docstring;
-        piecewise constant in ``deposit`` (a midpoint of ``x``, rounded levels), so their
-        derivative is zero.
-    """
+def _departure(deposit, c0):
+    """y = ±(c − c0), the sign that of the first departure, and whether each row is finite."""
     finite = jnp.all(jnp.isfinite(deposit), axis=1)
     deposit = jnp.where(jnp.isfinite(deposit), jnp.clip(deposit, 0.0, 1.0), c0[:, None])
     departure = deposit - c0[:, None]
     # The deposit departs from c0 first in the direction of the species that settles
     # (up for the small grains): y rises to a peak, then falls where there is a front.
-    sign = jnp.sign(departure[:, 1:2])
-    y = sign * departure
+    return jnp.sign(departure[:, 1:2]) * departure, finite
+
+
+def _drop(y, num):
+    """Index of the maximum of y, the maximum and the lowest value after it, per row."""
     peak = jnp.argmax(y, axis=1)
-    after = jnp.arange(x.shape[0])[None, :] >= peak[:, None]
+    after = jnp.arange(num)[None, :] >= peak[:, None]
     top = jnp.take_along_axis(y, peak[:, None], axis=1)[:, 0]
     low = jnp.min(jnp.where(after, y, jnp.inf), axis=1)
+    return peak, after, top, low
+
+
+def half_drop_crossing(x, deposit, c0):
+    """Where y = ±(c − c0) first falls below the middle of its drop after its maximum,
+    interpolated linearly between the stations ``x`` (P,); ``deposit`` (B, P), c0 (B,).
+    Returns (B,); meaningful where the deposit has a front (``locate_front``)."""
+    y, _ = _departure(deposit, c0)
+    _, after, top, low = _drop(y, x.shape[0])
+    middle = 0.5 * (top + low)
+    below = jnp.clip(jnp.argmax(after & (y < middle[:, None]), axis=1), 1, x.shape[0] - 1)
+    left = jnp.take_along_axis(y, (below - 1)[:, None], axis=1)[:, 0]
+    right = jnp.take_along_axis(y, below[:, None], axis=1)[:, 0]
+    gap = left - right
+    fraction = jnp.clip((left - middle) / jnp.where(gap > 0, gap, 1.0), 0.0, 1.0)
+    return x[below - 1] + fraction * (x[below] - x[below - 1])
+
+
+def locate_front(x, deposit, c0, x_half, deposit_half):
+    """Position, width and share of the front of coarse deposits.
+
+    Args:
+        x: the finer pre-pass's stations, (P,).
+        deposit: c(x, −1) at them, (B, P).
+        c0: the feed concentration, (B,).
+        x_half, deposit_half: the same on the pre-pass with half the stations.
+
+    Returns:
+        ``(position, width, share)``, each (B,): x_f, w and s of the module docstring;
+        piecewise constant in the deposits (rounded), so their derivative is zero.
+    """
+    y, finite = _departure(deposit, c0)
+    peak, after, top, low = _drop(y, x.shape[0])
     slope = -jnp.diff(y, axis=1) / jnp.diff(x)[None, :]
     slope = jnp.where(after[:, :-1], slope, -jnp.inf)
-    steepest = jnp.argmax(slope, axis=1)
-    position = 0.5 * (x[steepest] + x[steepest + 1])
     drop = jnp.clip(top - low, 0.0, 1.0)
     width = jnp.clip(0.25 * drop / jnp.maximum(jnp.max(slope, axis=1), 1e-12),
                      MIN_WIDTH, MAX_WIDTH)
+    fine = half_drop_crossing(x, deposit, c0)
+    coarse = half_drop_crossing(x_half, deposit_half, c0)
+    y_half, finite_half = _departure(deposit_half, c0)
+    _, _, top_half, low_half = _drop(y_half, x_half.shape[0])
+    # The coarser pass must see the same front: a drop of at least half the finer one's, near.
+    trusted = (finite_half & (top_half - low_half >= 0.5 * drop)
+               & (jnp.abs(fine - coarse) <= EXTRAPOLATION_LIMIT))
+    position = jnp.where(trusted, 2.0 * fine - coarse, fine)
+    position = POSITION_STEP * jnp.round(
+        jnp.clip(position, POSITION_STEP, 1.0 - POSITION_STEP) / POSITION_STEP)
     has_front = (peak < x.shape[0] - 1) & finite
     # Quantized, so that the stations are piecewise constant in the parameters (see the module
     # docstring): the share in steps of FRONT_SHARE / SHARE_LEVELS, the width on a log scale.

@@ -10,6 +10,7 @@ import pytest
 from jax._src.ad_checkpoint import saved_residuals
 
 import segjax
+from segjax._stations import prepass_grids
 
 IMPLICIT = segjax.Grid(num_x=48, num_z=24)
 UNROLLED = dataclasses.replace(IMPLICIT, adjoint="unrolled")
@@ -178,8 +179,8 @@ def test_backward_pass_does_not_rerun_the_forward_solve():
     """grad's backward pass rebuilds each step's linearisation from the saved column and θ;
     the forward solve (Newton and safeguard, one ``custom_vmap_call``) appears once in the
     whole program, in the forward scan, not again in the rematerialised backward scan. (With
-    stations that follow the front, the pre-pass that places them is a second march: one
-    forward solve each, none in the backward pass.)"""
+    stations that follow the front, the two pre-passes that place them are two more marches:
+    one forward solve each, none in the backward pass.)"""
     lam = jnp.linspace(0.5, 3.0, 4)
 
     def loss(lam):
@@ -196,4 +197,5 @@ def test_backward_pass_does_not_rerun_the_forward_solve():
     forward = _count_primitive(jax.make_jaxpr(loss_front)(lam).jaxpr, "custom_vmap_call")
     gradient = _count_primitive(jax.make_jaxpr(jax.grad(loss_front))(lam).jaxpr,
                                 "custom_vmap_call")
-    assert forward == 2 and gradient == 2, (forward, gradient)
+    marches = 1 + len(prepass_grids())
+    assert forward == marches and gradient == marches, (forward, gradient)

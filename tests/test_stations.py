@@ -7,7 +7,16 @@ import pytest
 
 import segjax
 from segjax import Grid
-from segjax._stations import FRONT_SHARE, MAX_WIDTH, MIN_WIDTH, front_stations, locate_front
+from segjax._stations import (
+    FRONT_SHARE,
+    MAX_WIDTH,
+    MIN_WIDTH,
+    POSITION_STEP,
+    front_stations,
+    half_drop_crossing,
+    locate_front,
+    prepass_grids,
+)
 
 FRONT = Grid(grading="front")
 QUADRATIC = Grid(grading="quadratic")
@@ -39,18 +48,33 @@ def test_stations_cluster_around_the_front_and_keep_the_feed_graded():
 
 
 @pytest.mark.parametrize("sign", [1.0, -1.0])
-def test_the_front_of_a_step_deposit_is_found(sign):
-    x = jnp.asarray(Grid(num_x=32, grading="quadratic").x_stations())
-    step = 0.5 + sign * 0.5 * jnp.tanh((0.4 - x) / 0.003)
-    step = step.at[0].set(0.5)
-    flat = jnp.full_like(x, 0.5)
-    deposit = jnp.stack([step, flat])
-    position, width, share = locate_front(x, deposit, jnp.array([0.5, 0.5]))
-    spacing = float(np.max(np.diff(np.asarray(x))[np.asarray(x[1:]) > 0.3][:3]))
-    assert abs(float(position[0]) - 0.4) < spacing
+def test_the_front_is_extrapolated_from_the_two_prepasses(sign):
+    """Each pre-pass (backward Euler, first order in x) sees the front late by C Δx; the two
+    extrapolate to where it is. A deposit stepping at 0.4 + 0.6/N on N stations is placed at
+    0.4, where either pass alone is more than 9e-3 off."""
+    (fine_x, _), (coarse_x, _) = prepass_grids()
+    c0 = jnp.array([0.5, 0.5])
+
+    def deposits(num_x):
+        x = jnp.asarray(Grid(num_x=num_x, grading="quadratic").x_stations())
+        step = 0.5 + sign * 0.5 * jnp.tanh((0.4 + 0.6 / num_x - x) / 0.03)
+        return x, jnp.stack([step.at[0].set(0.5), jnp.full_like(x, 0.5)])
+
+    (x, deposit), (x_half, deposit_half) = deposits(fine_x), deposits(coarse_x)
+    position, width, share = locate_front(x, deposit, c0, x_half, deposit_half)
+    assert abs(float(position[0]) - 0.4) < 2e-3
+    for single in (half_drop_crossing(x, deposit, c0),
+                   half_drop_crossing(x_half, deposit_half, c0)):
+        assert abs(float(single[0]) - 0.4) > 9e-3
+    steps = float(position[0]) / POSITION_STEP
+    assert steps == pytest.approx(round(steps), abs=1e-9)
     assert float(share[0]) == pytest.approx(FRONT_SHARE, rel=1e-12)
     assert float(share[1]) == 0.0
     assert MIN_WIDTH <= float(width[0]) <= MAX_WIDTH
+    # a coarser pass without that front (flat): the finer pass's own position is kept
+    flat_half = jnp.full_like(deposit_half, 0.5)
+    alone, _, _ = locate_front(x, deposit, c0, x_half, flat_half)
+    assert abs(float(alone[0]) - float(half_drop_crossing(x, deposit, c0)[0])) <= POSITION_STEP
 
 
 def test_the_stations_are_piecewise_constant_in_the_parameters():
