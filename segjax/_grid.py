@@ -69,9 +69,9 @@ class Grid:
             default), ``"cosine"``, ``"uniform"``, or ``"front"``: the quadratic stations
             with a share moved to each heap's deposit front, located by two coarse
             pre-passes (``segjax._stations``; capped flux only); each heap has stations of
-            its own, returned in ``Solution.x``. More accurate wherever the deposit has a front
-            (``benchmarks/physical_band.py``, ``benchmarks/plane.py``), at 1.0–2.0× the run
-            time and ≈ 1.5–2× the compile time (measured).
+            its own, returned in ``Solution.x``. More accurate wherever the deposit has a front,
+            at more run and compile time (both measured in ``benchmarks/physical_band.py``,
+            ``benchmarks/plane.py`` and ``docs/measurements.md``).
         dtype: ``"float64"`` (default) or ``"float32"``.
         bound_tolerance: the distance outside [0, 1] beyond which the safeguard rejects a
             Crank–Nicolson column (None: 5e-10 in float64, 1e-5 in float32).
@@ -221,13 +221,14 @@ class Grid:
         Each heap's stations cluster around its deposit front (``grading="front"``) and its
         z nodes follow the layer's interface (``z_grading="interface"``). At 35–140× the
         default's cost it is within 1e-3 where the default is 2–6e-2 off and
-        :meth:`accurate` (≈ 40×) up to 5.6e-3. Measured
-        (``benchmarks/stiff_preset.py``, ``benchmarks/plane.py``): at (Λ, Pe) = (100, 1e4)
-        within 7e-4 of the converged value (I_d = 0.99930; refinement rises monotonically
-        towards it and I_d ≤ 1) in ≈ 70 ms per solve; within 6e-4 at the stiff corners of
-        Λ ≤ 10, Pe ≤ 1000; over the (Λ, Pe) plane [1e-2, 1e2] × [1, 1e3] within 1e-3 of the
-        reference at all but 5 of 1600 points (worst 1.9e-3, at Λ ≈ 2.3, Pe ≈ 490–1000,
-        where the mixed layer below the interface wants more nodes), ≈ 20 ms per solve
+        :meth:`accurate` (≈ 40×) up to 5.6e-3. Measured (``benchmarks/stiff_preset.py``,
+        ``benchmarks/plane.py``; the numbers in ``benchmarks/results/stiff_preset.md``,
+        ``plane_12.md``, ``plane_40.md``): at (Λ, Pe) = (100, 1e4) within 1e-3 of the
+        converged value (refinement rises monotonically towards it and I_d ≤ 1) in well under
+        100 ms per solve; within 1e-3 at the stiff corners of Λ ≤ 10, Pe ≤ 1000; over the
+        (Λ, Pe) plane [1e-2, 1e2] × [1, 1e3] within 1e-3 of the reference at all but a few of
+        1600 points (where the mixed layer below the interface wants more nodes), tens of ms
+        per solve
         batched on a 2-core CPU. ``status.resolved`` stays False wherever
         Λ·Pe ≳ 100 (the interface is thinner than any node interval, and steps fall back to
         backward Euler): on this grid the flag is conservative, not a measure of the error.

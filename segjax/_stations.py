@@ -33,7 +33,7 @@ and put a share of them around the front, per heap:
 The stations are a piecewise-constant function of (Λ, Pe, c0): the front's position is rounded
 to a multiple of ``POSITION_STEP``, its share and width to a few levels (``SHARE_LEVELS``,
 ``WIDTH_LEVELS``). Between the jumps the stations do not move, so the
-derivative of the solve on them (no derivative through the pre-pass, which would double the
+derivative of the solve on them (no derivative through the pre-passes, which would double the
 gradient's compile time) is the derivative of the computed I_d, as central differences see
 it. Where a rounded value changes, the stations jump, and I_d with them by
 about the grid's own error (the derivative does not see the jump).
