@@ -88,6 +88,25 @@ def test_the_stations_are_piecewise_constant_in_the_parameters():
     assert np.max(np.abs(np.asarray(far) - np.asarray(a))) > 1e-3
 
 
+@pytest.mark.parametrize("lam, pe, c0", [(100.0, 1000.0, 0.5), (10.0, 300.0, 0.3),
+                                         (30.0, 100.0, 0.7)])
+def test_the_stations_gather_where_the_deposit_drops(lam, pe, c0):
+    """Where segregation is strong the deposit drops from ≈ 1 to ≈ 0 within a few 1e-3 of x:
+    the stations around the drop are about as close as anywhere in the cluster, not the
+    quadratic grading's 1.5e-2 (with the front located by one 32 × 16 pre-pass the cluster
+    sat past the drop, and the stations there were 3.0 and 3.2 times the cluster's closest at
+    (100, 1000) and (30, 100); now 1.05 and 1.3)."""
+    solution = segjax.solve(lam, pe, c0=c0, grid=FRONT, warn=False)
+    x, deposit = np.asarray(solution.x), np.asarray(solution.deposit)
+    peak = int(np.argmax(deposit))
+    middle = 0.5 * (deposit[peak] + deposit[peak:].min())
+    drop = peak + int(np.argmax(deposit[peak:] < middle))  # the first station past the drop
+    assert deposit[peak] > 0.95 and deposit[drop - 1] > middle > deposit[drop]
+    spacing = np.diff(x)
+    cluster = spacing[x[:-1] > 0.1]  # past the feed's own fine stations
+    assert spacing[drop - 1] < 2.0 * cluster.min()
+
+
 def test_front_stations_resolve_the_front_in_x():
     """At strong segregation and moderate Pe the error of the default grid is the front's in
     x: with the stations that follow it, 96 steps come within 1e-3 of 2048 quadratic steps on
