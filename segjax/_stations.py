@@ -16,7 +16,8 @@ and put a share of them around the front, per heap:
    the maximum and the lowest value after it (linear interpolation between the stations).
    Backward Euler is first order in x and its front is late by about C Δx (on 32 × 16 by
    2·10⁻² at the median of the plane's strong fronts): the two positions extrapolate to
-   x_f = 2 x_64 − x_32 (median error 2·10⁻³ against 2·10⁻² for one pre-pass of 32, measured
+   x_f = 2 x_64 − x_32 (median error 2·10⁻³, against 2·10⁻² for the crossing on 32 stations
+   alone and 1.2·10⁻² for the midpoint of the steepest coarse interval used before; measured
    against 1536 stations on the 12 × 12 plane). The width is w = ¼ drop / slope on the 64
    stations (the steepest descent), clipped to [``MIN_WIDTH``, ``MAX_WIDTH``];
 2. the stations equidistribute the density ρ(x) = (1 − s) ρ_q(x) + s ρ_f(x), ρ_q = 1/(2√x)
@@ -40,6 +41,8 @@ about the grid's own error (the derivative does not see the jump).
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -90,38 +93,52 @@ def prepass_grids():
     return PREPASS_GRID, (num_x // 2, num_z)
 
 
-def _departure(deposit, c0):
-    """y = ±(c − c0), the sign that of the first departure, and whether each row is finite."""
+class _Drop(NamedTuple):
+    """A coarse deposit seen from its front: y = ±(c − c0) (the sign that of the first
+    departure: + for the small grains), whether each row is finite, the index of the maximum
+    of y, the stations from it on, the maximum and the lowest value after it; rows (B, P)."""
+
+    y: jnp.ndarray
+    finite: jnp.ndarray
+    peak: jnp.ndarray
+    after: jnp.ndarray
+    top: jnp.ndarray
+    low: jnp.ndarray
+
+
+def _drop(deposit, c0) -> _Drop:
+    """:class:`_Drop` of deposits (B, P) with feed c0 (B,)."""
     finite = jnp.all(jnp.isfinite(deposit), axis=1)
     deposit = jnp.where(jnp.isfinite(deposit), jnp.clip(deposit, 0.0, 1.0), c0[:, None])
     departure = deposit - c0[:, None]
     # The deposit departs from c0 first in the direction of the species that settles
     # (up for the small grains): y rises to a peak, then falls where there is a front.
-    return jnp.sign(departure[:, 1:2]) * departure, finite
-
-
-def _drop(y, num):
-    """Index of the maximum of y, the maximum and the lowest value after it, per row."""
+    y = jnp.sign(departure[:, 1:2]) * departure
     peak = jnp.argmax(y, axis=1)
-    after = jnp.arange(num)[None, :] >= peak[:, None]
+    after = jnp.arange(y.shape[1])[None, :] >= peak[:, None]
     top = jnp.take_along_axis(y, peak[:, None], axis=1)[:, 0]
     low = jnp.min(jnp.where(after, y, jnp.inf), axis=1)
-    return peak, after, top, low
+    return _Drop(y, finite, peak, after, top, low)
+
+
+def _crossing(x, drop: _Drop):
+    """Where y first falls below the middle of its drop after its maximum, interpolated
+    linearly between the stations ``x`` (P,)."""
+    y = drop.y
+    middle = 0.5 * (drop.top + drop.low)
+    below = jnp.clip(jnp.argmax(drop.after & (y < middle[:, None]), axis=1), 1, x.shape[0] - 1)
+    left = jnp.take_along_axis(y, (below - 1)[:, None], axis=1)[:, 0]
+    right = jnp.take_along_axis(y, below[:, None], axis=1)[:, 0]
+    gap = left - right
+    fraction = jnp.clip((left - middle) / jnp.where(gap > 0, gap, 1.0), 0.0, 1.0)
+    return x[below - 1] + fraction * (x[below] - x[below - 1])
 
 
 def half_drop_crossing(x, deposit, c0):
     """Where y = ±(c − c0) first falls below the middle of its drop after its maximum,
     interpolated linearly between the stations ``x`` (P,); ``deposit`` (B, P), c0 (B,).
     Returns (B,); meaningful where the deposit has a front (``locate_front``)."""
-    y, _ = _departure(deposit, c0)
-    _, after, top, low = _drop(y, x.shape[0])
-    middle = 0.5 * (top + low)
-    below = jnp.clip(jnp.argmax(after & (y < middle[:, None]), axis=1), 1, x.shape[0] - 1)
-    left = jnp.take_along_axis(y, (below - 1)[:, None], axis=1)[:, 0]
-    right = jnp.take_along_axis(y, below[:, None], axis=1)[:, 0]
-    gap = left - right
-    fraction = jnp.clip((left - middle) / jnp.where(gap > 0, gap, 1.0), 0.0, 1.0)
-    return x[below - 1] + fraction * (x[below] - x[below - 1])
+    return _crossing(x, _drop(deposit, c0))
 
 
 def locate_front(x, deposit, c0, x_half, deposit_half):
@@ -137,24 +154,20 @@ def locate_front(x, deposit, c0, x_half, deposit_half):
         ``(position, width, share)``, each (B,): x_f, w and s of the module docstring;
         piecewise constant in the deposits (rounded), so their derivative is zero.
     """
-    y, finite = _departure(deposit, c0)
-    peak, after, top, low = _drop(y, x.shape[0])
-    slope = -jnp.diff(y, axis=1) / jnp.diff(x)[None, :]
-    slope = jnp.where(after[:, :-1], slope, -jnp.inf)
-    drop = jnp.clip(top - low, 0.0, 1.0)
+    fine, half = _drop(deposit, c0), _drop(deposit_half, c0)
+    slope = -jnp.diff(fine.y, axis=1) / jnp.diff(x)[None, :]
+    slope = jnp.where(fine.after[:, :-1], slope, -jnp.inf)
+    drop = jnp.clip(fine.top - fine.low, 0.0, 1.0)
     width = jnp.clip(0.25 * drop / jnp.maximum(jnp.max(slope, axis=1), 1e-12),
                      MIN_WIDTH, MAX_WIDTH)
-    fine = half_drop_crossing(x, deposit, c0)
-    coarse = half_drop_crossing(x_half, deposit_half, c0)
-    y_half, finite_half = _departure(deposit_half, c0)
-    _, _, top_half, low_half = _drop(y_half, x_half.shape[0])
+    fine_x, half_x = _crossing(x, fine), _crossing(x_half, half)
     # The coarser pass must see the same front: a drop of at least half the finer one's, near.
-    trusted = (finite_half & (top_half - low_half >= 0.5 * drop)
-               & (jnp.abs(fine - coarse) <= EXTRAPOLATION_LIMIT))
-    position = jnp.where(trusted, 2.0 * fine - coarse, fine)
+    trusted = (half.finite & (half.top - half.low >= 0.5 * drop)
+               & (jnp.abs(fine_x - half_x) <= EXTRAPOLATION_LIMIT))
+    position = jnp.where(trusted, 2.0 * fine_x - half_x, fine_x)
     position = POSITION_STEP * jnp.round(
         jnp.clip(position, POSITION_STEP, 1.0 - POSITION_STEP) / POSITION_STEP)
-    has_front = (peak < x.shape[0] - 1) & finite
+    has_front = (fine.peak < x.shape[0] - 1) & fine.finite
     # Quantized, so that the stations are piecewise constant in the parameters (see the module
     # docstring): the share in steps of FRONT_SHARE / SHARE_LEVELS, the width on a log scale.
     share = jnp.where(has_front, FRONT_SHARE * jnp.round(drop * SHARE_LEVELS) / SHARE_LEVELS,
