@@ -22,14 +22,14 @@ import jax
 import numpy as np
 from _fingerprint import solver_fingerprint
 from _output import add_out_options, emit, refuse_existing_out, share
-from _variants import COMPARED, EXTRAPOLATED, STIFF, variants
+from _variants import BEFORE, COMPARED, EXTRAPOLATED, STIFF, variants
 
 import segjax
 from segjax import Grid
 
 jax.config.update("jax_enable_x64", True)
 
-VARIANTS = variants(COMPARED, EXTRAPOLATED, STIFF)
+VARIANTS = variants(COMPARED, BEFORE, EXTRAPOLATED, STIFF)
 FD_STEP = 1e-3
 
 

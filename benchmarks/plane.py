@@ -49,7 +49,7 @@ import numpy as np
 from _fingerprint import solver_fingerprint
 from _output import refuse_existing, share
 from _plane import plane
-from _variants import COMPARED, EXTRAPOLATED, FINE_MOVING, STIFF, variants
+from _variants import BEFORE, COMPARED, EXTRAPOLATED, FINE_MOVING, STIFF, variants
 
 import segjax
 from segjax import Grid
@@ -61,7 +61,7 @@ FD_STEP = 1e-3
 RESULTS = Path(__file__).resolve().parent / "results"
 FINGERPRINT = solver_fingerprint()
 
-VARIANTS = variants(COMPARED, FINE_MOVING, EXTRAPOLATED, STIFF)
+VARIANTS = variants(COMPARED, BEFORE, FINE_MOVING, EXTRAPOLATED, STIFF)
 
 
 def intensity(lam, pe, grid):
@@ -219,7 +219,7 @@ def main():
             f"{share(r['d_pe_within2'])} | {r['d_pe_lost']} | {r['ms']:.2f} |")
         print(lines[-1], flush=True)
     out.write_text("\n".join(lines) + "\n")
-    draw_maps(rows, lam, pe, args.size, figure)
+    draw_maps({k: r for k, r in rows.items() if k not in BEFORE}, lam, pe, args.size, figure)
     print(f"written {out} and {figure}")
 
 

@@ -26,6 +26,10 @@ _TOLERANCES = {"float64": (5e-10, 1e-6), "float32": (1e-5, 1e-3)}  # (bound, New
 GRADINGS = ("quadratic", "cosine", "uniform", "front")
 Z_GRADINGS = ("uniform", "interface")
 DTYPES = ("float64", "float32")
+RETRY_CHUNK_COLUMNS = 32
+"""Columns per chunk of the safeguard's retry (``Grid.retry_chunks`` None) from a batch of
+``cyclic_reduction_min_batch`` columns up: on the 2-core CPU chunks of 32 ran as fast as any
+count measured at B = 24 to 1600 (and 1.5× faster than 16 chunks at B = 64 to 144)."""
 FINEST_TOLERANCE = 1e-8
 """The smallest tolerance :meth:`Grid.for_tolerance` accepts (its grid: 28 800 × 14 400)."""
 MIN_SCHEME_STEPS = 2
@@ -81,8 +85,12 @@ class Grid:
         retry_iterations: Newton iterations of a step redone by the safeguard
             (None: 2 · newton_iterations + 2).
         retry_chunks: the safeguard redoes the rejected columns of a batch gathered in
-            chunks of ⌈B / retry_chunks⌉, only the chunks that hold one (16: the retry's
-            cost follows the number of rejected columns to within 1/16 of the batch).
+            chunks, only the chunks that hold one (:meth:`retry_chunk_columns`). None (the
+            default): chunks of ``RETRY_CHUNK_COLUMNS`` = 32 columns (one chunk where B ≤ 32),
+            or of one column where B is below ``cyclic_reduction_min_batch``, so that a
+            chunk's tridiagonal solves are batched; an integer n: n chunks of ⌈B / n⌉ columns
+            (16 was the rule before; at B = 64 to 144 it ran 1.5× slower on the 2-core CPU,
+            ``docs/measurements.md``).
         cyclic_reduction_min_batch: batches of at least this many columns are solved by
             cyclic reduction, smaller ones by LAPACK's ``gtsv``, which compiles faster. On
             the 2-core CPU the whole batched march ran 1.6× (B = 16) to 2.7× (B = 1024)
@@ -121,7 +129,7 @@ class Grid:
     bound_tolerance: float | None = None
     newton_tolerance: float | None = None
     retry_iterations: int | None = None
-    retry_chunks: int = 16
+    retry_chunks: int | None = None
     cyclic_reduction_min_batch: int = 16
     adjoint: str = "implicit"
     z_grading: str = "uniform"
@@ -160,7 +168,8 @@ class Grid:
                                  f"distance in concentration); got {value!r}")
         if self.retry_iterations is not None:
             check_positive_int("retry_iterations", self.retry_iterations)
-        check_positive_int("retry_chunks", self.retry_chunks)
+        if self.retry_chunks is not None:
+            check_positive_int("retry_chunks", self.retry_chunks)
         check_positive_int("cyclic_reduction_min_batch", self.cyclic_reduction_min_batch)
         check_choice("adjoint", self.adjoint, ADJOINTS)
         check_choice("z_grading", self.z_grading, Z_GRADINGS)
@@ -179,6 +188,15 @@ class Grid:
         if self.retry_iterations is None:
             return 2 * self.newton_iterations + 2
         return self.retry_iterations
+
+    def retry_chunk_columns(self, batch: int) -> int:
+        """Columns per chunk in which the safeguard redoes the rejected columns of a batch of
+        ``batch`` columns (see ``retry_chunks``)."""
+        if self.retry_chunks is not None:
+            return -(-batch // self.retry_chunks)
+        if batch < self.cyclic_reduction_min_batch:
+            return 1
+        return min(batch, RETRY_CHUNK_COLUMNS)
 
     # -- presets ------------------------------------------------------------------------------
     @classmethod

@@ -201,9 +201,10 @@ def test_batched_gradient_matches_finite_differences():
 
 
 def test_batch_with_safeguard_retries_equals_single_solves():
-    # 40 columns (retry chunks of 3): stiff ones, which the safeguard redoes on many steps,
-    # mixed with smooth ones. Each column must come out as if it were solved alone, and
-    # with the same number of fallback steps.
+    # 40 columns (retry chunks of 32, the second padded; with retry_chunks=16 chunks of 3):
+    # stiff ones, which the safeguard redoes on many steps, mixed with smooth ones. Each
+    # column must come out as if it were solved alone, and with the same number of fallback
+    # steps, whatever the chunking.
     rng = np.random.default_rng(3)
     stiff = np.arange(40) % 3 == 0
     lam = np.where(stiff, rng.uniform(3.0, 30.0, 40), rng.uniform(0.1, 2.0, 40))
@@ -216,6 +217,21 @@ def test_batch_with_safeguard_retries_equals_single_solves():
                                rtol=0, atol=1e-12)
     np.testing.assert_array_equal(np.asarray(status.fallback_steps),
                                   [int(s.fallback_steps) for _, s in single])
+    by_three, status_3 = segjax.intensity(lam, pe, grid=segjax.Grid(retry_chunks=16),
+                                          warn=False, return_status=True)
+    np.testing.assert_allclose(np.asarray(by_three), np.asarray(batched), rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(np.asarray(status_3.fallback_steps),
+                                  np.asarray(status.fallback_steps))
+
+
+def test_retry_chunks_batch_the_tridiagonal_solves_or_take_one_column():
+    grid = segjax.Grid()
+    assert [grid.retry_chunk_columns(b) for b in (1, 8, 15, 16, 24, 32, 40, 1600)] == \
+        [1, 1, 1, 16, 24, 32, 32, 32]
+    assert segjax.Grid(cyclic_reduction_min_batch=64).retry_chunk_columns(40) == 1
+    # An integer keeps the earlier rule: that many chunks of ⌈B / n⌉ columns.
+    assert [segjax.Grid(retry_chunks=16).retry_chunk_columns(b) for b in (8, 40, 144)] == \
+        [1, 3, 9]
 
 
 def test_one_compilation_for_a_sweep():

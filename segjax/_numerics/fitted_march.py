@@ -33,12 +33,12 @@ points of their own (``Grid.deposit_stations``). ``scheme="crank_nicolson"`` and
 Safeguard. A column whose step leaves [0, 1] by more than the bound tolerance, whose Newton
 increment stays above the Newton tolerance or that is not finite is first redone with
 ``Grid.retry_newton_iterations()`` iterations from the attempt (only the rejected columns,
-gathered in chunks of ⌈B / ``Grid.retry_chunks``⌉, as in ``march``). If it is still rejected, the
-whole step is redone by backward Euler with the fitted flux (first order in x, but 1/Pe kept,
-so the derivative in Pe stays physical), and where that too is rejected by backward Euler
-with the capped flux (``flux``), which is bounded (its face fluxes restart from the capped
-flux of the new column; where its Newton iteration fails too, it is solved by continuation
-in the step length, ``march.backward_euler``). Both backward-Euler redos count in
+gathered in chunks of ``Grid.retry_chunk_columns(B)`` columns, as in ``march``). If it is still
+rejected, the whole step is redone by backward Euler with the fitted flux (first order in x,
+but 1/Pe kept, so the derivative in Pe stays physical), and where that too is rejected by
+backward Euler with the capped flux (``flux``), which is bounded (its face fluxes restart from
+the capped flux of the new column; where its Newton iteration fails too, it is solved by
+continuation in the step length, ``march.backward_euler``). Both backward-Euler redos count in
 ``fallback_steps``.
 
 Derivatives (``Grid.adjoint="implicit"``, the default). The step is evaluated, never
@@ -306,7 +306,7 @@ def _advance(guess, inputs: _StepInputs, grid: Grid):
     state = jax.lax.cond(
         jnp.any(rejected),
         lambda state: redo_rejected(redo, rejected, (v, flux, *physics), state,
-                                    chunks=grid.retry_chunks),
+                                    columns_per_chunk=grid.retry_chunk_columns(v.shape[-1])),
         lambda state: state, state)
     v_stage, v_next, flux_stage, flux_next, increment, violation, mode = state
     return (v_stage, v_next, flux_stage, flux_next), (increment, violation, mode)

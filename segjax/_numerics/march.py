@@ -207,8 +207,8 @@ def advance(guess, step_inputs, grid: Grid):
     The safeguard redoes the rejected columns by backward Euler with
     ``grid.retry_newton_iterations()`` Newton iterations; it costs nothing when no column is
     rejected; otherwise the rejected columns are gathered in chunks of
-    ⌈B / grid.retry_chunks⌉, and only the chunks that hold one are redone (a ``lax.cond``
-    per chunk in a ``lax.scan``: one trace).
+    ``grid.retry_chunk_columns(B)`` columns, and only the chunks that hold one are redone (a
+    ``lax.cond`` per chunk in a ``lax.scan``: one trace).
 
     Args:
         guess: the first Newton iterate, (N_z + 1, B).
@@ -297,7 +297,8 @@ def advance(guess, step_inputs, grid: Grid):
         # (fixed nodes: the backward-Euler retry starts from the previous column alone)
         moving_only = (guess, newton_only, v_next) if moving else (None, None, None)
         return redo_rejected(redo, rejected, (inputs.v, *physics, stations, own_grid,
-                                              *moving_only), new, chunks=grid.retry_chunks)
+                                              *moving_only), new,
+                             columns_per_chunk=grid.retry_chunk_columns(batch))
 
     v_next, increment, theta = jax.lax.cond(jnp.any(rejected), retry, lambda new: new,
                                             (v_next, increment, theta))
@@ -313,26 +314,27 @@ def advance(guess, step_inputs, grid: Grid):
         return redo_rejected(functools.partial(redo, iterations=STAY_ITERATIONS * retry_iterations,
                                                same_scheme_first=False),
                              kept, (inputs.v, *physics, stations, at_rest, inputs.v, None,
-                                    None), new, chunks=grid.retry_chunks)
+                                    None), new,
+                             columns_per_chunk=grid.retry_chunk_columns(batch))
 
     v_next, increment, theta = jax.lax.cond(jnp.any(kept), stay, lambda new: new,
                                             (v_next, increment, theta))
     return v_next, (increment, theta, scheme_changed, kept)
 
 
-def redo_rejected(redo, rejected, columns, state, *, chunks):
+def redo_rejected(redo, rejected, columns, state, *, columns_per_chunk):
     """Redo the rejected columns of a batch only, in chunks: ``state`` with the columns where
     ``rejected`` replaced by ``redo(columns[rejected], state[rejected])``.
 
     ``columns`` and ``state`` are pytrees of arrays whose last axis is the batch (B,)
     (scalar leaves of ``columns`` are shared by the batch and passed as they are). The
     rejected columns' indices, in order, are padded with B (past the end: clipped when
-    gathered, dropped when scattered back) into chunks of ⌈B / chunks⌉; a chunk is redone
-    only if it holds a rejected column (a ``lax.cond`` per chunk in a ``lax.scan``: one
-    trace), so the cost follows their number.
+    gathered, dropped when scattered back) into chunks of ``columns_per_chunk``; a chunk is
+    redone only if it holds a rejected column (a ``lax.cond`` per chunk in a ``lax.scan``:
+    one trace), so the cost follows their number.
     """
     batch = rejected.shape[0]
-    gather_size = -(-batch // chunks)  # columns per chunk
+    gather_size = columns_per_chunk
     num_chunks = -(-batch // gather_size)
     (index,) = jnp.nonzero(rejected, size=num_chunks * gather_size, fill_value=batch)
 
