@@ -22,6 +22,7 @@ import jax
 import numpy as np
 from _fingerprint import solver_fingerprint
 from _output import add_out_options, emit, refuse_existing_out, share
+from _timing import interleaved_minimum
 from _variants import BEFORE, COMPARED, EXTRAPOLATED, STIFF, variants
 
 import segjax
@@ -60,7 +61,7 @@ def main(argv=None):
     d_pe = (reference(lam, pe * (1 + FD_STEP))
             - reference(lam, pe * (1 - FD_STEP))) / (2 * FD_STEP * pe)
     reference_seconds = time.perf_counter() - start
-    rows = []
+    rows, calls = {}, {}
     for label, (grid, richardson) in VARIANTS.items():
         options = dict(grid=grid, warn=False, richardson=richardson)
 
@@ -68,11 +69,7 @@ def main(argv=None):
             return segjax.intensity(lam, pe, **options)
 
         jax.block_until_ready(call())
-        times = []
-        for _ in range(5):
-            tick = time.perf_counter()
-            jax.block_until_ready(call())
-            times.append(time.perf_counter() - tick)
+        calls[label] = call
         result, status = segjax.intensity(lam, pe, return_status=True, **options)
         error = np.abs(np.asarray(result) - value)
         resolved = np.asarray(status.resolved)
@@ -80,16 +77,19 @@ def main(argv=None):
             a, b, **options), argnums=(0, 1)))(lam, pe)
         rel_lam = np.max(np.abs(np.asarray(grad[0]) / d_lam - 1.0))
         rel_pe = np.max(np.abs(np.asarray(grad[1]) / d_pe - 1.0))
-        rows.append(f"| {label} | {error.max():.2e} | {np.median(error):.2e} | "
-                    f"{int(np.sum(error > 1e-3))} | {share(np.mean(resolved))} | "
-                    f"{int(np.sum(resolved & (error > 1e-3)))} | {rel_lam:.2%} | {rel_pe:.2%} | "
-                    f"{1e3 * min(times) / lam.size:.3f} |")
+        rows[label] = (f"| {label} | {error.max():.2e} | {np.median(error):.2e} | "
+                       f"{int(np.sum(error > 1e-3))} | {share(np.mean(resolved))} | "
+                       f"{int(np.sum(resolved & (error > 1e-3)))} | {rel_lam:.2%} | "
+                       f"{rel_pe:.2%} | ")
+    seconds = interleaved_minimum(calls)
+    rows = [row + f"{1e3 * seconds[label] / lam.size:.3f} |" for label, row in rows.items()]
     lines = [
         f"# The physical band: {args.points} heaps, Λ·Pe ∈ [2, 40], Pe ∈ [3, 200]", "",
         f"Solver fingerprint {solver_fingerprint()}; reference `Grid.accurate()` (quadratic "
         f"stations) with Richardson extrapolation, {reference_seconds:.0f} s. Command: "
         f"`python benchmarks/physical_band.py --points {args.points}`. Shared 2-core CPU: "
-        "times compare within this table only.", "",
+        "times compare within this table only (least of 5 rounds, each round timing every "
+        "variant once).", "",
         "'resolved': `status.resolved`; 'silent': resolved, yet more than 1e-3 off.", "",
         "| variant | worst ΔI_d | median ΔI_d | points > 1e-3 | resolved | silent | "
         "worst rel. err ∂/∂Λ | worst rel. err ∂/∂Pe | ms / solve (batch) |",

@@ -49,6 +49,7 @@ import numpy as np
 from _fingerprint import solver_fingerprint
 from _output import refuse_existing, share
 from _plane import plane
+from _timing import interleaved_minimum
 from _variants import BEFORE, COMPARED, EXTRAPOLATED, FINE_MOVING, STIFF, variants
 
 import segjax
@@ -107,11 +108,11 @@ def measure(grid, lam, pe, reference, richardson=False):
     lam_j, pe_j = jnp.asarray(lam), jnp.asarray(pe)
     options = dict(c0=C0, grid=grid, warn=False, richardson=richardson)
     value, status = segjax.intensity(lam_j, pe_j, return_status=True, **options)
-    times = []
-    for _ in range(3):
-        start = time.perf_counter()
-        segjax.intensity(lam_j, pe_j, **options).block_until_ready()
-        times.append(time.perf_counter() - start)
+
+    def call():
+        return segjax.intensity(lam_j, pe_j, **options)
+
+    jax.block_until_ready(call())  # compiled before it is timed
     total = lambda a, b: jnp.sum(segjax.intensity(a, b, **options))  # noqa: E731
     if np.any(np.isfinite(reference["d_pe"])):
         d_lam, d_pe = (np.asarray(d) for d in jax.grad(total, argnums=(0, 1))(lam_j, pe_j))
@@ -121,7 +122,7 @@ def measure(grid, lam, pe, reference, richardson=False):
     row = dict(resolved=float(np.mean(np.asarray(status.resolved))),
                within=float(np.mean(error <= 1e-3)),
                worst=float(np.max(error)), median=float(np.median(error)),
-               ms=1e3 * min(times) / lam.size)
+               call=call)
     for name, mine in (("d_lam", d_lam), ("d_pe", d_pe)):
         # Where the reference's derivative is unknown (NaN: its grid's cell Péclet number
         # exceeds 2) there is nothing to compare with: those points are left out of the
@@ -197,7 +198,8 @@ def main():
              f"(fingerprint {reference['fingerprint']}); reference uncertainty "
              f"|I_h − I_2h| on 8192 × 1024: worst {reference['uncertainty'].max():.1e}, "
              f"median {np.median(reference['uncertainty']):.1e}. Shared 2-core CPU: times "
-             "are comparable within this table only. Derivative columns: over the "
+             "are comparable within this table only (least of 3 rounds, each round timing "
+             "every variant once). Derivative columns: over the "
              f"{int(np.sum(np.isfinite(reference['d_pe'])))} points where the reference "
              "derivatives are known (cell Péclet ≤ 2 on its grid); 'lost': below 1e-3 of the "
              "reference. 'silent': resolved, yet ΔI_d > 1e-3 + the reference's uncertainty.",
@@ -208,10 +210,15 @@ def main():
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     rows = {}
     for label, (grid, richardson) in VARIANTS.items():
-        r = rows[label] = measure(grid, lam, pe, reference, richardson)
-        def cell(value, spec):  # "–" where the reference has no derivatives
-            return "–" if np.isnan(value) else format(value, spec)
+        rows[label] = measure(grid, lam, pe, reference, richardson)
+        print(f"measured: {label}", flush=True)
+    seconds = interleaved_minimum({label: r["call"] for label, r in rows.items()}, rounds=3)
 
+    def cell(value, spec):  # "–" where the reference has no derivatives
+        return "–" if np.isnan(value) else format(value, spec)
+
+    for label, r in rows.items():
+        r["ms"] = 1e3 * seconds[label] / lam.size
         lines.append(
             f"| {label} | {share(r['resolved'])} | {share(r['within'])} | {r['worst']:.1e} | "
             f"{r['median']:.1e} | {r['silent']} | {cell(r['d_lam'], '.2g')} | "
