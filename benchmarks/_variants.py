@@ -17,7 +17,7 @@ BEFORE = {
     "the default, retry in 16 chunks (the rule before; same values)": Grid(retry_chunks=16),
 }
 """The default grid as it ran before the retry's chunk rule (``Grid.retry_chunk_columns``)
-changed: the same values (to 6e-16), for its time beside today's in one run."""
+changed: the same values (to 7e-16), for its time beside today's in one run."""
 
 FINE_MOVING = {
     "front stations, moving z nodes, 384 × 48": Grid(num_x=384, grading="front",
