@@ -61,7 +61,7 @@ def main(argv=None):
     d_pe = (reference(lam, pe * (1 + FD_STEP))
             - reference(lam, pe * (1 - FD_STEP))) / (2 * FD_STEP * pe)
     reference_seconds = time.perf_counter() - start
-    rows, calls = {}, {}
+    cells, calls = {}, {}
     for label, (grid, richardson) in VARIANTS.items():
         options = dict(grid=grid, warn=False, richardson=richardson)
 
@@ -77,12 +77,12 @@ def main(argv=None):
             a, b, **options), argnums=(0, 1)))(lam, pe)
         rel_lam = np.max(np.abs(np.asarray(grad[0]) / d_lam - 1.0))
         rel_pe = np.max(np.abs(np.asarray(grad[1]) / d_pe - 1.0))
-        rows[label] = (f"| {label} | {error.max():.2e} | {np.median(error):.2e} | "
-                       f"{int(np.sum(error > 1e-3))} | {share(np.mean(resolved))} | "
-                       f"{int(np.sum(resolved & (error > 1e-3)))} | {rel_lam:.2%} | "
-                       f"{rel_pe:.2%} | ")
+        cells[label] = (f"| {label} | {error.max():.2e} | {np.median(error):.2e} | "
+                        f"{int(np.sum(error > 1e-3))} | {share(np.mean(resolved))} | "
+                        f"{int(np.sum(resolved & (error > 1e-3)))} | {rel_lam:.2%} | "
+                        f"{rel_pe:.2%} | ")
     seconds = interleaved_minimum(calls)
-    rows = [row + f"{1e3 * seconds[label] / lam.size:.3f} |" for label, row in rows.items()]
+    rows = [row + f"{1e3 * seconds[label] / lam.size:.3f} |" for label, row in cells.items()]
     lines = [
         f"# The physical band: {args.points} heaps, Λ·Pe ∈ [2, 40], Pe ∈ [3, 200]", "",
         f"Solver fingerprint {solver_fingerprint()}; reference `Grid.accurate()` (quadratic "

@@ -28,8 +28,10 @@ Z_GRADINGS = ("uniform", "interface")
 DTYPES = ("float64", "float32")
 RETRY_CHUNK_COLUMNS = 32
 """Columns per chunk of the safeguard's retry (``Grid.retry_chunks`` None) from a batch of
-``cyclic_reduction_min_batch`` columns up: on the 2-core CPU chunks of 32 ran as fast as any
-count measured at B = 24 to 1600 (and 1.5× faster than 16 chunks at B = 64 to 144)."""
+``cyclic_reduction_min_batch`` columns up: on the 2-core CPU, over stiff heaps, chunks of 32
+were 1.5–1.8× faster than 16 chunks at B = 48 to 144 and within 10 % of the best chunking
+measured at B = 24 to 1600; in the paper's range, where few columns are redone, within 7 % of
+16 chunks and 10 % of the best (``docs/measurements.md``)."""
 FINEST_TOLERANCE = 1e-8
 """The smallest tolerance :meth:`Grid.for_tolerance` accepts (its grid: 28 800 × 14 400)."""
 MIN_SCHEME_STEPS = 2

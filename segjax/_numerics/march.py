@@ -334,9 +334,8 @@ def redo_rejected(redo, rejected, columns, state, *, columns_per_chunk):
     one trace), so the cost follows their number.
     """
     batch = rejected.shape[0]
-    gather_size = columns_per_chunk
-    num_chunks = -(-batch // gather_size)
-    (index,) = jnp.nonzero(rejected, size=num_chunks * gather_size, fill_value=batch)
+    num_chunks = -(-batch // columns_per_chunk)
+    (index,) = jnp.nonzero(rejected, size=num_chunks * columns_per_chunk, fill_value=batch)
 
     def redo_chunk(state, chunk):
         def redo_here(state):
@@ -350,7 +349,7 @@ def redo_rejected(redo, rejected, columns, state, *, columns_per_chunk):
 
         return jax.lax.cond(chunk[0] < batch, redo_here, lambda state: state, state), None
 
-    return jax.lax.scan(redo_chunk, state, index.reshape(num_chunks, gather_size))[0]
+    return jax.lax.scan(redo_chunk, state, index.reshape(num_chunks, columns_per_chunk))[0]
 
 
 def _where_kept(kept, moved, at_rest):
