@@ -16,7 +16,13 @@ run ÷ forward run, vmap run ÷ batched run. The conditions are drawn from the p
 through ``segjax.dimensionless``. Timings are wall clock on whatever else the machine runs at
 the time (its load is printed); they are evidence, not assertions.
 
-Usage: ``python benchmarks/bench_grad.py [--batch 64] [--points 1024] [--repeats 5]
+Under the unrolled adjoint a user's ``jax.vmap`` turns each ``lax.cond`` of the safeguard
+into a ``select`` (nothing folds the mapped axis into the batch), so every mapped case runs
+the retry and both continuation levels at every step: its vmap rows take ``--unrolled-points``
+(64) points, not ``--points``.
+
+Usage: ``python benchmarks/bench_grad.py [--batch 64] [--points 1024] [--unrolled-points 64]
+[--repeats 5]
 [--grid default|small] [--flux capped|fitted] [--adjoints unrolled,implicit]
 [--out benchmarks/results/grad.md [--overwrite]]``.
 """
@@ -91,7 +97,7 @@ def rows_for(grid, batch, points, repeats):
     def mapped_solve(lam, pe):
         return jax.vmap(lambda l, p: segjax.solve(l, p, grid=grid, warn=False).deposit)(lam, pe)
 
-    row = {"stored": stored_bytes(misfit, CONSTANTS, *c)}
+    row = {"stored": stored_bytes(misfit, CONSTANTS, *c), "points": points}
     row["forward"] = measure(intensity_of, (CONSTANTS,) + c, repeats)
     row["grad"] = measure(jax.grad(misfit), (CONSTANTS,) + c, repeats)
     row["jacfwd"] = measure(jax.jacfwd(intensity_of), (CONSTANTS,) + c, repeats)
@@ -111,8 +117,8 @@ def table(grid, batch, points, repeats, rows, wall):
     lines = [
         f"Derivatives of the march ({grid.flux} flux, {grid.scheme}), grid {grid.num_x} × "
         f"{grid.num_z}, batch of {batch} heaps "
-        f"for the derivative rows, {points} points for the vmap rows; median of {repeats} "
-        "runs (best in brackets).",
+        f"for the derivative rows, {points} points for the vmap rows (unrolled: as its rows "
+        f"say); median of {repeats} runs (best in brackets).",
         "",
         f"Solver sources fingerprint `{solver_fingerprint()}`; segjax {segjax.__version__}, jax "
         f"{jax.__version__}, {platform.machine()}, {os.cpu_count()} cores, load average "
@@ -129,10 +135,10 @@ def table(grid, batch, points, repeats, rows, wall):
         for key, name in (("forward", f"forward I_d, batch {batch}"),
                           ("grad", "`grad` Σ I_d² in the 5 constants"),
                           ("jacfwd", "`jacfwd` I_d in the 5 constants"),
-                          ("batched", f"batched `intensity`, {points} points"),
-                          ("vmap", f"`vmap(intensity)`, {points} points"),
-                          ("batched_solve", f"batched `solve` deposit, {points} points"),
-                          ("vmap_solve", f"`vmap(solve)` deposit, {points} points")):
+                          ("batched", f"batched `intensity`, {row['points']} points"),
+                          ("vmap", f"`vmap(intensity)`, {row['points']} points"),
+                          ("batched_solve", f"batched `solve` deposit, {row['points']} points"),
+                          ("vmap_solve", f"`vmap(solve)` deposit, {row['points']} points")):
             compile_s, median, best, _ = row[key]
             if key in ("grad", "jacfwd"):
                 note = f"compile {compile_s / fwd_c:.2f}× and run {median / fwd_run:.2f}× forward"
@@ -154,6 +160,8 @@ def main(argv=None):
     add_out_options(parser)
     parser.add_argument("--batch", type=int, default=64)
     parser.add_argument("--points", type=int, default=1024)
+    parser.add_argument("--unrolled-points", type=int, default=64,
+                        help="points of the unrolled adjoint's vmap rows (a select per cond)")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--grid", choices=("default", "small"), default="default")
     parser.add_argument("--flux", choices=("capped", "fitted"), default="capped",
@@ -169,7 +177,8 @@ def main(argv=None):
     rows = {}
     for adjoint in args.adjoints.split(","):
         grid = dataclasses.replace(base, adjoint=adjoint)
-        rows[adjoint] = rows_for(grid, args.batch, args.points, args.repeats)
+        points = args.points if adjoint == "implicit" else args.unrolled_points
+        rows[adjoint] = rows_for(grid, args.batch, points, args.repeats)
     emit(table(base, args.batch, args.points, args.repeats, rows,
                time.perf_counter() - start), args.out)
 

@@ -79,6 +79,21 @@ def test_grad_unrolled_through_the_safeguard_matches_implicit(case):
     _assert_close(implicit, unrolled, 1e-8)
 
 
+@pytest.mark.slow  # ≈ 30 s: the unrolled program with both continuation levels compiles slowly
+def test_grad_unrolled_through_the_continuation_matches_implicit():
+    """At (Λ, Pe) = (30, 100) and (79, 100) on 24 × 96 backward-Euler retries are solved by
+    continuation in the step length (without it Newton does not converge); differentiating
+    through its stages (rematerialised in the backward pass) gives the implicit derivative
+    of the root they end on."""
+    grid = segjax.Grid(num_x=24, num_z=96)
+    x = jnp.asarray([[30.0, 100.0, 0.5], [79.0, 100.0, 0.5]])
+    implicit = np.asarray(jax.jacrev(_intensity)(x, grid))
+    unrolled = np.asarray(jax.jacrev(_intensity)(x, dataclasses.replace(grid,
+                                                                        adjoint="unrolled")))
+    assert np.all(np.abs(implicit[:, :, 0]).sum(axis=1) > 1e-5)  # ∂/∂Λ is felt
+    _assert_close(implicit, unrolled, 1e-8)
+
+
 @pytest.mark.slow  # 23 s; test_solver's batched gradient and the single case here stay
 def test_batched_grad_jacfwd_jvp_match_central_differences():
     x = jnp.asarray(SMOOTH + STIFF)
@@ -160,6 +175,10 @@ def test_reverse_mode_stores_at_most_30_column_arrays_per_step(batch):
     unrolled = _columns_stored_per_step(UNROLLED, batch)
     assert implicit <= 30, implicit
     assert unrolled > 3 * implicit, (unrolled, implicit)  # what the implicit rule removed
+    # The continuation levels are rematerialised under the unrolled adjoint: without that,
+    # reverse mode kept every stage's Newton residuals of both levels at every step (≈ 15500
+    # column arrays per step here, 36 GB at B = 64 on the default grid), taken or not.
+    assert unrolled <= 400, unrolled
 
 
 def _count_primitive(jaxpr, name):

@@ -151,7 +151,9 @@ def backward_euler(inputs: StepInputs, column: Column, grid: Grid, iterations):
     With the implicit adjoint (the step is evaluated, never differentiated through) every
     level runs the same compiled stage loop, a ``lax.while_loop`` over the levels that stops
     at the first level where no column fails: one copy of Newton in the program, as for a
-    plain step. With ``Grid(adjoint="unrolled")`` the levels are static (a ``lax.cond`` each)."""
+    plain step. With ``Grid(adjoint="unrolled")`` the levels are static (a ``lax.cond`` each),
+    each rematerialised in the backward pass (``jax.checkpoint``): reverse mode keeps a level's
+    inputs, not its stages' Newton iterates (36 GB at B = 64 on the default grid, 0.4 GB so)."""
     c0 = inputs.physics.c0
     one = jnp.ones((), inputs.v.dtype)
     inputs = inputs._replace(theta=one)
@@ -184,8 +186,10 @@ def backward_euler(inputs: StepInputs, column: Column, grid: Grid, iterations):
     if grid.adjoint != "implicit":
         attempt = continued(attempt, 1)
         for stages in CONTINUATION_STAGES:  # each level only where the one before failed
-            attempt = jax.lax.cond(jnp.any(step_failed(*attempt, c0, grid)),
-                                   functools.partial(continued, stages=stages),
+            # Rematerialised: reverse mode keeps the level's inputs, not each stage's Newton
+            # residuals (all stages of both levels at every step and chunk, taken or not).
+            level = jax.checkpoint(functools.partial(continued, stages=stages))
+            attempt = jax.lax.cond(jnp.any(step_failed(*attempt, c0, grid)), level,
                                    lambda attempt: attempt, attempt)
         return attempt
     stage_counts = jnp.asarray(levels, jnp.int32)
