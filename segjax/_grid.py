@@ -63,7 +63,8 @@ class Grid:
             iteration has not converged. This is what keeps sharp moving fronts (Λ·Pe ≳ 100)
             bounded; on smooth cases no step is redone. Each redone step is first order, and
             counted in ``status.fallback_steps``. Without it, Crank–Nicolson can overshoot
-            (I_d > 1, or NaN) on stiff cases. On moving z nodes a step whose column stayed
+            (I_d > 1, or NaN) on stiff cases; with ``warn`` the solve then names such a
+            case in a warning of its own. On moving z nodes a step whose column stayed
             in [0, 1] and whose Newton iteration alone had not converged is first continued
             by its own scheme (``newton_iterations`` more); only where that fails too is it
             redone by backward Euler.

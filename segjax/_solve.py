@@ -383,9 +383,14 @@ def _warn_if_unresolved(lam, pe, c0, species, grid, value, status, tolerance, co
         resolved = np.zeros_like(resolved)  # a grid without a half grid resolves nothing
     # Under a transformation (grad, vmap, jit) the values are tracers even where the status
     # is concrete: no estimate can be computed, and the status is the caller's to read.
-    if resolved is None or concrete(value) is None or np.all(resolved):
+    if resolved is None or concrete(value) is None:
         return
-    resolved = resolved.astype(bool)
+    # Impossible values are warned about by themselves; the estimate is of the others.
+    impossible = _warn_if_impossible(lam, pe, grid, np.asarray(concrete(value)))
+    resolved = resolved.astype(bool) | impossible
+    if np.all(resolved):
+        return
+    possible = ~impossible
     try:
         half = grid.coarsened()
     except ValueError:  # no half grid: the grid is too coarse for an estimate
@@ -404,9 +409,13 @@ def _warn_if_unresolved(lam, pe, c0, species, grid, value, status, tolerance, co
     estimate = np.where(resolved, 0.0, 3.0 * difference)
     cell_peclet = concrete(status.cell_peclet)
     reported = warned(difference, resolved, cell_peclet, tolerance)
-    if not np.any(reported) and np.all(concrete(status.converged) > 0):
+    if not np.any(reported) and np.all((concrete(status.converged) > 0) | impossible):
         return
     diffusive = reported & (cell_peclet > DIFFUSION_DOMINATED_CELL_PECLET)
+
+    def of_possible(field):  # a status field at the cases whose I_d is possible
+        return np.broadcast_to(np.asarray(concrete(field)), possible.shape)[possible]
+
     worst = int(np.argmax(estimate))
     dominated = (
         f" At {int(np.sum(diffusive))} case(s) the grid's numerical diffusion exceeds 1/Pe "
@@ -417,16 +426,44 @@ def _warn_if_unresolved(lam, pe, c0, species, grid, value, status, tolerance, co
     warnings.warn(
         f"the grid (num_x={grid.num_x}, num_z={grid.num_z}) does not resolve "
         f"{int(np.sum(~resolved))} of {resolved.size} case(s): cell Péclet up to "
-        f"{float(np.max(concrete(status.cell_peclet))):.3g}, up to "
-        f"{int(np.max(concrete(status.fallback_steps)))} backward-Euler fallback steps, "
-        f"deposit jumps up to {float(np.max(concrete(status.deposit_jump))):.3g} between x "
-        f"stations ({_limits(concrete(status.deposit_jump_limit))}), "
-        f"Newton converged everywhere: {bool(np.all(concrete(status.converged) > 0))}; "
+        f"{float(np.max(of_possible(status.cell_peclet))):.3g}, up to "
+        f"{int(np.max(of_possible(status.fallback_steps)))} backward-Euler fallback steps, "
+        f"deposit jumps up to {float(np.max(of_possible(status.deposit_jump))):.3g} between x "
+        f"stations ({_limits(of_possible(status.deposit_jump_limit))}), "
+        f"Newton converged everywhere: {bool(np.all(of_possible(status.converged) > 0))}; "
         f"{_first_order_clause(status)}"
         f"estimated I_d error up to {float(estimate.ravel()[worst]):.2e} (3 × the difference "
         f"to the half grid; tolerance {tolerance:g}).{dominated} {_advice(grid)}",
         stacklevel=3,
     )
+
+
+IMPOSSIBLE_INTENSITY_MARGIN = 1e-6
+"""How far I_d may lie outside [0, 1] before the warning calls it impossible (a deposit in
+[0, 1] has 0 ≤ I_d ≤ 1; a safeguarded solve keeps its bounds to ±1e-9)."""
+
+
+def _warn_if_impossible(lam, pe, grid, value) -> np.ndarray:
+    """Warn, naming the first such case, where I_d is NaN or outside [0, 1] (checked inputs
+    are valid, so only a march whose columns left [0, 1] gives that); returns where. No
+    half-grid estimate is made of those: a difference to such a value estimates nothing."""
+    margin = IMPOSSIBLE_INTENSITY_MARGIN
+    with np.errstate(invalid="ignore"):
+        bad = ~(np.isfinite(value) & (value >= -margin) & (value <= 1.0 + margin))
+    if not np.any(bad):
+        return bad
+    at = np.unravel_index(int(np.flatnonzero(bad.ravel())[0]), bad.shape)
+    lam_first = float(np.broadcast_to(np.asarray(lam, dtype=float), bad.shape)[at])
+    pe_first = float(np.broadcast_to(np.asarray(pe, dtype=float), bad.shape)[at])
+    cause = ("without the safeguard (Grid(safeguard=False)) Crank–Nicolson overshoots at sharp "
+             "fronts and its columns leave [0, 1]; keep safeguard=True (the default), which "
+             "redoes such steps with backward Euler" if not grid.safeguard else
+             "the columns left [0, 1] even with the safeguard's retries; use a finer grid, "
+             "e.g. segjax.Grid.stiff()")
+    warnings.warn(f"I_d is NaN or outside [0, 1] at {int(np.sum(bad))} of {bad.size} case(s), "
+                  f"the first I_d = {float(value[at]):.4g} at Λ = {lam_first:.4g}, Pe = "
+                  f"{pe_first:.4g}: {cause}.", stacklevel=4)
+    return bad
 
 
 def _first_order_clause(status) -> str:

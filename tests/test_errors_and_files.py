@@ -745,3 +745,39 @@ def test_switches_are_not_numbers_and_figures_need_their_lengths():
         plotting.figure10b(lengths=(0.0, 1.0), quick=True)
     with pytest.raises(ValueError, match=r"L must be a single number; got \(1, 2\)"):
         plotting.figure11(L=(1, 2), quick=True)
+
+
+def test_impossible_intensity_is_named_and_kept_out_of_the_estimate():
+    """Without the safeguard Crank–Nicolson overshot to I_d = 1.016 (NaN on 96 × 48) at
+    (Λ, Pe) = (43.3, 23.1); the warning only said 'estimated I_d error up to nan', or counted
+    the case among the unresolved ones. Now it says that I_d is impossible, where, and why;
+    the estimate covers the other cases, and a safeguarded solve raises no such warning."""
+    lam, pe = np.array([1.0, 43.288, 100.0]), np.array([23.1, 23.1, 6.6])
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        value = np.asarray(segjax.intensity(lam, pe, grid=segjax.Grid(num_x=32, num_z=16,
+                                                                       safeguard=False)))
+    assert value[1] > 1.0  # the case the warning must name
+    messages = [str(w.message) for w in caught]
+    impossible = [m for m in messages if "NaN or outside [0, 1]" in m]
+    assert len(impossible) == 1
+    assert "at 1 of 3 case(s), the first I_d = 1.016 at Λ = 43.29, Pe = 23.1" in impossible[0]
+    assert "safeguard=False" in impossible[0]
+    assert any("does not resolve 2 of 3 case(s)" in m for m in messages)
+    assert not any("nan" in m for m in messages)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        safe = np.asarray(segjax.intensity(lam, pe, grid=segjax.Grid(num_x=32, num_z=16)))
+    assert np.all((safe >= 0.0) & (safe <= 1.0))
+    assert not any("NaN or outside" in str(w.message) for w in caught)
+
+
+def test_nan_intensity_is_named_with_its_case():
+    from segjax._solve import _warn_if_impossible
+    value = np.array([[0.5, np.nan], [0.2, -0.5]])
+    with pytest.warns(UserWarning, match=r"at 2 of 4 case\(s\), the first I_d = nan at "
+                                         r"Λ = 1, Pe = 30: without the safeguard"):
+        bad = _warn_if_impossible(np.array([[1.0], [2.0]]), np.array([10.0, 30.0]),
+                                  segjax.Grid(safeguard=False), value)
+    np.testing.assert_array_equal(bad, [[False, True], [False, True]])
+    assert not np.any(_warn_if_impossible(1.0, 10.0, segjax.Grid(), np.array(1.0 + 5e-7)))
