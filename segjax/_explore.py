@@ -19,7 +19,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from ._drawing import field_mesh
-from ._intensity import MIXED_THRESHOLD
+from ._intensity import final_state
 from ._kinematics import dimensionless, flow_rate_from_rise_velocity
 from ._solve import solve
 
@@ -117,7 +117,7 @@ class Explorer:
                               shading="gouraud")
         fig.colorbar(mesh, ax=top, label="$c_s$ (–)")
         top.set_ylabel(r"depth $z/\delta$ (–)")
-        state = "segregated" if self.intensity > MIXED_THRESHOLD else "mixed"
+        state = final_state(self.intensity)
         top.set_title(fr"$\Lambda$ = {self.lam:.3g}, Pe = {self.pe:.3g}: "
                       f"$I_d$ = {self.intensity:.3f} ({state})", fontsize="medium")
         bottom.plot(np.asarray(s.x), np.asarray(s.deposit), color="tab:red")

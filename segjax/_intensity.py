@@ -19,6 +19,28 @@ MIXED_THRESHOLD = 1.0 / math.e
 """I_d = 1/e ≈ 0.3679, the paper's boundary between mixed (below) and segregated (above)
 final states, and the default level of contours and critical rates."""
 
+IMPOSSIBLE_INTENSITY_MARGIN = 1e-6
+"""How far I_d may lie outside [0, 1] before it counts as impossible (a deposit in [0, 1] has
+0 ≤ I_d ≤ 1; a safeguarded solve keeps its bounds to ±1e-9)."""
+
+
+def possible_intensity(value) -> np.ndarray:
+    """Where I_d (a NumPy array or number) is finite and in [0, 1] within
+    ``IMPOSSIBLE_INTENSITY_MARGIN``: False only where a march's columns left their bounds."""
+    value = np.asarray(value, dtype=float)
+    margin = IMPOSSIBLE_INTENSITY_MARGIN
+    with np.errstate(invalid="ignore"):
+        return np.isfinite(value) & (value >= -margin) & (value <= 1.0 + margin)
+
+
+def final_state(value) -> str:
+    """The verdict on one deposit of intensity ``value``: ``"segregated"`` above
+    ``MIXED_THRESHOLD``, ``"mixed"`` at or below it, and ``"undetermined"`` where I_d is NaN or
+    outside [0, 1] (:func:`possible_intensity`), which says nothing of the heap."""
+    if not possible_intensity(value):
+        return "undetermined"
+    return "segregated" if float(value) > MIXED_THRESHOLD else "mixed"
+
 
 def quadrature_weights(dx, theta):
     """Weights of the x stations that integrate what the θ-march deposits.

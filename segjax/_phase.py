@@ -41,6 +41,7 @@ from tqdm.auto import tqdm
 from ._constants import GRAVITY, ScalingConstants
 from ._controls import MapAxes, Setup, axis_values, groups, make_setup
 from ._grid import Grid
+from ._intensity import possible_intensity
 from ._kinematics import DEFAULT_HEAP_ANGLE_DEG
 from ._limits import check_map
 from ._refine import accepted, check_ladder, default_ladder, refine_points
@@ -192,8 +193,9 @@ class PhaseMap(MapAxes):
 
     @property
     def valid(self) -> np.ndarray:
-        """True where I_d is finite and resolved."""
-        return self.resolved & np.isfinite(self.intensity)
+        """True where I_d is resolved and possible: finite and in [0, 1]
+        (``possible_intensity``)."""
+        return self.resolved & possible_intensity(self.intensity)
 
 
 def phase_map(x_name: str, x_values, y_name: str, y_values, *, d_s=None, d_l=None, d_mean=None,

@@ -19,7 +19,7 @@ import numpy as np
 
 from ._flow import column_geometry
 from ._grid import Grid
-from ._intensity import intensity_from_moments, quadrature_weights
+from ._intensity import intensity_from_moments, possible_intensity, quadrature_weights
 from ._limits import check_solve
 from ._numerics import Column, Physics, cell_peclet, fitted_march, march
 from ._stations import PREPASS_SCHEME, front_stations, locate_front, prepass_grids
@@ -438,18 +438,11 @@ def _warn_if_unresolved(lam, pe, c0, species, grid, value, status, tolerance, co
     )
 
 
-IMPOSSIBLE_INTENSITY_MARGIN = 1e-6
-"""How far I_d may lie outside [0, 1] before the warning calls it impossible (a deposit in
-[0, 1] has 0 ≤ I_d ≤ 1; a safeguarded solve keeps its bounds to ±1e-9)."""
-
-
 def _warn_if_impossible(lam, pe, grid, value) -> np.ndarray:
     """Warn, naming the first such case, where I_d is NaN or outside [0, 1] (checked inputs
     are valid, so only a march whose columns left [0, 1] gives that); returns where. No
     half-grid estimate is made of those: a difference to such a value estimates nothing."""
-    margin = IMPOSSIBLE_INTENSITY_MARGIN
-    with np.errstate(invalid="ignore"):
-        bad = ~(np.isfinite(value) & (value >= -margin) & (value <= 1.0 + margin))
+    bad = ~possible_intensity(value)
     if not np.any(bad):
         return bad
     at = np.unravel_index(int(np.flatnonzero(bad.ravel())[0]), bad.shape)

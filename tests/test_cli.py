@@ -94,6 +94,33 @@ def test_solve_lam_pe_direct(capsys):
     assert float(line.split("=")[1].split()[0]) == pytest.approx(r["intensity"], abs=5e-7)
 
 
+def test_solve_without_the_safeguard_gives_no_verdict_on_an_impossible_value(capsys):
+    """Crank–Nicolson without the safeguard overshot at (Λ, Pe) = (43.3, 23.1): I_d = 1.119 on
+    48 × 24, NaN on 96 × 48. The command called both 'mixed' (a NaN compares False) and wrote
+    NaN into its JSON, which no JSON reader takes."""
+    code, out, err = run(capsys, "solve", "--lam", 43.288, "--pe", 23.1, "--no-safeguard", *GRID)
+    assert code == 0
+    line = next(ln for ln in out.splitlines() if ln.startswith("I_d"))
+    assert float(line.split("=")[1].split()[0]) > 1.0
+    assert "undetermined: I_d is NaN or outside [0, 1]" in line
+    assert "mixed" not in line and "segregated" not in line
+    assert "NaN or outside [0, 1] at 1 of 1 case(s)" in err
+    code, out, err = run(capsys, "solve", "--lam", 43.288, "--pe", 23.1, "--no-safeguard",
+                         "--json")
+    assert code == 0
+    r = json.loads(out)  # strict JSON: no NaN token
+    assert "NaN" not in out and r["intensity"] is None and r["resolved"] is False
+
+
+def test_final_state_says_undetermined_outside_the_unit_interval():
+    from segjax._intensity import MIXED_THRESHOLD, final_state
+    assert final_state(MIXED_THRESHOLD + 1e-9) == "segregated"
+    assert final_state(MIXED_THRESHOLD) == "mixed" and final_state(0.0) == "mixed"
+    assert final_state(1.0 + 5e-7) == "segregated"  # within the margin of rounding
+    for value in (float("nan"), 1.016, -1e-3, float("inf")):
+        assert final_state(value) == "undetermined", value
+
+
 def test_solve_constants_option(capsys, tmp_path):
     """--constants changes the kinematics exactly as ScalingConstants does; JSON file too."""
     constants = segjax.PAPER_CONSTANTS._replace(C_S=0.3, beta_D=1.4)

@@ -1,6 +1,7 @@
 """Phase maps, contours and critical fill rates: equal routes, root-find accuracy, the paper's
 claims on computed maps (section III), and the delta method against finite differences."""
 
+import dataclasses
 import json
 import math
 import os
@@ -135,6 +136,22 @@ def test_contour_in_the_lambda_pe_plane_along_lambda():
     again, _ = _one_by_one(contour.x, contour.y)
     assert contour.x.size == 3
     assert np.max(np.abs(again - LEVEL)) <= 1e-4
+
+
+def test_valid_points_are_resolved_and_possible(size_ratio_map):
+    """``valid`` took any finite I_d of a resolved point; I_d outside [0, 1] (a march whose
+    columns left their bounds, as without the safeguard) is no valid value either."""
+    m = size_ratio_map
+    assert np.array_equal(m.valid, m.resolved)  # the safeguarded map: every I_d possible
+    spoiled = np.array(m.intensity, copy=True)
+    spoiled.flat[0], spoiled.flat[1], spoiled.flat[2] = np.nan, 1.016, -1e-3
+    status = m.status._replace(  # every point resolved: only the value can spoil it
+        converged=np.ones_like(m.status.converged), fallback_steps=np.zeros_like(
+            m.status.fallback_steps), cell_peclet=np.zeros_like(m.status.cell_peclet),
+        deposit_jump=np.zeros_like(m.status.deposit_jump))
+    forced = dataclasses.replace(m, intensity=spoiled, status=status)
+    assert forced.resolved.all()
+    assert not forced.valid.flat[:3].any() and forced.valid.flat[3:].all()
 
 
 # -- the paper's claims, on computed maps ----------------------------------------------------

@@ -12,7 +12,8 @@ from __future__ import annotations
 
 import json
 
-from .._intensity import MIXED_THRESHOLD
+from .._intensity import final_state
+from .._json import json_safe
 from .._units import number, quantity
 from .common import (
     EXIT_OK,
@@ -213,7 +214,7 @@ def run_solve(args):
         _write_field_png(png, solution, result, overwrite=args.overwrite)
         result["png"] = str(png)
     if args.json:
-        print(json.dumps(result, indent=2))
+        print(json.dumps(json_safe(result), indent=2))
     else:
         print(_format_solve(result))
     return EXIT_OK
@@ -238,12 +239,14 @@ def _format_solve(r) -> str:
         ]
     else:
         lines.append("|S|, δ, D: not defined (Λ and Pe given directly)")
-    state = "segregated" if r["intensity"] > MIXED_THRESHOLD else "mixed"
+    value = r["intensity"]
+    state = final_state(value)
+    verdict = (f"{state} (threshold 1/e)" if state != "undetermined" else
+               "undetermined: I_d is NaN or outside [0, 1] (see the warning)")
     lines += [
         row("Λ", f"{r['lam']:.6g}", "segregation number |S| L / δ²"),
         row("Pe", f"{r['pe']:.6g}", "Péclet number 2 q δ / (D L)"),
-        row("I_d", f"{r['intensity']:.6f}", f"intensity of segregation, c0 = {r['c0']:g}: "
-            f"{state} (threshold 1/e)"),
+        row("I_d", f"{value:.6f}", f"intensity of segregation, c0 = {r['c0']:g}: {verdict}"),
         row("grid", f"{r['grid']['num_x']} × {r['grid']['num_z']}", r["grid"]["dtype"]
             + _grid_verdict(r)),
     ]

@@ -26,10 +26,11 @@ import numpy as np
 
 from .._atomic import Staged
 from .._constants import CONSTANT_NAMES, PAPER_CONSTANTS
+from .._json import json_safe
 from ._data import ObservationSet
 from ._identifiability import intensity_uncertainty
 from ._predictive import critical_rate_distribution, predictive_curves
-from ._report import _UNITS, _finite, check_writable, draw_data, draw_point
+from ._report import _UNITS, check_writable, draw_data, draw_point
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -164,7 +165,7 @@ def write_posterior_report(posterior, sets: list[ObservationSet], out_dir, *,
     paths[0].parent.mkdir(parents=True, exist_ok=True)
     with Staged(overwrite=overwrite) as stage:  # all three complete, or none replaced
         stage.path(paths[0]).write_text(
-            json.dumps(_finite(record), indent=1, ensure_ascii=False) + "\n", encoding="utf-8")
+            json.dumps(json_safe(record), indent=1, ensure_ascii=False) + "\n", encoding="utf-8")
         corner.savefig(stage.path(paths[1]), dpi=110, format="png")
         bands.savefig(stage.path(paths[2]), dpi=110, format="png")
         stage.commit()

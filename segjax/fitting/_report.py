@@ -20,6 +20,7 @@ import numpy as np
 
 from .._atomic import Staged, check_free
 from .._constants import CONSTANT_NAMES, PAPER_CONSTANTS
+from .._json import json_safe
 from ._curves import model_with_uncertainty
 from ._data import ObservationSet
 from ._identifiability import describe_direction
@@ -33,21 +34,6 @@ _UNITS = {  # plotting unit: (factor from SI, label)
     "d_s": (1e3, "d_s [mm]"), "d_l": (1e3, "d_l [mm]"), "L": (1.0, "L [m]"),
     "q": (1e3, "q [10⁻³ m²/s]"), "v_r": (1e3, "v_r [mm/s]"), "m_dot": (1e3, "ṁ [g/s]"),
 }
-
-
-def _finite(value):
-    """JSON-safe: non-finite floats become None (null), arrays become lists."""
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_finite(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _finite(value.tolist())
-    if isinstance(value, (float, np.floating)):
-        return float(value) if math.isfinite(value) else None
-    if isinstance(value, np.integer):
-        return int(value)
-    return value
 
 
 def report_dict(result, sets: list[ObservationSet], extra: dict | None = None) -> dict:
@@ -98,7 +84,7 @@ def report_dict(result, sets: list[ObservationSet], extra: dict | None = None) -
     }
     if extra:
         record.update(extra)
-    return _finite(record)
+    return json_safe(record)
 
 
 def _curve(s: ObservationSet):
