@@ -156,18 +156,20 @@ def test_default_ladder_within_the_tolerance_at_the_stiff_corners():
 
 @pytest.mark.slow  # ≈ 12 s: four grids of the real ladder at one point
 def test_first_rung_estimate_covers_an_error_that_grows_under_refinement():
-    """At (Λ, Pe) = (1.43, 289) the first rung's error grows from 256 × 32 to 512 × 64
-    (measured +4.9e-4, +8.8e-4; 128 × 16 −8.7e-3, so the differences shrink 24-fold): the
-    estimate from 128 × 16, 256 × 32, 512 × 64 must not be below 512 × 64's error against
-    ``Grid.stiff()`` (within 4e-6 of an 8192 × 1024 reference there). With the small safety
-    factor for any ratio above 2 it was 4.9e-4."""
-    lam, pe = 1.4251026703029979, 289.4266124716752
+    """At (Λ, Pe) = (0.44, 66.8) the differences of the real ladder's first grids shrink
+    31-fold (128 × 16 → 256 × 32: 2.2e-3, → 512 × 64: 7.0e-5) while 512 × 64 is still 2.0e-4
+    from 1024 × 128: the small safety factor, 1.25 × 7.0e-5, would be 2.3× below that error
+    (measured). The estimate from 128 × 16, 256 × 32 and 512 × 64 must cover it. (The case
+    used before, (1.43, 289), is now 9.7e-5 from 1024 × 128 on 512 × 64, no longer the case
+    this test needs.)"""
+    lam, pe = 0.44, 66.8
     ladder = default_ladder()
     half = ladder[0].coarsened()
     lowest, lower, finer, reference = (_direct(g, lam, pe)[0]
                                        for g in (half.coarsened(), half, ladder[0], ladder[1]))
-    error = abs(finer - reference)
-    assert 5e-4 < error < 1.5e-3  # the case is what it was measured to be
+    error, step = abs(finer - reference), abs(finer - lower)
+    assert abs(lower - lowest) > 8 * step  # shrinking faster than an order the march has
+    assert 1.25 * step < error  # the case is what it was measured to be
     assert error_estimate(finer, lower, lowest) >= error
 
 
@@ -336,10 +338,15 @@ def test_refined_derivatives_are_central_differences_on_each_points_grid(species
 @pytest.mark.slow
 def test_refined_derivative_in_pe_is_the_converged_one_at_1_300():
     """At (1, 300) the default grid's ∂I_d/∂Pe is lost (≈ 1e-31: its numerical diffusion
-    replaces 1/Pe); the refined value's derivative is within 3 % of the converged 3.58e-5."""
+    replaces 1/Pe). The grid that the I_d tolerance chooses (512 × 64) gives 3.75e-5, 4.6 %
+    from the converged 3.58e-5; with ``derivative_tolerance=0.02`` the derivative climbs until
+    within 2 %."""
     r = segjax.refined_intensity(1.0, 300.0, derivatives=True)
     assert r.level >= 1
-    np.testing.assert_allclose(float(r.d_pe), 3.58e-5, rtol=0.03)
+    np.testing.assert_allclose(float(r.d_pe), 3.58e-5, rtol=0.06)
+    tight = segjax.refined_intensity(1.0, 300.0, derivative_tolerance=0.02)
+    assert tight.level > r.level
+    np.testing.assert_allclose(float(tight.d_pe), 3.58e-5, rtol=0.02)
     import jax
 
     _, plain = jax.jvp(lambda p: segjax.intensity(1.0, p, warn=False), (300.0,), (1.0,))
