@@ -45,7 +45,7 @@ from ._intensity import possible_intensity
 from ._kinematics import DEFAULT_HEAP_ANGLE_DEG
 from ._limits import check_map
 from ._refine import accepted, check_ladder, default_ladder, refine_points
-from ._solve import SolveStatus
+from ._solve import SolveStatus, warn_if_impossible
 from ._solve import intensity as solve_intensity
 from ._validate import check_bool, check_number
 
@@ -282,6 +282,7 @@ def phase_map(x_name: str, x_values, y_name: str, y_values, *, d_s=None, d_l=Non
         intensity, status = refined.intensity, refined.status
         extra = dict(error=refined.error.reshape(shape), level=refined.level.reshape(shape),
                      tolerance=refined.tolerance, grids=refined.grids)
+    warn_if_impossible(lam, pe, setup.grid, np.reshape(intensity, shape), stacklevel=3)
     return PhaseMap(
         x_name=x_name, y_name=y_name, x=x, y=y,
         intensity=intensity.reshape(shape), lam=lam, pe=pe,

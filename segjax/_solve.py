@@ -386,7 +386,7 @@ def _warn_if_unresolved(lam, pe, c0, species, grid, value, status, tolerance, co
     if resolved is None or concrete(value) is None:
         return
     # Impossible values are warned about by themselves; the estimate is of the others.
-    impossible = _warn_if_impossible(lam, pe, grid, np.asarray(concrete(value)))
+    impossible = warn_if_impossible(lam, pe, grid, np.asarray(concrete(value)))
     resolved = resolved.astype(bool) | impossible
     if np.all(resolved):
         return
@@ -438,10 +438,11 @@ def _warn_if_unresolved(lam, pe, c0, species, grid, value, status, tolerance, co
     )
 
 
-def _warn_if_impossible(lam, pe, grid, value) -> np.ndarray:
+def warn_if_impossible(lam, pe, grid, value, stacklevel=4) -> np.ndarray:
     """Warn, naming the first such case, where I_d is NaN or outside [0, 1] (checked inputs
     are valid, so only a march whose columns left [0, 1] gives that); returns where. No
-    half-grid estimate is made of those: a difference to such a value estimates nothing."""
+    half-grid estimate is made of those: a difference to such a value estimates nothing.
+    ``stacklevel``: that of the user's call (4 from :func:`solve` and :func:`intensity`)."""
     bad = ~possible_intensity(value)
     if not np.any(bad):
         return bad
@@ -455,7 +456,7 @@ def _warn_if_impossible(lam, pe, grid, value) -> np.ndarray:
              "e.g. segjax.Grid.stiff()")
     warnings.warn(f"I_d is NaN or outside [0, 1] at {int(np.sum(bad))} of {bad.size} case(s), "
                   f"the first I_d = {float(value[at]):.4g} at Λ = {lam_first:.4g}, Pe = "
-                  f"{pe_first:.4g}: {cause}.", stacklevel=4)
+                  f"{pe_first:.4g}: {cause}.", stacklevel=stacklevel)
     return bad
 
 

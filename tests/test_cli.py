@@ -10,8 +10,10 @@ import dataclasses
 import importlib.util
 import json
 import math
+import re
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -454,6 +456,25 @@ needs_phase = pytest.mark.skipif(not phase_available(), reason="segjax._phase no
 
 
 @needs_phase
+def test_phase_map_without_the_safeguard_counts_impossible_values(capsys):
+    """Without the safeguard a map over stiff heaps held I_d up to 1.26 and NaN, and its summary
+    gave that range as the map's, without a word. Now the library warns (naming the first
+    case), the summary's range is of the possible values, and it counts the others."""
+    code, out, err = run(capsys, "phase", "--x", "lam:1:43.288:2", "--y", "pe:20:23.1:2",
+                         "--no-safeguard", "--num-x", 32, "--num-z", 16, "--no-progress")
+    assert code == 0
+    assert "I_d is NaN or outside [0, 1] at" in err and "safeguard=False" in err
+    line = out.splitlines()[0]
+    assert re.search(r"I_d NaN or outside \[0, 1\] at [1-4] \(see the warning\)", line), line
+    low, high = (float(v) for v in re.search(r": ([0-9.]+) … ([0-9.]+);", line).groups())
+    assert 0.0 <= low <= high <= 1.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the safeguarded map: no such warning
+        m = segjax.phase_map("lam", [1.0, 43.288], "pe", [20.0, 23.1], progress=False,
+                             grid=segjax.Grid(num_x=32, num_z=16))
+    assert np.all((m.intensity >= 0.0) & (m.intensity <= 1.0))
+
+
 def test_phase_map_csv_equals_the_solver(capsys, tmp_path):
     """The map's CSV: (Λ, Pe) from the laws at each (v_r, L), I_d from the solver."""
     csv_path, png = tmp_path / "map.csv", tmp_path / "map.png"

@@ -773,11 +773,11 @@ def test_impossible_intensity_is_named_and_kept_out_of_the_estimate():
 
 
 def test_nan_intensity_is_named_with_its_case():
-    from segjax._solve import _warn_if_impossible
+    from segjax._solve import warn_if_impossible
     value = np.array([[0.5, np.nan], [0.2, -0.5]])
     with pytest.warns(UserWarning, match=r"at 2 of 4 case\(s\), the first I_d = nan at "
                                          r"Λ = 1, Pe = 30: without the safeguard"):
-        bad = _warn_if_impossible(np.array([[1.0], [2.0]]), np.array([10.0, 30.0]),
+        bad = warn_if_impossible(np.array([[1.0], [2.0]]), np.array([10.0, 30.0]),
                                   segjax.Grid(safeguard=False), value)
     np.testing.assert_array_equal(bad, [[False, True], [False, True]])
-    assert not np.any(_warn_if_impossible(1.0, 10.0, segjax.Grid(), np.array(1.0 + 5e-7)))
+    assert not np.any(warn_if_impossible(1.0, 10.0, segjax.Grid(), np.array(1.0 + 5e-7)))

@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._intensity import possible_intensity
 from .._units import UnitError, number, parse_integer, parse_quantity, quantity
 from .common import (
     CommandError,
@@ -433,11 +434,15 @@ def _summary(result, contours) -> str:
     x, x_label = _display(result.x_name, result.x)
     y, y_label = _display(result.y_name, result.y)
     resolved = result.resolved
+    possible = possible_intensity(result.intensity)
+    values = result.intensity[possible]
+    spread = f"{values.min():.4f} … {values.max():.4f}" if values.size else "no possible value"
     lines = [
         f"I_d over {x_label} {x[0]:.4g} … {x[-1]:.4g} ({x.size}) × {y_label} "
-        f"{y[0]:.4g} … {y[-1]:.4g} ({y.size}): {np.nanmin(result.intensity):.4f} … "
-        f"{np.nanmax(result.intensity):.4f}; resolved at {int(resolved.sum())} of "
-        f"{resolved.size} points",
+        f"{y[0]:.4g} … {y[-1]:.4g} ({y.size}): {spread}; resolved at {int(resolved.sum())} of "
+        f"{resolved.size} points"
+        + (f"; I_d NaN or outside [0, 1] at {int(np.sum(~possible))} (see the warning)"
+           if not possible.all() else ""),
     ]
     if result.level is not None:
         lines.append(_refinement_line(result))
