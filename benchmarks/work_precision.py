@@ -506,7 +506,8 @@ def main(argv=None):
     for variant, grid in tqdm(jobs, desc="grids"):
         rows += measure_grid(variant, grid, references, settings, is_default=(grid == default))
         # Each grid is measured once: drop its programs (each holds ~220 memory mappings, and
-        # Linux's default limit of 65 530 per process ends a long sweep with a crash).
+        # at Linux's default limit of 65 530 per process a compilation crashes; this
+        # sweep's own count was not measured).
         jax.clear_caches()
     elapsed = time.perf_counter() - start
 
