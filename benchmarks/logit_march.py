@@ -58,10 +58,10 @@ import jax.numpy as jnp
 import numpy as np
 from _output import add_out_options, emit, refuse_existing_out
 
+from segjax._flow import normal_velocity, streamwise_profile
+
 jax.config.update("jax_enable_x64", True)
 
-K = 2.3
-A = 1.0 / (2.0 * (1.0 - np.exp(-K)))
 PHI_MAX = 600.0  # |φ| bound of the iterates (σ' = e^−600 is still a normal float)
 STEP_MAX = 50.0  # largest change of a logit in one Newton iteration
 REFERENCE = Path(__file__).parent / "results" / "plane_reference_12.npz"
@@ -119,11 +119,13 @@ def make_solver(num_z, mass, flux, newton, fallback=None):
     zf = 0.5 * (z[:-1] + z[1:])
     u_low = np.zeros(num_z + 1)
     u_up = np.zeros(num_z + 1)
-    u_low[1:] = A * (np.exp(K * z[1:]) - np.exp(K * zf))
-    u_up[:-1] = A * (np.exp(K * zf) - np.exp(K * z[:-1]))
-    w_f = jnp.asarray(A * (np.exp(K * zf) - 1.0))
-    h_bar = jnp.asarray(A * K * np.diff(np.exp(K * z)) / dz)
-    w_bed = A * (np.exp(-K) - 1.0)
+    # the library's flow field: ∫ u dz over a half cell is the rise of w across it
+    # (continuity), ∫ H dz = U, so h̄ = ΔU/Δz
+    u_low[1:] = normal_velocity(z[1:]) - normal_velocity(zf)
+    u_up[:-1] = normal_velocity(zf) - normal_velocity(z[:-1])
+    w_f = jnp.asarray(normal_velocity(zf))
+    h_bar = jnp.asarray(np.diff(streamwise_profile(z)) / dz)
+    w_bed = float(normal_velocity(-1.0))
     u_low, u_up = jnp.asarray(u_low), jnp.asarray(u_up)
 
     def drop(one_minus_x, lam, inv_pe):  # P per interval
@@ -287,7 +289,8 @@ def main():
         "",
         "| mass | flux | redone with | steps redone |"
         " within 1e−3 | worst / median ΔI_d | Newton not converged (points) |"
-        " within 1e−3 where every step converged | largest mass error | s (both solves) |",
+        " within 1e−3 where every step converged | largest mass error |"
+        " s (both solves, compilation included) |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for variant in args.variants:
