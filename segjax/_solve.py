@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._flow import column_geometry
-from ._grid import Grid
+from ._grid import _TOLERANCES, Grid
 from ._intensity import intensity_from_moments, possible_intensity, quadrature_weights
 from ._limits import check_solve
 from ._numerics import Column, Physics, cell_peclet, fitted_march, march
@@ -153,6 +153,10 @@ class SolveStatus(NamedTuple):
             with ``richardson=True`` too): its x error ~ C Δx is one the other checks do not
             see (at (Λ, Pe) = (0.83, 19.4) the 96 × 48 grid is off by 2.2e-2 with no step
             redone), so such a solve is never called resolved.
+        bound_limit: the largest ``bound_violation`` of a resolved solve: the grid's bound
+            tolerance (``Grid.tolerances()``; 5e-10 in float64, 1e-5 in float32), the one the
+            safeguard holds each Crank–Nicolson step to. It matters where no step is
+            checked (``Grid(safeguard=False)``).
     """
 
     fallback_steps: jnp.ndarray
@@ -163,15 +167,18 @@ class SolveStatus(NamedTuple):
     converged: jnp.ndarray
     deposit_jump_limit: jnp.ndarray
     first_order: jnp.ndarray | bool = False
+    bound_limit: jnp.ndarray | float = _TOLERANCES["float64"][0]
 
     @property
     def resolved(self):
         """True where the grid resolved the solution: Newton converged, no step fell back
-        to backward Euler, the cell Péclet number stayed ≤ 2 (no added diffusion), the
-        deposit changed by at most ``deposit_jump_limit`` from one deposit point to the next
-        (a front on the bed spread over ≳ 10 x stations), and the scheme is not first order
-        throughout (``first_order``)."""
+        to backward Euler, the field stayed in [0, 1] to ``bound_limit``, the cell Péclet
+        number stayed ≤ 2 (no added diffusion), the deposit changed by at most
+        ``deposit_jump_limit`` from one deposit point to the next (a front on the bed spread
+        over ≳ 10 x stations), and the scheme is not first order throughout
+        (``first_order``)."""
         return (self.converged & (self.fallback_steps == 0) & (self.cell_peclet <= 2.0)
+                & (self.bound_violation <= self.bound_limit)
                 & (self.deposit_jump <= self.deposit_jump_limit)
                 & ~jnp.asarray(self.first_order, bool))
 
@@ -234,7 +241,9 @@ def _solve_flat(lam, pe, c0, *, grid: Grid, output: str):
                               converged=(status.newton_increment <= newton_tol) & valid,
                               deposit_jump_limit=deposit_jump_limit(physics.lam, physics.c0),
                               first_order=jnp.full(physics.lam.shape,
-                                                   grid.scheme == "backward_euler"))
+                                                   grid.scheme == "backward_euler"),
+                              bound_limit=jnp.full(physics.lam.shape, grid.tolerances()[0],
+                                                   status.bound_violation.dtype))
     intensity = jnp.where(valid, intensity_from_moments(first, second, physics.c0), jnp.nan)
     if output == "intensity":
         return intensity, full_status
@@ -428,6 +437,8 @@ def _warn_if_unresolved(lam, pe, c0, species, grid, value, status, tolerance, co
         f"{int(np.sum(~resolved))} of {resolved.size} case(s): cell Péclet up to "
         f"{float(np.max(of_possible(status.cell_peclet))):.3g}, up to "
         f"{int(np.max(of_possible(status.fallback_steps)))} backward-Euler fallback steps, "
+        f"field outside [0, 1] by up to {float(np.max(of_possible(status.bound_violation))):.2g}"
+        f" (limit {float(np.min(of_possible(status.bound_limit))):.2g}), "
         f"deposit jumps up to {float(np.max(of_possible(status.deposit_jump))):.3g} between x "
         f"stations ({_limits(of_possible(status.deposit_jump_limit))}), "
         f"Newton converged everywhere: {bool(np.all(of_possible(status.converged) > 0))}; "

@@ -114,6 +114,20 @@ def test_solve_without_the_safeguard_gives_no_verdict_on_an_impossible_value(cap
     assert "NaN" not in out and r["intensity"] is None and r["resolved"] is False
 
 
+def test_solve_names_a_field_outside_the_bounds_as_the_reason(capsys):
+    """Without the safeguard, at c0 = 0.01, Crank–Nicolson undershoots by 8.9e-7 on 96 × 48
+    where every other criterion passes: the verdict is 'NOT resolved', and says why."""
+    code, out, _ = run(capsys, "solve", "--lam", 7.8476, "--pe", 2.0691, "--c0", 0.01,
+                       "--no-safeguard")
+    assert code == 0
+    line = next(ln for ln in out.splitlines() if ln.startswith("grid"))
+    assert "NOT resolved: the field leaves [0, 1] by 8.9e-07 > 5e-10" in line
+    code, out, _ = run(capsys, "solve", "--lam", 7.8476, "--pe", 2.0691, "--c0", 0.01,
+                       "--no-safeguard", "--json")
+    r = json.loads(out)
+    assert r["resolved"] is False and r["status"]["bound_violation"] > r["status"]["bound_limit"]
+
+
 def test_final_state_says_undetermined_outside_the_unit_interval():
     from segjax._intensity import MIXED_THRESHOLD, final_state
     assert final_state(MIXED_THRESHOLD + 1e-9) == "segregated"

@@ -54,6 +54,25 @@ def test_stiff_case_is_flagged_not_silent():
     assert not bool(status.resolved)
 
 
+def test_field_outside_bounds_is_not_resolved():
+    # Without the safeguard no step is checked: at c0 = 0.01 Crank–Nicolson undershoots
+    # (c ≈ −9e-7) where every other criterion passes (cell Péclet 0.97, Newton converged,
+    # deposit jump 9e-3). The status must not call that field resolved; the same point with
+    # the safeguard redoes the step, and a field within bounds stays resolved.
+    lam, pe = 7.8476, 2.0691
+    _, status = segjax.intensity(lam, pe, c0=0.01, grid=segjax.Grid(safeguard=False),
+                                 return_status=True, warn=False)
+    assert float(status.bound_violation) > 1e-7 > float(status.bound_limit)
+    assert bool(status.converged) and float(status.cell_peclet) <= 2.0
+    assert float(status.deposit_jump) <= float(status.deposit_jump_limit)
+    assert not bool(status.resolved)
+    with pytest.warns(UserWarning, match=r"field outside \[0, 1\] by up to 8\.9e-07"):
+        segjax.intensity(lam, pe, c0=0.01, grid=segjax.Grid(safeguard=False))
+    _, kept = segjax.intensity(0.83, 19.4, grid=segjax.Grid(safeguard=False),
+                               return_status=True, warn=False)
+    assert float(kept.bound_violation) <= float(kept.bound_limit) and bool(kept.resolved)
+
+
 def test_species_symmetry():
     # The large-particle equation with c0 → 1 − c0 gives 1 − (small-particle deposit).
     for lam, pe, c0 in [(0.83, 19.4, 0.5), (2.0, 8.0, 0.3), (0.2, 100.0, 0.8)]:

@@ -191,6 +191,8 @@ def run_solve(args):
               "dtype": str(np.asarray(status.cell_peclet).dtype)},  # the dtype computed in
         status={"cell_peclet": float(status.cell_peclet),
                 "fallback_steps": int(status.fallback_steps),
+                "bound_violation": float(status.bound_violation),
+                "bound_limit": float(status.bound_limit),
                 "deposit_jump": float(status.deposit_jump),
                 "deposit_jump_limit": float(status.deposit_jump_limit),
                 "converged": bool(status.converged)},
@@ -291,6 +293,9 @@ def _why_unresolved(status, grid) -> str:
     if status["fallback_steps"]:
         reasons.append(f"{status['fallback_steps']} backward-Euler fallback steps (num_x too "
                        "small for the front)")
+    if status["bound_violation"] > status["bound_limit"]:
+        reasons.append(f"the field leaves [0, 1] by {status['bound_violation']:.2g} > "
+                       f"{status['bound_limit']:.2g} (keep the safeguard on, or a finer grid)")
     if status["deposit_jump"] > status["deposit_jump_limit"]:
         reasons.append(f"the deposit jumps by {status['deposit_jump']:.3g} > "
                        f"{status['deposit_jump_limit']:.3g} between x stations (num_x too small "
