@@ -23,7 +23,7 @@ import numpy as np
 from ._constants import ScalingConstants, check_constants
 from ._grid import Grid
 from ._kinematics import dimensionless, flow_rate_from_mass_feed, flow_rate_from_rise_velocity
-from ._validate import check_number, check_positive, check_positive_int, check_range
+from ._validate import check_number, check_positive, check_positive_int, check_range, concrete
 
 AXES = {
     "v_r": ("rise velocity $v_r$", "m/s"),
@@ -131,6 +131,11 @@ def make_setup(axes, fixed: dict, *, feed, alpha_deg, constants, g, c0, grid, ch
     if axes[0] == axes[1]:
         raise ValueError(f"the two axes must differ; got {axes[0]!r} twice")
     fixed = {k: v for k, v in fixed.items() if v is not None}
+    # Text where a number belongs is refused under the parameter's name ("1mm" gave "could
+    # not convert string to float", and "24" was taken as 24).
+    for name, value in {**fixed, **{k: v for k, v in feed.items() if v is not None},
+                        "alpha_deg": alpha_deg, "g": g}.items():
+        concrete(value, name)
     if set(axes) & {"lam", "pe"}:
         if set(axes) != {"lam", "pe"}:
             raise ValueError(f"lam and pe are a plane of their own; got axes {axes!r}")
@@ -167,6 +172,15 @@ def make_setup(axes, fixed: dict, *, feed, alpha_deg, constants, g, c0, grid, ch
                               f"is {flows[0]}, so {'it has' if one else 'they have'} no effect",
                               UserWarning, stacklevel=3)
     check_number("c0", c0, low=0.0, high=1.0)
+    # A map's points differ only along its axes: an array here would pair its entries with
+    # the points (one g per column of the map) instead of being refused like fixed ones.
+    if np.ndim(g) != 0:
+        raise ValueError(f"g must be one number for the whole map; got {g!r}")
+    constants = check_constants(constants)
+    for name, value in zip(constants._fields, constants, strict=True):
+        if np.ndim(value) != 0:
+            raise ValueError(f"constants.{name} must be one number for the whole map; got "
+                             f"{value!r}")
     check_positive_int("chunk_size", chunk_size)
     grid = Grid() if grid is None else grid
     if not isinstance(grid, Grid):
@@ -186,7 +200,7 @@ def make_setup(axes, fixed: dict, *, feed, alpha_deg, constants, g, c0, grid, ch
         fixed=tuple((k, float(v)) for k, v in fixed.items()),
         feed=tuple((n, float(feed[n])) for n in FEED_NAMES if feed.get(n) is not None),
         alpha_deg=float(alpha_deg),
-        constants=check_constants(constants),
+        constants=constants,
         g=g, c0=float(c0), grid=grid, chunk_size=int(chunk_size), devices=devices,
     )
 

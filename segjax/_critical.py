@@ -28,6 +28,7 @@ from ._constants import CONSTANT_NAMES, GRAVITY, PAPER_CONSTANTS, ScalingConstan
 from ._grid import Grid
 from ._intensity import MIXED_THRESHOLD
 from ._kinematics import DEFAULT_HEAP_ANGLE_DEG, dimensionless, flow_rate_from_rise_velocity
+from ._solve import check_solvable
 from ._solve import intensity as solve_intensity
 from ._validate import (
     check_number,
@@ -156,15 +157,23 @@ def critical_rise_velocity(d_s, d_l, L, level=MIXED_THRESHOLD, *, alpha_deg=DEFA
     if not isinstance(grid, Grid):
         raise ValueError(f"grid must be a segjax.Grid; got {grid!r}")
     constants = PAPER_CONSTANTS if constants is None else constants
-    shape = np.broadcast_shapes(*(np.shape(a) for a in (d_s, d_l, L, level)))
-    d_s, d_l, L, level = (np.broadcast_to(np.asarray(a, float), shape).ravel()
-                          for a in (d_s, d_l, L, level))
+    # alpha_deg, g and c0 may vary per condition too: the working shape holds them all
+    shape = np.broadcast_shapes(*(np.shape(a) for a in (d_s, d_l, L, level, alpha_deg, g, c0)))
+    d_s, d_l, L, level, alpha_deg, g, c0 = (np.broadcast_to(np.asarray(a, float), shape).ravel()
+                                            for a in (d_s, d_l, L, level, alpha_deg, g, c0))
     if np.any(d_l == d_s):
         raise ValueError("critical_rise_velocity needs d_l > d_s: with R = d_l/d_s = 1 the "
                          "grains do not segregate (|S| = C_S d_s ln R = 0, so I_d = 0 at every "
                          "v_r) and no rise velocity gives I_d = level")
     # Concrete checks and the R > 3 warning happen here, once, outside the compiled loop.
     dimensionless(d_s, d_l, flow_rate_from_rise_velocity(low, L, alpha_deg), L, constants, g)
+    for end in (low, high):  # a bracket end the march cannot solve is named, not "no crossing"
+        try:
+            check_solvable(*dimensionless(d_s, d_l, flow_rate_from_rise_velocity(end, L, alpha_deg),
+                                          L, constants, g), grid)
+        except ValueError as error:
+            raise ValueError(f"bracket: at v_r = {end:g} m/s the conditions give {error}; "
+                             "narrow the bracket") from None
     theta = ScalingConstants(*(jnp.asarray(c, dtype=float) for c in constants))
     args = tuple(jnp.asarray(a) for a in (d_s, d_l, L)) + (
         jnp.asarray(alpha_deg, dtype=float), theta, jnp.asarray(g, dtype=float),
@@ -251,6 +260,10 @@ def critical_mass_feed(d_s, d_l, L, level=MIXED_THRESHOLD, *, rho, f, T, W,
     check_range("f", f, low=0.0, high=1.0, high_open=False)
     check_positive("T", T, "m")
     check_positive("W", W, "m")
+    for name, value in (("rho", rho), ("f", f), ("T", T), ("W", W)):
+        if np.ndim(value) != 0:
+            raise ValueError(f"{name} must be one number (the bin's, for every condition); got "
+                             f"{value!r}")
     scale = float(rho) * float(f) * float(T) * float(W)  # kg/s per (m/s) of rise velocity
     if bracket is not None:
         low, high = _check_bracket(bracket, "kg/s")

@@ -62,7 +62,7 @@ class Explorer:
     def __init__(self, space, values, *, grid, alpha_deg, constants, static):
         self.space = space
         self.sliders = CONTROL_SLIDERS if space == "controls" else DIMENSIONLESS_SLIDERS
-        self.values = dict(values)
+        self.values = _one_number_each(values)
         self.grid, self.alpha_deg, self.constants = grid, alpha_deg, constants
         self.error = None
         self._update()
@@ -96,7 +96,7 @@ class Explorer:
             raise ValueError(f"unknown parameter(s) {unknown}; the sliders are "
                              f"{list(self.sliders)}")
         previous = dict(self.values)
-        self.values.update({k: float(v) for k, v in values.items()})
+        self.values.update(_one_number_each(values))
         try:
             self._update()
         except ValueError:
@@ -186,3 +186,15 @@ class Explorer:
     def _redraw(self):
         self._message.value = "" if self.error is None else f"<b>not drawn:</b> {self.error}"
         self._image.value = self.png()
+
+
+def _one_number_each(values) -> dict:
+    """The explorer's values as floats; an array (an explorer shows one heap) or text is a
+    ValueError naming the parameter (an array gave a JAX error from inside)."""
+    out = {}
+    for name, value in values.items():
+        if isinstance(value, (str, bytes)) or np.ndim(value) != 0:
+            raise ValueError(f"{name} must be one number (an explorer shows one heap; for "
+                             f"many, segjax.solve or segjax.phase_map); got {value!r}")
+        out[name] = float(value)
+    return out

@@ -21,6 +21,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ._validate import check_positive_int
+
 SHEAR_DECAY = 2.3
 """k, the decay rate of the exponential velocity profile into the layer (paper: 2.3)."""
 
@@ -70,6 +72,7 @@ class ColumnGeometry(NamedTuple):
 
 def column_geometry(num_z: int) -> ColumnGeometry:
     """Exact cell integrals of the heap flow on ``num_z`` intervals of [−1, 0]."""
+    check_positive_int("num_z", num_z)
     dz = 1.0 / num_z
     z_nodes = -1.0 + dz * np.arange(num_z + 1)
     z_faces = -1.0 + dz * (np.arange(num_z) + 0.5)

@@ -49,6 +49,15 @@ def quadrature_weights(dx, theta):
     station n + 1: the trapezoid rule for Crank–Nicolson (θ = 1/2), right-point for backward
     Euler. They sum to 1.
     """
+    steps, implicitness = concrete(dx, "dx"), concrete(theta, "theta")
+    if steps is not None and not np.all(steps > 0):
+        raise ValueError(f"dx must hold step lengths > 0; got {steps[~(steps > 0)].ravel()[0]:g}")
+    if implicitness is not None:
+        outside = ~((implicitness >= 0) & (implicitness <= 1))
+        if np.any(outside):
+            raise ValueError("theta must be in [0, 1] (0 explicit, 1/2 Crank–Nicolson, 1 "
+                             f"backward Euler); got {implicitness[outside].ravel()[0]:g}")
+    dx = jnp.asarray(dx)
     zero = jnp.zeros((1,), dx.dtype)
     return jnp.concatenate([dx * (1.0 - theta), zero]) + jnp.concatenate([zero, dx * theta])
 
@@ -107,6 +116,10 @@ def intensity_of_segregation(deposit, weights):
             raise ValueError(f"deposit holds one species only (mean {float(np.sum(w * c)):g}): "
                              "I_d = variance / (c̄ (1 − c̄)) needs 0 < c̄ < 1")
     weights, deposit = jnp.asarray(weights), jnp.asarray(deposit)
+    if weights.ndim != 1 or deposit.shape != weights.shape:  # shapes are known when traced too
+        raise ValueError("intensity_of_segregation takes one profile: deposit and weights of "
+                         f"one shape (N,); got {deposit.shape} and {weights.shape} (for a "
+                         "batch, jax.vmap it or use Solution.intensity)")
     mean = jnp.sum(weights * deposit)
     return jnp.sum(weights * (deposit - mean) ** 2) / (mean * (1.0 - mean))
 

@@ -113,14 +113,35 @@ def kinematics(d_s, d_l, q, constants: ScalingConstants | None = None, g=GRAVITY
     check_positive("q", q, "m^2/s")
     check_positive("g", g, "m/s^2")
     c = check_constants(constants)
+    point_shape(d_s=d_s, d_l=d_l, q=q, g=g,  # array-valued constants are points too
+                **{f"constants.{name}": value for name, value in zip(c._fields, c, strict=True)})
     d_s, d_l, q, g = (jnp.asarray(a, dtype=float) for a in (d_s, d_l, q, g))
     d_mean = 0.5 * (d_s + d_l)
     velocity_scale = jnp.sqrt(g * d_mean**3)  # sqrt(g d̄³), m²/s
     flow_number = q / velocity_scale  # Q, dimensionless
-    S = c.C_S * d_s * jnp.log(d_l / d_s)
+    # d_l < d_s arrives here only traced (checked above otherwise): NaN, not a negative |S|
+    # that the solver would take for the large-particle equation.
+    S = jnp.where(d_l >= d_s, c.C_S * d_s * jnp.log(d_l / d_s), jnp.nan)
     delta = c.C_delta * d_mean * flow_number**c.beta_delta
     D = c.C_D * velocity_scale * (d_mean / delta) ** 2 * flow_number**c.beta_D
+    _check_representable(d_s, d_l, q, flow_number, delta, D)
     return Kinematics(S=S, delta=delta, D=D)
+
+
+def _check_representable(d_s, d_l, q, flow_number, delta, D):
+    """A ValueError where concrete inputs give a δ or D that overflows or underflows (q = 1e300
+    gave D = inf and Pe = NaN, without a word)."""
+    values = [concrete(a) for a in (d_s, d_l, q, flow_number, delta, D)]
+    if any(v is None for v in values):
+        return
+    d_s, d_l, q, Q, delta, D = (a.ravel() for a in np.broadcast_arrays(*values))
+    bad = ~(np.isfinite(delta) & np.isfinite(D) & (delta > 0) & (D > 0))
+    if np.any(bad):
+        i = np.flatnonzero(bad)[0]
+        raise ValueError(f"the condition d_s = {d_s[i]:g} m, d_l = {d_l[i]:g} m, q = {q[i]:g} "
+                         "m²/s is beyond what the scaling laws can evaluate in floating point "
+                         f"(Q = q / sqrt(g d̄³) = {Q[i]:g}, δ = {delta[i]:g} m, D = {D[i]:g} "
+                         "m²/s); check q (m²/s) and the diameters (m)")
 
 
 def dimensionless(d_s, d_l, q, L, constants: ScalingConstants | None = None, g=GRAVITY):

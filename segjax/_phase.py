@@ -45,7 +45,14 @@ from ._intensity import possible_intensity
 from ._kinematics import DEFAULT_HEAP_ANGLE_DEG
 from ._limits import check_map
 from ._refine import accepted, check_ladder, default_ladder, refine_points
-from ._solve import SolveStatus, warn_if_impossible
+from ._solve import (
+    SOLVABLE_LAM,
+    SOLVABLE_PE,
+    SolveStatus,
+    check_solvable,
+    computed_dtype,
+    warn_if_impossible,
+)
 from ._solve import intensity as solve_intensity
 from ._validate import check_bool, check_number
 
@@ -198,6 +205,28 @@ class PhaseMap(MapAxes):
         return self.resolved & possible_intensity(self.intensity)
 
 
+def _check_solvable_points(lam, pe, names, axes, grids):
+    """``check_solvable`` over a map's points; for a map over control parameters the error
+    names the first point whose (Λ, Pe) the march cannot solve."""
+    try:
+        check_solvable(lam, pe, *grids)
+    except ValueError as error:
+        if set(names) == {"lam", "pe"}:
+            raise
+        lam_, pe_ = np.ravel(lam), np.ravel(pe)
+        dtype = ("float32" if any(computed_dtype(g) == "float32" for g in grids)
+                 else "float64")
+        with np.errstate(invalid="ignore"):
+            bad = ~((np.abs(lam_) <= SOLVABLE_LAM[dtype]) & (pe_ >= SOLVABLE_PE[dtype])
+                    & np.isfinite(pe_))
+        at = int(np.flatnonzero(bad)[0]) if bad.any() else 0
+        where = ", ".join(f"{n} = {float(np.ravel(a)[at]):g}" for n, a in zip(names, axes,
+                                                                              strict=True))
+        raise ValueError(f"the control parameters at {where} give (Λ, Pe) = "
+                         f"({lam_[at]:g}, {pe_[at]:g}), which the march cannot solve: {error}"
+                         ) from None
+
+
 def phase_map(x_name: str, x_values, y_name: str, y_values, *, d_s=None, d_l=None, d_mean=None,
               R=None, v_r=None, q=None, m_dot=None, L=None, rho=None, f=None, T=None, W=None,
               alpha_deg=DEFAULT_HEAP_ANGLE_DEG, constants: ScalingConstants | None = None,
@@ -271,6 +300,8 @@ def phase_map(x_name: str, x_values, y_name: str, y_values, *, d_s=None, d_l=Non
     check_number("tolerance", tolerance, low=0.0, high=1.0)
     if refine:
         ladder = check_ladder(default_ladder() if ladder is None else ladder, above=setup.grid)
+    _check_solvable_points(lam, pe, (x_name, y_name), (xx, yy),
+                           (setup.grid, *(ladder if refine else ())))
     intensity, status = solve_points(setup, lam, pe, progress=progress,
                                      description=f"I_d({x_name}, {y_name})")
     shape = xx.shape

@@ -124,6 +124,23 @@ def deposit_jump_limit(lam, c0):
     return DEPOSIT_JUMP_LIMIT * jnp.sqrt(jnp.minimum(1.0, 2.0 * rising_share(lam, c0)))
 
 
+BOUND_LIMIT_RELATIVE = {"float64": 1e-6, "float32": 1e-3}
+"""A resolved field stays within [0, 1] to this fraction of the rarer species' feed,
+min(c0, 1 − c0), as well as to the grid's bound tolerance (the safeguard's, absolute): where
+one species is a trace the absolute tolerance alone lets its deposit go negative by more than
+the feed (at c0 = 1e-11, (Λ, Pe) = (30, 19.4) the default grid's deposit reached −3.4 c0 with
+no step redone and I_d 17 % off). The relative limit binds only below c0 ≈ 5e-4 (float64) and
+1e-2 (float32), so over the feeds of the benchmarks the flag is the safeguard's."""
+
+
+def bound_limit(c0, grid: Grid):
+    """``SolveStatus.bound_limit`` per point: the grid's bound tolerance, or
+    ``BOUND_LIMIT_RELATIVE`` times min(c0, 1 − c0) where that is smaller."""
+    c0 = jnp.asarray(c0)
+    relative = BOUND_LIMIT_RELATIVE[computed_dtype(grid)] * jnp.minimum(c0, 1.0 - c0)
+    return jnp.minimum(jnp.asarray(grid.tolerances()[0], c0.dtype), relative)
+
+
 TRACE_COUNT = {"solve": 0}
 """Number of times the solver has been traced (compiled), for tests and benchmarks."""
 
@@ -153,10 +170,11 @@ class SolveStatus(NamedTuple):
             with ``richardson=True`` too): its x error ~ C Δx is one the other checks do not
             see (at (Λ, Pe) = (0.83, 19.4) the 96 × 48 grid is off by 2.2e-2 with no step
             redone), so such a solve is never called resolved.
-        bound_limit: the largest ``bound_violation`` of a resolved solve: the grid's bound
-            tolerance (``Grid.tolerances()``; 5e-10 in float64, 1e-5 in float32), the one the
-            safeguard holds each Crank–Nicolson step to. It matters where no step is
-            checked (``Grid(safeguard=False)``).
+        bound_limit: the largest ``bound_violation`` of a resolved solve (:func:`bound_limit`):
+            the grid's bound tolerance (``Grid.tolerances()``; 5e-10 in float64, 1e-5 in
+            float32), the one the safeguard holds each Crank–Nicolson step to, and less where
+            one species is a trace of the feed. It matters where no step is checked
+            (``Grid(safeguard=False)``) and at such feeds.
     """
 
     fallback_steps: jnp.ndarray
@@ -188,7 +206,8 @@ class Solution(NamedTuple):
 
     Attributes:
         x: deposit points x_n / L: the stations, shape (num_x + 1,), and for
-            ``scheme="tr_bdf2"`` each step's stage point too, shape (2 num_x + 1,).
+            ``scheme="tr_bdf2"`` each step's stage point too, shape (2 num_x + 1,); with
+            ``Grid(grading="front")`` each heap's own stations, ``...`` × (num_x + 1).
         z: nodes z / δ, shape (num_z + 1,); with ``Grid(z_grading="interface")`` and
             ``return_field=True`` each station's nodes, ``...`` × (num_x + 1, num_z + 1)
             (without the field, the uniform nodes the march starts from).
@@ -242,9 +261,11 @@ def _solve_flat(lam, pe, c0, *, grid: Grid, output: str):
                               deposit_jump_limit=deposit_jump_limit(physics.lam, physics.c0),
                               first_order=jnp.full(physics.lam.shape,
                                                    grid.scheme == "backward_euler"),
-                              bound_limit=jnp.full(physics.lam.shape, grid.tolerances()[0],
-                                                   status.bound_violation.dtype))
-    intensity = jnp.where(valid, intensity_from_moments(first, second, physics.c0), jnp.nan)
+                              bound_limit=bound_limit(physics.c0, grid))
+    # A factor NaN, not a selection: jnp.where would give such a point a zero derivative
+    # (jax.grad at c0 = 1.5 was 0.0), which a fit or an optimiser takes for a flat optimum.
+    poison = jnp.where(valid, 1.0, jnp.nan).astype(first.dtype)
+    intensity = intensity_from_moments(first, second, physics.c0) * poison
     if output == "intensity":
         return intensity, full_status
     moved = ()  # each station's z nodes, where they move
@@ -262,15 +283,15 @@ def _solve_flat(lam, pe, c0, *, grid: Grid, output: str):
         field = physics.c0[:, None, None] + jnp.concatenate(
             [jnp.zeros((field.shape[0], 1, field.shape[2]), dtype), field], axis=1)
         bottom = field[:, 1:, 0] - physics.c0[:, None]
-    deposit = jnp.where(valid[:, None], physics.c0[:, None] + jnp.concatenate(
-        [jnp.zeros((bottom.shape[0], 1), dtype), bottom], axis=1), jnp.nan)
+    deposit = poison[:, None] * (physics.c0[:, None] + jnp.concatenate(
+        [jnp.zeros((bottom.shape[0], 1), dtype), bottom], axis=1))
     nodes = None
     if moved:  # each station's nodes, (B, num_x + 1, N_z + 1)
         start = jnp.broadcast_to(jnp.asarray(geometry.z_nodes, dtype)[None, :, None],
                                  (1, grid.num_z + 1, physics.lam.shape[0]))
         nodes = jnp.transpose(jnp.concatenate([start, moved[0]]), (2, 0, 1))
     if output == "field":
-        field = jnp.where(valid[:, None, None], field, jnp.nan)
+        field = poison[:, None, None] * field
     return (intensity, full_status, weights, deposit, (field if output == "field" else None),
             None if stations is None else stations.T, nodes)
 
@@ -309,6 +330,18 @@ def _check_switches(tolerance, **switches):
         check_bool(name, value)
 
 
+def check_solvable(lam, pe, *grids: Grid):
+    """A ValueError naming Λ or Pe where a concrete one lies beyond what the march solves in
+    the computed dtype of every one of ``grids`` (``SOLVABLE_LAM``, ``SOLVABLE_PE``)."""
+    dtype = "float32" if any(computed_dtype(g) == "float32" for g in grids) else "float64"
+    check_range("lam", lam, low=-SOLVABLE_LAM[dtype], high=SOLVABLE_LAM[dtype], low_open=False,
+                high_open=False, unit=f"(signed; negative = large-particle equation; beyond, a "
+                                      f"{dtype} solve no longer conserves mass, and I_d is "
+                                      "saturated long before)")
+    check_range("pe", pe, low=SOLVABLE_PE[dtype], low_open=False,
+                unit=f"(below, a {dtype} solve fails; the heap is mixed there, I_d ∝ Pe²)")
+
+
 def _prepare(lam, pe, c0, species, grid, output="intensity"):
     if not isinstance(grid, Grid):
         raise ValueError(f"grid must be a segjax.Grid; got {grid!r}")
@@ -318,17 +351,20 @@ def _prepare(lam, pe, c0, species, grid, output="intensity"):
     if grid.dtype == "float64" and not jax.config.jax_enable_x64:
         _warn_float32(grid)
     dtype = computed_dtype(grid)
-    check_range("lam", lam, low=-SOLVABLE_LAM[dtype], high=SOLVABLE_LAM[dtype], low_open=False,
-                high_open=False, unit=f"(signed; negative = large-particle equation; beyond, a "
-                                      f"{dtype} solve no longer conserves mass, and I_d is "
-                                      "saturated long before)")
-    check_range("pe", pe, low=SOLVABLE_PE[dtype], low_open=False,
-                unit=f"(below, a {dtype} solve fails; the heap is mixed there, I_d ∝ Pe²)")
+    check_solvable(lam, pe, grid)
     check_range("c0", c0, low=0.0, high=1.0)
+    feed = concrete(c0, "c0")
+    if feed is not None and dtype != "float64":
+        rounded = np.asarray(feed, dtype=dtype)
+        edge = (rounded <= 0) | (rounded >= 1)
+        if np.any(edge):
+            raise ValueError(f"c0 = {float(np.ravel(feed)[np.argmax(np.ravel(edge))]):.10g}"
+                             f" rounds to 0 or 1 in {dtype}: solve it in float64 "
+                             "(Grid(dtype='float64'), with JAX's 64-bit mode on)")
     check_species(species, lam)
     lam = jnp.asarray(lam, dtype=float)
-    if species == "large":
-        lam = -lam
+    if species == "large":  # a traced negative Λ as well would solve the small equation: NaN
+        lam = jnp.where(lam >= 0, -lam, jnp.nan)
     return lam, jnp.asarray(pe, dtype=float), jnp.asarray(c0, dtype=float)
 
 
@@ -437,8 +473,7 @@ def _warn_if_unresolved(lam, pe, c0, species, grid, value, status, tolerance, co
         f"{int(np.sum(~resolved))} of {resolved.size} case(s): cell Péclet up to "
         f"{float(np.max(of_possible(status.cell_peclet))):.3g}, up to "
         f"{int(np.max(of_possible(status.fallback_steps)))} backward-Euler fallback steps, "
-        f"field outside [0, 1] by up to {float(np.max(of_possible(status.bound_violation))):.2g}"
-        f" (limit {float(np.min(of_possible(status.bound_limit))):.2g}), "
+        f"{_bounds_clause(of_possible(status.bound_violation), of_possible(status.bound_limit))}"
         f"deposit jumps up to {float(np.max(of_possible(status.deposit_jump))):.3g} between x "
         f"stations ({_limits(of_possible(status.deposit_jump_limit))}), "
         f"Newton converged everywhere: {bool(np.all(of_possible(status.converged) > 0))}; "
@@ -469,6 +504,15 @@ def warn_if_impossible(lam, pe, grid, value, stacklevel=4) -> np.ndarray:
                   f"the first I_d = {float(value[at]):.4g} at Λ = {lam_first:.4g}, Pe = "
                   f"{pe_first:.4g}: {cause}.", stacklevel=stacklevel)
     return bad
+
+
+def _bounds_clause(violation, limit) -> str:
+    """The warning's words for fields outside [0, 1] beyond ``SolveStatus.bound_limit``, or ''."""
+    beyond = np.asarray(violation) > np.asarray(limit)
+    if not np.any(beyond):
+        return ""
+    return (f"the field outside [0, 1] by up to {float(np.max(violation)):.2g} at "
+            f"{int(np.sum(beyond))} case(s) (limit {float(np.min(limit)):.2g}), ")
 
 
 def _first_order_clause(status) -> str:

@@ -25,6 +25,11 @@ def concrete(value, name=None):
         "expected a number or an array of numbers")
     if value is None or isinstance(value, (str, bytes)):
         raise ValueError(f"{what}; got {value!r}")
+    if np.ma.is_masked(value):  # np.asarray drops the mask: its entries would be solved
+        count = int(np.ma.count_masked(value))
+        raise ValueError(f"{name or 'an input'} has masked entries ({count}), which would be "
+                         "used as if they were data; pass the unmasked "
+                         "ones (value.compressed()) or fill them (value.filled(...))")
     try:
         array = np.asarray(value)
         if array.dtype.kind not in "biuf":  # bool, integers, floats: numbers; text is not

@@ -25,7 +25,7 @@ from ._intensity import MIXED_THRESHOLD
 from ._kinematics import DEFAULT_HEAP_ANGLE_DEG, dimensionless
 from ._phase import DEFAULT_CHUNK_SIZE, phase_map
 from ._solve import solve
-from ._validate import check_number, check_positive, concrete
+from ._validate import check_bool, check_number, check_positive, concrete
 
 __all__ = ["QUICK_GRID", "V_R_RANGE", "Explorer", "cell_edges", "explore", "figure7", "figure8",
            "figure9", "figure10a", "figure10b", "figure11", "figure_lambda_pe"]
@@ -43,6 +43,7 @@ I_D_LABEL = "intensity of segregation $I_d$ (–)"
 
 def _settings(quick, resolution, grid, full_samples, quick_samples):
     """(grid, samples per axis, chunk size) of a figure."""
+    check_bool("quick", quick)
     samples = resolution or (quick_samples if quick else full_samples)
     if not isinstance(samples, int) or samples < 3:
         raise ValueError(f"resolution must be an integer >= 3; got {resolution!r}")
@@ -86,6 +87,7 @@ def figure7(*, quick=False, resolution=None, grid=None, constants=None) -> Figur
         if not isinstance(resolution, int) or resolution < 3:
             raise ValueError(f"resolution must be an integer >= 3; got {resolution!r}")
         grid = Grid(num_x=2 * resolution, num_z=resolution)
+    check_bool("quick", quick)
     grid = grid or (QUICK_GRID if quick else Grid())
     cases = [(1e-3, 1.5e-3, 0.50, 1.2e-3), (1e-3, 2e-3, 0.50, 8.2e-4)]
     d_s, d_l, L, q = (np.array(column) for column in zip(*cases, strict=True))
@@ -364,6 +366,8 @@ def explore(*, d_s=1e-3, d_l=2e-3, v_r=2e-3, L=0.5, lam=None, pe=None, grid=None
     if (lam is None) != (pe is None):
         raise ValueError("give both lam and pe (to explore Λ, Pe), or neither")
     grid = QUICK_GRID if grid is None else grid
+    if static is not None:
+        check_bool("static", static)
     if static is None:
         try:
             import ipywidgets  # noqa: F401

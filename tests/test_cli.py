@@ -965,6 +965,35 @@ def test_fit_posterior_writes_report_corner_bands_and_diagnostics(capsys, tmp_pa
 
 
 @needs_fitting
+@pytest.mark.parametrize("option, value, words", [
+    ("--chains", "0", "--chains must be an integer >= 1; got 0"),
+    ("--draws", "1", "--draws must be an integer >= 4; got 1"),
+    ("--prior-width", "0", "--prior-width must be > 0; got 0"),
+])
+def test_fit_posterior_options_are_checked_before_the_fit(capsys, tmp_path, option, value,
+                                                          words):
+    """They were checked by the sampler, after the fit had written its report, under their
+    Python names (num_chains); the corrected rerun then met that report ('exists')."""
+    data, out = _kinematic_data(tmp_path / "data"), tmp_path / "out"
+    code, _, err = run(capsys, "fit", data, "--out", out, "--posterior", option, value)
+    assert code == 1 and words in err
+    assert not out.exists()
+
+
+@needs_fitting
+def test_a_fit_beside_an_earlier_posterior_report_says_it_is_not_its_own(capsys, tmp_path):
+    """A fit without --posterior into a folder that holds an earlier run's posterior files
+    left them beside the new report without a word: the folder read as one run."""
+    data, out = _kinematic_data(tmp_path / "data"), tmp_path / "out"
+    out.mkdir()
+    (out / "posterior_report.json").write_text("{}")
+    code, _, err = run(capsys, "fit", data, "--out", out, "--no-progress")
+    assert code == 0, err
+    assert "posterior_report.json is from an earlier run with --posterior, not from this fit" in err
+    assert (out / "posterior_report.json").read_text() == "{}"  # left as it was
+
+
+@needs_fitting
 def test_fit_posterior_without_blackjax_names_the_extra(capsys, tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "blackjax", None)
     data = _kinematic_data(tmp_path / "data")

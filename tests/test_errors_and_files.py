@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 
 import segjax
-from segjax import _atomic
+from segjax import _atomic, plotting
 from segjax.cli import main
 
 SMALL = ["--num-x", "48", "--num-z", "24"]
@@ -781,3 +781,136 @@ def test_nan_intensity_is_named_with_its_case():
                                   segjax.Grid(safeguard=False), value)
     np.testing.assert_array_equal(bad, [[False, True], [False, True]])
     assert not np.any(warn_if_impossible(1.0, 10.0, segjax.Grid(), np.array(1.0 + 5e-7)))
+
+
+# -- traced inputs, trace feeds, shapes: what an audit of the public API found ------------------
+def test_traced_inputs_that_would_solve_another_equation_give_nan():
+    """Under jit, species='large' with a negative Λ solved the small-particle equation
+    (0.34063 = I_d(0.83, 19.4, c0 = 0.3)), and d_s > d_l gave Λ < 0, the large-particle
+    equation: plausible numbers. A plain call refuses both; traced, both are NaN now."""
+    grid = segjax.Grid(num_x=48, num_z=24)
+    large = jax.jit(lambda lam: segjax.intensity(lam, 19.4, c0=0.3, species="large", grid=grid,
+                                                 warn=False))
+    assert np.isnan(float(large(-0.83)))
+    np.testing.assert_allclose(float(large(0.83)), float(segjax.intensity(
+        -0.83, 19.4, c0=0.3, grid=grid, warn=False)), rtol=0, atol=1e-15)
+    swapped = jax.jit(lambda d_s, d_l: segjax.intensity(
+        *segjax.dimensionless(d_s, d_l, 8.2e-4, 0.5), grid=grid, warn=False))
+    assert np.isnan(float(swapped(2e-3, 1e-3)))
+    assert np.isfinite(float(swapped(1e-3, 2e-3)))
+
+
+def test_the_derivative_at_an_invalid_traced_input_is_nan_not_zero():
+    """jax.grad at c0 = 1.5 or Pe = −1 was 0.0 beside a NaN value: a fit takes that for a flat
+    optimum. The derivative is NaN there now, and unchanged at a valid point."""
+    grid = segjax.Grid(num_x=48, num_z=24)
+
+    def of_c0(c):
+        return segjax.intensity(0.83, 19.4, c0=c, grid=grid, warn=False)
+
+    assert np.isnan(float(jax.grad(of_c0)(1.5)))
+    assert np.isnan(float(jax.grad(lambda p: segjax.intensity(0.83, p, grid=grid,
+                                                              warn=False))(-1.0)))
+    step = 1e-6
+    central = (float(of_c0(0.3 + step)) - float(of_c0(0.3 - step))) / (2 * step)
+    np.testing.assert_allclose(float(jax.grad(of_c0)(0.3)), central, rtol=1e-5)
+    deposit = jax.jacfwd(lambda c: segjax.solve(0.83, 19.4, c0=c, grid=grid,
+                                                warn=False).deposit)
+    assert np.all(np.isnan(np.asarray(deposit(1.5))))
+
+
+def test_a_trace_feed_whose_deposit_goes_negative_is_not_resolved():
+    """The bound tolerance is absolute (5e-10): at c0 = 1e-11 the default grid's deposit
+    reached −3.4 c0 with no step redone, resolved, and I_d 17 % off. The status's bound limit
+    shrinks with the rarer species' feed; at c0 = 0.5 it is the grid's tolerance."""
+    solution = segjax.solve(30.0, 19.4, c0=1e-11, warn=False)
+    status = solution.status
+    assert float(np.min(np.asarray(solution.deposit))) < -1e-11
+    assert float(status.bound_violation) > float(status.bound_limit)
+    assert not bool(status.resolved)
+    _, half = segjax.intensity(30.0, 19.4, c0=0.5, return_status=True, warn=False)
+    assert float(half.bound_limit) == 5e-10
+
+
+@pytest.mark.parametrize("call, match", [
+    (lambda: segjax.intensity(0.83, 19.4, c0=0.99999999, grid=segjax.Grid(dtype="float32")),
+     r"c0 = 0.99999999 rounds to 0 or 1 in float32"),
+    (lambda: segjax.intensity(np.ma.masked_array([0.83, 1.0], mask=[0, 1]), 19.4),
+     "lam has masked entries"),
+    (lambda: segjax.refined_intensity(1e20, 19.4), r"lam must be in \[-1e\+12, 1e\+12\]"),
+    (lambda: segjax.refined_deposit(0.83, 1e-15), r"pe must be in \[1e-12, inf\)"),
+    (lambda: segjax.phase_map("lam", [1e20, 1.0], "pe", [19.4, 20.0]), "lam must be in"),
+    (lambda: segjax.phase_map("q", [1e-3, 1e300], "L", [0.5, 1.0], d_s=1e-3, d_l=2e-3),
+     r"q = 1e\+300 m²/s is beyond what the scaling laws can evaluate"),
+    (lambda: segjax.phase_map("v_r", [1e-3, 2e-3], "L", [0.5, 1.0], d_s=1e-3, d_l=2e-3,
+                              g=np.array([9.81, 1.6])), "g must be one number"),
+    (lambda: segjax.phase_map("v_r", [1e-3, 2e-3], "L", [0.5, 1.0], d_s=1e-3, d_l=2e-3,
+                              constants=segjax.ScalingConstants(C_S=np.array([0.2, 0.3]))),
+     "constants.C_S must be one number"),
+    (lambda: segjax.phase_map("v_r", [1e-3, 2e-3], "L", [0.5, 1.0], d_s="1mm", d_l=2e-3),
+     "d_s must be a number"),
+    (lambda: segjax.phase_map("v_r", [1e-3, 2e-3], "L", [0.5, 1.0], d_s=1e-3, d_l=2e-3,
+                              alpha_deg="24"), "alpha_deg must be a number"),
+    (lambda: segjax.critical_rise_velocity(1e-3, 2e-3, 0.5, bracket=(1e-30, 1.0)),
+     r"bracket: at v_r = 1e-30 m/s"),
+    (lambda: segjax.critical_mass_feed(1e-3, 2e-3, 0.5, rho=np.array([2500.0, 2600.0]), f=0.6,
+                                       T=0.01, W=0.5), "rho must be one number"),
+    (lambda: segjax.kinematics(np.full(3, 1e-3), 2e-3, 1e-3,
+                               segjax.ScalingConstants(C_S=np.array([0.2, 0.3]))),
+     r"constants.C_S \(2,\)"),
+    (lambda: segjax.dimensionless(1e-3, 2e-3, 1e-300, 0.5), "in floating point"),
+    (lambda: segjax.column_geometry(0), "num_z must be a positive integer"),
+    (lambda: segjax.quadrature_weights([0.5, 0.5], 2.0), r"theta must be in \[0, 1\]"),
+    (lambda: plotting.figure7(quick="no"), "quick must be True or False"),
+    (lambda: plotting.explore(static="no"), "static must be True or False"),
+    (lambda: plotting.explore(v_r=np.array([1e-3, 2e-3]), static=True),
+     "v_r must be one number"),
+])
+def test_inputs_found_passing_silently_are_named(call, match):
+    """Each of these gave a NaN with a misleading hint (a finer grid), climbed a whole ladder
+    to NaN, paired an array with the map's points, was taken as a number from text, or ended
+    in an error from inside NumPy or JAX."""
+    with pytest.raises(ValueError, match=match):
+        call()
+
+
+def test_intensity_of_segregation_checks_its_shapes_when_traced():
+    """A batch of two profiles under jit gave 6.2e15 (the checks ran on concrete arrays only);
+    the shapes are known when traced, so they are checked there too."""
+    batch = segjax.solve(np.array([0.83, 1.0]), 19.4, grid=segjax.Grid(num_x=48, num_z=24),
+                         warn=False)
+    with pytest.raises(ValueError, match=r"one profile.*\(2, 49\)"):
+        jax.jit(segjax.intensity_of_segregation)(batch.deposit, batch.weights)
+    one = jax.jit(segjax.intensity_of_segregation)(batch.deposit[0], batch.weights[0])
+    np.testing.assert_allclose(float(one), float(batch.intensity[0]), rtol=1e-12)
+
+
+def test_critical_rise_velocity_takes_a_heap_angle_per_condition():
+    """An array alpha_deg with scalar sizes failed after the whole root find (a reshape);
+    each angle now gives the v_r* of its own scalar solve."""
+    grid = segjax.Grid(num_x=24, num_z=12)
+    both = segjax.critical_rise_velocity(1e-3, 2e-3, 0.5, alpha_deg=np.array([20.0, 30.0]),
+                                         grid=grid)
+    each = [float(segjax.critical_rise_velocity(1e-3, 2e-3, 0.5, alpha_deg=a, grid=grid).value)
+            for a in (20.0, 30.0)]
+    np.testing.assert_allclose(both.value, each, rtol=1e-10)
+    assert each[0] < each[1]  # q = v_r L cos α: a steeper heap needs a faster rise
+
+
+def test_second_derivatives_through_the_unrolled_adjoint():
+    """The implicit rule defines first derivatives only (documented); the unrolled adjoint's
+    Hessian of I_d(Λ, Pe) matches central differences of its gradient."""
+    grid = segjax.Grid(num_x=24, num_z=12, adjoint="unrolled")
+
+    def value(p):
+        return segjax.intensity(p[0], p[1], grid=grid, warn=False)
+
+    point = jax.numpy.array([0.83, 19.4])
+    hessian = np.asarray(jax.hessian(value)(point))
+    gradient = jax.grad(value)
+    steps = np.array([1e-4, 1e-3])
+    central = np.stack([(np.asarray(gradient(point + steps[i] * np.eye(2)[i]))
+                         - np.asarray(gradient(point - steps[i] * np.eye(2)[i]))) / (2 * steps[i])
+                        for i in range(2)])
+    np.testing.assert_allclose(hessian, central, rtol=1e-4, atol=1e-8)
+    np.testing.assert_allclose(hessian, hessian.T, rtol=1e-10, atol=1e-14)

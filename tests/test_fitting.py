@@ -443,3 +443,25 @@ def test_deposit_observations_on_stations_per_heap():
         np.testing.assert_allclose(model[where], expected, rtol=0, atol=1e-12)
         checked += 1
     assert checked >= 2
+
+
+def test_a_flat_direction_that_is_no_symmetry_keeps_the_optimum():
+    """Two D values leave three directions of the five constants undetermined, but D depends
+    on β_δ and β_D through Q^β: the flat directions at the optimum are curved. Moving the
+    optimum along them back to the initial guess (what is right on the exact
+    (a² C_S, a C_δ, a³ C_D) ridge) raised χ² from 1e-12 to 6.5, and the fit returned a point
+    that did not fit its data. The optimiser's point is kept, and said so."""
+    sets = [synthetic_set("D", "D", {"d_s": 1e-3, "d_l": 2e-3}, sweep="q",
+                          x=np.array([8e-4, 3e-3]), uncertainty="5%", rng=None)]
+    initial = segjax.PAPER_CONSTANTS._replace(C_D=0.2, beta_D=0.8, beta_delta=0.6)
+    with pytest.warns(IdentifiabilityWarning, match=r"determine only 2 of the 5 .* Returned: "
+                                                    r"the optimiser's point"):
+        result = segjax.fit(sets, initial=initial, progress=False)
+    assert result.chi2 < 1e-6 and not result.determined
+
+
+def test_intensity_uncertainty_refuses_a_feed_outside_the_unit_interval(recovery_fits):
+    """c0 = 1.5 returned NaN with a standard error of 0: a confident nothing."""
+    result = recovery_fits[0]
+    with pytest.raises(ValueError, match="c0 must be in"):
+        intensity_uncertainty(result, 1e-3, 2e-3, 8.2e-4, 0.5, c0=1.5)

@@ -171,7 +171,8 @@ def test_bad_file_error_names_file_line_and_problem(tmp_path, case):
         meta = {k: v for k, v in meta.items() if v is not None}
         if meta["kind"] != "deposit":
             rate = {} if meta.get("sweep") in ("q", "v_r", "m_dot") else {"q": 1e-3}
-            meta["conditions"] = {"d_s": "1 mm", "d_l": "2 mm", "L": 0.5, **rate}
+            meta["conditions"] = {k: v for k, v in {"d_s": "1 mm", "d_l": "2 mm", "L": 0.5,
+                                                    **rate}.items() if k != meta.get("sweep")}
         csv_path = write(tmp_path, "obs", meta, csv)
     with pytest.raises(DataFormatError) as info:
         load_observation_set(csv_path)
@@ -192,3 +193,111 @@ def test_missing_sidecar_and_missing_csv_are_named(tmp_path):
     write(tmp_path, "nodata", DEPOSIT_META)
     with pytest.raises(DataFormatError, match=r"nodata\.csv, line 1: missing data file"):
         load_observation_set(tmp_path / "nodata.json")
+
+
+def test_a_single_value_is_read_in_its_value_unit(tmp_path):
+    """'value_unit' was ignored next to a bare 'value': 0.17775 with "mm" was read as
+    0.17775 m, and the fit returned C_S = 242 with no word."""
+    conditions = {"d_s": "1.25 mm", "d_l": "2.25 mm", "q": 4.02e-3}
+    write(tmp_path, "s", {"kind": "S", "conditions": conditions, "value": 0.17775,
+                          "value_unit": "mm", "uncertainty": "5%"})
+    np.testing.assert_allclose(load_observation_set(tmp_path / "s.json").values, [1.7775e-4],
+                               rtol=1e-15)
+    write(tmp_path, "i", {"kind": "I_d", "conditions": {**conditions, "L": 0.5}, "value": "47",
+                          "value_unit": "%", "uncertainty": 0.02})
+    np.testing.assert_allclose(load_observation_set(tmp_path / "i.json").values, [0.47],
+                               rtol=1e-15)
+    write(tmp_path, "both", {"kind": "S", "conditions": conditions, "value": "0.178 mm",
+                             "value_unit": "mm", "uncertainty": "5%"})
+    with pytest.raises(DataFormatError, match="give the unit once"):
+        load_observation_set(tmp_path / "both.json")
+    write(tmp_path, "pct", {"kind": "I_d", "conditions": {**conditions, "L": 0.5}, "value": 47,
+                            "uncertainty": 0.02})
+    with pytest.raises(DataFormatError, match=r"'value': I_d = 47 is outside \[0, 1\]"):
+        load_observation_set(tmp_path / "pct.json")
+
+
+def test_a_value_a_hair_outside_the_unit_interval_shows_its_digits(tmp_path):
+    write(tmp_path, "hair", DEPOSIT_META, "0.05, 0.61\n1.0000001, 0.5\n")
+    with pytest.raises(DataFormatError, match=r"x/L = 1.0000001 is outside \[0, 1\]"):
+        load_observation_set(tmp_path / "hair.csv")
+
+
+@pytest.mark.parametrize("conditions, sweep, csv, words", [
+    ({"d_s": 1, "d_l": 2, "L": 0.5, "q": 8.2e-4}, None, DEPOSIT_CSV,
+     r"dep\.json, line \d+: d_s = 1 m is outside 1e-05–0.1 m"),
+    ({"d_s": "1 mm", "d_l": "4 mm", "L": 0.5, "q": 8.2e-4}, None, DEPOSIT_CSV,
+     "size ratio R = d_l/d_s = 4 is above 3"),
+    ({"d_s": "1 mm", "d_l": "2 mm", "L": 0.5}, "v_r", "0.5, 0.8\n2, 0.6\n20, 0.3\n",
+     r"dep\.csv, line 2: the rise velocity v_r = q / \(L cos α\) = 2 m/s"),
+    ({"d_s": "1 mm", "d_l": "2 mm", "L": "50 cm", "q": 8.2e-4}, "L", "500, 0.8\n1000, 0.6\n",
+     r"dep\.csv, line 1: L = 500 m is outside 0.01–300 m"),
+])
+def test_conditions_that_look_like_a_unit_slip_warn_at_load(tmp_path, conditions, sweep, csv,
+                                                            words):
+    """The fit path skipped the warnings that the solver gives for concrete inputs: v_r in
+    mm/s read as m/s fitted to χ²/dof 1.3 with C_S = 13 (the paper's 0.26), silently."""
+    meta = ({**DEPOSIT_META, "conditions": conditions} if sweep is None else
+            {"kind": "I_d", "sweep": sweep, "conditions": {k: v for k, v in conditions.items()
+                                                           if k != sweep},
+             "uncertainty": 0.02})
+    if sweep == "L":
+        meta["x_unit"] = "m"
+    with pytest.warns(UserWarning, match=words):
+        load_observation_set(write(tmp_path, "dep", meta, csv))
+
+
+def test_shipped_data_load_without_a_warning():
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert len(load_observations(shipped_data_dir())) == 14
+
+
+def test_hidden_folders_are_skipped_and_said(tmp_path):
+    """A Jupyter checkpoint copy (.ipynb_checkpoints/) was read as a second set: the data
+    counted twice, χ² doubled and the standard errors √2 too small."""
+    write(tmp_path, "dep", DEPOSIT_META, DEPOSIT_CSV)
+    hidden = tmp_path / ".ipynb_checkpoints"
+    hidden.mkdir()
+    write(hidden, "dep-checkpoint", DEPOSIT_META, DEPOSIT_CSV)
+    with pytest.warns(UserWarning, match=r"1 sidecar\(s\) in hidden folders or files skipped"):
+        sets = load_observations(tmp_path)
+    assert [s.name for s in sets] == ["dep"]
+    assert [s.name for s in load_observations(hidden / "dep-checkpoint.json")] == [
+        "dep-checkpoint"]  # named, it loads
+
+
+def test_repeated_set_names_say_where(tmp_path):
+    for folder in ("a", "b"):
+        (tmp_path / folder).mkdir()
+        write(tmp_path / folder, "dep", DEPOSIT_META, DEPOSIT_CSV)
+    with pytest.raises(ValueError, match=r"repeated: \['dep'\] \('dep': .*a/dep\.json, "
+                                         r".*b/dep\.json\)"):
+        load_observations(tmp_path)
+
+
+def test_a_condition_that_is_also_the_sweep_is_refused(tmp_path):
+    """v_r given as a condition and as the sweep: the condition was dropped without a word."""
+    meta = {"kind": "I_d", "sweep": "v_r", "x_unit": "mm/s", "uncertainty": 0.02,
+            "conditions": {"d_s": "1 mm", "d_l": "2 mm", "L": 0.5, "v_r": "1 mm/s"}}
+    with pytest.raises(DataFormatError, match="v_r is the sweep"):
+        load_observation_set(write(tmp_path, "s", meta, "1, 0.6\n3, 0.4\n"))
+
+
+def test_a_relative_uncertainty_of_a_zero_value_is_refused_at_its_line(tmp_path):
+    """5 % of c = 0 is σ = 0: the fit failed later, 'sigma must be > 0', without file or line."""
+    meta = {**DEPOSIT_META, "uncertainty": "5%"}
+    with pytest.raises(DataFormatError, match=r"dep\.csv, line 2: concentration = 0 with a "
+                                              r"relative uncertainty \(5%\)"):
+        load_observation_set(write(tmp_path, "dep", meta, "0.1, 0.6\n0.9, 0\n"))
+
+
+def test_a_posterior_report_among_the_data_is_skipped(tmp_path):
+    """A fit report was skipped with a warning; a posterior report broke the load."""
+    write(tmp_path, "dep", DEPOSIT_META, DEPOSIT_CSV)
+    (tmp_path / "posterior_report.json").write_text(json.dumps(
+        {"constants": {"C_S": {"median": 0.26}}, "diagnostics": {"passed": True}}))
+    with pytest.warns(UserWarning, match="a fit or posterior report, not an observation"):
+        assert [s.name for s in load_observations(tmp_path)] == ["dep"]

@@ -115,6 +115,25 @@ def test_critical_rate_distribution_against_its_delta_band(determined):
     posterior_width = math.log(rate.upper / rate.lower)
     delta_width = math.log(rate.delta_upper / rate.delta_lower)
     assert 0.7 < posterior_width / delta_width < 1.4
+    assert float(rate.no_crossing) == 0.0
+    # A level that only some draws reach: the share that does not is counted, and the
+    # quantiles are those of the others (the report said nothing of the rest).
+    level = float(np.quantile(_intensity_at_edge(post), 0.5))
+    partial = critical_rate_distribution(post, 1e-3, 2e-3, 0.5, level=level, draws=64,
+                                         bracket=(1e-6, 1e-4))
+    share = float(partial.no_crossing)
+    assert 0.0 < share < 1.0
+    np.testing.assert_allclose(share, np.mean(np.isnan(partial.samples)), rtol=0, atol=0)
+    assert np.isfinite(partial.median)
+
+
+def _intensity_at_edge(post):
+    """I_d at v_r = 1e-4 m/s (the bracket's upper end above) for each of 64 draws."""
+    thetas = post.thinned(64)
+    q = float(segjax.flow_rate_from_rise_velocity(1e-4, 0.5))
+    constants = segjax.ScalingConstants(*np.exp(thetas).T)
+    lam, pe = segjax.dimensionless(1e-3, 2e-3, q, 0.5, constants=constants)
+    return np.asarray(segjax.intensity(lam, pe, grid=GRID, warn=False))
 
 
 def test_mixing_probability_map_counts_the_draws(determined):

@@ -222,6 +222,8 @@ def load_json(path, what):
         return json.loads(Path(path).read_text(encoding="utf-8"), object_pairs_hook=no_duplicates)
     except UnicodeDecodeError:
         raise CommandError(f"{what}: {path}: not a UTF-8 text file") from None
+    except OSError as error:  # a missing file was "nofile.json: No such file", unnamed
+        raise CommandError(f"{what}: {path}: {error.strerror or error}") from None
     except json.JSONDecodeError as error:
         raise CommandError(f"{what}: {path}: not valid JSON ({error})") from None
 

@@ -13,6 +13,7 @@ fit then warns and names the direction; add δ, D or |S| data or hold a constant
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 from .._units import UnitError, integer, number, parse_number
@@ -108,6 +109,16 @@ def _posterior_options(args):
     for name, default in POSTERIOR_DEFAULTS.items():
         if getattr(args, name) is None:
             setattr(args, name, default)
+    # Checked here, under the options' own names, before the fit writes its report: a value
+    # the sampler refuses would otherwise end the run after the fit, and the rerun would
+    # meet the report just written.
+    if args.seed < 0:
+        raise CommandError(f"--seed must be an integer >= 0; got {args.seed}")
+    for name, low in (("chains", 1), ("draws", 4), ("warmup", 0)):
+        if getattr(args, name) < low:
+            raise CommandError(f"--{name} must be an integer >= {low}; got {getattr(args, name)}")
+    if not args.prior_width > 0:
+        raise CommandError(f"--prior-width must be > 0; got {args.prior_width:g}")
 
 
 def run_fit(args):
@@ -164,6 +175,14 @@ def run_fit(args):
     print(f"use them: segjax solve ... --constants {paths[0]}")
     if args.posterior:
         _posterior(args, sets, result, out_dir)
+    else:
+        from ..fitting._posterior_report import posterior_paths
+
+        stale = [path for path in posterior_paths(out_dir) if path.exists()]
+        if stale:  # not this fit's: say so, so that the folder is not read as one run
+            print(f"note: {', '.join(map(str, stale))} {'is' if len(stale) == 1 else 'are'} "
+                  "from an earlier run with --posterior, not from this fit (left as "
+                  "they were)", file=sys.stderr)
     return 0
 
 

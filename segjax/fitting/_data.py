@@ -23,6 +23,8 @@ import numpy as np
 
 from .._kinematics import (
     DEFAULT_HEAP_ANGLE_DEG,
+    PLAUSIBLE_DIAMETER,
+    SIZE_RATIO_VALIDATED,
     flow_rate_from_mass_feed,
     flow_rate_from_rise_velocity,
 )
@@ -137,6 +139,9 @@ def _conditions(path, text, meta, sweep, kind):
             conditions[key] = parse_quantity(value, CONDITION_DIMENSIONS[key])
         except UnitError as error:
             raise DataFormatError(path, line, f"condition {key}: {error}") from error
+    if sweep in conditions:  # it was dropped for column 1's values without a word
+        raise DataFormatError(path, line_of(text, sweep), f"{sweep} is the sweep (column 1 of "
+                              "the CSV) and cannot also be a condition: remove one")
     stated = set(conditions) | ({sweep} if sweep else set())
     # δ, D and |S| do not depend on L; it is needed only to turn v_r or ṁ into q.
     needs_length = kind in ("deposit", "intensity") or "q" not in stated
@@ -203,7 +208,7 @@ def load_observation_set(path) -> ObservationSet:
             raise DataFormatError(sidecar, line_of(text, "value"), "'value' states one number "
                                   "of a scalar kind without sweep and without a CSV file")
         values = np.array([parse_field(sidecar, text, "value",
-                                       lambda: parse_quantity(meta["value"], dimension))])
+                                       lambda: _single_value(meta, dimension))])
         x, lines, data_path = None, [line_of(text, "value")], sidecar
     else:
         if not has_csv:
@@ -227,7 +232,13 @@ def load_observation_set(path) -> ObservationSet:
         check_rows(csv_path, lines, 1, x, "x/L" if kind == "deposit" else sweep,
                    unit_interval=kind == "deposit")
     what = {"deposit": "concentration", "intensity": "I_d"}.get(kind, kind)
-    check_rows(data_path, lines, 2, values, what, unit_interval=dimension == "fraction")
+    check_rows(data_path, lines, 2 if x is not None else "'value'", values, what,
+               unit_interval=dimension == "fraction")
+    if absolute == 0.0 and np.any(values == 0.0):  # σ = p % of 0: a point of infinite weight
+        at = int(np.flatnonzero(values == 0.0)[0])
+        raise DataFormatError(data_path, lines[at], f"{what} = 0 with a relative uncertainty "
+                              f"({meta['uncertainty']}) has σ = 0: give an absolute "
+                              "uncertainty (a number, or '<number> <unit>')")
 
     observation = ObservationSet(
         name=sidecar.stem, kind=kind, conditions=conditions, sweep=sweep, x=x, values=values,
@@ -243,7 +254,66 @@ def load_observation_set(path) -> ObservationSet:
         index, message = problem
         where = (data_path, lines[index]) if sweep else (sidecar, line_of(text, "conditions"))
         raise DataFormatError(*where, message)
+    for index, message in _implausible_conditions(observation):
+        line = lines[index] if sweep else line_of(text, "conditions")
+        warnings.warn(f"{data_path if sweep else sidecar}, line {line}: {message}",
+                      stacklevel=3)
     return observation
+
+
+PLAUSIBLE_RISE_VELOCITY = (1e-5, 1.0)
+"""Rise velocities v_r (m/s) that a loaded data set may state without a warning: ten times
+beyond the range the scaling laws were validated on (0.1–100 mm/s) either way, so that a
+value in mm/s read as m/s (or the reverse) is flagged."""
+PLAUSIBLE_LAYER_LENGTH = (0.01, 300.0)
+"""Layer lengths L (m) loaded without a warning: ten times beyond the validated 0.1–30 m."""
+
+
+def _implausible_conditions(observation) -> list[tuple[int, str]]:
+    """``(index, message)`` of the first point of each kind of condition that looks like a unit
+    slip (a diameter outside ``PLAUSIBLE_DIAMETER``, v_r or L far outside the validated range)
+    or lies beyond the validated size ratio; an empty list where none does. A fit to such data
+    converges to constants that absorb the slip (measured: v_r in mm/s read as m/s fitted
+    with χ²/dof 1.3 and C_S = 13, the paper's 0.26), so the loader says so."""
+    d_s, d_l, q, L = observation.control_parameters()
+    alpha = np.deg2rad(observation.conditions.get("alpha_deg", DEFAULT_HEAP_ANGLE_DEG))
+    v_r = q / (L * np.cos(alpha))  # NaN where L is not stated
+    checks = [(d_s, PLAUSIBLE_DIAMETER, "d_s", "m", "diameters are in metres"),
+              (d_l, PLAUSIBLE_DIAMETER, "d_l", "m", "diameters are in metres"),
+              (v_r, PLAUSIBLE_RISE_VELOCITY, "the rise velocity v_r = q / (L cos α)", "m/s",
+               "v_r is in m/s, q in m²/s; validated 0.1–100 mm/s"),
+              (L, PLAUSIBLE_LAYER_LENGTH, "L", "m", "lengths are in metres; validated 0.1–30 m")]
+    found = []
+    for values, (low, high), name, unit, hint in checks:
+        odd = np.flatnonzero((values < low) | (values > high))
+        if odd.size:
+            i = int(odd[0])
+            found.append((i, f"{name} = {values[i]:g} {unit} is outside {low:g}–{high:g} "
+                             f"{unit} ({hint}): a unit slip?"))
+    ratio = d_l / d_s
+    above = np.flatnonzero(ratio > SIZE_RATIO_VALIDATED)
+    if above.size:
+        i = int(above[0])
+        found.append((i, f"size ratio R = d_l/d_s = {ratio[i]:.3g} is above "
+                         f"{SIZE_RATIO_VALIDATED:g}: the percolation law |S| = C_S d_s ln R was "
+                         "validated for 1/3 < R < 3 and is extrapolated"))
+    return found
+
+
+def _single_value(meta, dimension) -> float:
+    """A sidecar's ``"value"`` in SI: a bare number (or number string) in ``value_unit`` where
+    one is given, else SI; ``"<number> <unit>"`` in its own unit, which ``value_unit`` must then
+    not also state."""
+    raw, unit = meta["value"], meta.get("value_unit")
+    if unit is None:
+        return parse_quantity(raw, dimension)
+    if isinstance(raw, str):
+        try:
+            float(raw)
+        except ValueError:
+            raise UnitError(f"{raw!r} carries its own unit and 'value_unit' is {unit!r}: give "
+                            "the unit once, in 'value' or in 'value_unit'") from None
+    return parse_quantity(raw, dimension, default_unit=unit)
 
 
 def _condition_problem(d_s, d_l, q, L):
@@ -281,20 +351,27 @@ def load_observations(*paths) -> list[ObservationSet]:
                              f"got {path!r}")
         path = Path(path)
         if path.is_dir():
-            for other in sorted(path.rglob("*")):
+            hidden = sorted(p for p in path.rglob("*.json") if _hidden_below(p, path))
+            if hidden:  # e.g. .ipynb_checkpoints: copies that would count the data twice
+                warnings.warn(f"{path}: {len(hidden)} sidecar(s) in hidden folders or files "
+                              f"skipped (the first: {hidden[0]}); name a hidden set's path "
+                              "to load it", stacklevel=2)
+            for other in sorted(p for p in path.rglob("*") if not _hidden_below(p, path)):
                 if other.suffix.lower() in (".json", ".csv") and other.suffix not in (".json",
                                                                                       ".csv"):
                     raise DataFormatError(other, 1, f"the suffix {other.suffix!r} is not read: "
                                           "observation files end in lower-case .json and .csv "
                                           "(rename it)")
             sidecars = []
-            for sidecar in sorted(path.rglob("*.json")):
+            for sidecar in sorted(p for p in path.rglob("*.json") if not _hidden_below(p, path)):
                 if is_fit_report(sidecar):  # a report written among the data: not data
-                    warnings.warn(f"{sidecar}: a fit report, not an observation sidecar; "
-                                  "skipped (keep reports out of data folders)", stacklevel=2)
+                    warnings.warn(f"{sidecar}: a fit or posterior report, not an observation "
+                                  "sidecar; skipped (keep reports out of data folders)",
+                                  stacklevel=2)
                 else:
                     sidecars.append(sidecar)
-            orphans = sorted(p for p in path.rglob("*.csv") if not p.with_suffix(".json").exists())
+            orphans = sorted(p for p in path.rglob("*.csv")
+                             if not p.with_suffix(".json").exists() and not _hidden_below(p, path))
             if orphans:
                 load_observation_set(orphans[0])  # raises: names the missing sidecar
             if not sidecars:
@@ -314,8 +391,15 @@ def load_observations(*paths) -> list[ObservationSet]:
     names = [s.name for s in sets]
     duplicates = sorted({n for n in names if names.count(n) > 1})
     if duplicates:
-        raise ValueError(f"observation sets must have distinct names; repeated: {duplicates}")
+        where = [s.path for s in sets if s.name == duplicates[0]]
+        raise ValueError(f"observation sets must have distinct names; repeated: {duplicates} "
+                         f"({duplicates[0]!r}: {', '.join(where)})")
     return sets
+
+
+def _hidden_below(path: Path, folder: Path) -> bool:
+    """Whether ``path`` or a folder between it and ``folder`` is hidden (a name with a dot)."""
+    return any(part.startswith(".") for part in path.relative_to(folder).parts)
 
 
 def _is_path(item) -> bool:

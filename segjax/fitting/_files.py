@@ -133,12 +133,14 @@ def read_sidecar(path: Path):
 
 
 def is_fit_report(path: Path) -> bool:
-    """Whether ``path`` is a fit report (``segjax.fitting``'s JSON), not a sidecar."""
+    """Whether ``path`` is a fit or posterior report (``segjax.fitting``'s JSON), not a
+    sidecar (a posterior report among the data broke the next load: "unknown key")."""
     try:
         meta = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError, RecursionError):
         return False
-    return isinstance(meta, dict) and "constants" in meta and "observation_sets" in meta
+    return isinstance(meta, dict) and "constants" in meta and (
+        "observation_sets" in meta or "diagnostics" in meta)
 
 
 def parse_csv(csv_path: Path):
@@ -180,10 +182,13 @@ def parse_field(path, text, key, parse):
 
 
 def check_rows(path, lines, column, values, what, *, unit_interval):
-    """Each value in [0, 1] (``unit_interval``) or > 0, else an error at its line."""
+    """Each value in [0, 1] (``unit_interval``) or > 0, else an error at its line.
+    ``column``: a CSV column's number, or the name of the field that holds the value. The value
+    is printed to 10 digits, so that one a hair outside [0, 1] shows as such."""
+    where = f"column {column}" if isinstance(column, int) else column
     for line, value in zip(lines, values, strict=True):
         if unit_interval and not 0.0 <= value <= 1.0:
-            raise DataFormatError(path, line, f"column {column}: {what} = {value:g} is outside "
+            raise DataFormatError(path, line, f"{where}: {what} = {value:.10g} is outside "
                                   "[0, 1]")
         if not unit_interval and not value > 0.0:
-            raise DataFormatError(path, line, f"column {column}: {what} = {value:g} must be > 0")
+            raise DataFormatError(path, line, f"{where}: {what} = {value:.10g} must be > 0")

@@ -30,6 +30,7 @@ import numpy as np
 from .._constants import CONSTANT_NAMES
 from .._kinematics import dimensionless, kinematics
 from .._solve import intensity
+from .._validate import check_range
 from ._loss import constants_from_log
 
 LOG_NAMES = tuple(f"log {name}" for name in CONSTANT_NAMES)
@@ -207,6 +208,7 @@ def intensity_uncertainty(result, d_s, d_l, q, L, *, c0=0.5, grid=None):
     grid = result.grid if grid is None else grid
     arrays = [jnp.asarray(a, dtype=float) for a in (d_s, d_l, q, L, c0)]
     _check_conditions(*arrays[:4])
+    check_range("c0", arrays[4], low=0.0, high=1.0)  # open: NaN with σ = 0 before
     shape = jnp.broadcast_shapes(*(a.shape for a in arrays))
     flat = tuple(jnp.broadcast_to(a, shape).reshape(-1) for a in arrays)
     value, std = propagate_uncertainty(result, _INTENSITY[grid], *flat)

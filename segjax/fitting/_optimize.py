@@ -339,6 +339,12 @@ def _fit_on_refined_grid(sets, how):
                                unresolved_conditions=unaccepted)
 
 
+PROJECTION_CHI2_RISE = 1e-4
+"""The largest rise of χ² that moving an undetermined fit along its flat directions to the
+point nearest the initial guess may cost (0.01 standard errors); above it the optimiser's own
+point is returned (the direction is flat there, not a symmetry of the model)."""
+
+
 def _fit_on_grid(sets, grid, *, initial, spec, start, free, optimizer, learning_rate,
                  max_steps, tolerance, gradient, seed, restarts, scale_by_chi2, progress,
                  on_ridge):
@@ -366,19 +372,35 @@ def _fit_on_grid(sets, grid, *, initial, spec, start, free, optimizer, learning_
     J, r, unresolved = _jacobian_and_residuals(theta, problem, grid, free)
     ident = analyze(J, r, names, scale_by_chi2=scale_by_chi2)
     if not ident.determined:
+        found = ident  # the analysis at the optimiser's point: what the message reports
         U = np.zeros((theta.size, ident.undetermined.shape[1]))
         U[list(free)] = ident.undetermined
         step = theta - theta0
-        theta = theta0 + step - U @ (U.T @ step)
-        J, r, unresolved = _jacobian_and_residuals(theta, problem, grid, free)
-        ident = analyze(J, r, names, scale_by_chi2=scale_by_chi2)
+        projected = theta0 + step - U @ (U.T @ step)
+        J1, r1, unresolved1 = _jacobian_and_residuals(projected, problem, grid, free)
+        chi2, chi2_projected = float(np.sum(r**2)), float(np.sum(r1**2))
+        # Along an exact symmetry of the model (the (a² C_S, a C_δ, a³ C_D) ridge) the
+        # projection changes no residual. A direction that is flat only at this point (data
+        # in the wrong units, an unconverged fit) is no such symmetry: there the projection
+        # raised χ² (from 114 to 199 in one case), so the optimiser's point is kept unless
+        # the rise leaves it within 0.01 standard errors of the optimum (Δχ² ≤ 1e-4).
+        on_symmetry = chi2_projected - chi2 <= max(PROJECTION_CHI2_RISE, tolerance)
+        if on_symmetry:
+            theta, J, r, unresolved = projected, J1, r1, unresolved1
+            ident = analyze(J, r, names, scale_by_chi2=scale_by_chi2)
+            if ident.determined:  # rounding can lift the null eigenvalue: keep the finding
+                ident = found
         directions = "; ".join(describe_direction(U[list(free), k], names)
                                for k in range(U.shape[1]))
-        message = (f"the data determine only {ident.rank} of the {len(free)} fitted "
-                   f"combinations of the constants; undetermined: {directions}. Returned: the "
-                   "point of the ridge nearest the initial guess, with infinite standard errors "
-                   "along it. Add delta, D or S observations, or hold constants fixed "
-                   "(fixed={'C_delta': 4.10}; on the command line --fix C_delta=4.10).")
+        returned = ("the point of the ridge nearest the initial guess" if on_symmetry else
+                    f"the optimiser's point (moving it along the ridge to the initial guess "
+                    f"would raise chi2 from {chi2:.6g} to {chi2_projected:.6g}: the direction "
+                    "is flat here, not a symmetry of the model)")
+        message = (f"the data determine only {found.rank} of the {len(free)} fitted "
+                   f"combinations of the constants; undetermined: {directions}. Returned: "
+                   f"{returned}, with infinite standard errors along it. Add delta, D or S "
+                   "observations, or hold constants fixed (fixed={'C_delta': 4.10}; on the "
+                   "command line --fix C_delta=4.10).")
         if on_ridge == "raise":
             raise ValueError(message)
         warnings.warn(message, IdentifiabilityWarning, stacklevel=3)

@@ -5,7 +5,8 @@
 - ``posterior_report.json``: :meth:`Posterior.record` (medians, 50 %/90 % intervals, the fit's
   values and standard errors, the diagnostics, the prior-dominated directions), and at the
   ``intensity_cases`` the I_d draws' median and 90 % interval against the delta method, and the
-  critical rise velocity's posterior median and 90 % interval against its delta-method band;
+  critical rise velocity's posterior median and 90 % interval against its delta-method band
+  (over the draws that cross the level, with the share of those that do not);
 - ``posterior_corner.png``: every pair of log₁₀ constants (2D histograms of the draws, the
   fit's optimum as a cross, the paper's constants as a dot) and each marginal against the
   prior's density;
@@ -132,6 +133,9 @@ def predictive_record(posterior, intensity_cases: dict, draws: int = 200) -> dic
             "critical_rise_velocity_m_per_s": {
                 "median": float(rate.median), "interval_90": [float(rate.lower),
                                                               float(rate.upper)],
+                # the share of draws with no v_r* in the bracket; median and interval are
+                # those of the others
+                "fraction_of_draws_without_crossing": float(rate.no_crossing),
                 "delta_method": {"value": float(rate.delta_value),
                                  "interval_90": [float(rate.delta_lower),
                                                  float(rate.delta_upper)]}},

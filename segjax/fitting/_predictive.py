@@ -117,9 +117,13 @@ class CriticalRateDistribution(NamedTuple):
 
     Attributes:
         samples: v_r* per draw, shape (draws, ...); NaN where I_d does not cross the level.
-        median, lower, upper: the posterior median and central 90 % interval (NaN-free draws).
+        median, lower, upper: the posterior median and central 90 % interval of the draws
+            that cross the level (conditional on a crossing: see ``no_crossing``).
         delta_value, delta_lower, delta_upper: v_r* at the fit's optimum and its delta-method
             band value · exp(∓1.645 σ(ln v_r*)), the same 90 % (Gaussian in ln v_r*).
+        no_crossing: the fraction of draws whose I_d does not cross the level within the
+            bracket (NaN samples), shape ``...``; where it is not 0 the quantiles above are
+            those of the other draws only.
     """
 
     samples: np.ndarray
@@ -129,6 +133,7 @@ class CriticalRateDistribution(NamedTuple):
     delta_value: np.ndarray
     delta_lower: np.ndarray
     delta_upper: np.ndarray
+    no_crossing: np.ndarray | None = None
 
 
 def critical_rate_distribution(posterior, d_s, d_l, L, level=MIXED_THRESHOLD, *, draws: int = 200,
@@ -161,7 +166,8 @@ def critical_rate_distribution(posterior, d_s, d_l, L, level=MIXED_THRESHOLD, *,
         samples=samples, median=median, lower=lower, upper=upper,
         delta_value=central.value.reshape(shape),
         delta_lower=(central.value * np.exp(-z * sigma)).reshape(shape),
-        delta_upper=(central.value * np.exp(z * sigma)).reshape(shape))
+        delta_upper=(central.value * np.exp(z * sigma)).reshape(shape),
+        no_crossing=np.mean(np.isnan(samples), axis=0))
 
 
 @dataclasses.dataclass(frozen=True)

@@ -96,7 +96,9 @@ class FitResult:
         """A few lines: constants ± standard errors, χ², the poorly determined directions."""
         lines = [f"fit ({self.optimizer}, {self.steps} steps, "
                  f"{'converged' if self.converged else 'NOT converged'}): "
-                 f"chi2 = {self.chi2:.4g}, dof = {self.dof}, chi2/dof = {self.reduced_chi2:.3g}"]
+                 f"chi2 = {self.chi2:.4g}, dof = {self.dof}, chi2/dof = "
+                 + (f"{self.reduced_chi2:.3g}" if self.dof > 0 else
+                    "undefined (as many determined combinations as data)")]
         for name, value, error in zip(CONSTANT_NAMES, self.constants, self.standard_errors,
                                       strict=True):
             note = " (fixed)" if name in self.fixed else ""
