@@ -1,4 +1,4 @@
-"""Running on a CPU: all cores, and the XLA code generation that suits the march.
+"""Running on a CPU: all cores, and a choice of XLA's code generation.
 
 By default JAX sees one CPU device, and a batched solve runs on one core (the march's small
 array operations are not split across threads). Two settings of XLA, which must be made
@@ -7,9 +7,11 @@ before JAX starts its backend, change that:
 - ``--xla_force_host_platform_device_count=N`` gives N CPU devices; ``segjax.phase_map``
   then shards its chunks over them, one core each;
 - ``--xla_cpu_use_fusion_emitters=false --xla_cpu_prefer_vector_width=512`` selects XLA's
-  older loop emitters with wide vectors, which ran the batched march 1.2–1.7× faster on one
-  device and 1.1–2.6× on two (``benchmarks/bench_solve.py``, a batch of 1024, the 2-core
-  AVX-512 CPU; results agree with the default code to ≤ 1e-15).
+  older loop emitters with wide vectors, which ran an earlier batched march 1.2–1.7× faster on
+  one device and 1.1–2.6× on two (``benchmarks/bench_solve.py``, a batch of 1024, the 2-core
+  AVX-512 CPU; results agree with the default code to ≤ 1e-15). On the current march they
+  no longer pay for most grids: the default grid ran 5–25 % faster without them in the last
+  runs of that benchmark, ``Grid.stiff()`` 14 % faster with them (README, "Accuracy and cost").
 
 :func:`configure_cpu` sets both, keeping whatever the user already put in ``XLA_FLAGS``. The
 flags are XLA's, checked against the jax versions that ``pyproject.toml`` allows (a test runs
@@ -55,7 +57,7 @@ def cpu_flags(devices: int | None = None, *, codegen: bool = True, current: str 
 
 
 def configure_cpu(devices: int | None = None, *, codegen: bool = True) -> bool:
-    """Use all cores (one CPU device each) and the faster code generation for the march.
+    """Use all cores (one CPU device each) and, with ``codegen``, XLA's older loop emitters.
 
     Call it before JAX computes anything (right after ``import segjax``): it sets
     ``XLA_FLAGS`` (see the module docstring), leaving flags that are already set alone.
