@@ -80,7 +80,24 @@ def output_path(path, *, formats=None, default_suffix=None, option="output") -> 
                          "or a pipe); segjax writes only regular files")
     if not path.parent.is_dir():
         raise ValueError(f"{option} {str(path)!r}: folder {str(path.parent)!r} does not exist")
+    if path.is_symlink() and not path.exists():
+        raise ValueError(f"{option} {str(path)!r} is a link to a missing file "
+                         f"({os.readlink(path)!r}); remove it or give another name")
+    _check_writable_folder(path, option)
     return path
+
+
+def _check_writable_folder(path: Path, option: str) -> None:
+    """Create and remove a probe file beside ``path``: a folder that takes no new file (read
+    only, or /proc) is refused before any work, not after it, naming the option."""
+    try:
+        handle, probe = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".probe",
+                                         dir=path.parent)
+    except OSError as error:
+        raise ValueError(f"{option} {str(path)!r}: folder {str(path.parent)!r} takes no new "
+                         f"file ({error.strerror or error})") from None
+    os.close(handle)
+    os.unlink(probe)
 
 
 def check_free(paths, overwrite: bool) -> None:

@@ -220,9 +220,10 @@ BAD_INPUTS = [
      ["--grid scheme:", "tr_bdf2", "flux"]),
     (["solve", "--lam", "1", "--pe", "3", "--grid", "colour=red"], 2, ["--grid", "'colour'"]),
     (["solve", "--lam", "1", "--pe", "3", "--grid", "num_x=24"], 2, ["--grid", "--num-x"]),
-    (["solve", "--lam", "1", "--pe", "3", "--grid", "newton_iterations=3.5"], 2,
+    # a value the field does not take is a bad value (1), as --num-z x is and scheme=rk4
+    (["solve", "--lam", "1", "--pe", "3", "--grid", "newton_iterations=3.5"], 1,
      ["--grid newton_iterations", "3.5"]),
-    (["solve", "--lam", "1", "--pe", "3", "--grid", "bound_tolerance=x"], 2,
+    (["solve", "--lam", "1", "--pe", "3", "--grid", "bound_tolerance=x"], 1,
      ["--grid bound_tolerance", "'x'"]),
     (["solve", "--lam", "1", "--pe", "3", "--grid", "scheme"], 2, ["--grid", "FIELD=VALUE"]),
     (["solve", "--lam", "1", "--pe", "300", "--richardson", "--refine"], 2,
@@ -1029,3 +1030,112 @@ def test_fit_posterior_refits_from_the_fit_not_from_the_paper(capsys, tmp_path, 
     fitted = json.loads((out / "fit_report.json").read_text())["constants"]
     np.testing.assert_allclose(np.array(starts[1]), [fitted[n]["value"] for n in
                                                      segjax.CONSTANT_NAMES], rtol=1e-12)
+
+
+# -- what an audit of the subcommands found --------------------------------------------------
+def test_phase_dtype_option_beats_the_scene(capsys, tmp_path):
+    """A scene's [grid] dtype = 'float32' beat an explicit --dtype float64 (the option's
+    default could not be told from the option given)."""
+    scene, a, b = tmp_path / "scene.toml", tmp_path / "a.csv", tmp_path / "b.csv"
+    scene.write_text("[x]\nname = 'lam'\nmin = 0.5\nmax = 2\nnum = 2\n"
+                     "[y]\nname = 'pe'\nmin = 10\nmax = 40\nnum = 2\n"
+                     "[grid]\nnum_x = 48\nnum_z = 24\ndtype = 'float32'\n")
+    assert run(capsys, "phase", scene, "--csv", a, "--no-progress")[0] == 0
+    assert run(capsys, "phase", scene, "--csv", b, "--dtype", "float64", "--no-progress")[0] == 0
+    column = [[float(r["intensity"]) for r in csv.DictReader(p.read_text().splitlines())]
+              for p in (a, b)]
+    lam, pe = np.meshgrid([0.5, 2.0], [10.0, 40.0])
+    np.testing.assert_allclose(column[1], np.ravel(segjax.intensity(lam, pe, grid=SMALL,
+                                                                    warn=False)), rtol=1e-14)
+    assert np.max(np.abs(np.array(column[0]) - column[1])) > 1e-9  # the scene's float32
+
+
+def test_solve_says_which_species_and_labels_its_picture(capsys, tmp_path, monkeypatch):
+    """A negative --lam solves the large particles; the picture said c_s and the text and
+    JSON did not say which species."""
+    import matplotlib.axes
+
+    labels, original = [], matplotlib.axes.Axes.set_ylabel
+
+    def record(self, text, *args, **kwargs):
+        labels.append(text)
+        return original(self, text, *args, **kwargs)
+
+    monkeypatch.setattr(matplotlib.axes.Axes, "set_ylabel", record)
+    code, out, _ = run(capsys, "solve", "--lam", -1, "--pe", 19.4, "--c0", 0.3, *GRID,
+                       "--png", tmp_path / "large.png")
+    assert code == 0 and "c0 = 0.3 (large particles)" in out
+    assert any("c_l" in text for text in labels) and not any("c_s" in t for t in labels)
+    code, out, _ = run(capsys, "solve", "--lam", -1, "--pe", 19.4, "--c0", 0.3, *GRID, "--json")
+    assert json.loads(out)["species"] == "large"
+    code, out, _ = run(capsys, "solve", "--lam", 1, "--pe", 19.4, *GRID, "--json")
+    assert json.loads(out)["species"] == "small"
+
+
+def test_solve_on_backward_euler_says_why_it_is_not_resolved(capsys):
+    """The reason was empty ('NOT resolved: ; a finer grid resolves it'), and no finer
+    backward-Euler grid ever is; the JSON status now carries first_order."""
+    code, out, _ = run(capsys, "solve", "--lam", 0.1, "--pe", 1, *GRID, "--grid",
+                       "scheme=backward_euler")
+    line = next(ln for ln in out.splitlines() if ln.startswith("grid"))
+    assert code == 0 and "NOT resolved: every x step is backward Euler" in line
+    assert "a finer grid resolves it" not in line
+    code, out, _ = run(capsys, "solve", "--lam", 0.1, "--pe", 1, *GRID, "--grid",
+                       "scheme=backward_euler", "--json")
+    assert json.loads(out)["status"]["first_order"] is True
+
+
+def test_solve_refine_reports_the_dtype_that_gave_the_value(capsys):
+    """--refine with --dtype float32 printed float32 while the ladder's float64 grids gave
+    the value (bitwise the float64 run's)."""
+    code, out, _ = run(capsys, "solve", "--lam", 1, "--pe", 300, "--refine", "--dtype",
+                       "float32", "--json")
+    record = json.loads(out)
+    assert code == 0 and record["grid"]["num_x"] > 96 and record["grid"]["dtype"] == "float64"
+
+
+@pytest.mark.parametrize("argv, code, words", [
+    (["phase", "--x", "lam:0.5:5:3", "--y", "pe:10:100:2", "--png", ""], 1,
+     "--png '' names no file"),
+    (["phase", "--x", "lam:0.5:5:3", "--y", "pe:10:100:2", "--constants", "C_S=0.5"], 2,
+     "has no effect on a (lam, pe) map"),
+    (["solve", "--lam", "1", "--pe", "10", "--alpha", "30"], 2,
+     "--alpha has no effect with --lam/--pe"),
+    (["solve", "--d-s", "1", "--d-l", "2", "--v-r", "1", "--L", "0.5", "--rho", "2600"], 2,
+     "--rho convert a mass feed"),
+    (["solve", "--lam", "1", "--pe", "10", "--png", "/proc/segjax-test.png"], 1,
+     "takes no new file"),
+])
+def test_options_that_did_nothing_or_failed_late_are_refused(capsys, argv, code, words):
+    """Each ran without a word (an empty --png wrote nothing; --constants, --alpha and --rho
+    changed nothing) or failed only after the work, naming a temporary file."""
+    if "/proc/segjax-test.png" in argv and not Path("/proc").is_dir():
+        pytest.skip("no /proc")
+    got, _, err = run(capsys, *argv)
+    assert got == code and words in err, err
+    assert len(err.strip().splitlines()) == 1
+
+
+def test_a_dangling_link_as_output_is_refused_before_the_work(capsys, tmp_path):
+    link = tmp_path / "dangling.png"
+    link.symlink_to(tmp_path / "missing-target.png")
+    code, _, err = run(capsys, "solve", "--lam", 1, "--pe", 10, *GRID, "--png", link)
+    assert code == 1 and "is a link to a missing file" in err
+
+
+def test_scene_constants_must_be_numbers(capsys, tmp_path):
+    """[constants] C_S = "0.3,C_D=2" was spliced into a NAME=VALUE list and set C_D = 2."""
+    scene = tmp_path / "scene.toml"
+    scene.write_text("[x]\nname = 'v_r'\nmin = 0.1\nmax = 10\nnum = 2\n"
+                     "[y]\nname = 'L'\nmin = 0.2\nmax = 2\nnum = 2\n"
+                     "[fixed]\nd_s = 1\nd_l = 2\n[constants]\nC_S = '0.3,C_D=2'\n"
+                     "[grid]\nnum_x = 48\nnum_z = 24\n")
+    code, _, err = run(capsys, "phase", scene, "--no-progress")
+    assert code == 1 and "scene [constants]: C_S must be a number" in err
+
+
+def test_a_contour_csv_that_crosses_nothing_says_so(capsys, tmp_path):
+    code, _, err = run(capsys, "phase", "--x", "lam:0.5:5:3", "--y", "pe:10:100:2", *GRID,
+                       "--level", "0.999", "--csv", tmp_path / "c.csv", "--no-progress")
+    assert code == 0
+    assert "cross no point of the map" in err and "leave out --level to write the map" in err

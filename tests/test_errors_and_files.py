@@ -316,7 +316,7 @@ def test_a_fit_report_among_data_is_skipped_with_a_warning(tmp_path):
     shutil.copytree(ROOT / "fits" / "data" / "paper", tmp_path / "data")
     report = ROOT / "fits" / "reports" / "all_data" / "fit_report.json"
     shutil.copy(report, tmp_path / "data" / "fit_report.json")
-    with pytest.warns(UserWarning, match="fit report"):
+    with pytest.warns(UserWarning, match="fit or posterior report"):
         sets = segjax.load_observations(tmp_path / "data")
     assert [s.name for s in sets] == ["fig4_percolation_length"]
 

@@ -40,8 +40,9 @@ def add_grid_options(parser):
     presets.add_argument("--stiff", action="store_true",
                          help="use Grid.stiff(): strong segregation (Λ·Pe up to 1e6), front "
                               "stations and moving z nodes, ≈ 35–140× the default's cost")
-    group.add_argument("--dtype", choices=("float64", "float32"), default="float64",
-                       help="floating-point precision of the solve (default float64)")
+    group.add_argument("--dtype", choices=("float64", "float32"), default=None,
+                       help="floating-point precision of the solve (default float64, or a "
+                            "scene's [grid] dtype)")
     group.add_argument("--no-safeguard", action="store_true",
                        help="no backward-Euler retry of ringing Crank–Nicolson steps (compiles "
                             "faster; only for smooth cases, e.g. the paper's physical range)")
@@ -134,7 +135,9 @@ def grid_value(field, value, label):
 
 def grid_field(text) -> tuple[str, object]:
     """One ``--grid FIELD=VALUE``: the field of ``segjax.Grid`` and its value, parsed by the
-    field's type (:func:`grid_value`); UsageError naming the option otherwise."""
+    field's type (:func:`grid_value`). A malformed option (no '=', an unknown field) is a
+    UsageError (exit 2); a value the field does not take is a CommandError (exit 1), as for
+    every other option's value."""
     field, sep, value = str(text).partition("=")
     field = field.strip()
     types = grid_field_types()
@@ -145,10 +148,7 @@ def grid_field(text) -> tuple[str, object]:
     if field not in types:
         known = ", ".join(sorted(types))
         raise UsageError(f"--grid: unknown field {field!r} of segjax.Grid (known: {known})")
-    try:
-        return field, grid_value(field, value, "--grid")
-    except CommandError as error:
-        raise UsageError(str(error)) from None
+    return field, grid_value(field, value, "--grid")
 
 
 def grid_from(args):
@@ -179,7 +179,7 @@ def grid_from(args):
             base,
             num_x=base.num_x if args.num_x is None else args.num_x,
             num_z=base.num_z if args.num_z is None else args.num_z,
-            dtype=args.dtype,
+            dtype=args.dtype or "float64",
             safeguard=not args.no_safeguard,
             **fields,
         )

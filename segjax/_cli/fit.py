@@ -152,7 +152,7 @@ def run_fit(args):
     grid = grid_from(args)
     if args.refined_grid:
         if (args.num_x is not None or args.num_z is not None or args.accurate or args.stiff
-                or args.dtype != "float64" or args.no_safeguard or args.grid_fields):
+                or args.dtype is not None or args.no_safeguard or args.grid_fields):
             raise UsageError("--refined-grid chooses the grid itself; give no other grid "
                              "option with it")
         if args.posterior:

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -279,6 +280,11 @@ def _settings(args):
         if key in output and not isinstance(output[key], str):
             raise CommandError(f"{where} [output]: {key} must be a file name (a string); "
                                f"got {output[key]!r}")
+        if output.get(key) == "":  # an empty name wrote nothing, without a word
+            raise CommandError(f"{where} [output]: {key} is empty; give a file name or leave "
+                               "the key out")
+        if getattr(args, key) == "":
+            raise CommandError(f"--{key} '' names no file; give a file name")
     _grid_from_scene(args, scene.get("grid", {}), f"{where} [grid]")
     c0 = args.c0 if args.c0 is not None else _scene_number(where, "c0", scene.get("c0", 0.5))
     along = args.along or contour.get("along", "x")
@@ -287,7 +293,8 @@ def _settings(args):
     return dict(
         axes=axes, fixed=fixed, levels=levels,
         along=along,
-        png=args.png or output.get("png"), csv=args.csv or output.get("csv"), c0=c0,
+        png=args.png if args.png is not None else output.get("png"),
+        csv=args.csv if args.csv is not None else output.get("csv"), c0=c0,
         constants=args.constants or _constants_text(scene.get("constants")),
     )
 
@@ -333,7 +340,7 @@ def _grid_from_scene(args, table, where):
         if table["dtype"] not in ("float64", "float32"):
             raise CommandError(f"{where}: dtype must be 'float64' or 'float32'; got "
                                f"{table['dtype']!r}")
-        if args.dtype == "float64":  # the option's default: the scene decides
+        if args.dtype is None:  # not given on the command line: the scene decides
             args.dtype = table["dtype"]
 
 
@@ -342,7 +349,10 @@ def _constants_text(table):
         return None
     if not isinstance(table, dict):
         raise ValueError("scene [constants] must be a table of NAME = value")
-    return ",".join(f"{k}={v}" for k, v in table.items())
+    for name, value in table.items():  # a number each: text was spliced into the spec
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise CommandError(f"scene [constants]: {name} must be a number; got {value!r}")
+    return ",".join(f"{k}={float(v)!r}" for k, v in table.items())
 
 
 # -- running ----------------------------------------------------------------------------------
@@ -352,6 +362,9 @@ def run_phase(args):
     from .._limits import check_map
 
     settings = _settings(args)
+    if {name for name, _ in settings["axes"]} == {"lam", "pe"} and settings["constants"]:
+        raise UsageError("--constants (or a scene's [constants]) has no effect on a (lam, pe) "
+                         "map: the constants only turn control parameters into Λ and Pe")
     outputs = {  # the paths really written, checked before any work
         "png": settings["png"] and check_output(settings["png"], args.overwrite,
                                                 formats=(".png",), default_suffix=".png",
@@ -377,6 +390,11 @@ def run_phase(args):
     contours = [_contour.intensity_contour(result, level, along=settings["along"])
                 for level in settings["levels"]]
     print(_summary(result, contours))
+    empty = [c.level for c in contours if np.size(c.x) == 0]
+    if outputs["csv"] and empty:  # the CSV holds contour points only: say what it lacks
+        print(f"note: the contour(s) I_d = {', '.join(f'{v:g}' for v in empty)} cross no "
+              f"point of the map; {outputs['csv']} holds the contour points only (leave out "
+              "--level to write the map)", file=sys.stderr)
     # Both files are complete in temporary files before either is renamed into place.
     with Staged(args.overwrite) as stage:
         if outputs["csv"]:

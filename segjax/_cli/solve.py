@@ -14,6 +14,7 @@ import json
 
 from .._intensity import final_state
 from .._json import json_safe
+from .._kinematics import DEFAULT_HEAP_ANGLE_DEG
 from .._units import number, quantity
 from .common import (
     EXIT_OK,
@@ -44,9 +45,9 @@ def add_condition_options(parser):
                       help="mass feed rate, g/s (needs --solid-fraction, --gap, --width)")
     group.add_argument("--L", type=quantity("length", "m"), metavar="M",
                        help="flowing-layer length (bin width), m")
-    group.add_argument("--alpha", type=quantity("angle", "deg", positive=False), default=24.0,
+    group.add_argument("--alpha", type=quantity("angle", "deg", positive=False), default=None,
                        metavar="DEG", help="heap angle α, degrees (default 24)")
-    group.add_argument("--rho", type=quantity("density", "kg/m^3"), default=2500.0,
+    group.add_argument("--rho", type=quantity("density", "kg/m^3"), default=None,
                        metavar="KG/M3", help="particle density for --m-dot, kg/m³ (2500)")
     group.add_argument("--solid-fraction", type=number, metavar="F",
                        help="solid volume fraction of the bed for --m-dot (e.g. 0.6)")
@@ -60,7 +61,8 @@ def _flow_rate(args):
     """q in m²/s from whichever of --q, --v-r, --m-dot was given."""
     import segjax
 
-    unused = [name for name, value in (("--solid-fraction", args.solid_fraction),
+    unused = [name for name, value in (("--rho", args.rho), ("--solid-fraction",
+                                                                args.solid_fraction),
                                        ("--gap", args.gap), ("--width", args.width))
               if value is not None]
     if unused and (args.q is not None or args.v_r is not None):
@@ -77,8 +79,8 @@ def _flow_rate(args):
     if missing:
         raise UsageError(f"--m-dot needs {', '.join(missing)}")
     return float(segjax.flow_rate_from_mass_feed(
-        args.m_dot, args.L, rho=args.rho, f=args.solid_fraction, T=args.gap, W=args.width,
-        alpha_deg=args.alpha))
+        args.m_dot, args.L, rho=2500.0 if args.rho is None else args.rho, f=args.solid_fraction,
+        T=args.gap, W=args.width, alpha_deg=args.alpha))
 
 
 def add_solve_parser(commands):
@@ -115,6 +117,7 @@ def run_solve(args):
     import numpy as np
 
     import segjax
+    from segjax._solve import computed_dtype
 
     grid = grid_from(args)
     tolerance = refine_tolerance(args)
@@ -133,6 +136,13 @@ def run_solve(args):
             raise UsageError("--lam and --pe go together")
         if args.constants is not None:
             raise UsageError("--constants has no effect with --lam/--pe")
+        inert = [flag for flag, value in (("--alpha", args.alpha), ("--rho", args.rho),
+                                          ("--solid-fraction", args.solid_fraction),
+                                          ("--gap", args.gap), ("--width", args.width))
+                 if value is not None]
+        if inert:  # they turn a physical condition into q: with Λ and Pe they did nothing
+            raise UsageError(f"{', '.join(inert)} {'has' if len(inert) == 1 else 'have'} no "
+                             "effect with --lam/--pe")
         result = {"lam": args.lam, "pe": args.pe}
         lam, pe = args.lam, args.pe
     else:
@@ -143,6 +153,8 @@ def run_solve(args):
         if missing:
             raise UsageError(f"missing {', '.join(missing)} (or give --lam and --pe)")
         constants = constants_from(args.constants)
+        if args.alpha is None:
+            args.alpha = DEFAULT_HEAP_ANGLE_DEG
         q = _flow_rate(args)
         S, delta, D = (float(v) for v in segjax.kinematics(args.d_s, args.d_l, q, constants))
         lam, pe = (float(v) for v in segjax.dimensionless(args.d_s, args.d_l, q, args.L,
@@ -183,19 +195,24 @@ def run_solve(args):
                                     "half_grid": f"{half.num_x} x {half.num_z}"}
             value, resolved = float(extrapolated), bool(np.asarray(status.resolved))
     result.update(
+        # a negative --lam solves the large-particle equation: c and c0 are the large ones'
+        species="large" if lam < 0 else "small",
         c0=args.c0, intensity=value, resolved=resolved,
         grid={"num_x": grid_used.num_x, "num_z": grid_used.num_z,
               "grading": grid_used.grading, "z_grading": grid_used.z_grading,
               "scheme": grid_used.scheme, "flux": grid_used.flux,
               "status_is_conservative": grid_used.status_is_conservative(),
-              "dtype": str(np.asarray(status.cell_peclet).dtype)},  # the dtype computed in
+              # the dtype the value was computed in: the grid's that gave it (a refined
+              # value comes from the ladder's float64 grids, whatever --dtype asked)
+              "dtype": computed_dtype(grid_used)},
         status={"cell_peclet": float(status.cell_peclet),
                 "fallback_steps": int(status.fallback_steps),
                 "bound_violation": float(status.bound_violation),
                 "bound_limit": float(status.bound_limit),
                 "deposit_jump": float(status.deposit_jump),
                 "deposit_jump_limit": float(status.deposit_jump_limit),
-                "converged": bool(status.converged)},
+                "converged": bool(status.converged),
+                "first_order": bool(np.asarray(status.first_order))},
     )
     if refined is not None:
         error = float(refined.error)
@@ -248,7 +265,9 @@ def _format_solve(r) -> str:
     lines += [
         row("Λ", f"{r['lam']:.6g}", "segregation number |S| L / δ²"),
         row("Pe", f"{r['pe']:.6g}", "Péclet number 2 q δ / (D L)"),
-        row("I_d", f"{value:.6f}", f"intensity of segregation, c0 = {r['c0']:g}: {verdict}"),
+        row("I_d", f"{value:.6f}", "intensity of segregation, c0 = "
+            f"{r['c0']:g}{' (large particles)' if r.get('species') == 'large' else ''}: "
+            f"{verdict}"),
         row("grid", f"{r['grid']['num_x']} × {r['grid']['num_z']}", r["grid"]["dtype"]
             + _grid_verdict(r)),
     ]
@@ -302,6 +321,11 @@ def _why_unresolved(status, grid) -> str:
                        "for the front)")
     if not status["converged"]:
         reasons.append("Newton did not converge")
+    if status.get("first_order"):
+        return "; ".join(reasons + [
+            "every x step is backward Euler (first order in x: never called resolved; its x "
+            "error ~ C Δx is one the other checks cannot see): --richardson extrapolates it "
+            "in x, or use Crank–Nicolson (the default scheme)"])
     if grid["status_is_conservative"]:
         return "; ".join(reasons) + (
             "; on front stations with moving z nodes as fine as --stiff the flag is "
@@ -327,19 +351,21 @@ def _write_field_png(path, solution, result, *, overwrite=False):
     from .._drawing import field_mesh
 
     x_mesh, z_mesh, field = field_mesh(solution)
+    c = "c_l" if result.get("species") == "large" else "c_s"  # whose field this is
     x = np.asarray(solution.x)
     figure, (top, bottom) = plt.subplots(2, 1, figsize=(6.4, 5.2), sharex=True,
                                          constrained_layout=True)
     mesh = top.pcolormesh(x_mesh, z_mesh, field, shading="gouraud", cmap="coolwarm_r", vmin=0,
                           vmax=1)
-    figure.colorbar(mesh, ax=(top, bottom), label="$c_s$", shrink=0.5, anchor=(0.0, 1.0))
+    figure.colorbar(mesh, ax=(top, bottom), label=f"${c}$ ({result.get('species', 'small')} "
+                    "particles)", shrink=0.5, anchor=(0.0, 1.0))
     top.set_ylabel(r"$z/\delta$")
     top.set_title(f"Λ = {result['lam']:.4g}, Pe = {result['pe']:.4g}, "
                   f"I_d = {float(solution.intensity):.4f}")  # the drawn field's own
     bottom.plot(x, np.asarray(solution.deposit))
     bottom.set_ylim(-0.02, 1.02)
     bottom.set_xlabel("$x/L$")
-    bottom.set_ylabel("$c_s(x, z=-\\delta)$")
+    bottom.set_ylabel(f"${c}(x, z=-\\delta)$")
     try:
         save_figure(figure, path, overwrite=overwrite, dpi=120)
     finally:
