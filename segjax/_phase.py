@@ -130,7 +130,9 @@ def solve_points(setup: Setup, lam: np.ndarray, pe: np.ndarray, *, progress=Fals
     inputs.append(np.full(padded, setup.c0))
     pieces = []
     pending = None
-    with tqdm(total=n, desc=description, unit="pt", disable=not progress or padded == size,
+    # Shown for one chunk too: it names the grid being compiled and solved, which can take
+    # tens of seconds on a finer rung (a refined map was silent for 42 s).
+    with tqdm(total=n, desc=description, unit="pt", disable=not progress,
               leave=False) as bar:
         for start in range(0, padded, size):
             # Dispatch chunk k + 1 before waiting for chunk k: the host prepares while it runs.

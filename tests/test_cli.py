@@ -1139,3 +1139,26 @@ def test_a_contour_csv_that_crosses_nothing_says_so(capsys, tmp_path):
                        "--level", "0.999", "--csv", tmp_path / "c.csv", "--no-progress")
     assert code == 0
     assert "cross no point of the map" in err and "leave out --level to write the map" in err
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["solve", "--d-s", "1", "--d-l", "2", "--v-r", "1", "--L", "1", "--alpha", "95"],
+     "--alpha: alpha_deg must be in [0, 90)"),
+    (["solve", "--d-s", "1", "--d-l", "2", "--m-dot", "18", "--L", "1", "--solid-fraction",
+      "0", "--gap", "9", "--width", "0.4"], "--solid-fraction: f must be in (0, 1]"),
+    (["solve", "--d-s", "1", "--d-l", "2", "--L", "0.5", "--v-r", "1e-20"],
+     "the condition d_s = 0.001 m, d_l = 0.002 m, q = 4.56773e-24 m²/s, L = 0.5 m gives lam"),
+])
+def test_errors_name_the_option_or_the_condition_given(capsys, argv, words):
+    """They named alpha_deg, f, or a Λ the user never typed."""
+    code, _, err = run(capsys, *argv)
+    assert code == 1 and words in err, err
+
+
+def test_a_tiny_intensity_is_not_printed_as_zero(capsys):
+    code, out, _ = run(capsys, "solve", "--lam", 1, "--pe", 19.4, "--c0", 1e-9, *GRID)
+    line = next(ln for ln in out.splitlines() if ln.startswith("I_d"))
+    value = float(line.split("=")[1].split()[0])
+    assert code == 0 and 0 < value < 1e-6 and "c0 = 1e-09" in line
+    expected = float(segjax.intensity(1.0, 19.4, c0=1e-9, grid=SMALL, warn=False))
+    assert value == pytest.approx(expected, rel=1e-3)

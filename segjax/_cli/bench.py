@@ -107,13 +107,16 @@ def _timing_table(*, quick, batch) -> str:
         rows.append([f"{grid.num_x} × {grid.num_z}", f"{first - single:.2f}",
                      f"{single * 1e3:.2f}", f"{batched / batch * 1e3:.3f}",
                      f"{float(value):.6f}"])
-    header = ["grid", "compile (s)", "single (ms)", f"batch of {batch} (ms/solve)",
-              f"I_d({lam}, {pe})"]
+    cached = bool(jax.config.jax_compilation_cache_dir)  # segjax --no-cache leaves it unset
+    header = ["grid", "compile or cache load (s)" if cached else "compile (s)", "single (ms)",
+              f"batch of {batch} (ms/solve)", f"I_d({lam}, {pe})"]
     from .paper_report import markdown_table
 
     return markdown_table(header, rows) + (
         f"\n\n{segjax.__version__}, {jax.default_backend()} backend, "
-        f"{jax.device_count()} device(s); best of 3 runs after compilation")
+        f"{jax.device_count()} device(s); best of 3 runs after compilation"
+        + ("; the first call may load the program from the compilation cache (--no-cache "
+           "for a cold compile)" if cached else ""))
 
 
 def _best_time(function, repeats=3) -> float:

@@ -193,10 +193,17 @@ def _name_the_option(message: str, args) -> str:
     """A library error about a parameter the user gave as an option ("tolerance must be in
     (0, 1); got 0.0") names the option: "--tolerance: tolerance must be …"."""
     name = message.split(" ", 1)[0]
-    given = vars(args).get(name)
+    dest, option = LIBRARY_NAMES.get(name, (name, f"--{name.replace('_', '-')}"))
+    given = vars(args).get(dest)
     if given is None or given is False or not message.startswith(f"{name} must "):
         return message
-    return f"--{name.replace('_', '-')}: {message}"
+    return f"{option}: {message}"
+
+
+LIBRARY_NAMES = {"alpha_deg": ("alpha", "--alpha"), "f": ("solid_fraction", "--solid-fraction"),
+                 "T": ("gap", "--gap"), "W": ("width", "--width"), "rho": ("rho", "--rho"),
+                 "m_dot": ("m_dot", "--m-dot")}
+"""Library parameter names whose option has another name: (the argparse dest, the option)."""
 
 
 def main(argv=None) -> int:

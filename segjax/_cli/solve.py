@@ -117,7 +117,7 @@ def run_solve(args):
     import numpy as np
 
     import segjax
-    from segjax._solve import computed_dtype
+    from segjax._solve import check_solvable, computed_dtype
 
     grid = grid_from(args)
     tolerance = refine_tolerance(args)
@@ -167,6 +167,13 @@ def run_solve(args):
                 f"point (|S| = {S:g} m, δ = {delta:g} m, D = {D:g} m²/s, Λ = {lam:g}, Pe = "
                 f"{pe:g}); they were validated for d 0.5–4 mm, 1/3 < R < 3, v_r 0.1–100 mm/s, "
                 "L 0.1–30 m")
+        try:  # named by the condition given, not by a Λ or Pe the user never typed
+            check_solvable(lam, pe, grid)
+        except ValueError as error:
+            raise CommandError(
+                f"the condition d_s = {args.d_s:g} m, d_l = {args.d_l:g} m, q = {q:g} m²/s, "
+                f"L = {args.L:g} m gives {error} (check --v-r, --q, --m-dot, --L and "
+                "--constants)") from None
         v_r = float(segjax.rise_velocity_from_flow_rate(q, args.L, args.alpha))
         result = {"d_s": args.d_s, "d_l": args.d_l, "q": q, "L": args.L, "alpha_deg":
                   args.alpha, "v_r": v_r, "S": S, "delta": delta, "D": D, "lam": lam, "pe": pe}
@@ -265,8 +272,10 @@ def _format_solve(r) -> str:
     lines += [
         row("Λ", f"{r['lam']:.6g}", "segregation number |S| L / δ²"),
         row("Pe", f"{r['pe']:.6g}", "Péclet number 2 q δ / (D L)"),
-        row("I_d", f"{value:.6f}", "intensity of segregation, c0 = "
-            f"{r['c0']:g}{' (large particles)' if r.get('species') == 'large' else ''}: "
+        # six decimals, or four significant digits where that would print 0.000000
+        row("I_d", f"{value:.4e}" if 0 < abs(value) < 1e-4 else f"{value:.6f}",
+            "intensity of segregation, c0 = "
+            f"{r['c0']:.10g}{' (large particles)' if r.get('species') == 'large' else ''}: "
             f"{verdict}"),
         row("grid", f"{r['grid']['num_x']} × {r['grid']['num_z']}", r["grid"]["dtype"]
             + _grid_verdict(r)),
