@@ -55,6 +55,12 @@ class Kinematics(NamedTuple):
 PLAUSIBLE_DIAMETER = (1e-5, 0.1)
 """Diameters (m) outside which a warning asks whether the unit is right: grains from 10 µm to
 10 cm (the scaling laws were measured on 1–4 mm glass beads; 1 given for 1 mm is 1 m)."""
+PLAUSIBLE_RISE_VELOCITY = (1e-5, 1.0)
+"""Rise velocities v_r (m/s) accepted without a warning where data or a command state them:
+ten times beyond the range the scaling laws were validated on (0.1–100 mm/s) either way, so
+that a value in mm/s read as m/s (or the reverse) is flagged."""
+PLAUSIBLE_LAYER_LENGTH = (0.01, 300.0)
+"""Layer lengths L (m) accepted without a warning: ten times beyond the validated 0.1–30 m."""
 
 
 def _check_sizes(d_s, d_l):

@@ -1162,3 +1162,28 @@ def test_a_tiny_intensity_is_not_printed_as_zero(capsys):
     assert code == 0 and 0 < value < 1e-6 and "c0 = 1e-09" in line
     expected = float(segjax.intensity(1.0, 19.4, c0=1e-9, grid=SMALL, warn=False))
     assert value == pytest.approx(expected, rel=1e-3)
+
+
+def test_a_rise_velocity_far_outside_the_validated_range_warns(capsys):
+    """--rho 2.5 meant as g/cm³ gave v_r = 7.4 m/s, without a word."""
+    code, _, err = run(capsys, "solve", "--d-s", 1, "--d-l", 2, "--m-dot", 50, "--L", 0.5,
+                       "--rho", 2.5, "--solid-fraction", 0.6, "--gap", 9, "--width", 0.5, *GRID)
+    assert code == 0 and "rise velocity v_r = q / (L cos α) = 7407.41 mm/s is outside" in err
+    code, _, err = run(capsys, "solve", "--d-s", 1, "--d-l", 2, "--v-r", 2, "--L", 0.5, *GRID)
+    assert code == 0 and "unit slip" not in err
+
+
+@pytest.mark.parametrize("spec", ["", ","])
+def test_empty_constants_are_refused(capsys, spec):
+    """'' was read as the current folder ('is a folder'), ',' as the paper's constants."""
+    code, _, err = run(capsys, "solve", "--d-s", 1, "--d-l", 2, "--v-r", 1, "--L", 0.5,
+                       "--constants", spec, *GRID)
+    assert code == 1 and "gives no constant" in err
+
+
+def test_a_scene_feed_outside_the_unit_interval_names_the_scene(capsys, tmp_path):
+    scene = tmp_path / "scene.toml"
+    scene.write_text("c0 = 1.0\n[x]\nname = 'lam'\nmin = 0.5\nmax = 2\nnum = 2\n"
+                     "[y]\nname = 'pe'\nmin = 10\nmax = 40\nnum = 2\n")
+    code, _, err = run(capsys, "phase", scene)
+    assert code == 1 and f"{scene}: c0 must be in (0, 1)" in err

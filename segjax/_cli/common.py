@@ -241,6 +241,9 @@ def constants_from(spec):
     if spec is None:
         return segjax.PAPER_CONSTANTS
     known = ", ".join(segjax.CONSTANT_NAMES)
+    if not str(spec).strip(" ,"):  # "" read as the current folder, "," as no change at all
+        raise CommandError(f"--constants {spec!r} gives no constant: NAME=VALUE pairs "
+                           f"({known}) or a JSON file")
     path = Path(spec)
     if path.is_dir():
         raise CommandError(f"--constants: {spec} is a folder (give NAME=VALUE pairs or a JSON "

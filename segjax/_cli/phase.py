@@ -287,6 +287,8 @@ def _settings(args):
             raise CommandError(f"--{key} '' names no file; give a file name")
     _grid_from_scene(args, scene.get("grid", {}), f"{where} [grid]")
     c0 = args.c0 if args.c0 is not None else _scene_number(where, "c0", scene.get("c0", 0.5))
+    if args.c0 is None and not 0.0 < c0 < 1.0:  # named by its file, as the scene's other keys
+        raise CommandError(f"{where}: c0 must be in (0, 1); got {c0:g}")
     along = args.along or contour.get("along", "x")
     if along not in ("x", "y"):
         raise CommandError(f"{where} [contour]: along must be 'x' or 'y'; got {along!r}")
@@ -352,7 +354,7 @@ def _constants_text(table):
     for name, value in table.items():  # a number each: text was spliced into the spec
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise CommandError(f"scene [constants]: {name} must be a number; got {value!r}")
-    return ",".join(f"{k}={float(v)!r}" for k, v in table.items())
+    return ",".join(f"{k}={float(v)!r}" for k, v in table.items()) or None
 
 
 # -- running ----------------------------------------------------------------------------------

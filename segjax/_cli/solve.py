@@ -83,6 +83,25 @@ def _flow_rate(args):
         T=args.gap, W=args.width, alpha_deg=args.alpha))
 
 
+def _warn_if_implausible(v_r, L):
+    """A warning where the rise velocity (from --v-r, --q or --m-dot) or --L lies ten times
+    beyond the validated range: most often a unit slip (--rho 2.5 meant as g/cm³ gave
+    v_r = 6.7 m/s, and --v-r 1e30 a layer 2.7e11 mm deep, without a word)."""
+    import warnings
+
+    from .._kinematics import PLAUSIBLE_LAYER_LENGTH, PLAUSIBLE_RISE_VELOCITY
+
+    for value, (low, high), what, unit in (
+            (v_r, PLAUSIBLE_RISE_VELOCITY, "the rise velocity v_r = q / (L cos α)", 1e3),
+            (L, PLAUSIBLE_LAYER_LENGTH, "--L", 1.0)):
+        if not low <= value <= high:
+            shown = "mm/s" if unit == 1e3 else "m"
+            warnings.warn(f"{what} = {value * unit:g} {shown} is outside "
+                          f"{low * unit:g}–{high * unit:g} {shown}, ten times beyond the range "
+                          "the scaling laws were validated on: a unit slip? (--v-r in mm/s, "
+                          "--q in m²/s, --m-dot in g/s, --rho in kg/m³, --L in m)", stacklevel=2)
+
+
 def add_solve_parser(commands):
     solve = commands.add_parser(
         "solve", help="one condition: Λ, Pe, S, δ, D and I_d (optionally the field as PNG)",
@@ -175,6 +194,7 @@ def run_solve(args):
                 f"L = {args.L:g} m gives {error} (check --v-r, --q, --m-dot, --L and "
                 "--constants)") from None
         v_r = float(segjax.rise_velocity_from_flow_rate(q, args.L, args.alpha))
+        _warn_if_implausible(v_r, args.L)
         result = {"d_s": args.d_s, "d_l": args.d_l, "q": q, "L": args.L, "alpha_deg":
                   args.alpha, "v_r": v_r, "S": S, "delta": delta, "D": D, "lam": lam, "pe": pe}
     refined = None

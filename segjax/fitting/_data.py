@@ -24,6 +24,8 @@ import numpy as np
 from .._kinematics import (
     DEFAULT_HEAP_ANGLE_DEG,
     PLAUSIBLE_DIAMETER,
+    PLAUSIBLE_LAYER_LENGTH,
+    PLAUSIBLE_RISE_VELOCITY,
     SIZE_RATIO_VALIDATED,
     flow_rate_from_mass_feed,
     flow_rate_from_rise_velocity,
@@ -259,14 +261,6 @@ def load_observation_set(path) -> ObservationSet:
         warnings.warn(f"{data_path if sweep else sidecar}, line {line}: {message}",
                       stacklevel=3)
     return observation
-
-
-PLAUSIBLE_RISE_VELOCITY = (1e-5, 1.0)
-"""Rise velocities v_r (m/s) that a loaded data set may state without a warning: ten times
-beyond the range the scaling laws were validated on (0.1–100 mm/s) either way, so that a
-value in mm/s read as m/s (or the reverse) is flagged."""
-PLAUSIBLE_LAYER_LENGTH = (0.01, 300.0)
-"""Layer lengths L (m) loaded without a warning: ten times beyond the validated 0.1–30 m."""
 
 
 def _implausible_conditions(observation) -> list[tuple[int, str]]:
