@@ -301,3 +301,10 @@ def test_a_posterior_report_among_the_data_is_skipped(tmp_path):
         {"constants": {"C_S": {"median": 0.26}}, "diagnostics": {"passed": True}}))
     with pytest.warns(UserWarning, match="a fit or posterior report, not an observation"):
         assert [s.name for s in load_observations(tmp_path)] == ["dep"]
+
+
+def test_an_absolute_uncertainty_of_a_fraction_above_one_is_refused(tmp_path):
+    """'uncertainty': 2 beside 'value_unit': '%' was σ = 2 on concentrations in [0, 1]."""
+    meta = {**DEPOSIT_META, "value_unit": "%", "uncertainty": 2}
+    with pytest.raises(DataFormatError, match=r"is σ = 2 on a value in \[0, 1\]"):
+        load_observation_set(write(tmp_path, "dep", meta, "0.1, 60\n0.9, 10\n"))

@@ -203,6 +203,12 @@ def load_observation_set(path) -> ObservationSet:
                                      lambda: parse_uncertainty(meta["uncertainty"], dimension))
     if not 0.0 < c0 < 1.0:
         raise DataFormatError(sidecar, line_of(text, "c0"), f"c0 = {c0:g} is outside (0, 1)")
+    if dimension == "fraction" and absolute >= 1.0:  # "2" meant as 2 %: σ = 2 on a fraction
+        raise DataFormatError(sidecar, line_of(text, "uncertainty"), f"uncertainty "
+                              f"{meta['uncertainty']!r} is σ = {absolute:g} on a value in "
+                              "[0, 1] (a bare number is in the fraction itself, whatever "
+                              "value_unit says): for percent points write e.g. '0.02', for a "
+                              "relative one '2%'")
 
     has_csv = csv_path.exists()
     if "value" in meta:
