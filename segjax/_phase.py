@@ -45,14 +45,7 @@ from ._intensity import possible_intensity
 from ._kinematics import DEFAULT_HEAP_ANGLE_DEG
 from ._limits import check_map
 from ._refine import accepted, check_ladder, default_ladder, refine_points
-from ._solve import (
-    SOLVABLE_LAM,
-    SOLVABLE_PE,
-    SolveStatus,
-    check_solvable,
-    computed_dtype,
-    warn_if_impossible,
-)
+from ._solve import SolveStatus, check_solvable, unsolvable, warn_if_impossible
 from ._solve import intensity as solve_intensity
 from ._validate import check_bool, check_number
 
@@ -216,11 +209,7 @@ def _check_solvable_points(lam, pe, names, axes, grids):
         if set(names) == {"lam", "pe"}:
             raise
         lam_, pe_ = np.ravel(lam), np.ravel(pe)
-        dtype = ("float32" if any(computed_dtype(g) == "float32" for g in grids)
-                 else "float64")
-        with np.errstate(invalid="ignore"):
-            bad = ~((np.abs(lam_) <= SOLVABLE_LAM[dtype]) & (pe_ >= SOLVABLE_PE[dtype])
-                    & np.isfinite(pe_))
+        bad = unsolvable(lam_, pe_, *grids)
         at = int(np.flatnonzero(bad)[0]) if bad.any() else 0
         where = ", ".join(f"{n} = {float(np.ravel(a)[at]):g}" for n, a in zip(names, axes,
                                                                               strict=True))

@@ -330,10 +330,25 @@ def _check_switches(tolerance, **switches):
         check_bool(name, value)
 
 
+def _strictest_dtype(grids) -> str:
+    """The computed dtype whose solvable range is the narrowest over ``grids``."""
+    return "float32" if any(computed_dtype(g) == "float32" for g in grids) else "float64"
+
+
+def unsolvable(lam, pe, *grids: Grid) -> np.ndarray:
+    """Per point of concrete (Λ, Pe), whether it lies beyond what the march solves on one of
+    ``grids`` (the rule of :func:`check_solvable`, as a mask)."""
+    dtype = _strictest_dtype(grids)
+    lam, pe = np.asarray(lam, float), np.asarray(pe, float)
+    with np.errstate(invalid="ignore"):
+        return ~((np.abs(lam) <= SOLVABLE_LAM[dtype]) & (pe >= SOLVABLE_PE[dtype])
+                 & np.isfinite(pe))
+
+
 def check_solvable(lam, pe, *grids: Grid):
     """A ValueError naming Λ or Pe where a concrete one lies beyond what the march solves in
     the computed dtype of every one of ``grids`` (``SOLVABLE_LAM``, ``SOLVABLE_PE``)."""
-    dtype = "float32" if any(computed_dtype(g) == "float32" for g in grids) else "float64"
+    dtype = _strictest_dtype(grids)
     check_range("lam", lam, low=-SOLVABLE_LAM[dtype], high=SOLVABLE_LAM[dtype], low_open=False,
                 high_open=False, unit=f"(signed; negative = large-particle equation; beyond, a "
                                       f"{dtype} solve no longer conserves mass, and I_d is "
