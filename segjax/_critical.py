@@ -165,12 +165,13 @@ def critical_rise_velocity(d_s, d_l, L, level=MIXED_THRESHOLD, *, alpha_deg=DEFA
         raise ValueError("critical_rise_velocity needs d_l > d_s: with R = d_l/d_s = 1 the "
                          "grains do not segregate (|S| = C_S d_s ln R = 0, so I_d = 0 at every "
                          "v_r) and no rise velocity gives I_d = level")
-    # Concrete checks and the R > 3 warning happen here, once, outside the compiled loop.
-    dimensionless(d_s, d_l, flow_rate_from_rise_velocity(low, L, alpha_deg), L, constants, g)
-    for end in (low, high):  # a bracket end the march cannot solve is named, not "no crossing"
+    # Concrete checks and the R > 3 warning happen here, once, outside the compiled loop; a
+    # bracket end the march cannot solve is named, not reported as "no crossing".
+    for end in (low, high):
+        ends = dimensionless(d_s, d_l, flow_rate_from_rise_velocity(end, L, alpha_deg), L,
+                             constants, g)
         try:
-            check_solvable(*dimensionless(d_s, d_l, flow_rate_from_rise_velocity(end, L, alpha_deg),
-                                          L, constants, g), grid)
+            check_solvable(*ends, grid)
         except ValueError as error:
             raise ValueError(f"bracket: at v_r = {end:g} m/s the conditions give {error}; "
                              "narrow the bracket") from None
