@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._flow import column_geometry
-from ._grid import _TOLERANCES, Grid
+from ._grid import Grid
 from ._intensity import intensity_from_moments, possible_intensity, quadrature_weights
 from ._limits import check_solve
 from ._numerics import Column, Physics, cell_peclet, fitted_march, march
@@ -166,15 +166,15 @@ class SolveStatus(NamedTuple):
         deposit_jump_limit: the largest ``deposit_jump`` of a resolved solve at this point's
             feed (:func:`deposit_jump_limit`: ``DEPOSIT_JUMP_LIMIT`` where the rising species
             makes up at least half of the feed, less where it is a minority).
-        first_order: True where every x step is backward Euler (``scheme="backward_euler"``,
-            with ``richardson=True`` too): its x error ~ C Δx is one the other checks do not
-            see (at (Λ, Pe) = (0.83, 19.4) the 96 × 48 grid is off by 2.2e-2 with no step
-            redone), so such a solve is never called resolved.
         bound_limit: the largest ``bound_violation`` of a resolved solve (:func:`bound_limit`):
             the grid's bound tolerance (``Grid.tolerances()``; 5e-10 in float64, 1e-5 in
             float32), the one the safeguard holds each Crank–Nicolson step to, and less where
             one species is a trace of the feed. It matters where no step is checked
             (``Grid(safeguard=False)``) and at such feeds.
+        first_order: True where every x step is backward Euler (``scheme="backward_euler"``,
+            with ``richardson=True`` too): its x error ~ C Δx is one the other checks do not
+            see (at (Λ, Pe) = (0.83, 19.4) the 96 × 48 grid is off by 2.2e-2 with no step
+            redone), so such a solve is never called resolved.
     """
 
     fallback_steps: jnp.ndarray
@@ -184,8 +184,8 @@ class SolveStatus(NamedTuple):
     cell_peclet: jnp.ndarray
     converged: jnp.ndarray
     deposit_jump_limit: jnp.ndarray
+    bound_limit: jnp.ndarray
     first_order: jnp.ndarray | bool = False
-    bound_limit: jnp.ndarray | float = _TOLERANCES["float64"][0]
 
     @property
     def resolved(self):
@@ -254,8 +254,7 @@ def _solve_flat(lam, pe, c0, *, grid: Grid, output: str):
     # instead of a plausible number (c0 = 1.5 gave I_d = −1.44; Pe < 0 a value near Pe = ∞;
     # |Λ| = 1e30 a converged deposit that held twice the fed grains).
     computed = computed_dtype(grid)
-    valid = ((jnp.abs(lam) <= SOLVABLE_LAM[computed]) & (pe >= SOLVABLE_PE[computed])
-             & jnp.isfinite(pe) & (c0 > 0) & (c0 < 1))
+    valid = solvable(lam, pe, computed) & (c0 > 0) & (c0 < 1)
     full_status = SolveStatus(*status[:4], cell_peclet=peclet,
                               converged=(status.newton_increment <= newton_tol) & valid,
                               deposit_jump_limit=deposit_jump_limit(physics.lam, physics.c0),
@@ -335,14 +334,19 @@ def _strictest_dtype(grids) -> str:
     return "float32" if any(computed_dtype(g) == "float32" for g in grids) else "float64"
 
 
+def solvable(lam, pe, dtype: str):
+    """Per point, whether the march solves (Λ, Pe) in ``dtype`` (``SOLVABLE_LAM``,
+    ``SOLVABLE_PE``; NaN is not): the one rule of :func:`check_solvable`, of the host-side
+    :func:`unsolvable` and of the NaN that a traced point outside it gets."""
+    return ((jnp.abs(lam) <= SOLVABLE_LAM[dtype]) & (pe >= SOLVABLE_PE[dtype])
+            & jnp.isfinite(pe))
+
+
 def unsolvable(lam, pe, *grids: Grid) -> np.ndarray:
     """Per point of concrete (Λ, Pe), whether it lies beyond what the march solves on one of
-    ``grids`` (the rule of :func:`check_solvable`, as a mask)."""
-    dtype = _strictest_dtype(grids)
-    lam, pe = np.asarray(lam, float), np.asarray(pe, float)
-    with np.errstate(invalid="ignore"):
-        return ~((np.abs(lam) <= SOLVABLE_LAM[dtype]) & (pe >= SOLVABLE_PE[dtype])
-                 & np.isfinite(pe))
+    ``grids`` (a NumPy mask of :func:`solvable`)."""
+    return ~np.asarray(solvable(np.asarray(lam, float), np.asarray(pe, float),
+                                _strictest_dtype(grids)))
 
 
 def check_solvable(lam, pe, *grids: Grid):

@@ -967,9 +967,9 @@ def test_fit_posterior_writes_report_corner_bands_and_diagnostics(capsys, tmp_pa
 
 @needs_fitting
 @pytest.mark.parametrize("option, value, words", [
-    ("--chains", "0", "--chains must be an integer >= 1; got 0"),
-    ("--draws", "1", "--draws must be an integer >= 4; got 1"),
-    ("--prior-width", "0", "--prior-width must be > 0; got 0"),
+    ("--chains", "0", "--chains: num_chains must be an integer >= 1; got 0"),
+    ("--draws", "1", "--draws: num_samples must be an integer >= 4; got 1"),
+    ("--prior-width", "0", "--prior-width: log_width must be a finite number > 0"),
 ])
 def test_fit_posterior_options_are_checked_before_the_fit(capsys, tmp_path, option, value,
                                                           words):

@@ -465,3 +465,9 @@ def test_intensity_uncertainty_refuses_a_feed_outside_the_unit_interval(recovery
     result = recovery_fits[0]
     with pytest.raises(ValueError, match="c0 must be in"):
         intensity_uncertainty(result, 1e-3, 2e-3, 8.2e-4, 0.5, c0=1.5)
+
+
+def test_a_negative_seed_is_named():
+    """It was NumPy's 'expected non-negative integer', after the data had loaded."""
+    with pytest.raises(ValueError, match="seed must be an integer >= 0; got -1"):
+        fit([], seed=-1)

@@ -109,16 +109,28 @@ def _posterior_options(args):
     for name, default in POSTERIOR_DEFAULTS.items():
         if getattr(args, name) is None:
             setattr(args, name, default)
-    # Checked here, under the options' own names, before the fit writes its report: a value
-    # the sampler refuses would otherwise end the run after the fit, and the rerun would
-    # meet the report just written.
-    if args.seed < 0:
-        raise CommandError(f"--seed must be an integer >= 0; got {args.seed}")
-    for name, low in (("chains", 1), ("draws", 4), ("warmup", 0)):
-        if getattr(args, name) < low:
-            raise CommandError(f"--{name} must be an integer >= {low}; got {getattr(args, name)}")
-    if not args.prior_width > 0:
-        raise CommandError(f"--prior-width must be > 0; got {args.prior_width:g}")
+    if args.posterior:
+        _check_sampler_options(args)
+
+
+SAMPLER_OPTIONS = {"num_chains": "--chains", "num_samples": "--draws", "num_warmup": "--warmup",
+                   "log_width": "--prior-width"}
+"""The sampler's parameter names and the options that set them."""
+
+
+def _check_sampler_options(args):
+    """The sampler's own checks of --chains, --draws, --warmup and --prior-width, made before
+    the fit writes its report (a value the sampler refuses ended the run after the fit, and
+    the corrected rerun met the report just written), named by the options."""
+    from ..fitting._posterior import check_sampler
+    from ..fitting._priors import default_priors
+
+    try:
+        check_sampler(args.chains, args.draws, args.warmup)
+        default_priors(args.prior_width)
+    except ValueError as error:
+        name = str(error).split(" ", 1)[0]
+        raise CommandError(f"{SAMPLER_OPTIONS.get(name, name)}: {error}") from None
 
 
 def run_fit(args):

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import numbers
 import warnings
 from collections.abc import Mapping
 
@@ -133,7 +134,8 @@ def _fixed_spec(fixed, initial):
     return spec
 
 
-def _check_arguments(optimizer, gradient, max_steps, tolerance, restarts, learning_rate, on_ridge):
+def _check_arguments(optimizer, gradient, max_steps, tolerance, restarts, learning_rate, on_ridge,
+                     seed=0):
     if optimizer not in OPTIMIZERS:
         raise ValueError(f"optimizer must be one of {OPTIMIZERS}; got {optimizer!r}")
     if gradient not in GRADIENTS:
@@ -149,6 +151,8 @@ def _check_arguments(optimizer, gradient, max_steps, tolerance, restarts, learni
         raise ValueError(f"learning_rate must be a number > 0 or None; got {learning_rate!r}")
     if on_ridge not in ("warn", "raise"):
         raise ValueError(f"on_ridge must be 'warn' or 'raise'; got {on_ridge!r}")
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
+        raise ValueError(f"seed must be an integer >= 0; got {seed!r}")
 
 
 def _decrement(J, g):
@@ -277,7 +281,7 @@ def fit(observations, *, initial: ScalingConstants | None = None, fixed=None,
         C_δ = 4.13, β_δ = 0.35
     """
     _check_arguments(optimizer, gradient, max_steps, tolerance, restarts, learning_rate,
-                     on_ridge)
+                     on_ridge, seed)
     choose = isinstance(grid, str)
     if choose and grid != REFINED:
         raise ValueError(f"grid must be a segjax.Grid, None or {REFINED!r}; got {grid!r}")

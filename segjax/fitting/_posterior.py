@@ -160,7 +160,8 @@ def laplace(fit_result, prior):
     return mu, covariance
 
 
-def _check(num_chains, num_samples, num_warmup, max_doublings, target):
+def check_sampler(num_chains, num_samples, num_warmup, max_doublings=6, target=0.8):
+    """ValueError naming the first sampler setting out of range (``sample_posterior``'s)."""
     for name, value, low in (("num_chains", num_chains, 1), ("num_samples", num_samples, 4),
                              ("num_warmup", num_warmup, 0), ("max_doublings", max_doublings, 1)):
         if isinstance(value, bool) or not isinstance(value, int) or value < low:
@@ -200,7 +201,7 @@ def sample_posterior(observations, *, priors=None, num_chains: int = 4, num_samp
     blackjax = _blackjax()  # fail before any work when BlackJAX is missing
     target_acceptance = float(target_acceptance) if isinstance(target_acceptance, int) \
         else target_acceptance
-    _check(num_chains, num_samples, num_warmup, max_doublings, target_acceptance)
+    check_sampler(num_chains, num_samples, num_warmup, max_doublings, target_acceptance)
     grid = POSTERIOR_GRID if grid is None else grid
     if not isinstance(grid, Grid):
         raise ValueError(f"grid must be a segjax.Grid; got {grid!r}")

@@ -248,10 +248,9 @@ class Posterior:
             lines.append(f"  {name:10s} median {np.median(self.draws[:, k]):.5g}, 90% "
                          f"[{low[k]:.5g}, {high[k]:.5g}]; fit {self.fit.constants[k]:.5g} ± "
                          f"{self.fit.standard_errors[k]:.3g}")
-        fit_grid = self.fit.grid
-        lines.append("  ('fit': the optimum and its standard errors on "
-                     + (f"the sampler's grid, {fit_grid.num_x}x{fit_grid.num_z})"
-                        if hasattr(fit_grid, "num_x") else "the fit's grids)"))
+        # sample_posterior refuses a fit on another grid: the fit column is the sampler's
+        lines.append(f"  ('fit': the optimum and its standard errors on the sampler's grid, "
+                     f"{self.grid.num_x}x{self.grid.num_z})")
         lines.append("diagnostics:")
         lines.append(d.table())
         for check in self.prior_dominated():

@@ -133,7 +133,7 @@ class CriticalRateDistribution(NamedTuple):
     delta_value: np.ndarray
     delta_lower: np.ndarray
     delta_upper: np.ndarray
-    no_crossing: np.ndarray | None = None
+    no_crossing: np.ndarray
 
 
 def critical_rate_distribution(posterior, d_s, d_l, L, level=MIXED_THRESHOLD, *, draws: int = 200,
