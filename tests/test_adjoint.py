@@ -126,6 +126,27 @@ def test_deposit_jacobian_in_the_constants_matches_central_differences():
     _assert_close(reverse, jacobian, 1e-12)
 
 
+@pytest.mark.parametrize("grid", [IMPLICIT, segjax.Grid(num_x=24, num_z=12, flux="fitted",
+                                                        scheme="tr_bdf2")],
+                         ids=["capped", "fitted"])
+@pytest.mark.parametrize("case", [SMOOTH[0], STIFF[0]])
+def test_second_derivatives_forward_over_forward_match_central_differences(case, grid):
+    """The implicit rule applied twice: the Hessian of I_d in (Λ, Pe, c0) by ``jacfwd`` of
+    ``jacfwd`` equals central differences of ``jax.grad`` (the same discrete solution's
+    derivative), at a smooth heap and at one whose steps fall back to backward Euler; it is
+    symmetric, and a Hessian-vector product (``jvp`` of ``grad``) agrees with it."""
+    x = jnp.asarray(case)
+    hessian = np.asarray(jax.jacfwd(jax.jacfwd(_intensity))(x, grid))
+    gradient = jax.grad(_intensity)
+    central = _central_jacobian(lambda y: np.asarray(gradient(jnp.asarray(y), grid)), case,
+                                relative_step=1e-4)
+    _assert_close(hessian, central, 1e-5)
+    _assert_close(hessian, hessian.T, 1e-10)
+    direction = jnp.asarray([0.3, -1.0, 0.2]) * x
+    _, product = jax.jvp(lambda y: gradient(y, grid), (x,), (direction,))  # H · direction
+    _assert_close(np.asarray(product), hessian @ np.asarray(direction), 1e-8)
+
+
 MAPPED = jnp.asarray(SMOOTH + STIFF + [(0.1, 5.0, 0.7), (10.0, 300.0, 0.5)])
 
 

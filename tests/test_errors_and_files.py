@@ -898,7 +898,8 @@ def test_critical_rise_velocity_takes_a_heap_angle_per_condition():
 
 
 def test_second_derivatives_through_the_unrolled_adjoint():
-    """The implicit rule defines first derivatives only (documented); the unrolled adjoint's
+    """``jax.hessian`` (forward over reverse) fails with the implicit rule (documented; its
+    forward-over-forward Hessian is checked in tests/test_adjoint.py); the unrolled adjoint's
     Hessian of I_d(Λ, Pe) matches central differences of its gradient."""
     grid = segjax.Grid(num_x=24, num_z=12, adjoint="unrolled")
 

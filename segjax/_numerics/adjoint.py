@@ -74,7 +74,10 @@ def implicit_solve(solve, residual, guess, inputs, *, min_batch):
     def root_jvp(primals, tangents):
         guess, inputs = primals
         _, inputs_dot = tangents
-        v, aux = solve(guess, inputs)
+        # The root through ``root`` itself, not ``solve``: differentiated once more (forward
+        # mode), this rule is applied again, so second derivatives are those of the
+        # converged solution too, never of the solver's iterations.
+        v, aux = root(guess, inputs)
         # Named, so that a ``jax.checkpoint`` around the caller can keep the solution and the
         # solver's choices (policy ``save_only_these_names(*SAVED_NAMES)``): the backward
         # pass then rebuilds the linearisation from them and never reruns the solver.

@@ -390,7 +390,9 @@ def _implicit_advance(grid: Grid):
     def advance_jvp(primals, tangents):
         guess, inputs = primals
         _, dot = tangents
-        outputs, (increment, violation, mode) = forward(guess, inputs)
+        # The root through ``advance`` itself, not ``forward``: a second derivative then
+        # differentiates this rule again instead of the stages' iterations.
+        outputs, (increment, violation, mode) = advance(guess, inputs)
         # Named, so that the march's checkpoint keeps them and the backward pass rebuilds
         # the linearisation from them without rerunning the stages (``adjoint``).
         outputs = tuple(checkpoint_name(a, ROOT_NAME) for a in outputs)
