@@ -249,9 +249,10 @@ def phase_map(x_name: str, x_values, y_name: str, y_values, *, d_s=None, d_l=Non
         refine: re-solve the points that ``grid`` does not resolve on a ladder of finer
             grids until their estimated I_d error is within ``tolerance``
             (``segjax._refine``; by default 512 × 64, ``Grid.stiff()``, 2048 × 256 and
-            4096 × 512, front stations with moving z nodes). Measured on the 40 × 40
-            (Λ, Pe) plane, one core of a 2-core CPU: 935 of 1600 points refined in 39 s
-            (≈ 41 ms per refined point; 85 s with compilation;
+            4096 × 512, front stations with moving z nodes, float64 with the safeguard,
+            whatever dtype and fields ``grid`` has: pass ``ladder`` for others). Measured
+            on the 40 × 40 (Λ, Pe) plane, one core of a 2-core CPU: 935 of 1600 points
+            refined in 39 s (≈ 41 ms per refined point; 85 s with compilation;
             ``benchmarks/results/refinement_40.md``).
         tolerance: the I_d error that refinement aims for (default 1e-3).
         ladder: the refinement's grids, each the previous one with num_x and num_z doubled;

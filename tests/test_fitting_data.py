@@ -308,3 +308,19 @@ def test_an_absolute_uncertainty_of_a_fraction_above_one_is_refused(tmp_path):
     meta = {**DEPOSIT_META, "value_unit": "%", "uncertainty": 2}
     with pytest.raises(DataFormatError, match=r"is σ = 2 on a value in \[0, 1\]"):
         load_observation_set(write(tmp_path, "dep", meta, "0.1, 60\n0.9, 10\n"))
+
+
+def test_a_row_repeated_exactly_warns_at_its_line(tmp_path):
+    """A point digitized (or pasted) twice loaded without a word and counted twice in χ²;
+    two values at one x (a steep front, replicate runs) are data and load silently."""
+    import warnings
+
+    repeated = DEPOSIT_CSV.replace("0.75, 0.10\n", "0.75, 0.10\n0.75, 0.10\n")
+    with pytest.warns(UserWarning, match=r"dep\.csv, line 5 repeats line 4 exactly "
+                                         r"\(0\.75, 0\.1\): the point counts twice"):
+        s = load_observation_set(write(tmp_path, "dep", DEPOSIT_META, repeated))
+    assert s.x.size == 6
+    front = DEPOSIT_CSV.replace("0.75, 0.10\n", "0.75, 0.60\n0.75, 0.10\n")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert load_observation_set(write(tmp_path, "dep", DEPOSIT_META, front)).x.size == 6

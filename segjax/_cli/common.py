@@ -56,7 +56,9 @@ def add_refine_options(parser):
     """``--refine`` and its ``--tolerance`` (see :func:`refine_tolerance`)."""
     parser.add_argument("--refine", action="store_true",
                         help="where the grid does not resolve I_d, re-solve on finer grids "
-                             "(512 x 64, Grid.stiff(), 2048 x 256, 4096 x 512) until the "
+                             "(512 x 64, Grid.stiff(), 2048 x 256, 4096 x 512; float64 with the "
+                             "safeguard, whatever --dtype, --no-safeguard or --grid give the "
+                             "first grid) until the "
                              "estimated I_d error is within --tolerance (solve --png: and "
                              "the deposit's L1 error within 2e-3); measured about 75 ms "
                              "per refined point on one core of a 2-core CPU, and a first run "
@@ -64,6 +66,28 @@ def add_refine_options(parser):
     parser.add_argument("--tolerance", type=number,
                         help="the I_d error that --refine aims for, in (0, 1) (default 1e-3; "
                              "the estimate was measured as a bound at 1e-3 and 3e-4)")
+
+
+def ladder_note(args, grid):
+    """With ``--refine``: a line naming what was asked of the first grid that the refinement's
+    ladder (``segjax._refine.default_ladder``: Grid.stiff()'s fields, float64, the safeguard)
+    does not take — dtype, safeguard, and ``--grid`` or scene fields — or None where nothing
+    was. The refined points are solved on the ladder, so those settings do not reach them."""
+    if not args.refine:
+        return None
+    from .._refine import default_ladder
+
+    rung = default_ladder()[0]
+    asked = {"dtype", "safeguard"} | set(getattr(args, "scene_grid", None) or {})
+    asked |= {grid_field(text)[0] for text in getattr(args, "grid_fields", None) or ()}
+    differ = [f"{field}={getattr(grid, field)}" for field in sorted(asked)
+              if getattr(grid, field) != getattr(rung, field)]
+    if not differ:
+        return None
+    verb = "applies" if len(differ) == 1 else "apply"
+    return (f"{', '.join(differ)} {verb} to the first grid only: --refine re-solves the "
+            "points it does not resolve on its own ladder of grids (Grid.stiff()'s fields, "
+            f"{rung.dtype}, safeguard={rung.safeguard})")
 
 
 def refine_tolerance(args) -> float:

@@ -44,6 +44,8 @@ from .common import (
     grid_field_types,
     grid_from,
     grid_value,
+    ladder_note,
+    note,
     refine_tolerance,
 )
 
@@ -383,6 +385,8 @@ def run_phase(args):
     grid = grid_from(args)
     tolerance = refine_tolerance(args)
     check_map(x_axis[2] * y_axis[2], _phase.DEFAULT_CHUNK_SIZE, grid.num_x, grid.num_z)
+    if (line := ladder_note(args, grid)) is not None:
+        note(line)
     x, y = _axis_values(*x_axis), _axis_values(*y_axis)
     constants = constants_from(settings["constants"])
     result = _phase.phase_map(x_name, x, y_name, y, **settings["fixed"], constants=constants,

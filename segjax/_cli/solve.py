@@ -26,6 +26,8 @@ from .common import (
     check_output,
     constants_from,
     grid_from,
+    ladder_note,
+    note,
     refine_tolerance,
 )
 
@@ -145,6 +147,8 @@ def run_solve(args):
     if args.richardson and args.refine:
         raise UsageError("--richardson and --refine do not go together (the refinement "
                          "chooses its own grids and estimates)")
+    if (line := ladder_note(args, grid)) is not None:
+        note(line)
     direct = args.lam is not None or args.pe is not None
     physical = any(getattr(args, name) is not None
                    for name in ("d_s", "d_l", "q", "v_r", "m_dot", "L"))

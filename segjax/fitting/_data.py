@@ -226,6 +226,7 @@ def load_observation_set(path) -> ObservationSet:
             raise DataFormatError(sidecar, 1, f"a CSV of {kind} values needs 'sweep': the "
                                   "control parameter in its first column")
         rows, lines = parse_csv(csv_path)
+        _warn_repeated_rows(csv_path, rows, lines)
         x, values, data_path = rows[:, 0], rows[:, 1] * value_factor, csv_path
         x_unit = meta.get("x_unit", "x/L" if kind == "deposit" else None)
         if kind == "deposit" and x_unit not in ("x/L", "1", ""):
@@ -267,6 +268,20 @@ def load_observation_set(path) -> ObservationSet:
         warnings.warn(f"{data_path if sweep else sidecar}, line {line}: {message}",
                       stacklevel=3)
     return observation
+
+
+def _warn_repeated_rows(path, rows, lines):
+    """Warn at the first row that repeats an earlier one exactly (x and value): a point
+    digitized or pasted twice counts twice in the fit's χ². Rows at one x with different
+    values (a steep front, replicate runs) are data and pass without a word."""
+    seen = {}
+    for row, line in zip(map(tuple, rows), lines, strict=True):
+        if row in seen:
+            warnings.warn(f"{path}, line {line} repeats line {seen[row]} exactly "
+                          f"({row[0]:g}, {row[1]:g}): the point counts twice in the fit "
+                          "(delete one if it was digitized twice)", stacklevel=4)
+            return
+        seen[row] = line
 
 
 def _implausible_conditions(observation) -> list[tuple[int, str]]:
