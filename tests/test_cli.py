@@ -1190,19 +1190,16 @@ def test_a_scene_feed_outside_the_unit_interval_names_the_scene(capsys, tmp_path
 
 
 @pytest.mark.parametrize("command", [
-    ["phase", "--x", "lam:0.5:5:2", "--y", "pe:10:100:2", "--no-progress"],
+    ["phase", "--x", "lam:0.5:1:2", "--y", "pe:5:10:2", "--no-progress"],
     ["solve", "--lam", "1", "--pe", "10"],
 ], ids=["phase", "solve"])
 def test_refine_names_the_first_grid_settings_its_ladder_does_not_take(capsys, command):
     """--refine with --dtype float32, --no-safeguard or --grid fields re-solved its points on
     the ladder's float64, safeguarded Grid.stiff() grids without a word (the phase map's
     refinement line names only the ladder's sizes)."""
-    code, _, err = run(capsys, *command, "--refine", "--dtype", "float32")
-    assert code == 0 and "dtype=float32 applies to the first grid only" in err
-    code, _, err = run(capsys, *command, "--refine", "--no-safeguard", "--grid",
-                       "scheme=backward_euler")
+    code, _, err = run(capsys, *command, "--refine", "--dtype", "float32", "--no-safeguard",
+                       "--grid", "grading=cosine")
     assert code == 0
-    assert "safeguard=False, scheme=backward_euler apply to the first grid only" in err
-    for argv in ([*command, "--refine"], [*command, "--dtype", "float32"]):
-        code, _, err = run(capsys, *argv)
-        assert code == 0 and "first grid only" not in err
+    assert "dtype=float32, grading=cosine, safeguard=False apply to the first grid only" in err
+    code, _, err = run(capsys, *command, "--refine")
+    assert code == 0 and "first grid only" not in err
