@@ -897,6 +897,7 @@ def test_critical_rise_velocity_takes_a_heap_angle_per_condition():
     assert each[0] < each[1]  # q = v_r L cos α: a steeper heap needs a faster rise
 
 
+@pytest.mark.slow  # ≈ 100 s, nearly all compilation of the unrolled iterations' Hessian
 def test_second_derivatives_through_the_unrolled_adjoint():
     """``jax.hessian`` (forward over reverse) fails with the implicit rule (documented; its
     forward-over-forward Hessian is checked in tests/test_adjoint.py); the unrolled adjoint's
@@ -907,8 +908,8 @@ def test_second_derivatives_through_the_unrolled_adjoint():
         return segjax.intensity(p[0], p[1], grid=grid, warn=False)
 
     point = jax.numpy.array([0.83, 19.4])
-    hessian = np.asarray(jax.hessian(value)(point))
-    gradient = jax.grad(value)
+    hessian = np.asarray(jax.jit(jax.hessian(value))(point))
+    gradient = jax.jit(jax.grad(value))  # compiled once for the four central differences
     steps = np.array([1e-4, 1e-3])
     central = np.stack([(np.asarray(gradient(point + steps[i] * np.eye(2)[i]))
                          - np.asarray(gradient(point - steps[i] * np.eye(2)[i]))) / (2 * steps[i])
