@@ -457,6 +457,8 @@ def test_next_free_directory(tmp_path):
     (tmp_path / "out-2").mkdir()
     (tmp_path / "out-2" / "y").write_text("")
     assert next_free_directory(base) == tmp_path / "out-3"
+    (tmp_path / "out-3").write_text("")  # a file takes the name: passed over, not an error
+    assert next_free_directory(base) == tmp_path / "out-4"
     (tmp_path / "file").write_text("")
     with pytest.raises(ValueError, match="not a folder"):
         next_free_directory(tmp_path / "file")

@@ -139,19 +139,20 @@ def interrupted_run(folder) -> bool:
 
 
 def next_free_directory(path) -> Path:
-    """``path`` if it does not exist or is an empty folder, else the first free ``path-N``.
+    """``path`` if it does not exist or is an empty folder, else the first free ``path-N``
+    (a name that a file holds is not free: it is passed over).
 
     Raises:
-        ValueError: when ``path`` (or a candidate) exists and is not a folder.
+        ValueError: when ``path`` itself exists and is not a folder.
     """
     base = Path(path)
+    if base.exists() and not base.is_dir():
+        raise ValueError(f"output folder {str(base)!r} exists and is not a folder")
     for number in range(1, 10_000):
         candidate = base if number == 1 else base.with_name(f"{base.name}-{number}")
         if not candidate.exists():
             return candidate
-        if not candidate.is_dir():
-            raise ValueError(f"output folder {str(candidate)!r} exists and is not a folder")
-        if not any(candidate.iterdir()):
+        if candidate.is_dir() and not any(candidate.iterdir()):
             return candidate
     raise ValueError(f"no free output folder next to {str(base)!r} (tried {base.name}-2 … -9999)")
 
