@@ -908,8 +908,8 @@ def test_second_derivatives_through_the_unrolled_adjoint():
         return segjax.intensity(p[0], p[1], grid=grid, warn=False)
 
     point = jax.numpy.array([0.83, 19.4])
-    hessian = np.asarray(jax.jit(jax.hessian(value))(point))
-    gradient = jax.jit(jax.grad(value))  # compiled once for the four central differences
+    hessian = np.asarray(jax.hessian(value)(point))
+    gradient = jax.grad(value)
     steps = np.array([1e-4, 1e-3])
     central = np.stack([(np.asarray(gradient(point + steps[i] * np.eye(2)[i]))
                          - np.asarray(gradient(point - steps[i] * np.eye(2)[i]))) / (2 * steps[i])
