@@ -67,6 +67,9 @@ def output_path(path, *, formats=None, default_suffix=None, option="output") -> 
     if path.exists() and not path.is_file():  # before a suffix turns /dev/null into a file
         raise ValueError(f"{option} {raw!r} exists and is not a regular file (a device or a "
                          "pipe); segjax writes only regular files")
+    if formats is not None and path.name.lower() in formats:  # ".png": a suffix, no name
+        raise ValueError(f"{option} {raw!r}: {path.name!r} is a suffix without a file "
+                         f"name; give a name such as 'map{path.name}'")
     if default_suffix and not path.suffix:
         path = path.with_name(path.name + default_suffix)
     if formats is not None and path.suffix.lower() not in formats:

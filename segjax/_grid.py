@@ -105,9 +105,10 @@ class Grid:
             Where Newton has not converged (``status.converged`` False: only with
             ``safeguard=False`` on stiff cases, or if a retry fails too) it is the derivative
             of the root the iterate has not reached, not of the iterate. Second
-            derivatives: forward over forward (``jax.jacfwd(jax.jacfwd(f))``) and one
-            Hessian-vector product (``jax.jvp`` of ``jax.grad``) are exact too;
-            ``jax.hessian`` and reverse over reverse need ``"unrolled"``.
+            derivatives: forward over forward (``jax.jacfwd(jax.jacfwd(f))``) is exact
+            too; forward over reverse (``jax.hessian``, ``jax.jvp`` of ``jax.grad``)
+            works, its outer pass through the solver's converged iterations; reverse over
+            reverse needs ``"unrolled"``.
             ``"unrolled"``: through the Newton iterations and the safeguard's retry, as
             computed (a cross-check; slower, more memory, and under ``jax.vmap`` its
             safeguard runs for every column at every step).

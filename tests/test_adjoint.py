@@ -126,26 +126,51 @@ def test_deposit_jacobian_in_the_constants_matches_central_differences():
     _assert_close(reverse, jacobian, 1e-12)
 
 
-@pytest.mark.parametrize("grid", [IMPLICIT, segjax.Grid(num_x=24, num_z=12, flux="fitted",
-                                                        scheme="tr_bdf2")],
-                         ids=["capped", "fitted"])
-@pytest.mark.parametrize("case", [SMOOTH[0], STIFF[0]])
-def test_second_derivatives_forward_over_forward_match_central_differences(case, grid):
+FRONT_INTERFACE = segjax.Grid(num_x=24, num_z=12, grading="front", z_grading="interface")
+
+
+def _check_second_derivatives(x, grid, hessian):
+    """``jax.hessian`` (``jacfwd`` of ``jacrev``) and a ``vmap`` of Hessian-vector products
+    (``jvp`` of ``grad``) against the Hessian ``hessian`` of ``jacfwd`` of ``jacfwd``."""
+    _assert_close(np.asarray(jax.hessian(_intensity)(x, grid)), hessian, 1e-10)
+    gradient = jax.grad(lambda y: _intensity(y, grid))
+    directions = jnp.asarray([[1.0, 0.0, 0.0], [0.3, -1.0, 0.2]]) * x[None, :]
+    products = jax.vmap(lambda d: jax.jvp(gradient, (x,), (d,))[1])(directions)
+    _assert_close(np.asarray(products), np.asarray(directions) @ hessian.T, 1e-10)
+
+
+@pytest.mark.parametrize("grid", [
+    IMPLICIT,
+    pytest.param(segjax.Grid(num_x=24, num_z=12, flux="fitted", scheme="tr_bdf2"),
+                 marks=pytest.mark.slow),  # 60 s to compile
+], ids=["capped", "fitted"])
+def test_second_derivatives_forward_over_forward_match_central_differences(grid):
     """The implicit rule applied twice: the Hessian of I_d in (Λ, Pe, c0) by ``jacfwd`` of
     ``jacfwd`` equals central differences of ``jax.grad`` (the same discrete solution's
     derivative), at a smooth heap and at one whose steps fall back to backward Euler; it is
-    symmetric, and a Hessian-vector product (``jvp`` of ``grad``) agrees with it."""
-    x = jnp.asarray(case)
-    hessian = np.asarray(jax.jacfwd(jax.jacfwd(_intensity))(x, grid))
+    symmetric; and forward over reverse (``jax.hessian``, a ``vmap`` of Hessian-vector
+    products: a ``TypeError`` from inside JAX before the folded ``vmap`` passed an unmapped
+    call on as unmapped) gives it too. (The cases in one test: one process compiles once.)"""
     gradient = jax.grad(_intensity)
-    central = _central_jacobian(lambda y: np.asarray(gradient(jnp.asarray(y), grid)), case,
-                                relative_step=1e-4)
-    _assert_close(hessian, central, 1e-5)
-    _assert_close(hessian, hessian.T, 1e-10)
-    direction = jnp.asarray([0.3, -1.0, 0.2]) * x
-    _, product = jax.jvp(lambda y: gradient(y, grid), (x,), (direction,))  # H · direction
-    _assert_close(np.asarray(product), hessian @ np.asarray(direction), 1e-8)
+    for case in (SMOOTH[0], STIFF[0]):
+        x = jnp.asarray(case)
+        hessian = np.asarray(jax.jacfwd(jax.jacfwd(_intensity))(x, grid))
+        central = _central_jacobian(lambda y: np.asarray(gradient(jnp.asarray(y), grid)),
+                                    case, relative_step=1e-4)
+        _assert_close(hessian, central, 1e-5)
+        _assert_close(hessian, hessian.T, 1e-10)
+        _check_second_derivatives(x, grid, hessian)
 
+
+@pytest.mark.slow  # 48 s
+def test_forward_over_reverse_on_moving_nodes():
+    """``jax.hessian`` on front stations with moving z nodes, whose arguments carry ``None``
+    fields through the folded ``vmap`` (an ``AssertionError`` from inside JAX before its
+    rule saw the leaves only)."""
+    for case in (SMOOTH[0], STIFF[0]):
+        x = jnp.asarray(case)
+        hessian = np.asarray(jax.jacfwd(jax.jacfwd(_intensity))(x, FRONT_INTERFACE))
+        _check_second_derivatives(x, FRONT_INTERFACE, hessian)
 
 MAPPED = jnp.asarray(SMOOTH + STIFF + [(0.1, 5.0, 0.7), (10.0, 300.0, 0.5)])
 

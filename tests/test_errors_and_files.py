@@ -658,6 +658,13 @@ def test_outputs_that_cannot_be_the_named_file_are_refused(capsys, tmp_path):
     if Path("/dev/null").exists():
         with pytest.raises(ValueError, match="is not a regular file"):
             _atomic.output_path("/dev/null", default_suffix=".png", option="--png")
+    # --png .png wrote '.png.png' (Path('.png') has no suffix: a hidden file's name).
+    with pytest.raises(ValueError, match=r"'\.png' is a suffix without a file name; give a "
+                                         r"name such as 'map\.png'"):
+        _atomic.output_path(tmp_path / ".png", formats=(".png",), default_suffix=".png",
+                            option="--png")
+    assert _atomic.output_path(tmp_path / ".map", formats=(".png",), default_suffix=".png",
+                               option="--png").name == ".map.png"
     code, _, err = run(capsys, "phase", "--x", "lam:0.1:1:3", "--y", "pe:1:10:3",
                        "--csv", tmp_path / "map.png", *SMALL)
     assert code == 1 and "the format must be one of .csv" in error_line(err)

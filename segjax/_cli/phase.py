@@ -99,8 +99,8 @@ _SCENE_EXAMPLE = """\
   num_x = 96
   num_z = 48                 # also: accurate, stiff, safeguard, refine, tolerance,
                              # and the fields of --grid (grading = "front", ...)
-  [output]
-  png = "fig9.png"
+  [output]                   # names relative to the folder the command runs in,
+  png = "fig9.png"           # as those of --png and --csv (not to the scene file's)
   csv = "fig9.csv"
 """
 

@@ -39,25 +39,41 @@ def fold_vmap(solve, is_column):
         is_column: ``args -> pytree of bools`` (the structure of ``args``), True for the
             leaves that carry the batch axis. A mapped leaf that does not (a station, a
             step length) cannot be folded: then the plain ``vmap`` of ``solve`` is used.
+
+    The rule sees the arguments' leaves only (``None`` fields of a pytree are not passed):
+    JAX's forward-mode rule of a custom ``vmap`` compares the argument tree with and without
+    ``None`` leaves, and fails on moving nodes' arguments otherwise. Forward mode reaches the
+    rule through ``jax.hessian`` (``jacfwd`` of ``jacrev``): after reverse mode's partial
+    evaluation JAX no longer applies a custom derivative, so the outer ``jacfwd``
+    differentiates the solver itself.
     """
 
-    @jax.custom_batching.custom_vmap
-    def folded(*args):
-        return solve(*args)
-
-    @folded.def_vmap
-    def _rule(axis_size, in_batched, *args):
-        columns = jax.tree_util.tree_leaves(is_column(args))
-        mapped = jax.tree_util.tree_leaves(in_batched)
-        if any(m and not c for m, c in zip(mapped, columns, strict=True)):
-            in_axes = jax.tree_util.tree_map(lambda m: 0 if m else None, list(in_batched))
-            out = jax.vmap(solve, in_axes=tuple(in_axes))(*args)
-            return out, jax.tree_util.tree_map(lambda _: True, out)
+    def call(*args):
         flat, tree = jax.tree_util.tree_flatten(args)
-        flat = [_fold(x, m, axis_size) if c else x for x, m, c in
-                zip(flat, mapped, columns, strict=True)]
-        out = solve(*jax.tree_util.tree_unflatten(tree, flat))
-        out = jax.tree_util.tree_map(lambda x: _unfold(x, axis_size), out)
-        return out, jax.tree_util.tree_map(lambda _: True, out)
+        columns = jax.tree_util.tree_leaves(is_column(args))
 
-    return folded
+        def solve_leaves(*leaves):
+            return solve(*jax.tree_util.tree_unflatten(tree, leaves))
+
+        folded = jax.custom_batching.custom_vmap(solve_leaves)
+
+        @folded.def_vmap
+        def _rule(axis_size, mapped, *flat):
+            if not any(mapped):
+                # Nothing mapped (JAX calls the rule so under jax.hessian, where only the
+                # tangents are mapped): the outputs are not mapped either. Marked mapped,
+                # they were mapped a second time: a TypeError from inside JAX.
+                out = solve_leaves(*flat)
+                return out, jax.tree_util.tree_map(lambda _: False, out)
+            if any(m and not c for m, c in zip(mapped, columns, strict=True)):
+                in_axes = [0 if m else None for m in mapped]
+                out = jax.vmap(solve_leaves, in_axes=tuple(in_axes))(*flat)
+                return out, jax.tree_util.tree_map(lambda _: True, out)
+            flat = [_fold(x, m, axis_size) if c else x for x, m, c in
+                    zip(flat, mapped, columns, strict=True)]
+            out = jax.tree_util.tree_map(lambda x: _unfold(x, axis_size), solve_leaves(*flat))
+            return out, jax.tree_util.tree_map(lambda _: True, out)
+
+        return folded(*flat)
+
+    return call
