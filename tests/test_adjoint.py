@@ -142,7 +142,7 @@ def _check_second_derivatives(x, grid, hessian):
 @pytest.mark.parametrize("grid", [
     IMPLICIT,
     pytest.param(segjax.Grid(num_x=24, num_z=12, flux="fitted", scheme="tr_bdf2"),
-                 marks=pytest.mark.slow),  # 60 s to compile
+                 marks=pytest.mark.slow),  # 117 s with two workers
 ], ids=["capped", "fitted"])
 def test_second_derivatives_forward_over_forward_match_central_differences(grid):
     """The implicit rule applied twice: the Hessian of I_d in (Λ, Pe, c0) by ``jacfwd`` of
@@ -162,7 +162,7 @@ def test_second_derivatives_forward_over_forward_match_central_differences(grid)
         _check_second_derivatives(x, grid, hessian)
 
 
-@pytest.mark.slow  # 48 s
+@pytest.mark.slow  # 64 s with two workers
 def test_forward_over_reverse_on_moving_nodes():
     """``jax.hessian`` on front stations with moving z nodes, whose arguments carry ``None``
     fields through the folded ``vmap`` (an ``AssertionError`` from inside JAX before its
@@ -171,6 +171,7 @@ def test_forward_over_reverse_on_moving_nodes():
         x = jnp.asarray(case)
         hessian = np.asarray(jax.jacfwd(jax.jacfwd(_intensity))(x, FRONT_INTERFACE))
         _check_second_derivatives(x, FRONT_INTERFACE, hessian)
+
 
 MAPPED = jnp.asarray(SMOOTH + STIFF + [(0.1, 5.0, 0.7), (10.0, 300.0, 0.5)])
 

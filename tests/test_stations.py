@@ -181,6 +181,22 @@ def test_vmap_is_the_batched_solve():
     np.testing.assert_allclose(np.asarray(mapped), np.asarray(batched), rtol=0, atol=1e-14)
 
 
+def test_vmap_on_front_stations_keeps_the_safeguards_conds():
+    """A user's vmap is folded into the batch, so each ``lax.cond`` of the safeguard stays a
+    cond (unfolded, vmap makes it a ``select`` that runs the retry at every step). On front
+    stations, whose step lengths are per heap, the rule used to miss the stations and run
+    unfolded: 0 conds against the batched call's 2."""
+    grid = Grid(num_x=24, num_z=12, grading="front")
+    lam, pe = jnp.array([0.3, 3.0, 30.0]), jnp.array([200.0, 50.0, 10.0])
+
+    def conds(function):
+        return str(jax.make_jaxpr(function)(lam, pe)).count("cond[")
+
+    batched = conds(lambda a, b: segjax.intensity(a, b, grid=grid, warn=False))
+    mapped = conds(jax.vmap(lambda a, b: segjax.intensity(a, b, grid=grid, warn=False)))
+    assert batched > 0 and mapped == batched
+
+
 def test_bad_uses_say_what_to_do():
     with pytest.raises(ValueError, match="grading 'front' needs flux='capped'"):
         Grid(grading="front", flux="fitted", scheme="tr_bdf2")

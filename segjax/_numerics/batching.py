@@ -40,9 +40,12 @@ def fold_vmap(solve, is_column):
             leaves that carry the batch axis. A mapped leaf that does not (a station, a
             step length) cannot be folded: then the plain ``vmap`` of ``solve`` is used.
 
-    The rule sees the arguments' leaves only (``None`` fields of a pytree are not passed):
-    JAX's forward-mode rule of a custom ``vmap`` compares the argument tree with and without
-    ``None`` leaves, and fails on moving nodes' arguments otherwise. Forward mode reaches the
+    ``is_column`` is asked of the unmapped arguments, whose shapes are those ``solve`` is
+    written for (inside the rule the mapped axis is in front, and per-heap stations of shape
+    (1, B) would not be recognised). The rule sees the arguments' leaves only (``None``
+    fields of a pytree are not passed): JAX's forward-mode rule of a custom ``vmap`` compares
+    the argument tree with and without ``None`` leaves, and fails on moving nodes' arguments
+    otherwise. Forward mode reaches the
     rule through ``jax.hessian`` (``jacfwd`` of ``jacrev``): after reverse mode's partial
     evaluation JAX no longer applies a custom derivative, so the outer ``jacfwd``
     differentiates the solver itself.
