@@ -1087,13 +1087,18 @@ def test_solve_on_backward_euler_says_why_it_is_not_resolved(capsys):
     assert json.loads(out)["status"]["first_order"] is True
 
 
-def test_solve_refine_reports_the_dtype_that_gave_the_value(capsys):
+def test_solve_refine_reports_the_dtype_that_gave_the_value(capsys, monkeypatch):
     """--refine with --dtype float32 printed float32 while the ladder's float64 grids gave
-    the value (bitwise the float64 run's)."""
+    the value (bitwise the float64 run's). A ladder of two small float64 rungs stands for the
+    default one (which took 45 s to climb here)."""
+    import segjax._refined
+
+    ladder = (segjax.Grid(num_x=64, num_z=32), segjax.Grid(num_x=128, num_z=64))
+    monkeypatch.setattr(segjax._refined, "default_ladder", lambda: ladder)
     code, out, _ = run(capsys, "solve", "--lam", 1, "--pe", 300, "--refine", "--dtype",
                        "float32", "--json")
     record = json.loads(out)
-    assert code == 0 and record["grid"]["num_x"] > 96 and record["grid"]["dtype"] == "float64"
+    assert code == 0 and record["grid"]["num_x"] == 128 and record["grid"]["dtype"] == "float64"
 
 
 @pytest.mark.parametrize("argv, code, words", [
