@@ -12,12 +12,14 @@ where the heap is mixed or fully segregated).
 
 The lattice: spacing ``--spacing`` decades, over Λ ∈ [1e-2, 1e2] × Pe ∈ [1, 1e3] widened by
 two spacings on each side (so that the spline's end conditions act outside the plane); c0 =
-0.5 only. The table is stored in ``benchmarks/results/table_route_<spacing>.npz`` and reused.
+0.5 (``--feed-axis``: also 0.1 … 0.9, see :func:`feed_axis`). The tables are stored in
+``benchmarks/results/table_route_<spacing>[_c0_<c0>].npz`` and reused.
 Times: the spline's evaluation of the 40 × 40 points against the default grid's batched solve
 of the same points (``segjax.intensity``, compiled), least of 5, in the same run.
 
     python benchmarks/table_route.py                     # spacing 1/8 decade (≈ 75 s table)
-    python benchmarks/table_route.py --spacing 0.0625    # 1/16 decade (≈ 5 min table)
+    python benchmarks/table_route.py --spacing 0.0625    # 1/16 decade (≈ 3 min table)
+    python benchmarks/table_route.py --feed-axis         # and the feed as a third axis
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ from segjax import Grid
 C0 = 0.5
 RESULTS = Path(__file__).resolve().parent / "results"
 LN10 = np.log(10.0)
+FEEDS = np.round(np.linspace(0.1, 0.9, 9), 10)  # the feed nodes of --feed-axis
 
 
 def lattice(spacing):
@@ -53,21 +56,21 @@ def lattice(spacing):
     return axis(*LAM_RANGE), axis(*PE_RANGE)
 
 
-def build_table(spacing, path):
+def build_table(spacing, path, c0=C0):
     log_lam, log_pe = lattice(spacing)
     lam, pe = (10.0 ** a for a in np.meshgrid(log_lam, log_pe, indexing="ij"))
     lam, pe = lam.ravel(), pe.ravel()
     grid = Grid.stiff()
     start, values = time.perf_counter(), []
     for k in range(0, lam.size, 64):  # slices: the batch stays within memory
-        values.append(np.asarray(segjax.intensity(lam[k:k + 64], pe[k:k + 64], c0=C0, grid=grid,
+        values.append(np.asarray(segjax.intensity(lam[k:k + 64], pe[k:k + 64], c0=c0, grid=grid,
                                                   richardson=True, warn=False)))
         print(f"table: {k + 64} of {lam.size} nodes, {time.perf_counter() - start:.0f} s",
               file=sys.stderr, flush=True)
     seconds = time.perf_counter() - start
     np.savez(path, log_lam=log_lam, log_pe=log_pe,
              intensity=np.concatenate(values).reshape(log_lam.size, log_pe.size),
-             seconds=seconds, fingerprint=solver_fingerprint())
+             seconds=seconds, fingerprint=solver_fingerprint(), c0=c0)
     return np.load(path)
 
 
@@ -110,6 +113,43 @@ def compare(spline, reference):
     return row
 
 
+def feed_axis(spacing, base_table, samples=192, seed=0):
+    """The feed as a third axis: a table per feed of ``FEEDS`` (each made as the c0 = 0.5 one
+    and stored beside it), each read off its spline at the point's (Λ, Pe), then a cubic
+    spline in c0 through those values; against direct solves on the tables' own grid
+    (``Grid.stiff()``, ``richardson=True``) at ``samples`` random points of the plane with
+    c0 uniform in [0.1, 0.9], off the feed nodes. This measures what the third axis adds
+    to the nodes' own errors, not those errors (there is no converged reference at other
+    feeds)."""
+    from scipy.interpolate import CubicSpline
+
+    tables, seconds = [], 0.0
+    for c0 in FEEDS:
+        path = RESULTS / f"table_route_{spacing:g}_c0_{c0:g}.npz"
+        table = (base_table if c0 == C0 else
+                 np.load(path) if path.exists() else build_table(spacing, path, c0=c0))
+        tables.append(TableSpline(table, logit=False))
+        seconds += float(table["seconds"])
+    rng = np.random.default_rng(seed)
+    lam = 10.0 ** rng.uniform(*np.log10(LAM_RANGE), samples)
+    pe = 10.0 ** rng.uniform(*np.log10(PE_RANGE), samples)
+    c0 = rng.uniform(FEEDS[0], FEEDS[-1], samples)
+    across = np.stack([spline(lam, pe)[0] for spline in tables])  # (feeds, samples)
+    read = np.array([CubicSpline(FEEDS, across[:, k])(c0[k]) for k in range(samples)])
+    direct = np.concatenate([np.asarray(segjax.intensity(
+        lam[k:k + 64], pe[k:k + 64], c0=c0[k:k + 64], grid=Grid.stiff(), richardson=True,
+        warn=False)) for k in range(0, samples, 64)])
+    error = np.abs(read - direct)
+    worst = int(np.argmax(error))
+    return [f"The feed as a third axis: tables at c0 = {', '.join(f'{c:g}' for c in FEEDS)} "
+            f"({seconds:.0f} s of solves in all), a cubic spline in c0 through their values; "
+            f"against direct solves on the same grid at {samples} random points of the plane, "
+            f"c0 uniform in [{FEEDS[0]:g}, {FEEDS[-1]:g}] (seed {seed}): within 1e-3 at "
+            f"{share(np.mean(error <= 1e-3))}, worst {error[worst]:.1e} at (Λ, Pe, c0) = "
+            f"({lam[worst]:.3g}, {pe[worst]:.3g}, {c0[worst]:.3f}), median "
+            f"{np.median(error):.1e}; within 1e-4 at {share(np.mean(error <= 1e-4))}."]
+
+
 def least_time(call, repeats=5):
     best = np.inf
     for _ in range(repeats):
@@ -123,6 +163,9 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--spacing", type=float, default=0.125,
                         help="the lattice's spacing in decades of Λ and Pe (0.125)")
+    parser.add_argument("--feed-axis", action="store_true",
+                        help="also tables at c0 = 0.1 … 0.9 and a cubic spline in c0 through "
+                             "them, against direct solves (≈ 10 min more at 1/8 decade)")
     add_out_options(parser)
     args = parser.parse_args()
     refuse_existing_out(parser, args)
@@ -167,6 +210,8 @@ def main():
               f"run): the default grid's batched solve {1e3 * solve_seconds / per_point:.3g} "
               "ms per point; the spline's I_d and both derivatives "
               f"{1e6 * spline_seconds / per_point:.3g} µs per point."]
+    if args.feed_axis:
+        lines += ["", *feed_axis(args.spacing, table)]
     emit("\n".join(lines), args.out)
 
 
