@@ -42,7 +42,13 @@ from segjax import Grid
 C0 = 0.5
 RESULTS = Path(__file__).resolve().parent / "results"
 LN10 = np.log(10.0)
-FEEDS = np.round(np.linspace(0.1, 0.9, 9), 10)  # the feed nodes of --feed-axis
+FEED_RANGE = (0.1, 0.9)  # the feed nodes of --feed-axis span this, --feed-step apart
+
+
+def feed_nodes(step):
+    """The feeds of the third axis: ``FEED_RANGE`` in steps of ``step``."""
+    count = round((FEED_RANGE[1] - FEED_RANGE[0]) / step) + 1
+    return np.round(np.linspace(*FEED_RANGE, count), 10)
 
 
 def lattice(spacing):
@@ -57,7 +63,13 @@ def lattice(spacing):
 
 
 def build_table(spacing, path, c0=C0):
-    log_lam, log_pe = lattice(spacing)
+    """The table at ``c0`` on :func:`lattice` (``spacing``), solved now and stored at ``path``."""
+    return solve_lattice(*lattice(spacing), path, c0=c0)
+
+
+def solve_lattice(log_lam, log_pe, path, c0=C0):
+    """I_d of ``Grid.stiff()`` extrapolated (``richardson=True``) at every (log10 Λ, log10 Pe)
+    of the two axes, at feed ``c0``, stored at ``path`` (with its time and solver fingerprint)."""
     lam, pe = (10.0 ** a for a in np.meshgrid(log_lam, log_pe, indexing="ij"))
     lam, pe = lam.ravel(), pe.ravel()
     grid = Grid.stiff()
@@ -65,8 +77,8 @@ def build_table(spacing, path, c0=C0):
     for k in range(0, lam.size, 64):  # slices: the batch stays within memory
         values.append(np.asarray(segjax.intensity(lam[k:k + 64], pe[k:k + 64], c0=c0, grid=grid,
                                                   richardson=True, warn=False)))
-        print(f"table: {k + 64} of {lam.size} nodes, {time.perf_counter() - start:.0f} s",
-              file=sys.stderr, flush=True)
+        print(f"table: {min(k + 64, lam.size)} of {lam.size} nodes, "
+              f"{time.perf_counter() - start:.0f} s", file=sys.stderr, flush=True)
     seconds = time.perf_counter() - start
     np.savez(path, log_lam=log_lam, log_pe=log_pe,
              intensity=np.concatenate(values).reshape(log_lam.size, log_pe.size),
@@ -113,18 +125,19 @@ def compare(spline, reference):
     return row
 
 
-def feed_axis(spacing, base_table, samples=192, seed=0):
-    """The feed as a third axis: a table per feed of ``FEEDS`` (each made as the c0 = 0.5 one
-    and stored beside it), each read off its spline at the point's (Λ, Pe), then a cubic
-    spline in c0 through those values; against direct solves on the tables' own grid
+def feed_axis(spacing, base_table, step=0.1, samples=192, seed=0):
+    """The feed as a third axis: a table per feed of :func:`feed_nodes` (each made as the
+    c0 = 0.5 one and stored beside it), each read off its spline at the point's (Λ, Pe), then a
+    cubic spline in c0 through those values; against direct solves on the tables' own grid
     (``Grid.stiff()``, ``richardson=True``) at ``samples`` random points of the plane with
     c0 uniform in [0.1, 0.9], off the feed nodes. This measures what the third axis adds
     to the nodes' own errors, not those errors (there is no converged reference at other
     feeds)."""
     from scipy.interpolate import CubicSpline
 
+    feeds = feed_nodes(step)
     tables, seconds = [], 0.0
-    for c0 in FEEDS:
+    for c0 in feeds:
         path = RESULTS / f"table_route_{spacing:g}_c0_{c0:g}.npz"
         table = (base_table if c0 == C0 else
                  np.load(path) if path.exists() else build_table(spacing, path, c0=c0))
@@ -133,18 +146,18 @@ def feed_axis(spacing, base_table, samples=192, seed=0):
     rng = np.random.default_rng(seed)
     lam = 10.0 ** rng.uniform(*np.log10(LAM_RANGE), samples)
     pe = 10.0 ** rng.uniform(*np.log10(PE_RANGE), samples)
-    c0 = rng.uniform(FEEDS[0], FEEDS[-1], samples)
+    c0 = rng.uniform(feeds[0], feeds[-1], samples)
     across = np.stack([spline(lam, pe)[0] for spline in tables])  # (feeds, samples)
-    read = np.array([CubicSpline(FEEDS, across[:, k])(c0[k]) for k in range(samples)])
+    read = np.array([CubicSpline(feeds, across[:, k])(c0[k]) for k in range(samples)])
     direct = np.concatenate([np.asarray(segjax.intensity(
         lam[k:k + 64], pe[k:k + 64], c0=c0[k:k + 64], grid=Grid.stiff(), richardson=True,
         warn=False)) for k in range(0, samples, 64)])
     error = np.abs(read - direct)
     worst = int(np.argmax(error))
-    return [f"The feed as a third axis: tables at c0 = {', '.join(f'{c:g}' for c in FEEDS)} "
+    return [f"The feed as a third axis: tables at c0 = {', '.join(f'{c:g}' for c in feeds)} "
             f"({seconds:.0f} s of solves in all), a cubic spline in c0 through their values; "
             f"against direct solves on the same grid at {samples} random points of the plane, "
-            f"c0 uniform in [{FEEDS[0]:g}, {FEEDS[-1]:g}] (seed {seed}): within 1e-3 at "
+            f"c0 uniform in [{feeds[0]:g}, {feeds[-1]:g}] (seed {seed}): within 1e-3 at "
             f"{share(np.mean(error <= 1e-3))}, worst {error[worst]:.1e} at (Λ, Pe, c0) = "
             f"({lam[worst]:.3g}, {pe[worst]:.3g}, {c0[worst]:.3f}), median "
             f"{np.median(error):.1e}; within 1e-4 at {share(np.mean(error <= 1e-4))}."]
@@ -166,11 +179,18 @@ def main():
     parser.add_argument("--feed-axis", action="store_true",
                         help="also tables at c0 = 0.1 … 0.9 and a cubic spline in c0 through "
                              "them, against direct solves (≈ 10 min more at 1/8 decade)")
+    parser.add_argument("--feed-step", type=float, default=0.1,
+                        help="the feed nodes' spacing with --feed-axis (0.1; 0.05 adds eight "
+                             "tables)")
     add_out_options(parser)
     args = parser.parse_args()
     refuse_existing_out(parser, args)
     if not 0.01 <= args.spacing <= 0.5:
         parser.error(f"--spacing must be in [0.01, 0.5] decades; got {args.spacing}")
+    steps = (FEED_RANGE[1] - FEED_RANGE[0]) / args.feed_step
+    if not 0.01 <= args.feed_step <= 0.4 or abs(steps - round(steps)) > 1e-9:
+        parser.error(f"--feed-step must divide 0.8 into whole steps within [0.01, 0.4]; got "
+                     f"{args.feed_step}")
     RESULTS.mkdir(exist_ok=True)
     path = RESULTS / f"table_route_{args.spacing:g}.npz"
     table = np.load(path) if path.exists() else build_table(args.spacing, path)
@@ -211,7 +231,7 @@ def main():
               "ms per point; the spline's I_d and both derivatives "
               f"{1e6 * spline_seconds / per_point:.3g} µs per point."]
     if args.feed_axis:
-        lines += ["", *feed_axis(args.spacing, table)]
+        lines += ["", *feed_axis(args.spacing, table, step=args.feed_step)]
     emit("\n".join(lines), args.out)
 
 

@@ -47,6 +47,7 @@ from ._solve import Solution as Solution
 from ._solve import SolveStatus as SolveStatus
 from ._solve import intensity as intensity
 from ._solve import solve as solve
+from ._table import tabulated_intensity as tabulated_intensity
 from .fitting import FitResult as FitResult
 from .fitting import fit as fit
 from .fitting import load_observations as load_observations

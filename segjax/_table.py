@@ -1,0 +1,199 @@
+"""I_d read off a table of converged solves: the (Λ, Pe) plane at a cost of microseconds.
+
+At a given feed c0, Danckwerts' intensity of the deposit depends on (Λ, Pe) alone, and the
+five scaling constants reach it only through them (``segjax._kinematics``). It is smooth in
+log10 Λ, log10 Pe and c0, so it can be solved once, accurately, on a lattice and read off an
+interpolant afterwards. The table shipped in ``segjax/data/intensity_table.npz`` holds I_d of
+``Grid.stiff()`` solves extrapolated against their half grid (``richardson=True``) at nodes
+1/16 decade apart in Λ over [10^-2.125, 10^2.125] and 1/8 decade apart in Pe over
+[10^-0.25, 10^3.25] (the plane and two spacings on each side; Λ is the finer axis because
+where the rising species is a minority, I_d turns sharply towards 1 at Λ ≈ 1–3) and at 25
+feeds uniform in logit c0 = ln(c0 / (1 − c0)) over [0.1, 0.9] (closest where I_d bends
+fastest in c0, towards either end); ``benchmarks/make_table.py`` makes it.
+
+The interpolant is the tensor product of interpolating cubic splines with not-a-knot ends in
+(u, v, w) = (log10 Λ, log10 Pe, logit c0): on the uniform nodes, a sum of cubic B-splines
+
+    I(u, v, w) = Σ_ijk a_ijk B((u − u_0)/h_u − i) B((v − v_0)/h_v − j) B((w − w_0)/h_w − k),
+
+whose coefficients a make I pass through every node and the third derivative continuous at
+the second and last-but-one node of each axis. It is twice continuously differentiable, so
+``jax.grad`` in Λ, Pe, c0, and through :func:`segjax.dimensionless` in the five constants, is
+the derivative of a smooth function, not of a solver's steps. Its domain is the plane the
+table was measured on, Λ ∈ [1e-2, 1e2], Pe ∈ [1, 1e3], c0 ∈ [0.1, 0.9]; outside it
+:func:`segjax.intensity` solves.
+"""
+
+from __future__ import annotations
+
+import functools
+from importlib import resources
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._validate import SPECIES, check_choice, check_range, concrete, point_shape
+
+TABLE_FILE = "intensity_table.npz"
+"""The table's file in ``segjax/data``."""
+
+LAM_DOMAIN = (1e-2, 1e2)
+PE_DOMAIN = (1.0, 1e3)
+FEED_DOMAIN = (0.1, 0.9)
+"""Where :func:`tabulated_intensity` answers (the plane its accuracy was measured on; the
+lattice reaches two spacings beyond it in Λ and Pe so that the ends act outside)."""
+
+
+def not_a_knot_matrix(count: int) -> np.ndarray:
+    """The linear map from ``count`` ≥ 4 values at uniform nodes to the ``count + 2``
+    coefficients of the interpolating cubic B-spline with not-a-knot ends.
+
+    Rows of the system: B-spline sums at the nodes, (a_{i−1} + 4 a_i + a_{i+1}) / 6 = y_i,
+    and the jump of the third derivative, −a_{j−1} + 4 a_j − 6 a_{j+1} + 4 a_{j+2} − a_{j+3}
+    = 0, at the second node (j = 0) and the last-but-one (j = count − 3); coefficient index
+    i + 1 holds a_i, i = −1 … count.
+    """
+    if count < 4:
+        raise ValueError(f"a not-a-knot cubic spline needs at least 4 nodes; got {count}")
+    size = count + 2
+    system = np.zeros((size, size))
+    for i in range(count):
+        system[i, i:i + 3] = (1.0 / 6.0, 4.0 / 6.0, 1.0 / 6.0)
+    system[count, 0:5] = (-1.0, 4.0, -6.0, 4.0, -1.0)
+    system[count + 1, size - 5:size] = (-1.0, 4.0, -6.0, 4.0, -1.0)
+    return np.linalg.solve(system, np.eye(size)[:, :count])
+
+
+class TensorSpline(NamedTuple):
+    """A tensor-product cubic spline on a uniform lattice (a pytree of arrays).
+
+    ``starts`` and ``steps`` give each axis' first node and spacing, ``counts`` its number of
+    nodes; ``coefficients`` has ``count + 2`` entries per axis (:func:`not_a_knot_matrix`).
+    """
+
+    starts: np.ndarray
+    steps: np.ndarray
+    counts: tuple
+    coefficients: np.ndarray
+
+    @classmethod
+    def interpolating(cls, axes, values) -> TensorSpline:
+        """The spline through ``values`` (shape: one entry per node of each of ``axes``, which
+        must be uniform)."""
+        values = np.asarray(values, float)
+        for axis in axes:
+            spacing = np.diff(axis)
+            if not np.allclose(spacing, spacing[0], rtol=1e-9, atol=0.0):
+                raise ValueError("a TensorSpline's nodes must be uniform along each axis")
+        coefficients = values
+        for dim, axis in enumerate(axes):
+            coefficients = np.moveaxis(
+                np.tensordot(not_a_knot_matrix(len(axis)), coefficients, axes=(1, dim)), 0, dim)
+        # NumPy leaves: built inside a trace (a first call under jit), they stay constants
+        return cls(starts=np.asarray([axis[0] for axis in axes], float),
+                   steps=np.asarray([axis[1] - axis[0] for axis in axes], float),
+                   counts=tuple(len(axis) for axis in axes),
+                   coefficients=coefficients)
+
+    def __call__(self, point: jax.Array) -> jax.Array:
+        """The spline's value at one point (one coordinate per axis; within the nodes'
+        span, where it interpolates: beyond it, the end cells' cubics continue)."""
+        scaled = (point - self.starts) / self.steps
+        cell = jnp.clip(jnp.floor(scaled), 0.0, jnp.asarray(self.counts, scaled.dtype) - 2.0)
+        t = scaled - jax.lax.stop_gradient(cell)
+        weights = [jnp.stack([(1 - s) ** 3, 3 * s**3 - 6 * s**2 + 4,
+                              -3 * s**3 + 3 * s**2 + 3 * s + 1, s**3]) / 6.0 for s in t]
+        block = jax.lax.dynamic_slice(self.coefficients, cell.astype(int),
+                                      (4,) * len(self.counts))
+        for w in weights:
+            block = jnp.tensordot(w, block, axes=(0, 0))
+        return block
+
+
+class IntensityTable(NamedTuple):
+    """The shipped table: its spline and what made it."""
+
+    spline: TensorSpline
+    log_lam: np.ndarray
+    log_pe: np.ndarray
+    c0: np.ndarray
+    intensity: np.ndarray
+    fingerprint: str
+    """The solver fingerprint (``benchmarks/_fingerprint.py``) of the solves at the nodes."""
+
+
+@functools.lru_cache(maxsize=1)
+def intensity_table() -> IntensityTable:
+    """The table of ``segjax/data/intensity_table.npz`` and its spline (read once)."""
+    with resources.files("segjax").joinpath("data", TABLE_FILE).open("rb") as handle:
+        data = dict(np.load(handle))
+    axes = (data["log_lam"], data["log_pe"], logit(data["c0"]))
+    return IntensityTable(spline=TensorSpline.interpolating(axes, data["intensity"]),
+                          log_lam=data["log_lam"], log_pe=data["log_pe"], c0=data["c0"],
+                          intensity=data["intensity"], fingerprint=str(data["fingerprint"]))
+
+
+def logit(c0):
+    """ln(c0 / (1 − c0)), the feed axis of the table."""
+    return np.log(c0 / (1.0 - c0)) if isinstance(c0, np.ndarray) else jnp.log(c0 / (1.0 - c0))
+
+
+def _check_domain(lam, pe, c0):
+    check_range("lam", lam, low=LAM_DOMAIN[0], high=LAM_DOMAIN[1], low_open=False,
+                high_open=False)
+    check_range("pe", pe, low=PE_DOMAIN[0], high=PE_DOMAIN[1], low_open=False, high_open=False)
+    check_range("c0", c0, low=FEED_DOMAIN[0], high=FEED_DOMAIN[1], low_open=False,
+                high_open=False)
+
+
+def tabulated_intensity(lam, pe, *, c0=0.5, species="small"):
+    """I_d of the deposit read off the table of converged solves (microseconds per point).
+
+    Danckwerts' intensity I_d = σ² / (c̄ (1 − c̄)) of the deposit, as :func:`segjax.intensity`
+    returns it, but from a tensor-product cubic spline through I_d of ``Grid.stiff()`` solves
+    extrapolated against their half grid (``segjax._table``). Against converged references
+    at c0 = 0.5 it is within 1e-3 over the whole plane (worst measured 7.1e-4) and its
+    derivatives in Λ and Pe within 2.6 % (99 % of the points within 2 %), where the default
+    grid's solve is within 1e-3 at about half of it and loses ∂I_d/∂Pe at high Pe; at random
+    (Λ, Pe, c0) it is within 2e-4 of the solves it interpolates (docs/measurements.md, "The
+    tabulated intensity"). It returns no status: its measured accuracy holds over the domain.
+    Differentiable (``jax.grad``, ``jax.jacfwd``) and vectorised; the whole batch is one
+    compiled program of the spline, not of the march.
+
+    Args:
+        lam: Λ in [1e-2, 1e2] (dimensionless segregation number).
+        pe: Pe in [1, 1e3] (Péclet number).
+        c0: the feed's volume fraction of ``species``, in [0.1, 0.9].
+        species: "small" or "large", as in :func:`segjax.solve` (the same heap's I_d: the
+            large species' feed c0 is the small one's 1 − c0).
+
+    Returns:
+        I_d with the broadcast shape of the inputs. Concrete inputs outside the domain raise
+        a ValueError naming the parameter; traced ones (under ``jit``, ``grad``) give NaN
+        there.
+
+    Example:
+        >>> import segjax
+        >>> round(float(segjax.tabulated_intensity(1.0, 300.0)), 3)  # converged: 0.72508
+        0.725
+    """
+    check_choice("species", species, SPECIES)
+    shape = point_shape(lam=lam, pe=pe, c0=c0)
+    for name, value in (("lam", lam), ("pe", pe), ("c0", c0)):
+        concrete(value, name)
+    _check_domain(lam, pe, c0)
+    lam, pe, c0 = (jnp.broadcast_to(jnp.asarray(value, float), shape) for value in (lam, pe, c0))
+    feed = c0 if species == "small" else 1.0 - c0
+    return _read(lam, pe, feed, intensity_table().spline)
+
+
+@jax.jit
+def _read(lam, pe, c0, spline):
+    points = jnp.stack([jnp.log10(lam), jnp.log10(pe), logit(c0)], axis=-1)
+    flat = points.reshape(-1, 3)
+    values = jax.vmap(spline)(flat).reshape(lam.shape)
+    inside = ((lam >= LAM_DOMAIN[0]) & (lam <= LAM_DOMAIN[1]) & (pe >= PE_DOMAIN[0])
+              & (pe <= PE_DOMAIN[1]) & (c0 >= FEED_DOMAIN[0]) & (c0 <= FEED_DOMAIN[1]))
+    return jnp.where(inside, values, jnp.nan)
