@@ -20,3 +20,10 @@ def interleaved_minimum(calls, rounds: int = 5) -> dict:
             jax.block_until_ready(call())
             best[label] = min(best[label], time.perf_counter() - start)
     return best
+
+
+def least_time(call, repeats: int = 5) -> float:
+    """The least seconds of one call of ``call`` (a function of no arguments) over ``repeats``
+    calls, after one call that compiles it."""
+    jax.block_until_ready(call())
+    return interleaved_minimum({"call": call}, rounds=repeats)["call"]

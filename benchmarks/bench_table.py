@@ -16,7 +16,6 @@ against direct solves of its own nodes' grid: what the interpolation adds to the
 from __future__ import annotations
 
 import argparse
-import time
 from pathlib import Path
 
 import jax
@@ -24,22 +23,13 @@ import jax.numpy as jnp
 import numpy as np
 from _fingerprint import solver_fingerprint
 from _output import add_out_options, emit, refuse_existing_out, share
+from _timing import least_time
 
 import segjax
 from segjax import Grid
 from segjax._table import intensity_table
 
 RESULTS = Path(__file__).resolve().parent / "results"
-
-
-def least_time(call, repeats=5):
-    jax.block_until_ready(call())  # compiled before timing
-    best = np.inf
-    for _ in range(repeats):
-        start = time.perf_counter()
-        jax.block_until_ready(call())
-        best = min(best, time.perf_counter() - start)
-    return best
 
 
 def main():

@@ -34,6 +34,7 @@ import numpy as np
 from _fingerprint import solver_fingerprint
 from _output import add_out_options, emit, refuse_existing_out, share
 from _plane import LAM_RANGE, PE_RANGE
+from _timing import least_time
 from scipy.interpolate import RectBivariateSpline
 
 import segjax
@@ -161,15 +162,6 @@ def feed_axis(spacing, base_table, step=0.1, samples=192, seed=0):
             f"{share(np.mean(error <= 1e-3))}, worst {error[worst]:.1e} at (Λ, Pe, c0) = "
             f"({lam[worst]:.3g}, {pe[worst]:.3g}, {c0[worst]:.3f}), median "
             f"{np.median(error):.1e}; within 1e-4 at {share(np.mean(error <= 1e-4))}."]
-
-
-def least_time(call, repeats=5):
-    best = np.inf
-    for _ in range(repeats):
-        start = time.perf_counter()
-        jax.block_until_ready(call())
-        best = min(best, time.perf_counter() - start)
-    return best
 
 
 def main():
