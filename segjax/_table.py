@@ -140,7 +140,8 @@ def logit(c0):
     return np.log(c0 / (1.0 - c0)) if isinstance(c0, np.ndarray) else jnp.log(c0 / (1.0 - c0))
 
 
-def _check_domain(lam, pe, c0):
+def check_table_domain(lam, pe, c0):
+    """A ValueError naming the first of Λ, Pe, c0 (concrete) outside the table's domain."""
     check_range("lam", lam, low=LAM_DOMAIN[0], high=LAM_DOMAIN[1], low_open=False,
                 high_open=False)
     check_range("pe", pe, low=PE_DOMAIN[0], high=PE_DOMAIN[1], low_open=False, high_open=False)
@@ -183,10 +184,16 @@ def tabulated_intensity(lam, pe, *, c0=0.5, species="small"):
     shape = point_shape(lam=lam, pe=pe, c0=c0)
     for name, value in (("lam", lam), ("pe", pe), ("c0", c0)):
         concrete(value, name)
-    _check_domain(lam, pe, c0)
+    check_table_domain(lam, pe, c0)
     lam, pe, c0 = (jnp.broadcast_to(jnp.asarray(value, float), shape) for value in (lam, pe, c0))
-    feed = c0 if species == "small" else 1.0 - c0
-    return _read(lam, pe, feed, intensity_table().spline)
+    return read_intensity(lam, pe, c0 if species == "small" else 1.0 - c0)
+
+
+def read_intensity(lam, pe, c0):
+    """I_d off the table for arrays of one shape (traced or not), with no checks: NaN outside
+    the domain. For models built inside a transformation (the fit's residuals); c0 is the
+    small species' feed."""
+    return _read(lam, pe, c0, intensity_table().spline)
 
 
 @jax.jit

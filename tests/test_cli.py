@@ -191,6 +191,8 @@ BAD_INPUTS = [
     (["fit", "fits/data", "--refined-grid", "--num-x", "48"], 2, ["--refined-grid", "grid"]),
     (["fit", "fits/data", "--refined-grid", "--grid", "scheme=backward_euler"], 2,
      ["--refined-grid", "grid"]),
+    (["fit", "fits/data", "--table", "--stiff"], 2, ["--table", "grid option"]),
+    (["fit", "fits/data", "--table", "--refined-grid"], 2, ["--refined-grid", "--table"]),
     (["solve", "--lam", "1", "--pe", "300", "--refine", "--tolerance", "0"], 1,
      ["tolerance", "0"]),
     # (arguments, exit code, words the one-line message must contain)
@@ -1210,3 +1212,28 @@ def test_refine_names_the_first_grid_settings_its_ladder_does_not_take(capsys, c
     assert "dtype=float32, grading=cosine, safeguard=False apply to the first grid only" in err
     code, _, err = run(capsys, *command, "--refine")
     assert code == 0 and "first grid only" not in err
+
+
+def test_fit_table_fits_intensity_and_kinematic_data_off_the_table(tmp_path, capsys):
+    """``segjax fit --table`` on the shipped I_d, δ, D and |S| files: the report says the
+    model was the table, and its constants are those of ``fit(grid="table")``."""
+    data = tmp_path / "data"
+    data.mkdir()
+    root = Path(__file__).resolve().parents[1] / "fits" / "data"
+    for path in root.rglob("*"):
+        if path.is_file() and "deposit" not in path.name:
+            (data / path.name).write_bytes(path.read_bytes())
+    code, out, err = run(capsys, "fit", data, "--table", "--out", tmp_path / "out",
+                         "--no-progress")
+    assert code == 0, err
+    assert "tabulated intensity" in out
+    report = json.loads((tmp_path / "out" / "fit_report.json").read_text())
+    assert report["fit"]["grid"]["kind"] == "tabulated_intensity"
+    expected = segjax.fit(segjax.load_observations(data), grid="table", progress=False)
+    for name in segjax.CONSTANT_NAMES:
+        assert report["constants"][name]["value"] == pytest.approx(
+            getattr(expected.constants, name), rel=1e-9)
+    code, out, err = run(capsys, "fit", root, "--table", "--out", tmp_path / "refused")
+    assert code == 1 and "Traceback" not in err
+    assert "grid='table'" in err and "fig3_deposit" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "refused").exists()

@@ -149,7 +149,7 @@ def test_a_condition_with_a_profile_is_placed_by_its_deposit():
 
 @pytest.mark.parametrize("grid", ["stiff", 3])
 def test_a_bad_grid_names_the_choices(grid):
-    with pytest.raises(ValueError, match="grid must be a segjax.Grid, None or 'refined'"):
+    with pytest.raises(ValueError, match="grid must be a segjax.Grid, None, 'refined' or 'table'"):
         segjax.fit(strong_sets(CHEAP[0])[2:], grid=grid, progress=False)
 
 

@@ -60,6 +60,11 @@ def add_fit_parser(commands):
                           "within 1e-3 (and a condition with a profile a deposit within 2e-3 "
                           "in L1), at the initial constants and at the optimum (for data "
                           "beyond the paper's band; not with the other grid options)")
+    fit.add_argument("--table", action="store_true",
+                     help="read the model's I_d off the shipped table of converged solves "
+                          "(segjax.tabulated_intensity: no solve) for I_d, delta, D and S data "
+                          "inside its domain (Λ 1e-2..1e2, Pe 1..1e3, c0 0.1..0.9; no deposit "
+                          "data; not with the grid options or --posterior)")
     bayes = fit.add_argument_group("posterior (needs segjax[bayes])")
     bayes.add_argument("--posterior", action="store_true",
                        help="also sample the posterior (NUTS) and write its report, corner plot "
@@ -162,15 +167,19 @@ def run_fit(args):
         except ImportError as error:
             raise CommandError(str(error)) from None
     grid = grid_from(args)
-    if args.refined_grid:
+    for flag, chosen, value in (("--refined-grid", args.refined_grid, "refined"),
+                                ("--table", args.table, "table")):
+        if not chosen:
+            continue
+        if args.refined_grid and args.table:
+            raise UsageError("--refined-grid and --table are two models: give one")
         if (args.num_x is not None or args.num_z is not None or args.accurate or args.stiff
                 or args.dtype is not None or args.no_safeguard or args.grid_fields):
-            raise UsageError("--refined-grid chooses the grid itself; give no other grid "
-                             "option with it")
+            raise UsageError(f"{flag} chooses the model itself; give no grid option with it")
         if args.posterior:
-            raise UsageError("--refined-grid and --posterior do not go together (the sampler "
-                             "runs on one small grid)")
-        grid = "refined"
+            raise UsageError(f"{flag} and --posterior do not go together (the sampler runs "
+                             "on one small grid)")
+        grid = value
     sets = fitting.load_observations(*args.paths)
     print(f"{len(sets)} observation sets: "
           + ", ".join(f"{s.name} ({s.kind}, {s.num_points})" for s in sets))

@@ -21,6 +21,7 @@ from ._identifiability import describe_direction as describe_direction
 from ._identifiability import intensity_uncertainty as intensity_uncertainty
 from ._identifiability import propagate_uncertainty as propagate_uncertainty
 from ._loss import Problem as Problem
+from ._loss import TabulatedModel as TabulatedModel
 from ._loss import build_problem as build_problem
 from ._loss import predictions as predictions
 from ._loss import residuals as residuals

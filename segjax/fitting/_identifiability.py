@@ -30,8 +30,9 @@ import numpy as np
 from .._constants import CONSTANT_NAMES
 from .._kinematics import dimensionless, kinematics
 from .._solve import intensity
+from .._table import check_table_domain, read_intensity
 from .._validate import check_range
-from ._loss import constants_from_log
+from ._loss import TabulatedModel, constants_from_log
 
 LOG_NAMES = tuple(f"log {name}" for name in CONSTANT_NAMES)
 
@@ -187,6 +188,8 @@ def propagate_uncertainty(result, function, *args):
 
 def _intensity_at(constants, d_s, d_l, q, L, c0, grid):
     lam, pe = dimensionless(d_s, d_l, q, L, constants)
+    if isinstance(grid, TabulatedModel):
+        return read_intensity(lam, pe, c0)
     return intensity(lam, pe, c0=c0, grid=grid, warn=False)
 
 
@@ -211,6 +214,13 @@ def intensity_uncertainty(result, d_s, d_l, q, L, *, c0=0.5, grid=None):
     check_range("c0", arrays[4], low=0.0, high=1.0)  # open: NaN with σ = 0 before
     shape = jnp.broadcast_shapes(*(a.shape for a in arrays))
     flat = tuple(jnp.broadcast_to(a, shape).reshape(-1) for a in arrays)
+    if isinstance(grid, TabulatedModel):  # the conditions inside the table, by name
+        lam, pe = dimensionless(*flat[:4], result.constants)
+        try:
+            check_table_domain(np.asarray(lam), np.asarray(pe), np.asarray(flat[4]))
+        except ValueError as error:
+            raise ValueError(f"a condition is outside the table of the fit's model at the "
+                             f"fitted constants: {error}") from None
     value, std = propagate_uncertainty(result, _INTENSITY[grid], *flat)
     return value.reshape(shape), std.reshape(shape)
 

@@ -47,6 +47,7 @@ from .._constants import ScalingConstants
 from .._grid import Grid
 from .._kinematics import dimensionless, kinematics
 from .._solve import solve
+from .._table import read_intensity
 from ._data import ObservationSet
 
 _KINEMATIC_KINDS = ("delta", "D", "S")
@@ -110,9 +111,24 @@ class GridGroups:
         return max(self.grids, key=lambda g: g.num_x * g.num_z)
 
 
+@dataclasses.dataclass(frozen=True)
+class TabulatedModel:
+    """The forward model of ``fit(grid="table")``: I_d read off the shipped table of
+    converged solves (:func:`segjax.tabulated_intensity`) instead of solved; it predicts no
+    deposit. ``fingerprint`` is the table's solver fingerprint (static, hashable: compiled
+    into the model like a grid)."""
+
+    fingerprint: str
+    kind: str = "tabulated_intensity"
+
+    def __str__(self) -> str:
+        return f"the tabulated intensity (table {self.fingerprint})"
+
+
 def _interpolates_in_model(grid) -> bool:
-    """Deposits are interpolated in the model where heaps have stations of their own."""
-    return isinstance(grid, GridGroups) or grid.grading == "front"
+    """Deposits are interpolated in the model where heaps have stations of their own (and
+    there are none to place for the tabulated model)."""
+    return isinstance(grid, (GridGroups, TabulatedModel)) or grid.grading == "front"
 
 
 class Layout(NamedTuple):
@@ -220,6 +236,13 @@ def _grouped_solves(lam, pe, problem: Problem, groups: GridGroups):
     return c, intensity, resolved
 
 
+def _tabulated(lam, pe, problem: Problem, grid: TabulatedModel):
+    """As :func:`_one_grid_solve`, I_d off the table (NaN outside its domain, which counts
+    as not resolved); there are no deposit points (``fit`` refuses deposit sets)."""
+    value = read_intensity(lam, pe, problem.solve_c0)
+    return jnp.zeros(problem.deposit_x.shape, jnp.float64), value, jnp.isfinite(value)
+
+
 def _model(constants: ScalingConstants, problem: Problem, grid: Grid):
     """Model values m_i in the order of ``problem.observed``, and per solved condition
     whether the grid resolved it (``SolveStatus.resolved``)."""
@@ -228,7 +251,8 @@ def _model(constants: ScalingConstants, problem: Problem, grid: Grid):
     if problem.solve_d_s.shape[0]:
         lam, pe = dimensionless(problem.solve_d_s, problem.solve_d_l, problem.solve_q,
                                 problem.solve_L, constants)
-        solves = _grouped_solves if isinstance(grid, GridGroups) else _one_grid_solve
+        solves = (_tabulated if isinstance(grid, TabulatedModel) else
+                  _grouped_solves if isinstance(grid, GridGroups) else _one_grid_solve)
         c, intensity, resolved = solves(lam, pe, problem, grid)
         parts += [problem.deposit_offset + problem.deposit_sign * c,
                   intensity[problem.intensity_condition]]

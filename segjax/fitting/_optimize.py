@@ -39,12 +39,17 @@ from tqdm.auto import tqdm
 
 from .._constants import CONSTANT_NAMES, ScalingConstants, check_constants
 from .._grid import Grid
+from .._kinematics import dimensionless
+from .._table import check_table_domain, intensity_table
 from . import _grid_choice
 from ._data import gather_sets
 from ._grid_choice import REFINED, needed_levels
 from ._identifiability import LOG_NAMES, analyze, describe_direction
-from ._loss import GridGroups, build_problem, loss_and_gradient, residual_jacobian
+from ._loss import GridGroups, TabulatedModel, build_problem, loss_and_gradient, residual_jacobian
 from ._result import FitResult, build_result
+
+TABLE = "table"
+"""``fit(grid=TABLE)``: the model's I_d off :func:`segjax.tabulated_intensity`."""
 
 OPTIMIZERS = ("lbfgs", "adam")
 GRADIENTS = ("forward", "reverse")
@@ -254,7 +259,11 @@ def fit(observations, *, initial: ScalingConstants | None = None, fixed=None,
             the initial constants and checked at the optimum (``_grid_choice``;
             ``FitResult.condition_grids``). For data beyond the paper's band (Λ·Pe ≳ 30,
             Pe ≳ 200), where the default grid is off by up to 6e-2 and its ∂I_d/∂Pe can
-            vanish.
+            vanish. Or ``"table"``: I_d read off :func:`segjax.tabulated_intensity` (no
+            solve; within 1e-3 of the converged I_d and its derivatives kept at any Pe), for
+            I_d, δ, D and |S| data whose conditions lie in the table's domain (Λ ∈ [1e-2,
+            1e2], Pe ∈ [1, 1e3], c0 ∈ [0.1, 0.9]) at the initial constants; deposit sets are
+            refused. A trial step that leaves the domain is refused by the line search.
         gradient: ``"forward"`` (Jacobian by jacfwd, default) or ``"reverse"`` (jax.grad).
         seed: seed of the restarts' random initial guesses (the fit is deterministic).
         restarts: extra starts from initial · exp(N(0, 0.3²)); the best is kept.
@@ -283,11 +292,14 @@ def fit(observations, *, initial: ScalingConstants | None = None, fixed=None,
     _check_arguments(optimizer, gradient, max_steps, tolerance, restarts, learning_rate,
                      on_ridge, seed)
     choose = isinstance(grid, str)
-    if choose and grid != REFINED:
-        raise ValueError(f"grid must be a segjax.Grid, None or {REFINED!r}; got {grid!r}")
+    if choose and grid not in (REFINED, TABLE):
+        raise ValueError(f"grid must be a segjax.Grid, None, {REFINED!r} or {TABLE!r}; "
+                         f"got {grid!r}")
+    tabulated = grid == TABLE
     grid = Grid() if grid is None or choose else grid
     if not isinstance(grid, Grid):
-        raise ValueError(f"grid must be a segjax.Grid, None or {REFINED!r}; got {grid!r}")
+        raise ValueError(f"grid must be a segjax.Grid, None, {REFINED!r} or {TABLE!r}; "
+                         f"got {grid!r}")
     # all five > 0: the fit moves in their logarithms
     initial = ScalingConstants(*map(float, check_constants(initial, "initial",
                                                            positive=CONSTANT_NAMES)))
@@ -300,9 +312,30 @@ def fit(observations, *, initial: ScalingConstants | None = None, fixed=None,
                learning_rate=learning_rate, max_steps=max_steps, tolerance=tolerance,
                gradient=gradient, seed=seed, restarts=restarts, scale_by_chi2=scale_by_chi2,
                progress=progress, on_ridge=on_ridge)
+    if tabulated:
+        return _fit_on_table(sets, how)
     if choose:
         return _fit_on_refined_grid(sets, how)
     return _fit_on_grid(sets, grid, **how)
+
+
+def _fit_on_table(sets, how):
+    """``fit(grid="table")``: the model's I_d off the table; its sets checked first (no
+    deposits, every I_d condition inside the table's domain at the initial constants)."""
+    deposits = [s.name for s in sets if s.kind == "deposit"]
+    if deposits:
+        raise ValueError(f"grid='table' reads I_d off a table and predicts no deposit; the "
+                         f"deposit sets {deposits} need a segjax.Grid or grid='refined'")
+    for s in (s for s in sets if s.kind == "intensity"):
+        lam, pe = dimensionless(*s.control_parameters(), how["start"])
+        try:
+            check_table_domain(np.asarray(lam), np.asarray(pe), np.full(s.num_points, s.c0))
+        except ValueError as error:
+            raise ValueError(f"grid='table': set {s.name!r} at the initial constants is "
+                             f"outside the table's domain: {error}") from None
+    model = TabulatedModel(fingerprint=intensity_table().fingerprint)
+    result = _fit_on_grid(sets, model, **how)
+    return dataclasses.replace(result, grid_selection=f"I_d off {model} (no solve)")
 
 
 def _fit_on_refined_grid(sets, how):

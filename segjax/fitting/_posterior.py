@@ -203,6 +203,9 @@ def sample_posterior(observations, *, priors=None, num_chains: int = 4, num_samp
         else target_acceptance
     check_sampler(num_chains, num_samples, num_warmup, max_doublings, target_acceptance)
     grid = POSTERIOR_GRID if grid is None else grid
+    if grid == "table" or (fit_result is not None and not isinstance(fit_result.grid, Grid)):
+        raise ValueError("posterior samples on a segjax.Grid only; a fit(grid='table') has no "
+                         "posterior here: sample on a grid (fit_result=None, grid=...)")
     if not isinstance(grid, Grid):
         raise ValueError(f"grid must be a segjax.Grid; got {grid!r}")
     sets = gather_sets(observations)

@@ -36,7 +36,8 @@ class FitResult:
         theta: the five log-constants at the optimum.
         free: indices of the fitted constants; fixed: names of the held ones.
         initial: the starting constants; optimizer, gradient, steps, converged, seed: how it ran.
-        grid: the discretisation the model was solved on.
+        grid: the discretisation the model was solved on (with ``grid="table"``, a
+            ``TabulatedModel`` naming the table's solver fingerprint: nothing was solved).
         observation_names: the sets, in the order of the residual vector.
         unresolved_conditions, solved_conditions: of the conditions solved by the march, how
             many the grid did not resolve at the optimum (``SolveStatus.resolved``: cell
@@ -46,8 +47,8 @@ class FitResult:
             I_d error 1e-3, deposit 2e-3 in L1) at the optimum even on the ladder's top grid
             — the status of those grids is conservative where Λ·Pe ≳ 100, and the
             refinement's estimate is what vouches there.
-        grid_selection: with ``grid="refined"``, how the grids were chosen (None where the
-            grid was given).
+        grid_selection: with ``grid="refined"``, how the grids were chosen; with
+            ``grid="table"``, that I_d came off the table (None where the grid was given).
         condition_grids: with ``grid="refined"``, the grid of each solved condition (deposit
             sets first, then each I_d point, in the order of the observation sets); ``grid``
             is then the finest of them. None where the grid was given.
