@@ -48,6 +48,16 @@ def observation_sets(seed):
     return sets, data_grid
 
 
+def constant_cells(result, digits=1):
+    """Per constant: its relative error against ``TRUE`` (and in the fit's standard errors)."""
+    cells = []
+    for n in segjax.CONSTANT_NAMES:
+        value, error = getattr(result.constants, n), getattr(result.standard_errors, n)
+        truth = getattr(TRUE, n)
+        cells.append(f"{value / truth - 1:+.{digits}%} ({(value - truth) / error:+.1f} σ)")
+    return cells
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seed", type=int, default=0, help="noise seed (0)")
@@ -69,11 +79,7 @@ def main():
             warnings.simplefilter("ignore")
             result = segjax.fit(sets, grid=grid, progress=False)
         seconds = time.perf_counter() - start
-        cells = []
-        for n in segjax.CONSTANT_NAMES:
-            value, error = getattr(result.constants, n), getattr(result.standard_errors, n)
-            truth = getattr(TRUE, n)
-            cells.append(f"{value / truth - 1:+.1%} ({(value - truth) / error:+.1f} σ)")
+        cells = constant_cells(result)
         if result.condition_grids is None:
             where = f"{result.grid.num_x} × {result.grid.num_z}"
         else:  # how many solved conditions on each grid

@@ -19,7 +19,7 @@ import argparse
 import time
 
 from _output import add_out_options, emit, refuse_existing_out
-from fit_beyond_band import TRUE, observation_sets
+from fit_beyond_band import constant_cells, observation_sets
 
 import segjax
 
@@ -35,11 +35,7 @@ def main():
         start = time.perf_counter()
         result = segjax.fit(sets, grid="table", progress=False)
         seconds = time.perf_counter() - start
-        cells = []
-        for name in segjax.CONSTANT_NAMES:
-            value, error = getattr(result.constants, name), getattr(result.standard_errors, name)
-            truth = getattr(TRUE, name)
-            cells.append(f"{value / truth - 1:+.2%} ({(value - truth) / error:+.1f} σ)")
+        cells = constant_cells(result, digits=2)
         rows.append(f"| {label} | {seconds:.2f} | {result.steps} | {result.reduced_chi2:.2f} | "
                     + " | ".join(cells) + " |")
     header = ("# A fit beyond the paper's band off the table: `fit(grid=\"table\")`\n\n"
