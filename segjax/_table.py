@@ -34,7 +34,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._validate import SPECIES, check_choice, check_range, concrete, point_shape
+from ._validate import SPECIES, check_choice, check_range, point_shape
 
 TABLE_FILE = "intensity_table.npz"
 """The table's file in ``segjax/data``."""
@@ -73,10 +73,10 @@ class TensorSpline(NamedTuple):
     nodes; ``coefficients`` has ``count + 2`` entries per axis (:func:`not_a_knot_matrix`).
     """
 
-    starts: np.ndarray
-    steps: np.ndarray
+    starts: np.ndarray | jax.Array
+    steps: np.ndarray | jax.Array
     counts: tuple
-    coefficients: np.ndarray
+    coefficients: np.ndarray | jax.Array
 
     @classmethod
     def interpolating(cls, axes, values) -> TensorSpline:
@@ -91,7 +91,6 @@ class TensorSpline(NamedTuple):
         for dim, axis in enumerate(axes):
             coefficients = np.moveaxis(
                 np.tensordot(not_a_knot_matrix(len(axis)), coefficients, axes=(1, dim)), 0, dim)
-        # NumPy leaves: built inside a trace (a first call under jit), they stay constants
         return cls(starts=np.asarray([axis[0] for axis in axes], float),
                    steps=np.asarray([axis[1] - axis[0] for axis in axes], float),
                    counts=tuple(len(axis) for axis in axes),
@@ -130,7 +129,14 @@ def intensity_table() -> IntensityTable:
     with resources.files("segjax").joinpath("data", TABLE_FILE).open("rb") as handle:
         data = dict(np.load(handle))
     axes = (data["log_lam"], data["log_pe"], logit(data["c0"]))
-    return IntensityTable(spline=TensorSpline.interpolating(axes, data["intensity"]),
+    spline = TensorSpline.interpolating(axes, data["intensity"])
+    # On the device once (not copied there at every call), and concrete even where the first
+    # call is inside a trace (jit, grad): a traced array cached here would leak.
+    with jax.ensure_compile_time_eval():
+        spline = spline._replace(starts=jnp.asarray(spline.starts),
+                                 steps=jnp.asarray(spline.steps),
+                                 coefficients=jnp.asarray(spline.coefficients))
+    return IntensityTable(spline=spline,
                           log_lam=data["log_lam"], log_pe=data["log_pe"], c0=data["c0"],
                           intensity=data["intensity"], fingerprint=str(data["fingerprint"]))
 
@@ -181,23 +187,23 @@ def tabulated_intensity(lam, pe, *, c0=0.5, species="small"):
         0.725
     """
     check_choice("species", species, SPECIES)
-    shape = point_shape(lam=lam, pe=pe, c0=c0)
-    for name, value in (("lam", lam), ("pe", pe), ("c0", c0)):
-        concrete(value, name)
     check_table_domain(lam, pe, c0)
-    lam, pe, c0 = (jnp.broadcast_to(jnp.asarray(value, float), shape) for value in (lam, pe, c0))
-    return read_intensity(lam, pe, c0 if species == "small" else 1.0 - c0)
+    point_shape(lam=lam, pe=pe, c0=c0)  # inputs that do not broadcast, by name
+    return _read(lam, pe, c0, intensity_table().spline, large=species == "large")
 
 
 def read_intensity(lam, pe, c0):
-    """I_d off the table for arrays of one shape (traced or not), with no checks: NaN outside
-    the domain. For models built inside a transformation (the fit's residuals); c0 is the
-    small species' feed."""
-    return _read(lam, pe, c0, intensity_table().spline)
+    """I_d off the table (traced or not), with no checks: NaN outside the domain. For models
+    built inside a transformation (the fit's residuals); c0 is the small species' feed."""
+    return _read(lam, pe, c0, intensity_table().spline, large=False)
 
 
-@jax.jit
-def _read(lam, pe, c0, spline):
+@functools.partial(jax.jit, static_argnames=("large",))
+def _read(lam, pe, c0, spline, *, large):
+    """The spline at the broadcast points (one compiled program per shape and species; the
+    large species' feed c0 is the small one's 1 − c0)."""
+    lam, pe, c0 = jnp.broadcast_arrays(*(jnp.asarray(v, float) for v in (lam, pe, c0)))
+    c0 = 1.0 - c0 if large else c0
     points = jnp.stack([jnp.log10(lam), jnp.log10(pe), logit(c0)], axis=-1)
     flat = points.reshape(-1, 3)
     values = jax.vmap(spline)(flat).reshape(lam.shape)

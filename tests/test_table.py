@@ -177,7 +177,7 @@ def test_first_read_under_a_transformation_leaves_no_tracer_in_the_cache():
     try:
         slope = jax.jit(jax.grad(lambda a: segjax.tabulated_intensity(a, 50.0)))(1.0)
         assert np.isfinite(slope) and slope > 0.0
-        assert isinstance(intensity_table().spline.coefficients, np.ndarray)
+        assert not isinstance(intensity_table().spline.coefficients, jax.core.Tracer)
         np.testing.assert_allclose(segjax.tabulated_intensity(1.0, 50.0),
                                    jax.jit(lambda a: segjax.tabulated_intensity(a, 50.0))(1.0),
                                    rtol=1e-14)

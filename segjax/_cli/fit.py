@@ -167,19 +167,17 @@ def run_fit(args):
         except ImportError as error:
             raise CommandError(str(error)) from None
     grid = grid_from(args)
-    for flag, chosen, value in (("--refined-grid", args.refined_grid, "refined"),
-                                ("--table", args.table, "table")):
-        if not chosen:
-            continue
-        if args.refined_grid and args.table:
-            raise UsageError("--refined-grid and --table are two models: give one")
+    if args.refined_grid and args.table:
+        raise UsageError("--refined-grid and --table are two models: give one")
+    flag = "--refined-grid" if args.refined_grid else "--table" if args.table else None
+    if flag is not None:  # a model that the fit chooses: no grid of the user's
         if (args.num_x is not None or args.num_z is not None or args.accurate or args.stiff
                 or args.dtype is not None or args.no_safeguard or args.grid_fields):
             raise UsageError(f"{flag} chooses the model itself; give no grid option with it")
         if args.posterior:
             raise UsageError(f"{flag} and --posterior do not go together (the sampler runs "
                              "on one small grid)")
-        grid = value
+        grid = "refined" if args.refined_grid else "table"
     sets = fitting.load_observations(*args.paths)
     print(f"{len(sets)} observation sets: "
           + ", ".join(f"{s.name} ({s.kind}, {s.num_points})" for s in sets))
