@@ -76,6 +76,7 @@ class Setup:
     grid: Grid
     chunk_size: int
     devices: tuple
+    table: bool = False  # read I_d off the tabulated intensity inside its domain
 
 
 def groups(setup: Setup, values: dict):

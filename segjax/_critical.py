@@ -30,6 +30,7 @@ from ._intensity import MIXED_THRESHOLD
 from ._kinematics import DEFAULT_HEAP_ANGLE_DEG, dimensionless, flow_rate_from_rise_velocity
 from ._solve import check_solvable
 from ._solve import intensity as solve_intensity
+from ._table import TabulatedModel, in_table_domain, read_intensity, table_model
 from ._validate import (
     check_number,
     check_positive,
@@ -67,9 +68,14 @@ class CriticalRate(NamedTuple):
 
 
 def _intensity_of_log_rate(log_v, d_s, d_l, L, alpha_deg, constants, g, c0, grid):
+    """I_d at ln v_r and whether it is resolved (on the table: inside its domain)."""
     q = flow_rate_from_rise_velocity(jnp.exp(log_v), L, alpha_deg)
     lam, pe = dimensionless(d_s, d_l, q, L, constants, g)
-    return solve_intensity(lam, pe, c0=c0, grid=grid, return_status=True, warn=False)
+    if isinstance(grid, TabulatedModel):
+        value = read_intensity(lam, pe, c0)
+        return value, jnp.isfinite(value)
+    value, status = solve_intensity(lam, pe, c0=c0, grid=grid, return_status=True, warn=False)
+    return value, status.resolved
 
 
 @functools.partial(jax.jit, static_argnames=("grid",))
@@ -81,10 +87,10 @@ def _directional(log_v, d_s, d_l, L, alpha_deg, constants, g, c0, tangent_log_v,
     and δθ = e_j it is ∂I_d/∂θ_j. One compiled function serves both, and forward mode keeps
     no tape of the march (memory stays that of the lean path).
     """
-    (value, status), (derivative, _) = jax.jvp(
+    (value, resolved), (derivative, _) = jax.jvp(
         lambda s, theta: _intensity_of_log_rate(s, d_s, d_l, L, alpha_deg, theta, g, c0, grid),
         (log_v, constants), (tangent_log_v, tangent_constants))
-    return value, derivative, status.resolved
+    return value, derivative, resolved
 
 
 def _check_covariance(covariance, space):
@@ -119,7 +125,12 @@ def critical_rise_velocity(d_s, d_l, L, level=MIXED_THRESHOLD, *, alpha_deg=DEFA
         alpha_deg: heap angle α, degrees (default 24°).
         constants: scaling constants (the paper's by default); g: gravity, m/s².
         c0: feed concentration of small particles.
-        grid: the discretisation (``segjax.Grid()`` by default).
+        grid: the discretisation (``segjax.Grid()`` by default), or ``"table"``: I_d read
+            off the tabulated intensity (:func:`segjax.tabulated_intensity`, within 1e-3 of
+            converged I_d at any Pe of its domain, where the default grid is not resolved
+            beyond the paper's band). The root is then searched only over the part of
+            ``bracket`` whose (Λ, Pe, c0) lie in the table's domain (to within 1/4096 of the
+            bracket's log width), and ``resolved`` is True wherever the table answered.
         bracket: (low, high) rise velocities searched, m/s.
         tolerance: required |I_d − level|.
         max_iterations: bound on Newton/bisection iterations.
@@ -154,8 +165,11 @@ def critical_rise_velocity(d_s, d_l, L, level=MIXED_THRESHOLD, *, alpha_deg=DEFA
     low, high = _check_bracket(bracket, "m/s")
     cov = None if covariance is None else _check_covariance(covariance, covariance_space)
     grid = Grid() if grid is None else grid
-    if not isinstance(grid, Grid):
-        raise ValueError(f"grid must be a segjax.Grid; got {grid!r}")
+    if isinstance(grid, str) and grid == "table":
+        grid = table_model()
+    if not isinstance(grid, (Grid, TabulatedModel)):
+        raise ValueError(f"grid must be a segjax.Grid or 'table'; got {grid!r}")
+    tabulated = isinstance(grid, TabulatedModel)
     constants = PAPER_CONSTANTS if constants is None else constants
     # alpha_deg, g and c0 may vary per condition too: the working shape holds them all
     shape = np.broadcast_shapes(*(np.shape(a) for a in (d_s, d_l, L, level, alpha_deg, g, c0)))
@@ -167,7 +181,7 @@ def critical_rise_velocity(d_s, d_l, L, level=MIXED_THRESHOLD, *, alpha_deg=DEFA
                          "v_r) and no rise velocity gives I_d = level")
     # Concrete checks and the R > 3 warning happen here, once, outside the compiled loop; a
     # bracket end the march cannot solve is named, not reported as "no crossing".
-    for end in (low, high):
+    for end in () if tabulated else (low, high):
         ends = dimensionless(d_s, d_l, flow_rate_from_rise_velocity(end, L, alpha_deg), L,
                              constants, g)
         try:
@@ -188,16 +202,22 @@ def critical_rise_velocity(d_s, d_l, L, level=MIXED_THRESHOLD, *, alpha_deg=DEFA
             grid=grid)
         return np.asarray(value) - level, np.asarray(derivative), np.asarray(ok)
 
-    a = np.full(d_s.shape, math.log(low))
-    b = np.full(d_s.shape, math.log(high))
+    if tabulated:
+        a, b = _table_bracket(low, high, d_s, d_l, L, alpha_deg, constants, g, c0)
+    else:
+        a = np.full(d_s.shape, math.log(low))
+        b = np.full(d_s.shape, math.log(high))
     fa, _, _ = evaluate(a)
     fb, _, _ = evaluate(b)
     bracketed = np.isfinite(fa) & np.isfinite(fb) & ((fa > 0) != (fb > 0))
     if not np.all(bracketed):
-        warnings.warn(f"I_d does not cross level within the bracket {bracket} m/s at "
+        where = ("the part of the bracket inside the table's domain" if tabulated else
+                 "the bracket")
+        warnings.warn(f"I_d does not cross level within {where} {bracket} m/s at "
                       f"{int(np.sum(~bracketed))} of {bracketed.size} condition(s): v_r* is NaN "
                       "there (widen bracket=, or check that the level lies between I_d at "
-                      "its ends)", RuntimeWarning, stacklevel=2)
+                      "its ends" + ("; grid=segjax.Grid() solves beyond the table" if tabulated
+                                    else "") + ")", RuntimeWarning, stacklevel=2)
     s = 0.5 * (a + b)
     root = np.full(d_s.shape, np.nan)  # the last point evaluated, where f was found
     f = np.full(d_s.shape, np.nan)
@@ -240,6 +260,29 @@ def critical_rise_velocity(d_s, d_l, L, level=MIXED_THRESHOLD, *, alpha_deg=DEFA
     return CriticalRate(value=value.reshape(shape), std=std, lower=lower, upper=upper,
                         log_sensitivity=sensitivity, intensity=(f + level).reshape(shape),
                         resolved=resolved.reshape(shape), converged=converged.reshape(shape))
+
+
+TABLE_BRACKET_SAMPLES = 4097
+"""Rise velocities, log-spaced over the bracket, at which the table's domain is located."""
+
+
+def _table_bracket(low, high, d_s, d_l, L, alpha_deg, constants, g, c0):
+    """(ln a, ln b) per condition: the first and last of ``TABLE_BRACKET_SAMPLES`` log-spaced
+    rise velocities in [low, high] whose (Λ, Pe, c0) lie in the table's domain (Λ and Pe are
+    powers of v_r, so those points form one interval); NaN where none does."""
+    v_r = np.geomspace(low, high, TABLE_BRACKET_SAMPLES)
+    q = flow_rate_from_rise_velocity(v_r[None, :], L[:, None], alpha_deg[:, None])
+    per_condition = ScalingConstants(*(np.asarray(c, float)[..., None] if np.ndim(c) else c
+                                       for c in constants))  # one set per condition, or all
+    lam, pe = dimensionless(d_s[:, None], d_l[:, None], q, L[:, None], per_condition,
+                            g[:, None])
+    inside = in_table_domain(np.asarray(lam), np.asarray(pe), c0[:, None])
+    any_inside = inside.any(axis=1)
+    first = np.argmax(inside, axis=1)
+    last = TABLE_BRACKET_SAMPLES - 1 - np.argmax(inside[:, ::-1], axis=1)
+    log_v = np.log(v_r)
+    return (np.where(any_inside, log_v[first], np.nan),
+            np.where(any_inside, log_v[last], np.nan))
 
 
 def critical_mass_feed(d_s, d_l, L, level=MIXED_THRESHOLD, *, rho, f, T, W,

@@ -47,6 +47,7 @@ from ._limits import check_map
 from ._refine import accepted, check_ladder, default_ladder, refine_points
 from ._solve import SolveStatus, check_solvable, unsolvable, warn_if_impossible
 from ._solve import intensity as solve_intensity
+from ._table import TABLE_TOLERANCE, in_table_domain, tabulated_points
 from ._validate import check_bool, check_number
 
 DEFAULT_CHUNK_SIZE = 1024
@@ -107,8 +108,13 @@ def solve_points(setup: Setup, lam: np.ndarray, pe: np.ndarray, *, progress=Fals
 
     The points are solved in order of Λ: the columns that the safeguard redoes are the
     large-Λ ones, and grouped into the same chunks they leave the others' chunks without
-    retries. Each column is marched on its own, so the order changes no result.
+    retries. Each column is marched on its own, so the order changes no result. With
+    ``setup.table`` the points inside the table's domain are read off it
+    (:func:`tabulated_points`, status ``tabulated``) and only the others are solved.
     """
+    if setup.table:
+        return _table_or_solve(setup, lam, pe, progress=progress, description=description,
+                               min_batch=min_batch)
     order = np.argsort(np.ravel(lam), kind="stable")
     lam, pe = np.ravel(lam)[order], np.ravel(pe)[order]
     n = lam.size
@@ -144,6 +150,35 @@ def solve_points(setup: Setup, lam: np.ndarray, pe: np.ndarray, *, progress=Fals
 
     intensity, status = jax.tree_util.tree_map(unsort, *pieces)
     return intensity, SolveStatus(*status)
+
+
+def _table_or_solve(setup: Setup, lam, pe, **options):
+    """:func:`solve_points` with the points inside the table's domain read off the table."""
+    lam, pe = np.ravel(np.asarray(lam, float)), np.ravel(np.asarray(pe, float))
+    inside = in_table_domain(lam, pe, setup.c0)
+    if not inside.any():
+        return solve_points(dataclasses.replace(setup, table=False), lam, pe, **options)
+    n = lam.size
+    # Nothing was marched at a tabulated point: no step redone, no measure of a march.
+    fields = dict(fallback_steps=np.zeros(n, np.int32), bound_violation=np.full(n, np.nan),
+                  newton_increment=np.full(n, np.nan), deposit_jump=np.full(n, np.nan),
+                  cell_peclet=np.full(n, np.nan), converged=np.ones(n, bool),
+                  deposit_jump_limit=np.full(n, np.nan), bound_limit=np.full(n, np.nan),
+                  first_order=np.zeros(n, bool), tabulated=inside.copy())
+    intensity = np.full(n, np.nan)
+    intensity[inside] = tabulated_points(lam[inside], pe[inside], setup.c0)
+    if not inside.all():
+        outside = ~inside
+        value, status = solve_points(dataclasses.replace(setup, table=False), lam[outside],
+                                     pe[outside], **options)
+        intensity[outside] = value
+        for name, part in status._asdict().items():
+            part = np.asarray(part)
+            field = fields[name]
+            if field.dtype != part.dtype:
+                field = fields[name] = field.astype(np.result_type(field, part))
+            field[outside] = part
+    return intensity, SolveStatus(**fields)
 
 
 # -- the public map --------------------------------------------------------------------------
@@ -186,9 +221,10 @@ class PhaseMap(MapAxes):
     @property
     def resolved(self) -> np.ndarray:
         """``SolveStatus.resolved`` of the grid that gave each value (Newton converged, no
-        safeguard fallback, cell Péclet ≤ 2, no deposit jump); with refinement, True where
-        the estimated error is within the tolerance, or (tolerance ≥ 1e-3, which the status
-        was measured to bound) where that status is."""
+        safeguard fallback, cell Péclet ≤ 2, no deposit jump; or read off the table,
+        ``status.tabulated``); with refinement, True where the estimated error is within the
+        tolerance, or (tolerance ≥ 1e-3, which the status was measured to bound) where that
+        status is."""
         if self.error is None:
             return np.asarray(self.status.resolved, bool)
         return accepted(self.status.resolved, self.error, self.tolerance)
@@ -223,7 +259,7 @@ def phase_map(x_name: str, x_values, y_name: str, y_values, *, d_s=None, d_l=Non
               alpha_deg=DEFAULT_HEAP_ANGLE_DEG, constants: ScalingConstants | None = None,
               g=GRAVITY, c0=0.5, grid: Grid | None = None, chunk_size=DEFAULT_CHUNK_SIZE,
               devices=None, progress=True, refine=False, tolerance=1e-3,
-              ladder=None) -> PhaseMap:
+              ladder=None, table=False) -> PhaseMap:
     """Danckwerts' I_d over the grid ``x_values × y_values`` of two parameters.
 
     Each point goes control parameters → q = v_r L cos α (or q = ṁ L cos α / (ρ f T W)) →
@@ -257,6 +293,16 @@ def phase_map(x_name: str, x_values, y_name: str, y_values, *, d_s=None, d_l=Non
         tolerance: the I_d error that refinement aims for (default 1e-3).
         ladder: the refinement's grids, each the previous one with num_x and num_z doubled;
             points climb from the first rung with more x stations × z nodes than ``grid``.
+        table: read I_d off the tabulated intensity (:func:`segjax.tabulated_intensity`)
+            at the points inside its domain (Λ ∈ [1e-2, 1e2], Pe ∈ [1, 1e3], c0 ∈ [0.1,
+            0.9]): within 1e-3 of converged I_d there (worst measured 7.1e-4), where
+            ``grid`` is unresolved at about half of that plane. The points outside it are
+            solved on ``grid`` (and refined with ``refine``); ``status.tabulated`` says
+            which were read. With ``refine``, ``tolerance`` must be at least 1e-3.
+            Measured on the 40 × 40 (Λ, Pe) plane, 2-core CPU: 0.39 s on a first call and
+            4 ms on a second, every point resolved and within 1e-3 of the converged
+            references, against 77 s and 26 s with ``refine=True`` on the default grid
+            (``benchmarks/results/phase_table.md``).
 
     Returns:
         :class:`PhaseMap`; its ``status``/``resolved`` say where the grid is insufficient
@@ -290,6 +336,13 @@ def phase_map(x_name: str, x_values, y_name: str, y_values, *, d_s=None, d_l=Non
     check_bool("refine", refine)
     check_bool("progress", progress)
     check_number("tolerance", tolerance, low=0.0, high=1.0)
+    check_bool("table", table)
+    if table:
+        if refine and tolerance < TABLE_TOLERANCE:
+            raise ValueError(f"tolerance={tolerance:g} is below the {TABLE_TOLERANCE:g} the "
+                             "tabulated intensity is measured to hold (table=True): pass "
+                             "table=False to refine every point on the ladder")
+        setup = dataclasses.replace(setup, table=True)
     if refine:
         ladder = check_ladder(default_ladder() if ladder is None else ladder, above=setup.grid)
     _check_solvable_points(lam, pe, (x_name, y_name), (xx, yy),

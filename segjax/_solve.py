@@ -175,6 +175,11 @@ class SolveStatus(NamedTuple):
             with ``richardson=True`` too): its x error ~ C Δx is one the other checks do not
             see (at (Λ, Pe) = (0.83, 19.4) the 96 × 48 grid is off by 2.2e-2 with no step
             redone), so such a solve is never called resolved.
+        tabulated: True where I_d was read off the tabulated intensity
+            (:func:`segjax.tabulated_intensity`, a map's ``table=True``) instead of solved.
+            Nothing was marched there: the numeric fields are NaN, ``fallback_steps`` 0 and
+            ``converged`` True, and the point is resolved, the table being within 1e-3 of
+            converged I_d over its whole domain (worst measured 7.1e-4).
     """
 
     fallback_steps: jnp.ndarray
@@ -186,6 +191,7 @@ class SolveStatus(NamedTuple):
     deposit_jump_limit: jnp.ndarray
     bound_limit: jnp.ndarray
     first_order: jnp.ndarray | bool = False
+    tabulated: jnp.ndarray | bool = False
 
     @property
     def resolved(self):
@@ -194,11 +200,12 @@ class SolveStatus(NamedTuple):
         number stayed ≤ 2 (no added diffusion), the deposit changed by at most
         ``deposit_jump_limit`` from one deposit point to the next (a front on the bed spread
         over ≳ 10 x stations), and the scheme is not first order throughout
-        (``first_order``)."""
-        return (self.converged & (self.fallback_steps == 0) & (self.cell_peclet <= 2.0)
-                & (self.bound_violation <= self.bound_limit)
-                & (self.deposit_jump <= self.deposit_jump_limit)
-                & ~jnp.asarray(self.first_order, bool))
+        (``first_order``); or where the value was read off the table (``tabulated``)."""
+        solved = (self.converged & (self.fallback_steps == 0) & (self.cell_peclet <= 2.0)
+                  & (self.bound_violation <= self.bound_limit)
+                  & (self.deposit_jump <= self.deposit_jump_limit)
+                  & ~jnp.asarray(self.first_order, bool))
+        return solved | jnp.asarray(self.tabulated, bool)
 
 
 class Solution(NamedTuple):
@@ -260,7 +267,8 @@ def _solve_flat(lam, pe, c0, *, grid: Grid, output: str):
                               deposit_jump_limit=deposit_jump_limit(physics.lam, physics.c0),
                               first_order=jnp.full(physics.lam.shape,
                                                    grid.scheme == "backward_euler"),
-                              bound_limit=bound_limit(physics.c0, grid))
+                              bound_limit=bound_limit(physics.c0, grid),
+                              tabulated=jnp.zeros(physics.lam.shape, bool))
     # A factor NaN, not a selection: jnp.where would give such a point a zero derivative
     # (jax.grad at c0 = 1.5 was 0.0), which a fit or an optimiser takes for a flat optimum.
     poison = jnp.where(valid, 1.0, jnp.nan).astype(first.dtype)

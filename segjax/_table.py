@@ -26,6 +26,7 @@ table was measured on, Λ ∈ [1e-2, 1e2], Pe ∈ [1, 1e3], c0 ∈ [0.1, 0.9]; o
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from importlib import resources
 from typing import NamedTuple
@@ -44,6 +45,11 @@ PE_DOMAIN = (1.0, 1e3)
 FEED_DOMAIN = (0.1, 0.9)
 """Where :func:`tabulated_intensity` answers (the plane its accuracy was measured on; the
 lattice reaches two spacings beyond it in Λ and Pe so that the ends act outside)."""
+
+TABLE_TOLERANCE = 1e-3
+"""The I_d error the table is measured to hold over its domain (worst 7.1e-4 against
+converged solves on the 40 × 40 plane at c0 = 0.5, 1.9e-4 against fresh solves at 192
+random (Λ, Pe, c0)): what a map reading it (``table=True``) may promise."""
 
 
 def not_a_knot_matrix(count: int) -> np.ndarray:
@@ -141,6 +147,25 @@ def intensity_table() -> IntensityTable:
                           intensity=data["intensity"], fingerprint=str(data["fingerprint"]))
 
 
+@dataclasses.dataclass(frozen=True)
+class TabulatedModel:
+    """The model of ``grid="table"`` (fits, posteriors, critical rates): I_d read off the
+    shipped table of converged solves (:func:`segjax.tabulated_intensity`) instead of solved;
+    it predicts no deposit. ``fingerprint`` is the table's solver fingerprint (static,
+    hashable: compiled into the model like a grid)."""
+
+    fingerprint: str
+    kind: str = "tabulated_intensity"
+
+    def __str__(self) -> str:
+        return f"the tabulated intensity (table {self.fingerprint})"
+
+
+def table_model() -> TabulatedModel:
+    """The :class:`TabulatedModel` of the shipped table."""
+    return TabulatedModel(fingerprint=intensity_table().fingerprint)
+
+
 def logit(c0):
     """ln(c0 / (1 − c0)), the feed axis of the table."""
     return np.log(c0 / (1.0 - c0)) if isinstance(c0, np.ndarray) else jnp.log(c0 / (1.0 - c0))
@@ -207,6 +232,33 @@ def _read(lam, pe, c0, spline, *, large):
     points = jnp.stack([jnp.log10(lam), jnp.log10(pe), logit(c0)], axis=-1)
     flat = points.reshape(-1, 3)
     values = jax.vmap(spline)(flat).reshape(lam.shape)
-    inside = ((lam >= LAM_DOMAIN[0]) & (lam <= LAM_DOMAIN[1]) & (pe >= PE_DOMAIN[0])
-              & (pe <= PE_DOMAIN[1]) & (c0 >= FEED_DOMAIN[0]) & (c0 <= FEED_DOMAIN[1]))
-    return jnp.where(inside, values, jnp.nan)
+    return jnp.where(_inside(lam, pe, c0), values, jnp.nan)
+
+
+def _inside(lam, pe, c0):
+    """The domain as a mask (NumPy or JAX arrays of one shape; small species' c0)."""
+    return ((lam >= LAM_DOMAIN[0]) & (lam <= LAM_DOMAIN[1]) & (pe >= PE_DOMAIN[0])
+            & (pe <= PE_DOMAIN[1]) & (c0 >= FEED_DOMAIN[0]) & (c0 <= FEED_DOMAIN[1]))
+
+
+def in_table_domain(lam, pe, c0) -> np.ndarray:
+    """True where (Λ, Pe, c0) (concrete, small species) lie in the table's domain."""
+    return _inside(*np.broadcast_arrays(*(np.asarray(v, float) for v in (lam, pe, c0))))
+
+
+MIN_READ_BATCH = 256
+"""Smallest batch :func:`tabulated_points` pads a read to (batches are padded to powers of
+two from it, so that maps and root finds of any size compile a handful of programs)."""
+
+
+def tabulated_points(lam, pe, c0) -> np.ndarray:
+    """I_d (NumPy, flat) off the table at flat arrays of (Λ, Pe) inside its domain and one
+    feed ``c0`` of the small species; the batch padded to a power of two."""
+    lam, pe = np.ravel(np.asarray(lam, float)), np.ravel(np.asarray(pe, float))
+    n = lam.size
+    if n == 0:
+        return np.empty(0)
+    size = max(MIN_READ_BATCH, 1 << max(n - 1, 0).bit_length())
+    padded = [np.pad(a, (0, size - n), mode="edge") for a in (lam, pe)]
+    values = _read(*padded, np.full(size, float(c0)), intensity_table().spline, large=False)
+    return np.asarray(values)[:n]

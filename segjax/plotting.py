@@ -270,19 +270,24 @@ def figure11(*, d_s=1e-3, L=1.0, level=0.2, quick=False, resolution=None, grid=N
 
 def figure_lambda_pe(*, lam_range=(1e-2, 1e2), pe_range=(1.0, 1e3), quick=False,
                      resolution=None, grid=None, progress=False, refine=None,
-                     tolerance=1e-3) -> Figure:
+                     tolerance=1e-3, table=True) -> Figure:
     """I_d over (Λ, Pe), with the contour I_d = 1/e, the unresolved region hatched, and the
     band Λ·Pe = 2–30 where glass beads with 1 < R < 3 lie (``docs/model.md``).
 
-    With ``refine`` (default: unless ``quick``) the points that ``grid`` does not resolve are
-    re-solved on finer grids (512 × 64, ``Grid.stiff()``, 2048 × 256, 4096 × 512) until their
-    estimated I_d error is within ``tolerance`` (``segjax.phase_map(..., refine=True)``); only
-    points that reach it on no grid are hatched. At the full resolution (40 × 40) the refined
+    With ``table`` (the default) I_d inside Λ ∈ [1e-2, 1e2], Pe ∈ [1, 1e3] is read off the
+    tabulated intensity (:func:`segjax.tabulated_intensity`: within 1e-3 of converged I_d
+    there) and only points beyond it are solved on ``grid``: the default ranges draw in
+    about a second with no hatched region. With ``refine`` (default: unless ``quick``) the
+    solved points that ``grid`` does not resolve are re-solved on finer grids (512 × 64,
+    ``Grid.stiff()``, 2048 × 256, 4096 × 512) until their estimated I_d error is within
+    ``tolerance`` (``segjax.phase_map(..., refine=True)``); only points that reach it on no
+    grid are hatched. With ``table=False`` at the full resolution (40 × 40) the refined
     figure took 112 s on the 2-core CPU in a fresh process and 38 s on a second call (the
     difference is compiling the ladder's grids), against seconds unrefined."""
     # 40 × 40 in full: about half of the points are refined, at ≈ 60 ms each (measured).
     grid, samples, chunk = _settings(quick, resolution, grid, 40, 12)
     refine = not quick if refine is None else refine
+    check_bool("table", table)
     for name, pair in (("lam_range", lam_range), ("pe_range", pe_range)):
         try:
             low, high = (float(value) for value in pair)
@@ -294,7 +299,7 @@ def figure_lambda_pe(*, lam_range=(1e-2, 1e2), pe_range=(1.0, 1e3), quick=False,
     lam = np.geomspace(*lam_range, samples)
     pe = np.geomspace(*pe_range, samples)
     m = phase_map("lam", lam, "pe", pe, grid=grid, chunk_size=chunk, progress=progress,
-                  refine=refine, tolerance=tolerance)
+                  refine=refine, tolerance=tolerance, table=table)
     fig = Figure(figsize=(6.5, 5), layout="constrained")
     ax = fig.subplots()
     mesh = ax.pcolormesh(lam, pe, m.intensity, vmin=0.0, vmax=1.0, cmap="viridis",
@@ -316,12 +321,19 @@ def figure_lambda_pe(*, lam_range=(1e-2, 1e2), pe_range=(1.0, 1e3), quick=False,
     ax.set_ylim(*pe_range)
     ax.set_xlabel(axis_label("lam"))
     ax.set_ylabel(axis_label("pe"))
-    if refine:
-        title = (f"refined to {tolerance:g} where {grid.num_x} × {grid.num_z} is not resolved "
-                 f"({int(np.sum(m.level > 0))} of {m.level.size} points)"
-                 + ("; hatched: tolerance not reached" if not m.resolved.all() else ""))
-    else:
-        title = "hatched: grid not resolved"
+    parts = []
+    if table:
+        read = int(np.sum(m.status.tabulated))
+        parts.append("off the table of converged $I_d$ (within 1e-3)" if read == m.intensity.size
+                     else f"{read} of {m.intensity.size} points off the table of converged $I_d$")
+    solved = ~np.asarray(m.status.tabulated, bool)
+    if refine and solved.any():
+        parts.append(f"refined to {tolerance:g} where {grid.num_x} × {grid.num_z} is not "
+                     f"resolved ({int(np.sum(m.level > 0))} of {int(solved.sum())} solved "
+                     "points)")
+    if not m.resolved.all():
+        parts.append("hatched: " + ("tolerance not reached" if refine else "grid not resolved"))
+    title = "; ".join(parts) or f"{grid.num_x} × {grid.num_z}, every point resolved"
     ax.set_title(title, fontsize="medium")
     ax.legend(loc="lower left", fontsize="small")
     _regions(ax, (0.15, 0.3), (0.8, 0.85))

@@ -1237,3 +1237,83 @@ def test_fit_table_fits_intensity_and_kinematic_data_off_the_table(tmp_path, cap
     assert code == 1 and "Traceback" not in err
     assert "grid='table'" in err and "fig3_deposit" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "refused").exists()
+
+
+def test_phase_table_reads_the_table_inside_its_domain_and_solves_outside(capsys, tmp_path):
+    """``segjax phase --table``: the CSV's in-domain points come off the table (grid 'table',
+    the library's ``tabulated_intensity``), the others are solved on the map's grid as without
+    it; the summary counts them; refinement below the table's accuracy is one error line."""
+    csv = tmp_path / "map.csv"
+    code, out, err = run(capsys, "phase", "--x", "lam:1e-3:1e3:6", "--y", "pe:0.1:1e4:6",
+                         *GRID, "--table", "--csv", csv,
+                         "--no-progress")
+    assert code == 0, err
+    assert "off the table: 16 of 36 points" in out and "solved on 48 × 24" in out
+    rows = np.genfromtxt(csv, delimiter=",", names=True, dtype=None, encoding="utf-8")
+    read = rows["grid"] == "table"
+    inside = (rows["lam"] >= 1e-2) & (rows["lam"] <= 1e2) & (rows["pe"] >= 1) & (rows["pe"] <= 1e3)
+    np.testing.assert_array_equal(read, inside)
+    np.testing.assert_allclose(rows["intensity"][read],
+                               segjax.tabulated_intensity(rows["lam"][read], rows["pe"][read]),
+                               rtol=0, atol=1e-15)
+    solved = segjax.intensity(rows["lam"][~read], rows["pe"][~read], warn=False,
+                              grid=segjax.Grid(num_x=48, num_z=24))
+    np.testing.assert_allclose(rows["intensity"][~read], solved, rtol=1e-12, atol=1e-15)
+    assert rows["resolved"][read].all()
+    code, out, err = run(capsys, "phase", "--x", "lam:0.1:10:3", "--y", "pe:1:100:3",
+                         "--table", "--refine", "--tolerance", "1e-4", "--no-progress")
+    assert code == 1 and "--tolerance 0.0001" in err and "leave out --table" in err
+    assert len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.slow  # 45 s; the posterior on the table is checked by tests/test_fit_table.py
+def test_fit_table_posterior_samples_on_the_table(tmp_path, capsys):
+    """``segjax fit --table --posterior``: the sampler runs on the fit's table (the report
+    names it), and its I_d and v_r* draws at the paper's Fig. 7 cases come off the table."""
+    pytest.importorskip("blackjax")
+    data = tmp_path / "data"
+    data.mkdir()
+    root = Path(__file__).resolve().parents[1] / "fits" / "data"
+    for path in root.rglob("*"):
+        if path.is_file() and "deposit" not in path.name:
+            (data / path.name).write_bytes(path.read_bytes())
+    out_dir = tmp_path / "out"
+    code, out, err = run(capsys, "fit", data, "--table", "--posterior", "--chains", "2",
+                         "--draws", "100", "--warmup", "100", "--out", out_dir, "--no-progress")
+    assert code == 0, err
+    report = json.loads((out_dir / "posterior_report.json").read_text())
+    assert report["grid"]["kind"] == "tabulated_intensity"
+    assert "tabulated intensity" in report["summary"]
+    cases = report["predictive"]
+    assert cases and all(isinstance(case, dict) for case in cases.values())
+    for case in cases.values():
+        low, high = case["I_d"]["interval_90"]
+        assert low <= case["I_d"]["median"] <= high
+        rate = case["critical_rise_velocity_m_per_s"]
+        assert rate["interval_90"][0] < rate["median"] < rate["interval_90"][1]
+
+
+def test_solve_table_prints_the_tables_value_and_refuses_what_it_cannot_do(capsys):
+    """``segjax solve --table``: I_d is the library's ``tabulated_intensity`` (a physical
+    condition through the scaling laws, and the large species through its feed); outside the
+    table, and with options that need a solve, one error line."""
+    code, out, err = run(capsys, "solve", "--d-s", "1", "--d-l", "2", "--v-r", "1.8", "--L",
+                         "0.5", "--table", "--json")
+    assert code == 0, err
+    record = json.loads(out)
+    lam, pe = segjax.dimensionless(1e-3, 2e-3, record["q"], 0.5)
+    assert record["intensity"] == pytest.approx(float(segjax.tabulated_intensity(lam, pe)),
+                                                abs=1e-15)
+    assert record["model"]["kind"] == "tabulated_intensity" and "grid" not in record
+    code, out, err = run(capsys, "solve", "--lam", "-1", "--pe", "300", "--c0", "0.3",
+                         "--table", "--json")
+    assert code == 0, err
+    assert json.loads(out)["intensity"] == pytest.approx(
+        float(segjax.tabulated_intensity(1.0, 300.0, c0=0.7)), abs=1e-15)
+    for argv, exit_code, words in (
+            (["--lam", "1", "--pe", "3000", "--table"], 1, ["pe", "3000", "leave out --table"]),
+            (["--lam", "1", "--pe", "30", "--table", "--refine"], 2, ["--table", "--refine"]),
+            (["--lam", "1", "--pe", "30", "--table", "--num-x", "20"], 2, ["grid option"])):
+        code, out, err = run(capsys, "solve", *argv)
+        assert code == exit_code and len(err.strip().splitlines()) == 1, err
+        assert all(word in err for word in words), err

@@ -104,6 +104,10 @@ def test_quickstart(monkeypatch):
 def test_phase_diagrams(monkeypatch):
     text = run_notebook("02_phase_diagrams.ipynb", monkeypatch)
     assert number_after(text, "max |I_d − 1/e| =") <= 1e-4  # contours by root finds
+    # the whole plane: every point off the table and resolved; the grid alone is not
+    assert "table: 100% read, resolved at 100%" in text
+    assert number_after(text, "grid alone: resolved at") < 100
+    assert number_after(text, "largest |I_d(grid) − I_d(table)| =") > 1e-3
     rates = [float(v) for v in re.findall(r"mixed above v_r\* = ([0-9.]+) mm/s", text)]
     assert len(rates) >= 3 and all(np.diff(rates) > 0)  # longer heaps need faster filling
 

@@ -112,8 +112,11 @@ def test_contour_figures_lie_on_their_level(name, count, y_word, level):
     assert abs(value - level) <= 1e-4
 
 
-def test_lambda_pe_map_shows_the_map():
-    fig = plotting.figure_lambda_pe(quick=True)
+@pytest.mark.parametrize("table", [True, False])
+def test_lambda_pe_map_shows_the_map(table):
+    """The contour I_d = 1/e is a root of what gave the map: the tabulated intensity
+    (default) or the figure's grid (``table=False``)."""
+    fig = plotting.figure_lambda_pe(quick=True, table=table)
     ax = fig.axes[0]
     assert "Lambda" in ax.get_xlabel() and "Pe" in ax.get_ylabel()
     assert {"mixed", "segregated"} <= _texts(ax)
@@ -122,8 +125,12 @@ def test_lambda_pe_map_shows_the_map():
     assert np.all(np.diff(values, axis=1) > -1e-12)  # I_d grows with Λ at fixed Pe
     contour = _curves(ax)[0]
     lam, pe = contour.get_xdata()[0], contour.get_ydata()[0]
-    solution = segjax.solve(float(lam), float(pe), grid=GRID, return_field=True, warn=False)
-    value = float(segjax.intensity_of_segregation(solution.deposit, solution.weights))
+    if table:
+        value = float(segjax.tabulated_intensity(float(lam), float(pe)))
+    else:
+        solution = segjax.solve(float(lam), float(pe), grid=GRID, return_field=True,
+                                warn=False)
+        value = float(segjax.intensity_of_segregation(solution.deposit, solution.weights))
     assert abs(value - LEVEL) <= 1e-4
 
 

@@ -52,6 +52,12 @@ def add_grid_options(parser):
                             "several; the fields and their values are Grid's)")
 
 
+def grid_options_given(args) -> bool:
+    """Whether any option of :func:`add_grid_options` was given."""
+    return (args.num_x is not None or args.num_z is not None or args.accurate or args.stiff
+            or args.dtype is not None or args.no_safeguard or bool(args.grid_fields))
+
+
 def add_refine_options(parser):
     """``--refine`` and its ``--tolerance`` (see :func:`refine_tolerance`)."""
     parser.add_argument("--refine", action="store_true",

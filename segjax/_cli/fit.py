@@ -24,6 +24,7 @@ from .common import (
     add_grid_options,
     constants_from,
     grid_from,
+    grid_options_given,
     out_folder,
 )
 
@@ -64,7 +65,8 @@ def add_fit_parser(commands):
                      help="read the model's I_d off the shipped table of converged solves "
                           "(segjax.tabulated_intensity: no solve) for I_d, delta, D and S data "
                           "inside its domain (Λ 1e-2..1e2, Pe 1..1e3, c0 0.1..0.9; no deposit "
-                          "data; not with the grid options or --posterior)")
+                          "data; not with the grid options; with --posterior the sampler "
+                          "runs on the table too)")
     bayes = fit.add_argument_group("posterior (needs segjax[bayes])")
     bayes.add_argument("--posterior", action="store_true",
                        help="also sample the posterior (NUTS) and write its report, corner plot "
@@ -171,12 +173,11 @@ def run_fit(args):
         raise UsageError("--refined-grid and --table are two models: give one")
     flag = "--refined-grid" if args.refined_grid else "--table" if args.table else None
     if flag is not None:  # a model that the fit chooses: no grid of the user's
-        if (args.num_x is not None or args.num_z is not None or args.accurate or args.stiff
-                or args.dtype is not None or args.no_safeguard or args.grid_fields):
+        if grid_options_given(args):
             raise UsageError(f"{flag} chooses the model itself; give no grid option with it")
-        if args.posterior:
+        if args.posterior and args.refined_grid:
             raise UsageError(f"{flag} and --posterior do not go together (the sampler runs "
-                             "on one small grid)")
+                             "on one small grid, or on the table with --table)")
         grid = "refined" if args.refined_grid else "table"
     sets = fitting.load_observations(*args.paths)
     print(f"{len(sets)} observation sets: "
@@ -211,7 +212,7 @@ def _posterior(args, sets, result, out_dir):
     from ..fitting._shipped import FIG7_CASES
 
     explicit_grid = (args.num_x is not None or args.num_z is not None or args.accurate
-                     or args.stiff)
+                     or args.stiff or args.table)  # --table: the fit's table, as it is
     grid = result.grid if explicit_grid else fitting.POSTERIOR_GRID
     if not explicit_grid:
         # The sampler starts at the optimum on its own grid: refit there from the fit just

@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from .._intensity import possible_intensity
+from .._table import TABLE_TOLERANCE
 from .._units import UnitError, number, parse_integer, parse_quantity, quantity
 from .common import (
     CommandError,
@@ -142,6 +143,10 @@ def add_phase_parser(commands):
     add_constants_option(phase)
     add_grid_options(phase)
     add_refine_options(phase)
+    phase.add_argument("--table", action="store_true",
+                       help="read I_d off the tabulated intensity where (lam, pe, c0) lie in "
+                            "its domain (lam 1e-2 … 1e2, pe 1 … 1e3, c0 0.1 … 0.9: within 1e-3 "
+                            "of converged I_d there) and solve only the other points")
     phase.add_argument("--png", metavar="FILE",
                        help="write the map (and contours) as PNG; the points that are not "
                             "resolved are hatched")
@@ -384,6 +389,10 @@ def run_phase(args):
     (x_name, x_axis), (y_name, y_axis) = settings["axes"]
     grid = grid_from(args)
     tolerance = refine_tolerance(args)
+    if args.table and args.refine and tolerance < TABLE_TOLERANCE:
+        raise CommandError(f"--tolerance {tolerance:g} is below the {TABLE_TOLERANCE:g} the "
+                           "tabulated intensity is measured to hold (--table): leave out "
+                           "--table to refine every point")
     check_map(x_axis[2] * y_axis[2], _phase.DEFAULT_CHUNK_SIZE, grid.num_x, grid.num_z)
     if (line := ladder_note(args, grid)) is not None:
         note(line)
@@ -392,7 +401,7 @@ def run_phase(args):
     result = _phase.phase_map(x_name, x, y_name, y, **settings["fixed"], constants=constants,
                               c0=settings["c0"], grid=grid, progress=not args.no_progress,
                               refine=args.refine,
-                              tolerance=tolerance)
+                              tolerance=tolerance, table=args.table)
     contours = [_contour.intensity_contour(result, level, along=settings["along"])
                 for level in settings["levels"]]
     print(_summary(result, contours))
@@ -468,6 +477,12 @@ def _summary(result, contours) -> str:
         + (f"; I_d NaN or outside [0, 1] at {int(np.sum(~possible))} (see the warning)"
            if not possible.all() else ""),
     ]
+    tabulated = np.asarray(result.status.tabulated, bool)
+    if result.setup.table:
+        grid = result.setup.grid
+        lines.append(f"off the table: {int(tabulated.sum())} of {tabulated.size} points (the "
+                     "tabulated intensity, within 1e-3 of converged I_d); the others solved on "
+                     f"{grid.num_x} × {grid.num_z}")
     if result.level is not None:
         lines.append(_refinement_line(result))
     for contour in contours:
@@ -495,7 +510,7 @@ def _write_csv(path: Path, result, contours):
                      for a, b, v, r, k, e in zip(c.x, c.y, c.intensity, c.resolved,
                                                  c.converged, errors, strict=True)]
     else:
-        refined = result.level is not None
+        refined = result.level is not None or result.setup.table
         # An axis that is Λ or Pe itself is named x_lam / y_pe, so that no two columns share
         # a name (the derived lam and pe columns follow, equal to it).
         axes = [f"{prefix}_{name}" if name in ("lam", "pe") else name
@@ -506,17 +521,25 @@ def _write_csv(path: Path, result, contours):
             rows += [f"{number(a)},{number(b)},{number(result.lam[j, i])},"
                      f"{number(result.pe[j, i])},{number(result.intensity[j, i])},"
                      f"{bool(result.resolved[j, i])}"
-                     + (f",{_grid_name(result, j, i)},{number(result.error[j, i])}"
+                     + (f",{_grid_name(result, j, i)},{number(_error(result, j, i))}"
                         if refined else "")
                      for i, a in enumerate(result.x)]
     path.write_text("\n".join(rows) + "\n", encoding="utf-8")
 
 
 def _grid_name(result, j, i) -> str:
-    """'NX x NZ' of the grid that gave the map's value at (j, i)."""
-    level = int(result.level[j, i])
+    """'NX x NZ' of the grid that gave the map's value at (j, i), or 'table' where it was read
+    off the tabulated intensity."""
+    if result.status.tabulated[j, i]:
+        return "table"
+    level = 0 if result.level is None else int(result.level[j, i])
     grid = result.setup.grid if level == 0 else result.grids[level - 1]
     return f"{grid.num_x}x{grid.num_z}"
+
+
+def _error(result, j, i) -> float:
+    """The refinement's I_d error estimate at (j, i); NaN where none was made."""
+    return math.nan if result.error is None else float(result.error[j, i])
 
 
 def _plain_log_formatter(**kwargs):
@@ -564,12 +587,18 @@ def map_figure(result, contours, log):
         ax.add_collection(PolyCollection(cells, facecolors="none", edgecolors="0.55",
                                          linewidths=0, hatch="//"))
         title = f"hatched: not resolved ({len(cells)} of {result.resolved.size} points)"
+        if result.setup.table:
+            title += f"; {int(np.sum(result.status.tabulated))} off the table"
         size = "medium"
         if result.level is None and result.setup.grid == Grid.stiff():
             title += ("\nGrid.stiff()'s status is conservative where Λ·Pe ≳ 100\n(measured "
                       "within ~1e-3 there); --refine estimates each point")
             size = "small"
         ax.set_title(title, fontsize=size)
+    elif result.setup.table:
+        read = int(np.sum(result.status.tabulated))
+        ax.set_title(f"off the table of converged $I_d$: {read} of {result.resolved.size} "
+                     "points; every point resolved", fontsize="medium")
     # Every contour is drawn (the colours repeat beyond the palette), each line with a dark
     # outline so that it stands out on any colour of the map, white on yellow too.
     outline = [patheffects.withStroke(linewidth=3.5, foreground="k")]

@@ -26,6 +26,7 @@ from .common import (
     check_output,
     constants_from,
     grid_from,
+    grid_options_given,
     ladder_note,
     note,
     refine_tolerance,
@@ -128,6 +129,11 @@ def add_solve_parser(commands):
                        help="I_d extrapolated from the grid and its half grid "
                             "(Grid.richardson_half(): x and z halved for Crank-Nicolson, x "
                             "only for backward Euler); --png still draws the grid's own field")
+    solve.add_argument("--table", action="store_true",
+                       help="read I_d off the shipped table of converged solves instead of "
+                            "solving (segjax.tabulated_intensity; Λ 1e-2 … 1e2, Pe 1 … 1e3, c0 "
+                            "0.1 … 0.9: within 1e-3 of converged I_d there); no field, no "
+                            "grid options")
     solve.add_argument("--png", metavar="FILE", help="write the field and the deposit as PNG")
     solve.add_argument("--overwrite", action="store_true", help="replace an existing --png")
     solve.add_argument("--json", action="store_true", help="print JSON (SI units) instead")
@@ -147,6 +153,14 @@ def run_solve(args):
     if args.richardson and args.refine:
         raise UsageError("--richardson and --refine do not go together (the refinement "
                          "chooses its own grids and estimates)")
+    if args.table:
+        given = [flag for flag, on in (("--refine", args.refine), ("--richardson",
+                                       args.richardson), ("--png", args.png is not None),
+                                       ("a grid option", grid_options_given(args))) if on]
+        if given:
+            raise UsageError(f"--table reads I_d off the table: {', '.join(given)} "
+                             f"{'has' if len(given) == 1 else 'have'} nothing to act on (no "
+                             "solve, no field)")
     if (line := ladder_note(args, grid)) is not None:
         note(line)
     direct = args.lam is not None or args.pe is not None
@@ -201,6 +215,8 @@ def run_solve(args):
         _warn_if_implausible(v_r, args.L)
         result = {"d_s": args.d_s, "d_l": args.d_l, "q": q, "L": args.L, "alpha_deg":
                   args.alpha, "v_r": v_r, "S": S, "delta": delta, "D": D, "lam": lam, "pe": pe}
+    if args.table:
+        return _table_result(args, result, lam, pe)
     refined = None
     if args.refine:
         # A picture shows the deposit: its grid is chosen for the deposit's L1 error as well.
@@ -270,6 +286,29 @@ def run_solve(args):
     return EXIT_OK
 
 
+def _table_result(args, result, lam, pe) -> int:
+    """``segjax solve --table``: I_d off the tabulated intensity, printed like a solve."""
+    import segjax
+    from segjax._table import intensity_table
+
+    species = "large" if lam < 0 else "small"
+    try:
+        value = float(segjax.tabulated_intensity(abs(lam), pe, c0=args.c0, species=species))
+    except ValueError as error:
+        small_c0 = 1.0 - args.c0 if species == "large" else args.c0
+        raise CommandError(f"--table: (Λ, Pe, c0) = ({abs(lam):g}, {pe:g}, {small_c0:g}) is "
+                           f"outside the table ({error}); leave out --table to solve it"
+                           ) from None
+    result.update(species=species, c0=args.c0, intensity=value, resolved=True,
+                  model={"kind": "tabulated_intensity",
+                         "fingerprint": intensity_table().fingerprint})
+    if args.json:
+        print(json.dumps(json_safe(result), indent=2))
+    else:
+        print(_format_solve(result))
+    return EXIT_OK
+
+
 def _format_solve(r) -> str:
     def row(name, value, meaning=""):
         return f"{name:<5} = {value:<18} {meaning}".rstrip()
@@ -301,9 +340,13 @@ def _format_solve(r) -> str:
             "intensity of segregation, c0 = "
             f"{r['c0']:.10g}{' (large particles)' if r.get('species') == 'large' else ''}: "
             f"{verdict}"),
-        row("grid", f"{r['grid']['num_x']} × {r['grid']['num_z']}", r["grid"]["dtype"]
-            + _grid_verdict(r)),
     ]
+    if "model" in r:
+        lines.append(row("model", "table", "I_d off the tabulated intensity (converged "
+                         f"solves, within 1e-3; table {r['model']['fingerprint']})"))
+    else:
+        lines.append(row("grid", f"{r['grid']['num_x']} × {r['grid']['num_z']}",
+                         r["grid"]["dtype"] + _grid_verdict(r)))
     if "richardson" in r:
         x = r["richardson"]
         lines.append(f"I_d extrapolated (order {x['order']}) from the grid and its half grid "

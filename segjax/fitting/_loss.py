@@ -47,7 +47,7 @@ from .._constants import ScalingConstants
 from .._grid import Grid
 from .._kinematics import dimensionless, kinematics
 from .._solve import solve
-from .._table import read_intensity
+from .._table import TabulatedModel, read_intensity
 from ._data import ObservationSet
 
 _KINEMATIC_KINDS = ("delta", "D", "S")
@@ -109,20 +109,6 @@ class GridGroups:
     @property
     def finest(self) -> Grid:
         return max(self.grids, key=lambda g: g.num_x * g.num_z)
-
-
-@dataclasses.dataclass(frozen=True)
-class TabulatedModel:
-    """The forward model of ``fit(grid="table")``: I_d read off the shipped table of
-    converged solves (:func:`segjax.tabulated_intensity`) instead of solved; it predicts no
-    deposit. ``fingerprint`` is the table's solver fingerprint (static, hashable: compiled
-    into the model like a grid)."""
-
-    fingerprint: str
-    kind: str = "tabulated_intensity"
-
-    def __str__(self) -> str:
-        return f"the tabulated intensity (table {self.fingerprint})"
 
 
 def _interpolates_in_model(grid) -> bool:

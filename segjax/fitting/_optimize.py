@@ -40,12 +40,12 @@ from tqdm.auto import tqdm
 from .._constants import CONSTANT_NAMES, ScalingConstants, check_constants
 from .._grid import Grid
 from .._kinematics import dimensionless
-from .._table import check_table_domain, intensity_table
+from .._table import check_table_domain, table_model
 from . import _grid_choice
 from ._data import gather_sets
 from ._grid_choice import REFINED, needed_levels
 from ._identifiability import LOG_NAMES, analyze, describe_direction
-from ._loss import GridGroups, TabulatedModel, build_problem, loss_and_gradient, residual_jacobian
+from ._loss import GridGroups, build_problem, loss_and_gradient, residual_jacobian
 from ._result import FitResult, build_result
 
 TABLE = "table"
@@ -333,7 +333,7 @@ def _fit_on_table(sets, how):
         except ValueError as error:
             raise ValueError(f"grid='table': set {s.name!r} at the initial constants is "
                              f"outside the table's domain: {error}") from None
-    model = TabulatedModel(fingerprint=intensity_table().fingerprint)
+    model = table_model()
     result = _fit_on_grid(sets, model, **how)
     return dataclasses.replace(result, grid_selection=f"I_d off {model} (no solve)")
 

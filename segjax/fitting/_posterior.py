@@ -47,8 +47,9 @@ from tqdm.auto import tqdm
 
 from .._constants import CONSTANT_NAMES
 from .._grid import Grid
+from .._table import table_model
 from ._data import gather_sets
-from ._loss import build_problem, loss
+from ._loss import TabulatedModel, build_problem, loss
 from ._optimize import IdentifiabilityWarning, fit
 from ._posterior_result import Posterior, blackjax_promotion, diagnose
 from ._priors import resolve_priors
@@ -186,7 +187,13 @@ def sample_posterior(observations, *, priors=None, num_chains: int = 4, num_samp
         num_samples: draws kept per chain.
         num_warmup: adaptation steps per chain (not kept).
         fixed: constants held, as in :func:`fit` (names, or name → value); they get no prior.
-        grid: the discretisation of the likelihood (default :data:`POSTERIOR_GRID`).
+        grid: the discretisation of the likelihood (default :data:`POSTERIOR_GRID`; for a
+            ``fit_result`` of ``fit(grid="table")``, the table), or ``"table"``: the model's
+            I_d read off the tabulated intensity, as ``fit(grid="table")`` does (I_d, δ, D and
+            |S| sets only; a gradient costs microseconds per condition instead of a march).
+            The log-density is −inf where a draw's (Λ, Pe) leave the table's domain, so the
+            posterior is cut at its edge: a trajectory that reaches it counts as a divergence,
+            and the warning says so.
         seed: seed of the chains' starting points and of NUTS.
         max_doublings: NUTS tree depth limit (at most 2^max_doublings − 1 steps per draw).
         target_acceptance: the step-size adaptation's target acceptance rate.
@@ -202,22 +209,25 @@ def sample_posterior(observations, *, priors=None, num_chains: int = 4, num_samp
     target_acceptance = float(target_acceptance) if isinstance(target_acceptance, int) \
         else target_acceptance
     check_sampler(num_chains, num_samples, num_warmup, max_doublings, target_acceptance)
-    grid = POSTERIOR_GRID if grid is None else grid
-    if grid == "table" or (fit_result is not None and not isinstance(fit_result.grid, Grid)):
-        raise ValueError("posterior samples on a segjax.Grid only; a fit(grid='table') has no "
-                         "posterior here: sample on a grid (fit_result=None, grid=...)")
-    if not isinstance(grid, Grid):
-        raise ValueError(f"grid must be a segjax.Grid; got {grid!r}")
+    if grid is None:  # a table fit samples on its table; any other, on the posterior's grid
+        grid = fit_result.grid if fit_result is not None and isinstance(
+            fit_result.grid, TabulatedModel) else POSTERIOR_GRID
+    if isinstance(grid, str) and grid == "table":
+        grid = table_model()
+    if not isinstance(grid, (Grid, TabulatedModel)):
+        raise ValueError(f"grid must be a segjax.Grid or 'table'; got {grid!r}")
+    tabulated = isinstance(grid, TabulatedModel)
     sets = gather_sets(observations)
     prior = resolve_priors(priors)
     started = time.perf_counter()
     if fit_result is None:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", IdentifiabilityWarning)
-            fit_result = fit(sets, fixed=fixed, grid=grid, progress=progress)
+            fit_result = fit(sets, fixed=fixed, grid="table" if tabulated else grid,
+                             progress=progress)
     elif fit_result.grid != grid:
         raise ValueError(f"fit_result was computed on {fit_result.grid}, not on the sampling "
-                         f"grid {grid}: pass grid=fit_result.grid or refit")
+                         f"model {grid}: pass grid=fit_result.grid or refit")
     problem, layout = build_problem(sets, grid)
     free = list(fit_result.free)
     mu, covariance = laplace(fit_result, prior)
@@ -272,8 +282,12 @@ def sample_posterior(observations, *, priors=None, num_chains: int = 4, num_samp
         laplace_covariance=covariance,
         seconds={"fit": fit_seconds, "warmup": warmup_seconds, "sampling": sample_seconds})
     if check and diagnostics.problems:
+        edge = (" On the table a divergence is also a trajectory that left its domain (Λ in "
+                "[1e-2, 1e2], Pe in [1, 1e3]), where the log-density is −inf: a posterior that "
+                "reaches that far is cut there; sample on a grid (grid=segjax.Grid(...)) to "
+                "see beyond it." if tabulated and diagnostics.divergences else "")
         warnings.warn("the posterior draws fail their checks: " + "; ".join(diagnostics.problems)
                       + ". Run longer chains (num_warmup, num_samples), raise "
-                      "target_acceptance, or look at the prior and the data.",
+                      "target_acceptance, or look at the prior and the data." + edge,
                       PosteriorWarning, stacklevel=2)
     return posterior

@@ -128,6 +128,11 @@ class DirectionCheck(NamedTuple):
     prior_share: float  # π / (λ + π)
 
 
+def _model_label(grid) -> str:
+    """'grid 48x24' for a grid, 'the tabulated intensity (table …)' for the table."""
+    return f"grid {grid.num_x}x{grid.num_z}" if isinstance(grid, Grid) else str(grid)
+
+
 @dataclasses.dataclass(frozen=True)
 class Posterior:
     """Outcome of :func:`sample_posterior`.
@@ -139,7 +144,8 @@ class Posterior:
         prior: the :class:`LogNormalPrior`.
         fit: the :class:`FitResult` the sampler started from (optimum, delta method).
         diagnostics: :class:`Diagnostics`.
-        grid: the likelihood's discretisation; seed, num_warmup: how it ran.
+        grid: the likelihood's discretisation (a ``Grid``, or the ``TabulatedModel`` of
+            ``grid="table"``); seed, num_warmup: how it ran.
         observation_names: the sets.
         laplace_mean, laplace_covariance: the Gaussian approximation the chains started from
             (free log-constants).
@@ -238,7 +244,7 @@ class Posterior:
         """Posterior means, 90 % intervals, the optimum, diagnostics and prior-set directions."""
         d = self.diagnostics
         lines = [f"posterior (NUTS, {self.num_chains} chains × {self.num_samples} draws after "
-                 f"{self.num_warmup} warm-up, grid {self.grid.num_x}x{self.grid.num_z})"]
+                 f"{self.num_warmup} warm-up, {_model_label(self.grid)})"]
         low, high = self.interval(0.9).T
         mean = np.exp(self.log_mean)
         for k, name in enumerate(CONSTANT_NAMES):
@@ -249,8 +255,8 @@ class Posterior:
                          f"[{low[k]:.5g}, {high[k]:.5g}]; fit {self.fit.constants[k]:.5g} ± "
                          f"{self.fit.standard_errors[k]:.3g}")
         # sample_posterior refuses a fit on another grid: the fit column is the sampler's
-        lines.append(f"  ('fit': the optimum and its standard errors on the sampler's grid, "
-                     f"{self.grid.num_x}x{self.grid.num_z})")
+        lines.append(f"  ('fit': the optimum and its standard errors on the sampler's "
+                     f"model, {_model_label(self.grid)})")
         lines.append("diagnostics:")
         lines.append(d.table())
         for check in self.prior_dominated():
@@ -284,6 +290,8 @@ class Posterior:
                                  "prior_sd": c.prior_sd, "data_sd": c.data_sd,
                                  "prior_share": c.prior_share} for c in self.prior_dominated()],
             "num_chains": self.num_chains, "num_samples": self.num_samples,
-            "num_warmup": self.num_warmup, "grid": [self.grid.num_x, self.grid.num_z],
+            "num_warmup": self.num_warmup,
+            "grid": ([self.grid.num_x, self.grid.num_z] if isinstance(self.grid, Grid)
+                     else dataclasses.asdict(self.grid)),
             "seed": self.seed, "seconds": self.seconds,
         }

@@ -37,8 +37,9 @@ from .._intensity import MIXED_THRESHOLD
 from .._kinematics import DEFAULT_HEAP_ANGLE_DEG, dimensionless
 from .._phase import DEFAULT_CHUNK_SIZE, solve_points
 from .._solve import intensity as solve_intensity
+from .._table import check_table_domain, read_intensity
 from ._data import ObservationSet
-from ._loss import build_problem, constants_from_log, predictions
+from ._loss import TabulatedModel, build_problem, constants_from_log, predictions
 from ._report import _curve, _intensity_template
 
 DRAW_CHUNK = 32
@@ -57,6 +58,8 @@ def _intensity_chunk(thetas, d_s, d_l, q, L, c0, *, grid):
 
     def one(theta):
         lam, pe = dimensionless(d_s, d_l, q, L, constants_from_log(theta))
+        if isinstance(grid, TabulatedModel):  # NaN where a draw leaves the table's domain
+            return read_intensity(lam, pe, c0)
         return solve_intensity(lam, pe, c0=c0, grid=grid, warn=False)
 
     return jax.vmap(one)(thetas)
@@ -102,12 +105,22 @@ def predictive_curves(posterior, sets: list[ObservationSet], *, draws: int = 200
 def intensity_draws(posterior, d_s, d_l, q, L, *, c0=0.5, draws: int = 200,
                     grid: Grid | None = None) -> np.ndarray:
     """I_d at conditions (d_s, d_l in m, q in m²/s, L in m; broadcast) for each of ``draws``
-    posterior draws: shape (draws, *broadcast shape). Default grid: the posterior's."""
+    posterior draws: shape (draws, *broadcast shape). Default grid: the posterior's (for a
+    posterior on the table, I_d off the table: the conditions must lie in its domain at the
+    fit's constants, and a draw that leaves it gives NaN there)."""
     grid = posterior.grid if grid is None else grid
     arrays = [np.asarray(a, float) for a in (d_s, d_l, q, L, c0)]
     shape = np.broadcast_shapes(*(a.shape for a in arrays))
     flat = [jnp.asarray(np.broadcast_to(a, shape).ravel()) for a in arrays]
     dimensionless(*flat[:4])  # checks the conditions (ValueError naming the parameter)
+    if isinstance(grid, TabulatedModel):
+        lam, pe = dimensionless(*flat[:4], posterior.fit.constants)
+        try:
+            check_table_domain(np.asarray(lam), np.asarray(pe), np.asarray(flat[4]))
+        except ValueError as error:
+            raise ValueError(f"the posterior's model is the table and these conditions lie "
+                             f"outside it at the fit's constants: {error}; pass "
+                             "grid=segjax.Grid(...) to solve them") from None
     values = _over_draws(_intensity_chunk, posterior.thinned(draws), *flat, grid=grid)
     return values.reshape((-1,) + shape)
 
@@ -142,7 +155,8 @@ def critical_rate_distribution(posterior, d_s, d_l, L, level=MIXED_THRESHOLD, *,
 
     All draws × conditions are solved as one batch of root finds (the constants are array
     leaves of the solver: one compilation). ``options`` go to ``critical_rise_velocity``
-    (alpha_deg, c0, bracket, tolerance, ...). Default grid: the posterior's.
+    (alpha_deg, c0, bracket, tolerance, ...). Default grid: the posterior's (for a posterior
+    on the table, root finds on the table: ``critical_rise_velocity(..., grid="table")``).
     """
     grid = posterior.grid if grid is None else grid
     arrays = [np.asarray(a, float) for a in (d_s, d_l, L, level)]
@@ -206,17 +220,22 @@ def mixing_probability_map(posterior, x_name: str, x_values, y_name: str, y_valu
     ``"L"`` with ``d_s``, ``d_l`` fixed). Every draw's constants map every point to (Λ, Pe);
     the draws × points are solved in chunks of ``chunk_size``, sharded over ``devices``.
     Default grid: ``Grid()`` (the forward model's, with the safeguard that keeps sharp fronts
-    bounded).
+    bounded), or for a posterior on the table ``"table"``: I_d read off the tabulated
+    intensity where a draw puts a point inside its domain, solved on ``Grid()`` elsewhere
+    (``segjax.phase_map(..., table=True)``).
     """
     if not (isinstance(level, (int, float)) and 0.0 < level < 1.0):
         raise ValueError(f"level must be a number in (0, 1); got {level!r}")
     if isinstance(draws, bool) or not isinstance(draws, int) or draws < 1:
         raise ValueError(f"draws must be an integer >= 1; got {draws!r}")
     fixed = dict(d_s=d_s, d_l=d_l, d_mean=d_mean, R=R, v_r=v_r, q=q, m_dot=m_dot, L=L)
+    table = (grid is None and isinstance(posterior.grid, TabulatedModel)) or (
+        isinstance(grid, str) and grid == "table")
     setup = make_setup((x_name, y_name), fixed, feed=dict(rho=rho, f=f, T=T, W=W),
                        alpha_deg=alpha_deg, constants=None, g=g, c0=c0,
-                       grid=Grid() if grid is None else grid, chunk_size=chunk_size,
+                       grid=Grid() if grid is None or table else grid, chunk_size=chunk_size,
                        devices=devices)
+    setup = dataclasses.replace(setup, table=table)
     x, y = axis_values(x_name, x_values), axis_values(y_name, y_values)
     xx, yy = np.meshgrid(x, y)
     thetas = posterior.thinned(draws)
