@@ -2,10 +2,11 @@
 
 Synthetic data for a material that segregates more strongly and diffuses less than the paper's
 beads (C_S = 1.0, C_D = 0.02; the other constants the paper's): two I_d sweeps over the rise
-velocity v_r = 1–30 mm/s at L = 0.5 m and 2 m (d_s = 1 mm, d_l = 2 mm; Λ·Pe ≈ 60–500, Pe up
-to ≈ 800), σ = 0.005, and six values each of δ (5 %), D (10 %) and |S| (10 %). The I_d data
-are made on 4096 × 512 (front stations, moving z nodes: the top grid of the refinement ladder,
-finer than any grid the fits use) with Gaussian noise of the stated σ.
+velocity v_r = 1–30 mm/s at L = 0.5 m and 2 m (d_s = 1 mm, d_l = 2 mm; Λ·Pe ≈ 130–180, Pe
+≈ 20–320 at the true constants), σ = 0.005, and six values each of δ (5 %), D (10 %) and
+|S| (10 %). The I_d data are made on 4096 × 512 (front stations, moving z nodes: the top
+grid of the refinement ladder, finer than any grid the fits use) with Gaussian noise of the
+stated σ.
 
 Prints, per variant: the grid it fitted on, wall time (first call, compilation included),
 steps, χ²/dof, and for each constant the relative error against the truth and that error in

@@ -1,7 +1,7 @@
 """A fit beyond the paper's band off the table: ``fit(grid="table")`` on the data of
 ``fit_beyond_band.py``.
 
-The same synthetic material (C_S = 1.0, C_D = 0.02; Λ·Pe ≈ 60–500, Pe up to ≈ 800), its two
+The same synthetic material (C_S = 1.0, C_D = 0.02; Λ·Pe ≈ 130–180, Pe ≈ 20–320), its two
 I_d sweeps made on 4096 × 512 and its δ, D and |S| values, fitted from the paper's constants
 with the model's I_d read off :func:`segjax.tabulated_intensity` (no solve). Prints, per data
 variant (without noise, and with noise of seed 0), wall time (first call of the variant,

@@ -1,8 +1,8 @@
 """A posterior beyond the paper's band: NUTS on the table (``sample_posterior(grid="table")``)
 beside NUTS on the sampler's default grid, on the noisy data of ``fit_beyond_band.py``.
 
-The synthetic material of ``fit_beyond_band.py`` (C_S = 1.0, C_D = 0.02; Λ·Pe ≈ 60–500, Pe
-up to ≈ 800), its I_d sweeps made on 4096 × 512 with noise of seed 0 and its δ, D, |S| values.
+The synthetic material of ``fit_beyond_band.py`` (C_S = 1.0, C_D = 0.02; Λ·Pe ≈ 130–180, Pe
+≈ 20–320), its I_d sweeps made on 4096 × 512 with noise of seed 0 and its δ, D, |S| values.
 For each likelihood: wall seconds of the fit, the warm-up (compilation included) and the draws;
 divergences and the largest R̂; and per constant the posterior median and central 90 %
 interval, and whether the true value lies in it. The grid (48 × 24) is the sampler's default,

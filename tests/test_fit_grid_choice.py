@@ -19,7 +19,8 @@ from segjax.fitting import _grid_choice, synthetic_set
 from segjax.fitting._loss import build_problem
 
 # A material that segregates more strongly and diffuses less than the paper's beads:
-# Λ·Pe ≈ 60–500 at these fills, beyond the band (Λ·Pe ≲ 30) the default grid resolves.
+# Λ·Pe ≈ 130–180 and Pe ≈ 20–320 at these fills, beyond the band (Λ·Pe ≲ 30) the default
+# grid resolves.
 STRONG = ScalingConstants(C_S=1.0, C_delta=4.1, beta_delta=0.35, C_D=0.02, beta_D=1.42)
 RISE = np.geomspace(1e-3, 3e-2, 6)  # v_r, m/s
 CHEAP = (Grid(num_x=48, num_z=24), Grid(num_x=96, num_z=48), Grid(num_x=192, num_z=96))

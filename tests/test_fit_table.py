@@ -1,6 +1,6 @@
 """``fit(grid="table")``: the model's I_d off the tabulated intensity.
 
-Data made by the table itself at known constants, beyond the paper's band (Pe up to ≈ 800,
+Data made by the table itself at known constants, beyond the paper's band (Pe up to ≈ 320,
 where the default grid's ∂I_d/∂Pe is lost), must give back those constants; the model must be
 the table, not a solve (data of the solver would leave a bias of the grid's size); what the
 table cannot predict is refused by name."""

@@ -161,7 +161,7 @@ def test_readme_api_example_is_true():
                                rtol=1e-14)
 
 
-@pytest.mark.slow  # ~50 s on the 2-core CPU; the posterior module has its own tests
+@pytest.mark.slow  # 74 s on the 2-core CPU; the posterior module has its own tests
 @pytest.mark.skipif(not (ROOT / "fits" / "data").is_dir(), reason="no fits/data")
 def test_posterior(monkeypatch):
     pytest.importorskip("blackjax")
@@ -177,3 +177,7 @@ def test_posterior(monkeypatch):
     assert np.all((probability >= 0) & (probability <= 1))
     assert probability[0] < 0.5 < probability[-1]  # slow filling segregates, fast mixes
     assert 0.0 <= number_after(text, "P(mixed) =") <= 1.0
+    # beyond the band, on the table: each true constant within 3 posterior sd of the median
+    z = [float(v) for v in re.findall(r"\(truth − median\) / sd = ([-+0-9.]+)", text)]
+    assert len(z) == 5 and max(map(abs, z)) < 3.0, z
+    assert number_after(text, "table v_r* posterior median") > 0
