@@ -1214,15 +1214,20 @@ def test_refine_names_the_first_grid_settings_its_ladder_does_not_take(capsys, c
     assert code == 0 and "first grid only" not in err
 
 
+def _table_data(tmp_path) -> Path:
+    """A folder of the shipped data files the table can fit: I_d, δ, D and |S| (no deposit)."""
+    data = tmp_path / "data"
+    data.mkdir()
+    for path in (Path(__file__).resolve().parents[1] / "fits" / "data").rglob("*"):
+        if path.is_file() and "deposit" not in path.name:
+            (data / path.name).write_bytes(path.read_bytes())
+    return data
+
+
 def test_fit_table_fits_intensity_and_kinematic_data_off_the_table(tmp_path, capsys):
     """``segjax fit --table`` on the shipped I_d, δ, D and |S| files: the report says the
     model was the table, and its constants are those of ``fit(grid="table")``."""
-    data = tmp_path / "data"
-    data.mkdir()
-    root = Path(__file__).resolve().parents[1] / "fits" / "data"
-    for path in root.rglob("*"):
-        if path.is_file() and "deposit" not in path.name:
-            (data / path.name).write_bytes(path.read_bytes())
+    data = _table_data(tmp_path)
     code, out, err = run(capsys, "fit", data, "--table", "--out", tmp_path / "out",
                          "--no-progress")
     assert code == 0, err
@@ -1233,7 +1238,8 @@ def test_fit_table_fits_intensity_and_kinematic_data_off_the_table(tmp_path, cap
     for name in segjax.CONSTANT_NAMES:
         assert report["constants"][name]["value"] == pytest.approx(
             getattr(expected.constants, name), rel=1e-9)
-    code, out, err = run(capsys, "fit", root, "--table", "--out", tmp_path / "refused")
+    code, out, err = run(capsys, "fit", Path(__file__).resolve().parents[1] / "fits" / "data",
+                         "--table", "--out", tmp_path / "refused")
     assert code == 1 and "Traceback" not in err
     assert "grid='table'" in err and "fig3_deposit" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "refused").exists()
@@ -1271,12 +1277,7 @@ def test_fit_table_posterior_samples_on_the_table(tmp_path, capsys):
     """``segjax fit --table --posterior``: the sampler runs on the fit's table (the report
     names it), and its I_d and v_r* draws at the paper's Fig. 7 cases come off the table."""
     pytest.importorskip("blackjax")
-    data = tmp_path / "data"
-    data.mkdir()
-    root = Path(__file__).resolve().parents[1] / "fits" / "data"
-    for path in root.rglob("*"):
-        if path.is_file() and "deposit" not in path.name:
-            (data / path.name).write_bytes(path.read_bytes())
+    data = _table_data(tmp_path)
     out_dir = tmp_path / "out"
     code, out, err = run(capsys, "fit", data, "--table", "--posterior", "--chains", "2",
                          "--draws", "100", "--warmup", "100", "--out", out_dir, "--no-progress")

@@ -212,7 +212,7 @@ def mixing_probability_map(posterior, x_name: str, x_values, y_name: str, y_valu
                            level=MIXED_THRESHOLD, draws: int = 100, d_s=None, d_l=None,
                            d_mean=None, R=None, v_r=None, q=None, m_dot=None, L=None, rho=None,
                            f=None, T=None, W=None, alpha_deg=DEFAULT_HEAP_ANGLE_DEG, g=GRAVITY,
-                           c0=0.5, grid: Grid | None = None, chunk_size=DEFAULT_CHUNK_SIZE,
+                           c0=0.5, grid: Grid | str | None = None, chunk_size=DEFAULT_CHUNK_SIZE,
                            devices=None, progress=True) -> MixingMap:
     """The probability that a fill is mixed, P(I_d < level | data), over two parameters.
 
