@@ -635,8 +635,8 @@ def test_phase_refine_reports_each_points_grid_and_estimate(capsys, tmp_path):
 
 def test_phase_scene_grid_table_takes_refine_and_stiff(capsys, tmp_path):
     """[grid] refine and tolerance act as --refine --tolerance (on a map its grid resolves
-    everywhere no point climbs); a value that is not true/false, or accurate with stiff, is a
-    one-line error."""
+    everywhere no point climbs), table as --table; a value that is not true/false, or accurate
+    with stiff, is a one-line error."""
     scene = tmp_path / "scene.toml"
     body = ("[x]\nname = 'lam'\nmin = 0.1\nmax = 0.3\nnum = 2\n"
             "[y]\nname = 'pe'\nmin = 5\nmax = 10\nnum = 2\n"
@@ -645,7 +645,11 @@ def test_phase_scene_grid_table_takes_refine_and_stiff(capsys, tmp_path):
     code, out, err = run(capsys, "phase", scene, "--no-progress")
     assert code == 0, err
     assert "refined: 0 point(s)" in out and "≤ 0.002" in out
+    scene.write_text(body + "table = true\n")  # as --table: every point off the table
+    code, out, err = run(capsys, "phase", scene, "--no-progress")
+    assert code == 0 and "off the table: 4 of 4 points" in out, err
     for extra, words in (("refine = 'yes'\n", ["refine", "true or false"]),
+                         ("table = 1\n", ["table", "true or false"]),
                          ("accurate = true\nstiff = true\n", ["accurate", "stiff"])):
         scene.write_text(body + extra)
         code, _, err = run(capsys, "phase", scene, "--no-progress")

@@ -74,7 +74,7 @@ SCENE_KEYS = {  # the keys each table of a scene may hold
     "x": {"name", "min", "max", "num", "scale"}, "y": {"name", "min", "max", "num", "scale"},
     "contour": {"levels", "along"}, "output": {"png", "csv"},
     "grid": {"num_x", "num_z", "dtype", "accurate", "stiff", "safeguard", "refine",
-             "tolerance"},
+             "tolerance", "table"},
 }
 
 
@@ -98,7 +98,7 @@ _SCENE_EXAMPLE = """\
   along = "x"
   [grid]
   num_x = 96
-  num_z = 48                 # also: accurate, stiff, safeguard, refine, tolerance,
+  num_z = 48                 # also: accurate, stiff, safeguard, refine, tolerance, table,
                              # and the fields of --grid (grading = "front", ...)
   [output]                   # names relative to the folder the command runs in,
   png = "fig9.png"           # as those of --png and --csv (not to the scene file's)
@@ -329,7 +329,7 @@ def _grid_from_scene(args, table, where):
                 setattr(args, key, parse_integer(table[key]))
             except UnitError as error:
                 raise CommandError(f"{where}: {key}: {error}") from None
-    for key in ("accurate", "stiff", "safeguard", "refine"):
+    for key in ("accurate", "stiff", "safeguard", "refine", "table"):
         if key in table and not isinstance(table[key], bool):
             raise CommandError(f"{where}: {key} must be true or false; got {table[key]!r}")
     if table.get("accurate"):
@@ -341,6 +341,8 @@ def _grid_from_scene(args, table, where):
                            "--accurate and --stiff)")
     if table.get("refine"):
         args.refine = True
+    if table.get("table"):
+        args.table = True
     if "tolerance" in table and args.tolerance is None:
         args.tolerance = _scene_number(where, "tolerance", table["tolerance"])
     if table.get("safeguard") is False:
