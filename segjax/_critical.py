@@ -30,7 +30,7 @@ from ._intensity import MIXED_THRESHOLD
 from ._kinematics import DEFAULT_HEAP_ANGLE_DEG, dimensionless, flow_rate_from_rise_velocity
 from ._solve import check_solvable
 from ._solve import intensity as solve_intensity
-from ._table import TabulatedModel, in_table_domain, read_intensity, table_model
+from ._table import TabulatedModel, in_table_domain, model_or_grid, read_intensity
 from ._validate import (
     check_number,
     check_positive,
@@ -164,9 +164,7 @@ def critical_rise_velocity(d_s, d_l, L, level=MIXED_THRESHOLD, *, alpha_deg=DEFA
     check_positive_int("max_iterations", max_iterations)
     low, high = _check_bracket(bracket, "m/s")
     cov = None if covariance is None else _check_covariance(covariance, covariance_space)
-    grid = Grid() if grid is None else grid
-    if isinstance(grid, str) and grid == "table":
-        grid = table_model()
+    grid = Grid() if grid is None else model_or_grid(grid)
     if not isinstance(grid, (Grid, TabulatedModel)):
         raise ValueError(f"grid must be a segjax.Grid or 'table'; got {grid!r}")
     tabulated = isinstance(grid, TabulatedModel)

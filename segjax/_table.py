@@ -166,6 +166,11 @@ def table_model() -> TabulatedModel:
     return TabulatedModel(fingerprint=intensity_table().fingerprint)
 
 
+def model_or_grid(grid):
+    """``grid`` as given, or for ``grid="table"`` the :class:`TabulatedModel` of the table."""
+    return table_model() if isinstance(grid, str) and grid == "table" else grid
+
+
 def logit(c0):
     """ln(c0 / (1 − c0)), the feed axis of the table."""
     return np.log(c0 / (1.0 - c0)) if isinstance(c0, np.ndarray) else jnp.log(c0 / (1.0 - c0))

@@ -479,8 +479,8 @@ def _summary(result, contours) -> str:
         + (f"; I_d NaN or outside [0, 1] at {int(np.sum(~possible))} (see the warning)"
            if not possible.all() else ""),
     ]
-    tabulated = np.asarray(result.status.tabulated, bool)
     if result.setup.table:
+        tabulated = np.asarray(result.status.tabulated, bool)
         grid = result.setup.grid
         lines.append(f"off the table: {int(tabulated.sum())} of {tabulated.size} points (the "
                      "tabulated intensity, within 1e-3 of converged I_d); the others solved on "

@@ -10,6 +10,7 @@ The chain is the library's: q = v_r L cos α (or ṁ L cos α / (ρ f T W)), ``s
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 from .._intensity import final_state
@@ -289,7 +290,7 @@ def run_solve(args):
 def _table_result(args, result, lam, pe) -> int:
     """``segjax solve --table``: I_d off the tabulated intensity, printed like a solve."""
     import segjax
-    from segjax._table import intensity_table
+    from segjax._table import table_model
 
     species = "large" if lam < 0 else "small"
     try:
@@ -300,8 +301,7 @@ def _table_result(args, result, lam, pe) -> int:
                            f"outside the table ({error}); leave out --table to solve it"
                            ) from None
     result.update(species=species, c0=args.c0, intensity=value, resolved=True,
-                  model={"kind": "tabulated_intensity",
-                         "fingerprint": intensity_table().fingerprint})
+                  model=dataclasses.asdict(table_model()))
     if args.json:
         print(json.dumps(json_safe(result), indent=2))
     else:

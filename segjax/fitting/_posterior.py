@@ -47,7 +47,7 @@ from tqdm.auto import tqdm
 
 from .._constants import CONSTANT_NAMES
 from .._grid import Grid
-from .._table import table_model
+from .._table import model_or_grid
 from ._data import gather_sets
 from ._loss import TabulatedModel, build_problem, loss
 from ._optimize import IdentifiabilityWarning, fit
@@ -212,8 +212,7 @@ def sample_posterior(observations, *, priors=None, num_chains: int = 4, num_samp
     if grid is None:  # a table fit samples on its table; any other, on the posterior's grid
         grid = fit_result.grid if fit_result is not None and isinstance(
             fit_result.grid, TabulatedModel) else POSTERIOR_GRID
-    if isinstance(grid, str) and grid == "table":
-        grid = table_model()
+    grid = model_or_grid(grid)
     if not isinstance(grid, (Grid, TabulatedModel)):
         raise ValueError(f"grid must be a segjax.Grid or 'table'; got {grid!r}")
     tabulated = isinstance(grid, TabulatedModel)

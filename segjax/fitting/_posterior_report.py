@@ -28,12 +28,10 @@ import numpy as np
 from .._atomic import Staged
 from .._constants import CONSTANT_NAMES, PAPER_CONSTANTS
 from .._json import json_safe
-from .._kinematics import dimensionless
-from .._table import check_table_domain
 from ._data import ObservationSet
 from ._identifiability import intensity_uncertainty
 from ._loss import TabulatedModel
-from ._predictive import critical_rate_distribution, predictive_curves
+from ._predictive import critical_rate_distribution, outside_table, predictive_curves
 from ._report import _UNITS, check_writable, draw_data, draw_point
 
 if TYPE_CHECKING:
@@ -124,13 +122,10 @@ def predictive_record(posterior, intensity_cases: dict, draws: int = 200) -> dic
     """I_d and v_r* at each case (name → (d_s, d_l, q, L)): posterior against delta method."""
     record = {}
     if isinstance(posterior.grid, TabulatedModel):  # only the cases the table holds
-        for name, case in list(intensity_cases.items()):
-            lam, pe = dimensionless(*case, posterior.fit.constants)
-            try:
-                check_table_domain(np.asarray(lam), np.asarray(pe), np.asarray(0.5))
-            except ValueError as error:
+        for name, case in intensity_cases.items():
+            if outside := outside_table(posterior, *case):
                 record[name] = (f"not computed: outside the table's domain at the fit's "
-                                f"constants ({error})")
+                                f"constants ({outside})")
         intensity_cases = {k: v for k, v in intensity_cases.items() if k not in record}
     _, found = predictive_curves(posterior, [], draws=draws, intensity_cases=intensity_cases)
     for name, (d_s, d_l, q, L) in intensity_cases.items():

@@ -37,7 +37,7 @@ from .._intensity import MIXED_THRESHOLD
 from .._kinematics import DEFAULT_HEAP_ANGLE_DEG, dimensionless
 from .._phase import DEFAULT_CHUNK_SIZE, solve_points
 from .._solve import intensity as solve_intensity
-from .._table import check_table_domain, read_intensity
+from .._table import check_table_domain, model_or_grid, read_intensity
 from ._data import ObservationSet
 from ._loss import TabulatedModel, build_problem, constants_from_log, predictions
 from ._report import _curve, _intensity_template
@@ -102,6 +102,17 @@ def predictive_curves(posterior, sets: list[ObservationSet], *, draws: int = 200
     return curves, found
 
 
+def outside_table(posterior, d_s, d_l, q, L, c0=0.5) -> str | None:
+    """Why conditions (SI) lie outside the table's domain at the posterior fit's constants
+    (``check_table_domain``'s message), or None where they lie inside."""
+    lam, pe = dimensionless(d_s, d_l, q, L, posterior.fit.constants)
+    try:
+        check_table_domain(np.asarray(lam), np.asarray(pe), np.asarray(c0))
+    except ValueError as error:
+        return str(error)
+    return None
+
+
 def intensity_draws(posterior, d_s, d_l, q, L, *, c0=0.5, draws: int = 200,
                     grid: Grid | None = None) -> np.ndarray:
     """I_d at conditions (d_s, d_l in m, q in m²/s, L in m; broadcast) for each of ``draws``
@@ -113,14 +124,10 @@ def intensity_draws(posterior, d_s, d_l, q, L, *, c0=0.5, draws: int = 200,
     shape = np.broadcast_shapes(*(a.shape for a in arrays))
     flat = [jnp.asarray(np.broadcast_to(a, shape).ravel()) for a in arrays]
     dimensionless(*flat[:4])  # checks the conditions (ValueError naming the parameter)
-    if isinstance(grid, TabulatedModel):
-        lam, pe = dimensionless(*flat[:4], posterior.fit.constants)
-        try:
-            check_table_domain(np.asarray(lam), np.asarray(pe), np.asarray(flat[4]))
-        except ValueError as error:
-            raise ValueError(f"the posterior's model is the table and these conditions lie "
-                             f"outside it at the fit's constants: {error}; pass "
-                             "grid=segjax.Grid(...) to solve them") from None
+    if isinstance(grid, TabulatedModel) and (outside := outside_table(posterior, *flat)):
+        raise ValueError(f"the posterior's model is the table and these conditions lie "
+                         f"outside it at the fit's constants: {outside}; pass "
+                         "grid=segjax.Grid(...) to solve them")
     values = _over_draws(_intensity_chunk, posterior.thinned(draws), *flat, grid=grid)
     return values.reshape((-1,) + shape)
 
@@ -229,8 +236,7 @@ def mixing_probability_map(posterior, x_name: str, x_values, y_name: str, y_valu
     if isinstance(draws, bool) or not isinstance(draws, int) or draws < 1:
         raise ValueError(f"draws must be an integer >= 1; got {draws!r}")
     fixed = dict(d_s=d_s, d_l=d_l, d_mean=d_mean, R=R, v_r=v_r, q=q, m_dot=m_dot, L=L)
-    table = (grid is None and isinstance(posterior.grid, TabulatedModel)) or (
-        isinstance(grid, str) and grid == "table")
+    table = isinstance(posterior.grid if grid is None else model_or_grid(grid), TabulatedModel)
     setup = make_setup((x_name, y_name), fixed, feed=dict(rho=rho, f=f, T=T, W=W),
                        alpha_deg=alpha_deg, constants=None, g=g, c0=c0,
                        grid=Grid() if grid is None or table else grid, chunk_size=chunk_size,
