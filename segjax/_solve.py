@@ -443,13 +443,36 @@ def warned(difference, resolved, cell_peclet, tolerance):
     return ~resolved & (factor * difference > tolerance)
 
 
-def _warn_if_unresolved(lam, pe, c0, species, grid, value, status, tolerance, coarse=None):
+def _table_hint(lam, pe, c0, species, reported) -> str:
+    """For an I_d-only call: the sentence that names :func:`segjax.tabulated_intensity`
+    where some of the ``reported`` points (a mask of the broadcast shape) lie in the table's
+    domain (|Λ|, Pe and the small species' feed; a negative Λ or ``species="large"`` means
+    c0 is the large species' feed), else ''."""
+    from ._table import FEED_DOMAIN, LAM_DOMAIN, PE_DOMAIN, in_table_domain
+
+    lam, pe, c0 = np.broadcast_arrays(*(np.asarray(v, float) for v in (lam, pe, c0)))
+    large = (lam < 0) | (species == "large")
+    inside = in_table_domain(np.abs(lam), pe, np.where(large, 1.0 - c0, c0)) & reported
+    if not np.any(inside):
+        return ""
+    return (f" For I_d alone, segjax.tabulated_intensity reads converged values off a table "
+            f"(within 1e-3 over Λ ∈ [{LAM_DOMAIN[0]:g}, {LAM_DOMAIN[1]:g}], Pe ∈ "
+            f"[{PE_DOMAIN[0]:g}, {PE_DOMAIN[1]:g}], c0 ∈ [{FEED_DOMAIN[0]:g}, "
+            f"{FEED_DOMAIN[1]:g}]; {int(np.sum(inside))} of the {int(np.sum(reported))} "
+            "case(s) above lie there) in microseconds, with derivatives; "
+            "segjax.phase_map(..., table=True) maps with it.")
+
+
+def _warn_if_unresolved(lam, pe, c0, species, grid, value, status, tolerance, coarse=None,
+                        intensity_only=False):
     """Warn, with a Richardson estimate, where an unresolved solve may miss ``tolerance``.
 
     ``coarse``: I_d on ``grid.coarsened()`` where the caller has it (``richardson=True`` on a
     second-order scheme; an extrapolation in x alone warns by :func:`_warn_unestimated`);
     ``value`` is then I_d on ``grid`` itself, not the extrapolation, whose error at an
-    unresolved point (first order: 2/3 |I_h − I_2h|) the estimate 3 |I_h − I_2h| bounds too."""
+    unresolved point (first order: 2/3 |I_h − I_2h|) the estimate 3 |I_h − I_2h| bounds too.
+    ``intensity_only``: the caller returns I_d alone (:func:`intensity`), so the warning also
+    names the table of converged I_d where the points it reports lie in its domain."""
     resolved = concrete(status.resolved)
     if resolved is not None and not _has_half_grid(grid):
         resolved = np.zeros_like(resolved)  # a grid without a half grid resolves nothing
@@ -489,6 +512,7 @@ def _warn_if_unresolved(lam, pe, c0, species, grid, value, status, tolerance, co
         return np.broadcast_to(np.asarray(concrete(field)), possible.shape)[possible]
 
     worst = int(np.argmax(estimate))
+    hint = _table_hint(lam, pe, c0, species, reported) if intensity_only else ""
     dominated = (
         f" At {int(np.sum(diffusive))} case(s) the grid's numerical diffusion exceeds 1/Pe "
         f"more than {DIFFUSION_DOMINATED_CELL_PECLET / 2:g}-fold (cell Péclet above "
@@ -506,7 +530,7 @@ def _warn_if_unresolved(lam, pe, c0, species, grid, value, status, tolerance, co
         f"Newton converged everywhere: {bool(np.all(of_possible(status.converged) > 0))}; "
         f"{_first_order_clause(status)}"
         f"estimated I_d error up to {float(estimate.ravel()[worst]):.2e} (3 × the difference "
-        f"to the half grid; tolerance {tolerance:g}).{dominated} {_advice(grid)}",
+        f"to the half grid; tolerance {tolerance:g}).{dominated} {_advice(grid)}{hint}",
         stacklevel=3,
     )
 
@@ -668,7 +692,8 @@ def intensity(lam, pe, *, c0=0.5, species="small", grid: Grid | None = None, ret
                 _warn_unestimated(grid)
             return (value, status) if return_status else value
     if warn:
-        _warn_if_unresolved(lam, pe, c0, species, grid, fine, status, tolerance, coarse)
+        _warn_if_unresolved(lam, pe, c0, species, grid, fine, status, tolerance, coarse,
+                            intensity_only=True)
     return (value, status) if return_status else value
 
 

@@ -54,6 +54,29 @@ def test_stiff_case_is_flagged_not_silent():
     assert not bool(status.resolved)
 
 
+def _unresolved_warning(call):
+    with pytest.warns(UserWarning, match="does not resolve") as caught:
+        call()
+    return " ".join(str(w.message) for w in caught)
+
+
+def test_unresolved_intensity_names_the_table_only_where_it_reaches():
+    # I_d alone, inside the table's domain: the warning names the table (with the count of
+    # reported cases there); the large species is read through its feed (1 − 0.8 = 0.2 is in
+    # [0.1, 0.9]). solve() returns a deposit the table does not hold, and a heap outside the
+    # domain gains nothing from it: no hint there.
+    lam, pe = np.array([1.0, 300.0]), np.array([300.0, 3e3])
+    text = _unresolved_warning(lambda: segjax.intensity(lam, pe))
+    assert "segjax.tabulated_intensity" in text and "1 of the 2 case(s)" in text
+    text = _unresolved_warning(lambda: segjax.intensity(1.0, 300.0, c0=0.8, species="large"))
+    assert "1 of the 1 case(s)" in text
+    assert "tabulated_intensity" not in _unresolved_warning(lambda: segjax.solve(1.0, 300.0))
+    assert "tabulated_intensity" not in _unresolved_warning(
+        lambda: segjax.intensity(300.0, 3e3))
+    assert "tabulated_intensity" not in _unresolved_warning(
+        lambda: segjax.intensity(1.0, 300.0, c0=0.95))
+
+
 def test_field_outside_bounds_is_not_resolved():
     # Without the safeguard no step is checked: at c0 = 0.01 Crank–Nicolson undershoots
     # (c ≈ −9e-7) where every other criterion passes (cell Péclet 0.97, Newton converged,
