@@ -1080,6 +1080,24 @@ def test_solve_says_which_species_and_labels_its_picture(capsys, tmp_path, monke
     assert json.loads(out)["species"] == "small"
 
 
+def test_unresolved_solve_names_refine_and_the_table_where_it_reaches(capsys, tmp_path):
+    """An unresolved solve's verdict names --refine; --table only where the table holds the
+    condition (the large species through its feed: 1 − 0.95 = 0.05 lies outside [0.1, 0.9])
+    and only I_d is asked for (--png draws a field the table does not hold)."""
+    def verdict(*extra):
+        code, out, _ = run(capsys, "solve", *GRID, *extra)
+        assert code == 0
+        return next(ln for ln in out.splitlines() if ln.startswith("grid"))
+
+    line = verdict("--lam", 1, "--pe", 300)
+    assert "NOT resolved" in line and "--refine re-solves" in line and "--table reads" in line
+    for extra in (("--lam", 300, "--pe", 3000), ("--lam", -1, "--pe", 300, "--c0", 0.95),
+                  ("--lam", 1, "--pe", 300, "--png", tmp_path / "f.png")):
+        line = verdict(*extra)
+        assert "NOT resolved" in line and "--refine re-solves" in line
+        assert "--table" not in line
+
+
 def test_solve_on_backward_euler_says_why_it_is_not_resolved(capsys):
     """The reason was empty ('NOT resolved: ; a finer grid resolves it'), and no finer
     backward-Euler grid ever is; the JSON status now carries first_order."""

@@ -361,8 +361,9 @@ def _grid_verdict(r) -> str:
     """What the grid row adds to the dtype: how the value was accepted, or why not."""
     refinement = r.get("refinement")
     if refinement is None:
-        return "" if r["resolved"] else ", NOT resolved: " + _why_unresolved(r["status"],
-                                                                              r["grid"])
+        return "" if r["resolved"] else (", NOT resolved: "
+                                         + _why_unresolved(r["status"], r["grid"])
+                                         + _other_routes(r))
     error = refinement["error_estimate"]
     if error is None:
         return f", resolved on the first grid (within {refinement['tolerance']:g})"
@@ -379,6 +380,18 @@ def _grid_verdict(r) -> str:
                f"{refinement['deposit_tolerance']:g})")
     return (f"{where}; estimated I_d error {error:.1e}{deposit}: {verdict} the tolerance "
             f"{refinement['tolerance']:g}")
+
+
+def _other_routes(r) -> str:
+    """What else reaches the tolerance for an unresolved solve: --refine always, and --table
+    where only I_d is asked for (no --png) and the condition lies in the table's domain."""
+    from segjax._table import in_table_domain
+
+    small_c0 = 1.0 - r["c0"] if r["species"] == "large" else r["c0"]
+    table = "png" not in r and bool(in_table_domain(abs(r["lam"]), r["pe"], small_c0))
+    return ("; --refine re-solves on finer grids to --tolerance"
+            + ("; for I_d alone, --table reads it off the table of converged solves (within "
+               "1e-3 here)" if table else ""))
 
 
 def _why_unresolved(status, grid) -> str:
