@@ -1294,6 +1294,30 @@ def test_phase_table_reads_the_table_inside_its_domain_and_solves_outside(capsys
     assert len(err.strip().splitlines()) == 1
 
 
+def test_phase_summary_counts_the_unresolved_and_names_the_table_where_it_reaches(capsys,
+                                                                                    tmp_path):
+    """Without --table or --refine the summary counts the unresolved points, names --refine,
+    and --table with the count of them inside the table's domain (Λ ∈ [1e-2, 1e2],
+    Pe ∈ [1, 1e3]; counted here from the map's CSV). With --table the line goes."""
+    csv = tmp_path / "map.csv"
+    argv = ["phase", "--x", "lam:1e-3:1e3:6", "--y", "pe:0.1:1e4:6", *GRID, "--no-progress"]
+    code, out, err = run(capsys, *argv, "--csv", csv)
+    assert code == 0, err
+    rows = np.genfromtxt(csv, delimiter=",", names=True, dtype=None, encoding="utf-8")
+    unresolved = ~rows["resolved"]
+    inside = (rows["lam"] >= 1e-2) & (rows["lam"] <= 1e2) & (rows["pe"] >= 1) & (rows["pe"] <= 1e3)
+    assert 0 < np.sum(unresolved & inside) < np.sum(unresolved)
+    line = next(ln for ln in out.splitlines() if ln.startswith("unresolved at"))
+    assert line.startswith(f"unresolved at {np.sum(unresolved)} points") and "--refine" in line
+    assert f"at the {np.sum(unresolved & inside)} of them inside its domain" in line
+    code, table_out, _ = run(capsys, *argv, "--table")
+    assert code == 0 and "unresolved at" not in table_out
+    code, out, _ = run(capsys, "phase", "--x", "lam:1e2:1e3:2", "--y", "pe:1e4:1e5:2", *GRID,
+                       "--no-progress")
+    line = next(ln for ln in out.splitlines() if ln.startswith("unresolved at"))
+    assert "--table" not in line
+
+
 @pytest.mark.slow  # 45 s; the posterior on the table is checked by tests/test_fit_table.py
 def test_fit_table_posterior_samples_on_the_table(tmp_path, capsys):
     """``segjax fit --table --posterior``: the sampler runs on the fit's table (the report

@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from .._intensity import possible_intensity
-from .._table import TABLE_TOLERANCE
+from .._table import TABLE_TOLERANCE, in_table_domain
 from .._units import UnitError, number, parse_integer, parse_quantity, quantity
 from .common import (
     CommandError,
@@ -479,6 +479,14 @@ def _summary(result, contours) -> str:
         + (f"; I_d NaN or outside [0, 1] at {int(np.sum(~possible))} (see the warning)"
            if not possible.all() else ""),
     ]
+    unresolved = ~np.asarray(resolved, bool)
+    if unresolved.any() and result.level is None and not result.setup.table:
+        inside = int(np.sum(unresolved & in_table_domain(result.lam, result.pe,
+                                                         result.setup.c0)))
+        lines.append(f"unresolved at {int(unresolved.sum())} points (hatched in a --png "
+                     "picture): --refine re-solves them on finer grids to --tolerance"
+                     + (f"; --table reads I_d off the table of converged solves (within 1e-3) "
+                        f"at the {inside} of them inside its domain" if inside else ""))
     if result.setup.table:
         tabulated = np.asarray(result.status.tabulated, bool)
         grid = result.setup.grid
