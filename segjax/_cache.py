@@ -78,6 +78,9 @@ def enable_compilation_cache(path: str | os.PathLike | None = None) -> Path | No
         The folder in use, or None when ``SEGJAX_COMPILATION_CACHE=0`` turned it off or the
         folder cannot be created (then nothing changes and JAX compiles as usual).
     """
+    if path is not None and (not isinstance(path, (str, os.PathLike)) or not str(path).strip()):
+        raise ValueError("path must name a folder (a non-empty str or os.PathLike), or be None "
+                         f"for the default folder; got {path!r}")
     if not cache_enabled_by_environment():
         return None
     import jax

@@ -23,7 +23,14 @@ import numpy as np
 from ._constants import ScalingConstants, check_constants
 from ._grid import Grid
 from ._kinematics import dimensionless, flow_rate_from_mass_feed, flow_rate_from_rise_velocity
-from ._validate import check_number, check_positive, check_positive_int, check_range, concrete
+from ._validate import (
+    array_shape,
+    check_number,
+    check_positive,
+    check_positive_int,
+    check_range,
+    concrete,
+)
 
 AXES = {
     "v_r": ("rise velocity $v_r$", "m/s"),
@@ -197,6 +204,11 @@ def make_setup(axes, fixed: dict, *, feed, alpha_deg, constants, g, c0, grid, ch
     if not all(isinstance(device, jax.Device) for device in devices):
         raise ValueError("devices must be a sequence of JAX devices (e.g. jax.devices()); got "
                          f"{devices!r}")
+    if len(set(devices)) != len(devices):
+        raise ValueError(f"devices must be distinct; got {list(devices)!r}, which names one "
+                         "device more than once")
+    check_number("alpha_deg", alpha_deg, low=0.0, high=90.0, low_open=False, unit="degrees")
+    check_number("g", g, low=0.0, unit="m/s²")
     return Setup(
         fixed=tuple((k, float(v)) for k, v in fixed.items()),
         feed=tuple((n, float(feed[n])) for n in FEED_NAMES if feed.get(n) is not None),
@@ -208,11 +220,14 @@ def make_setup(axes, fixed: dict, *, feed, alpha_deg, constants, g, c0, grid, ch
 
 def axis_values(name, values) -> np.ndarray:
     """A map axis as a 1D float array, checked against the parameter's range."""
-    array = np.asarray(values, dtype=float)
+    array_shape(f"{name} values", values)  # a ragged list, by name
+    array = concrete(values, f"{name} values")  # text, None, complex: by name
     if array.ndim != 1 or array.size < 1:
         raise ValueError(f"{name} values must be a 1D array of at least one value; "
                          f"got shape {array.shape}")
-    check_range(f"{name} values", array, low=0.0, low_open=name != "lam", unit=AXES[name][1])
+    unit = AXES[name][1]
+    check_range(f"{name} values", array, low=0.0, low_open=name != "lam",
+                unit="" if unit == "–" else unit)  # '–': dimensionless
     steps = np.diff(array)
     if array.size > 1 and not (np.all(steps > 0.0) or np.all(steps < 0.0)):
         i = int(np.flatnonzero(steps * np.sign(steps[0]) <= 0.0)[0]) if steps[0] != 0 else 0

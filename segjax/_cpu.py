@@ -70,6 +70,8 @@ def configure_cpu(devices: int | None = None, *, codegen: bool = True) -> bool:
         True if the flags were set; False, with a warning, if JAX's backend had already
         started (then nothing changes).
     """
+    if not isinstance(codegen, bool):
+        raise ValueError(f"codegen must be True or False; got {codegen!r}")
     value = cpu_flags(devices, codegen=codegen, current=os.environ.get("XLA_FLAGS", ""))
     if _backends_initialized():
         warnings.warn("segjax.configure_cpu() called after JAX started its backend; it has no "

@@ -16,6 +16,7 @@ feed, ṁ = ρ f T W v_r (eq. 4), so ln ṁ* has the same σ.
 from __future__ import annotations
 
 import functools
+import inspect
 import math
 import warnings
 from typing import NamedTuple
@@ -28,7 +29,7 @@ from ._constants import CONSTANT_NAMES, GRAVITY, PAPER_CONSTANTS, ScalingConstan
 from ._grid import Grid
 from ._intensity import MIXED_THRESHOLD
 from ._kinematics import DEFAULT_HEAP_ANGLE_DEG, dimensionless, flow_rate_from_rise_velocity
-from ._solve import check_solvable
+from ._solve import check_feed, check_solvable
 from ._solve import intensity as solve_intensity
 from ._table import TabulatedModel, in_table_domain, model_or_grid, read_intensity
 from ._validate import (
@@ -168,6 +169,8 @@ def critical_rise_velocity(d_s, d_l, L, level=MIXED_THRESHOLD, *, alpha_deg=DEFA
     if not isinstance(grid, (Grid, TabulatedModel)):
         raise ValueError(f"grid must be a segjax.Grid or 'table'; got {grid!r}")
     tabulated = isinstance(grid, TabulatedModel)
+    if not tabulated:
+        check_feed(c0, grid)
     constants = PAPER_CONSTANTS if constants is None else constants
     # alpha_deg, g and c0 may vary per condition too: the working shape holds them all
     shape = np.broadcast_shapes(*(np.shape(a) for a in (d_s, d_l, L, level, alpha_deg, g, c0)))
@@ -239,6 +242,13 @@ def critical_rise_velocity(d_s, d_l, L, level=MIXED_THRESHOLD, *, alpha_deg=DEFA
     s = np.where(bracketed, root, s)
     converged = bracketed & (np.abs(f) <= tolerance)
     value = np.where(bracketed, np.exp(s), np.nan)
+    if np.any(bracketed & ~converged):
+        worst = float(np.nanmax(np.where(bracketed & ~converged, np.abs(f), np.nan)))
+        warnings.warn(f"the root search stopped after max_iterations={max_iterations} at "
+                      f"{int(np.sum(bracketed & ~converged))} of {bracketed.size} condition(s) "
+                      f"with |I_d − level| up to {worst:.3g} > tolerance={tolerance:g}: v_r* "
+                      "there is the last iterate, not the root (converged is False); raise "
+                      "max_iterations", RuntimeWarning, stacklevel=2)
 
     std = lower = upper = sensitivity = None
     if cov is not None:
@@ -306,11 +316,25 @@ def critical_mass_feed(d_s, d_l, L, level=MIXED_THRESHOLD, *, rho, f, T, W,
         if np.ndim(value) != 0:
             raise ValueError(f"{name} must be one number (the bin's, for every condition); got "
                              f"{value!r}")
+    accepted = set(inspect.signature(critical_rise_velocity).parameters) - {
+        "d_s", "d_l", "L", "level", "alpha_deg", "bracket"}
+    unknown = sorted(set(options) - accepted)
+    if unknown:
+        raise TypeError(f"critical_mass_feed() got an unexpected keyword argument "
+                        f"{unknown[0]!r} (it takes those of critical_rise_velocity: "
+                        f"{', '.join(sorted(accepted))})")
     scale = float(rho) * float(f) * float(T) * float(W)  # kg/s per (m/s) of rise velocity
     if bracket is not None:
         low, high = _check_bracket(bracket, "kg/s")
         options["bracket"] = (low / scale, high / scale)
-    rate = critical_rise_velocity(d_s, d_l, L, level, alpha_deg=alpha_deg, **options)
+    try:
+        rate = critical_rise_velocity(d_s, d_l, L, level, alpha_deg=alpha_deg, **options)
+    except ValueError as error:
+        if bracket is None or not str(error).startswith("bracket:"):
+            raise
+        raise ValueError(f"bracket {tuple(bracket)!r} kg/s is the rise velocities "
+                         f"({low / scale:g}, {high / scale:g}) m/s (ṁ = ρ f T W v_r, "
+                         f"ρ f T W = {scale:g} kg/m); {error}") from None
 
     def scaled(a):
         return None if a is None else a * scale

@@ -142,6 +142,16 @@ class Grid:
     z_grading: str = "uniform"
 
     def __post_init__(self):
+        # NumPy scalars (np.int64(24), np.True_) as the Python values they stand for, so that
+        # every field takes them alike and equal grids hash alike (a grid is a static key).
+        for field in dataclasses.fields(self):
+            value = getattr(self, field.name)
+            if isinstance(value, np.bool_):
+                object.__setattr__(self, field.name, bool(value))
+            elif isinstance(value, np.integer):
+                object.__setattr__(self, field.name, int(value))
+            elif isinstance(value, np.floating):
+                object.__setattr__(self, field.name, float(value))
         if isinstance(self.startup_steps, bool) or not isinstance(self.startup_steps, int) \
                 or self.startup_steps < 0:
             raise ValueError(f"startup_steps must be an integer >= 0; got {self.startup_steps!r}")

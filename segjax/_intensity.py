@@ -73,6 +73,15 @@ WEIGHT_SUM_TOLERANCE = 1e-6
 """How far Σ w may be from 1 in :func:`intensity_of_segregation` (float32 weights sum to 1
 within a few 1e-7)."""
 
+MIN_MINORITY_MEAN = 1e-150
+"""The smallest mean share of either species that :func:`intensity_of_segregation` accepts:
+below it the squares of the deviations underflow and I_d is 0/0 (the solver's feed has the
+same bound, ``segjax._solve.SOLVABLE_FEED``)."""
+
+MIN_PROFILE_STEP = 1e-300
+"""The smallest step between positions :func:`intensity_from_profile` accepts (below the
+smallest normal float the trapezoid weights lose their digits and normalise to inf)."""
+
 BOUND_TOLERANCE = 1e-6
 """How far a deposit value may lie outside [0, 1] (a solver's deposit keeps its bounds to
 ±1e-9)."""
@@ -112,16 +121,28 @@ def intensity_of_segregation(deposit, weights):
             raise ValueError("weights must sum to 1 (quadrature weights of x ∈ [0, 1]); got "
                              f"Σ w = {total:.8g}")
         c = _check_deposit(deposit, w.size)
-        if c is not None and not 0.0 < float(np.sum(w * c)) < 1.0:
-            raise ValueError(f"deposit holds one species only (mean {float(np.sum(w * c)):g}): "
-                             "I_d = variance / (c̄ (1 − c̄)) needs 0 < c̄ < 1")
+        if c is not None:
+            c = np.clip(c, 0.0, 1.0)
+            mean, rest = float(np.sum(w * c)), float(np.sum(w * (1.0 - c)))
+            if not min(mean, rest) >= MIN_MINORITY_MEAN:
+                raise ValueError(
+                    f"deposit holds one species only (c̄ = {mean:g}, 1 − c̄ = {rest:g}): "
+                    "I_d = variance / (c̄ (1 − c̄)) needs both c̄ and 1 − c̄ at least "
+                    f"{MIN_MINORITY_MEAN:g}")
     weights, deposit = jnp.asarray(weights), jnp.asarray(deposit)
     if weights.ndim != 1 or deposit.shape != weights.shape:  # shapes are known when traced too
         raise ValueError("intensity_of_segregation takes one profile: deposit and weights of "
                          f"one shape (N,); got {deposit.shape} and {weights.shape} (for a "
                          "batch, jax.vmap it or use Solution.intensity)")
-    mean = jnp.sum(weights * deposit)
-    return jnp.sum(weights * (deposit - mean) ** 2) / (mean * (1.0 - mean))
+    # Values within BOUND_TOLERANCE outside [0, 1] are rounding: clipped, so that I_d ≤ 1. The
+    # species of the smaller mean carries the moments (c or 1 − c: the same variance), so
+    # that a mean within rounding of 1 does not cancel in 1 − c̄.
+    deposit = jnp.clip(deposit, 0.0, 1.0)
+    share = jnp.sum(weights * deposit)
+    minority = jnp.where(share <= 0.5, deposit, 1.0 - deposit)
+    mean = jnp.sum(weights * minority)
+    value = jnp.sum(weights * (minority - mean) ** 2) / (mean * (1.0 - mean))
+    return jnp.clip(value, 0.0, 1.0)
 
 
 def intensity_from_profile(x, deposit):
@@ -142,6 +163,11 @@ def intensity_from_profile(x, deposit):
             i = int(np.flatnonzero(steps <= 0.0)[0])
             raise ValueError(f"x must increase strictly; got x[{i}] = {points[i]:g} then "
                              f"x[{i + 1}] = {points[i + 1]:g}")
+        if np.any(steps < MIN_PROFILE_STEP):  # subnormal steps: weights of 0/0
+            i = int(np.flatnonzero(steps < MIN_PROFILE_STEP)[0])
+            raise ValueError(f"x must step by at least {MIN_PROFILE_STEP:g} (positions along "
+                             f"the bin, 0 to 1); got x[{i}] = {points[i]:g} then x[{i + 1}] = "
+                             f"{points[i + 1]:g}")
     x = jnp.asarray(x, dtype=float)
     deposit = jnp.asarray(deposit, dtype=float)
     dx = jnp.diff(x)

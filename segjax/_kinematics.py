@@ -205,13 +205,32 @@ def flow_rate_from_rise_velocity(v_r, L, alpha_deg=DEFAULT_HEAP_ANGLE_DEG):
     return jnp.asarray(v_r, dtype=float) * jnp.asarray(L, dtype=float) * cos_alpha
 
 
+def _finite_result(formula, value, **inputs):
+    """``value``, or a ValueError naming ``formula`` and the ``inputs`` (concrete) where a
+    quotient of valid inputs overflowed (a length of 1e-320 m)."""
+    array = concrete(value)
+    if array is not None and not np.all(np.isfinite(array)):
+        given = ", ".join(f"{name} = {_first_of(v, ~np.isfinite(array))}"
+                          for name, v in inputs.items())
+        raise ValueError(f"{formula} overflows to {float(array[~np.isfinite(array)].ravel()[0])}"
+                         f" at {given}: the inputs are far outside any heap")
+    return value
+
+
+def _first_of(value, where) -> str:
+    array = np.broadcast_to(np.asarray(concrete(value), float), where.shape)
+    return f"{float(array[where].ravel()[0]):g}"
+
+
 def rise_velocity_from_flow_rate(q, L, alpha_deg=DEFAULT_HEAP_ANGLE_DEG):
     """Inverse of :func:`flow_rate_from_rise_velocity`: v_r = q / (L cos α), m/s."""
     point_shape(q=q, L=L, alpha_deg=alpha_deg)
     check_positive("q", q, "m^2/s")
     check_positive("L", L, "m")
     cos_alpha = _cos_heap_angle(alpha_deg)
-    return jnp.asarray(q, dtype=float) / (jnp.asarray(L, dtype=float) * cos_alpha)
+    return _finite_result("v_r = q / (L cos α)",
+                          jnp.asarray(q, dtype=float) / (jnp.asarray(L, dtype=float) * cos_alpha),
+                          q=q, L=L)
 
 
 def flow_rate_from_mass_feed(m_dot, L, *, rho, f, T, W, alpha_deg=DEFAULT_HEAP_ANGLE_DEG):
@@ -235,8 +254,8 @@ def flow_rate_from_mass_feed(m_dot, L, *, rho, f, T, W, alpha_deg=DEFAULT_HEAP_A
     check_range("f", f, low=0.0, high=1.0, high_open=False)
     check_positive("T", T, "m")
     check_positive("W", W, "m")
-    v_r = jnp.asarray(m_dot, dtype=float) / (
+    v_r = _finite_result("v_r = ṁ / (ρ f T W)", jnp.asarray(m_dot, dtype=float) / (
         jnp.asarray(rho, dtype=float) * jnp.asarray(f, dtype=float)
         * jnp.asarray(T, dtype=float) * jnp.asarray(W, dtype=float)
-    )
+    ), m_dot=m_dot, rho=rho, f=f, T=T, W=W)
     return flow_rate_from_rise_velocity(v_r, L, alpha_deg)

@@ -45,7 +45,7 @@ from ._intensity import possible_intensity
 from ._kinematics import DEFAULT_HEAP_ANGLE_DEG
 from ._limits import check_map
 from ._refine import accepted, check_ladder, default_ladder, refine_points
-from ._solve import SolveStatus, check_solvable, unsolvable, warn_if_impossible
+from ._solve import SolveStatus, check_feed, check_solvable, unsolvable, warn_if_impossible
 from ._solve import intensity as solve_intensity
 from ._table import TABLE_TOLERANCE, in_table_domain, tabulated_points
 from ._validate import check_bool, check_number
@@ -347,6 +347,7 @@ def phase_map(x_name: str, x_values, y_name: str, y_values, *, d_s=None, d_l=Non
         ladder = check_ladder(default_ladder() if ladder is None else ladder, above=setup.grid)
     _check_solvable_points(lam, pe, (x_name, y_name), (xx, yy),
                            (setup.grid, *(ladder if refine else ())))
+    check_feed(setup.c0, setup.grid, *(ladder if refine else ()))
     intensity, status = solve_points(setup, lam, pe, progress=progress,
                                      description=f"I_d({x_name}, {y_name})")
     shape = xx.shape

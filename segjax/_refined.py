@@ -114,7 +114,7 @@ def check_refine_inputs(lam, pe, *, c0, species, tolerance, grid, ladder,
     if not isinstance(grid, Grid):
         raise ValueError(f"grid must be a segjax.Grid; got {grid!r}")
     ladder = check_ladder(ladder, above=grid)
-    check_solvable(lam, pe, grid, *ladder)  # before a climb that could only end in NaN
+    check_solvable(lam, pe, grid, *ladder, c0=c0)  # before a climb that could only end in NaN
     point_shape(lam=lam, pe=pe)
     lam, pe = np.broadcast_arrays(lam, pe)
     signed = -lam.ravel() if species == "large" else lam.ravel()

@@ -58,6 +58,14 @@ SOLVABLE_PE = {"float64": 1e-12, "float32": 1e-4}
 from 1e-13; float32: from 1e-5). Below it the heap is mixed to the last digit: I_d ∝ Pe², about
 2e-26 at Pe = 1e-12 (Λ = 0.83)."""
 
+SOLVABLE_FEED = {"float64": 1e-150, "float32": 1e-16}
+"""The smallest feed c0 a solve accepts, per dtype. For a trace feed I_d ∝ c0 (1.33 c0 at
+(Λ, Pe) = (0.83, 19.4)); below it the squares of the deposit's departures from c0 underflow
+(float64: I_d / c0 off by 1e-3 at c0 = 1e-152, by 30 % at 1e-153, I_d = 0 from 1e-154 and NaN
+below the smallest normal number, 2.2e-308; float32: off by 4e-4 at 1e-17, by 13 % at 1e-18,
+0 from 1e-19). The other end needs no limit: 1 − c0 ≥ 1.1e-16 whenever c0 < 1 in float64,
+and I_d is right there (6.04 (1 − c0) at the same heap)."""
+
 
 SECONDS_PER_NODE_STEP = 5e-8
 """The least time one z node of one column takes per x step: 49–110 ns measured on the 2-core
@@ -357,10 +365,21 @@ def unsolvable(lam, pe, *grids: Grid) -> np.ndarray:
                                 _strictest_dtype(grids)))
 
 
-def check_solvable(lam, pe, *grids: Grid):
-    """A ValueError naming Λ or Pe where a concrete one lies beyond what the march solves in
-    the computed dtype of every one of ``grids`` (``SOLVABLE_LAM``, ``SOLVABLE_PE``)."""
+def check_feed(c0, *grids: Grid):
+    """A ValueError naming c0 where a concrete one lies outside [``SOLVABLE_FEED``, 1) for
+    the computed dtype of every one of ``grids``."""
     dtype = _strictest_dtype(grids)
+    check_range("c0", c0, low=SOLVABLE_FEED[dtype], high=1.0, low_open=False,
+                unit=f"(a smaller feed has an I_d ∝ c0 whose square underflows in {dtype})")
+
+
+def check_solvable(lam, pe, *grids: Grid, c0=None):
+    """A ValueError naming Λ, Pe or c0 where a concrete one lies beyond what the march solves
+    in the computed dtype of every one of ``grids`` (``SOLVABLE_LAM``, ``SOLVABLE_PE``,
+    ``SOLVABLE_FEED``; c0, the feed of the species solved for, only where given)."""
+    dtype = _strictest_dtype(grids)
+    if c0 is not None:
+        check_feed(c0, *grids)
     check_range("lam", lam, low=-SOLVABLE_LAM[dtype], high=SOLVABLE_LAM[dtype], low_open=False,
                 high_open=False, unit=f"(signed; negative = large-particle equation; beyond, a "
                                       f"{dtype} solve no longer conserves mass, and I_d is "
@@ -378,8 +397,8 @@ def _prepare(lam, pe, c0, species, grid, output="intensity"):
     if grid.dtype == "float64" and not jax.config.jax_enable_x64:
         _warn_float32(grid)
     dtype = computed_dtype(grid)
-    check_solvable(lam, pe, grid)
     check_range("c0", c0, low=0.0, high=1.0)
+    check_solvable(lam, pe, grid, c0=c0)
     feed = concrete(c0, "c0")
     if feed is not None and dtype != "float64":
         rounded = np.asarray(feed, dtype=dtype)
@@ -588,7 +607,8 @@ def solve(lam, pe, *, c0=0.5, species="small", grid: Grid | None = None, return_
             the large-particle ('+') equation, the same as ``species="large"``. |Λ| ≤ 1e12
             (1e6 in float32; ``SOLVABLE_LAM``).
         pe: Péclet number Pe = 2 q δ / (D L) ≥ 1e-12 (1e-4 in float32; ``SOLVABLE_PE``).
-        c0: feed concentration of the species solved for, in (0, 1).
+        c0: feed concentration of the species solved for, in [1e-150, 1) (1e-16 in
+            float32; ``SOLVABLE_FEED``: a trace feed's I_d ∝ c0 underflows below).
         species: ``"small"`` (c = c_s, default) or ``"large"`` (c = c_l = 1 − c_s; pass the
             large-particle feed fraction as c0).
         grid: the discretisation, :class:`Grid` (default: ``Grid.default()``).

@@ -55,12 +55,27 @@ def _finite(number: float, text) -> float:
     return number
 
 
+def finite_float(value, text=None) -> float:
+    """``float(value)``, refused (a UnitError naming ``text``, else the value) where it is not
+    finite, or too large for a float: an integer of 400 digits from a JSON or TOML file."""
+    try:
+        number = float(value)
+    except OverflowError:
+        digits = str(value).strip()
+        shown = repr(text if text is not None else value)
+        if len(shown) > 40:
+            shown = f"{digits[:12]}… ({len(digits)} characters)"
+        raise UnitError(f"{shown} is too large for a floating-point number (beyond "
+                        "±1.8e308)") from None
+    return _finite(number, value if text is None else text)
+
+
 def parse_number(text) -> float:
     """A plain decimal number (``"3"``, ``"-1.5e-3"``): no unit, underscore, NaN or ∞."""
     if isinstance(text, bool) or not isinstance(text, (str, int, float)):
         raise UnitError(f"expected a number, got {text!r}")
     if not isinstance(text, str):
-        return _finite(float(text), text)
+        return finite_float(text, text)
     if _PLAIN_NUMBER.match(text) is None:
         try:
             special = not math.isfinite(float(text))  # 'nan', 'inf'
@@ -70,7 +85,7 @@ def parse_number(text) -> float:
             raise UnitError(f"{text!r} is not finite")
         raise UnitError(f"{text!r} is not a number (expected e.g. '1.5' or '2e-3')")
     # Stripped first: the pattern's \s takes whitespace (such as '\x1f') that float() refuses.
-    return _finite(float(text.strip()), text)
+    return finite_float(text.strip(), text)
 
 
 def parse_integer(text) -> int:
@@ -110,14 +125,14 @@ def parse_quantity(value, dimension: str, default_unit: str = "") -> float:
         raise UnitError(f"expected a number or a '<number> <unit>' string, got {value!r}")
     if not isinstance(value, str):
         factor = unit_factor(default_unit, dimension) if default_unit else 1.0
-        return _finite(float(value), value) * factor
+        return finite_float(value, value) * factor
     match = _QUANTITY.match(value)
     if match is None:
         if not default_unit:
             raise UnitError(f"expected '<number> <unit>', got {value!r}")
         raise UnitError(f"{value!r} is not a number (expected e.g. '1.5' or "
                         f"'1.5{default_unit}')")
-    number = _finite(float(match.group(1)), value)
+    number = finite_float(match.group(1), value)
     unit = match.group(2)
     if not unit and default_unit:
         unit = default_unit

@@ -51,10 +51,21 @@ def check_number(name, value, **bounds):
     check_range(name, value, **bounds)
 
 
+def array_shape(name, value) -> tuple:
+    """``np.shape(value)``, or a ValueError naming ``name`` for a ragged nesting of lists."""
+    if isinstance(value, jax.core.Tracer):
+        return value.shape
+    try:
+        return np.shape(value)
+    except ValueError:
+        raise ValueError(f"{name} must be a number or a rectangular array of numbers; got "
+                         f"{value!r}, whose rows differ in length") from None
+
+
 def point_shape(**values) -> tuple:
     """The broadcast shape of the named inputs (``lam=…, pe=…``), which must broadcast and
     hold at least one point (ValueError naming them otherwise)."""
-    shapes = {name: np.shape(value) for name, value in values.items()}
+    shapes = {name: array_shape(name, value) for name, value in values.items()}
     listed = ", ".join(f"{name} {shape}" for name, shape in shapes.items())
     try:
         shape = np.broadcast_shapes(*shapes.values())
@@ -76,6 +87,8 @@ def _describe(array: np.ndarray) -> str:
 def check_range(name, value, *, low=None, high=None, low_open=True, high_open=True, unit=""):
     """Raise ``ValueError`` unless every entry of ``value`` is finite and within the bounds
     (True and False are refused: a switch where a number belongs, taken as 1 or 0)."""
+    if not isinstance(value, jax.core.Tracer):
+        array_shape(name, value)  # a ragged list, by name
     if not isinstance(value, jax.core.Tracer) and np.asarray(value).dtype == bool:
         raise ValueError(f"{name} must be a number or an array of numbers, not True or False; "
                          f"got {value!r}")

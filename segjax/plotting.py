@@ -25,7 +25,7 @@ from ._intensity import MIXED_THRESHOLD
 from ._kinematics import DEFAULT_HEAP_ANGLE_DEG, dimensionless
 from ._phase import DEFAULT_CHUNK_SIZE, phase_map
 from ._solve import solve
-from ._validate import check_bool, check_number, check_positive, concrete
+from ._validate import check_bool, check_number, check_positive, check_range, concrete
 
 __all__ = ["QUICK_GRID", "V_R_RANGE", "Explorer", "cell_edges", "explore", "figure7", "figure8",
            "figure9", "figure10a", "figure10b", "figure11", "figure_lambda_pe"]
@@ -157,6 +157,11 @@ def figure9(*, d_s=1e-3, d_l=2e-3, levels=(0.75, 0.7, 0.6, MIXED_THRESHOLD, 0.2,
             constants=None, progress=False) -> Figure:
     """Fig. 9: contours of I_d in (v_r, L) for d_s = 1 mm, d_l = 2 mm, and a deposit
     profile c_s(x, −δ) on each contour at L ≈ 1 m."""
+    levels = np.atleast_1d(concrete(levels, "levels"))
+    if levels.ndim != 1 or levels.size == 0:
+        raise ValueError(f"levels must be one or more I_d levels in (0, 1); got "
+                         f"{levels.tolist()!r}")
+    check_range("levels", levels, low=0.0, high=1.0)
     grid, samples, chunk = _settings(quick, resolution, grid, 40, 10)
     lengths = np.geomspace(0.1, 30.0, samples)
     m = _vr_map("L", lengths, grid=grid, samples=samples * 3 // 2, chunk=chunk,
@@ -201,6 +206,11 @@ def figure10a(*, mixtures=((1e-3, 1.3e-3), (1e-3, 1.5e-3), (1e-3, 2e-3), (1e-3, 
               level=MIXED_THRESHOLD, quick=False, resolution=None, grid=None,
               alpha_deg=DEFAULT_HEAP_ANGLE_DEG, constants=None, progress=False) -> Figure:
     """Fig. 10a: the contour I_d = 1/e in (v_r, L) for six mixtures (d_s, d_l), m."""
+    pairs = np.asarray(concrete(mixtures, "mixtures"))
+    if pairs.ndim != 2 or pairs.shape[1] != 2 or pairs.shape[0] == 0:
+        raise ValueError("mixtures must be one or more pairs (d_s, d_l) in metres (one contour "
+                         f"each); got {mixtures!r}")
+    check_positive("mixtures", pairs, unit="(particle diameters, m)")
     grid, samples, chunk = _settings(quick, resolution, grid, 24, 8)
     lengths = np.geomspace(0.1, 30.0, samples)
     fig = Figure(figsize=(6, 4.5), layout="constrained")

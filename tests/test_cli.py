@@ -1364,3 +1364,27 @@ def test_solve_table_prints_the_tables_value_and_refuses_what_it_cannot_do(capsy
         code, out, err = run(capsys, "solve", *argv)
         assert code == exit_code and len(err.strip().splitlines()) == 1, err
         assert all(word in err for word in words), err
+
+
+def test_scene_with_a_byte_order_mark_and_a_percent_solid_fraction(capsys, tmp_path):
+    """A scene saved with a UTF-8 byte-order mark reads as without it; --solid-fraction takes
+    a percentage as the data files do; a dimensionless axis's range message ends cleanly."""
+    text = ('[x]\nname = "lam"\nmin = 0.1\nmax = 1\nnum = 2\n[y]\nname = "pe"\nmin = 1\n'
+            'max = 10\nnum = 2\n[grid]\nnum_x = 24\nnum_z = 12\n')
+    plain, marked = tmp_path / "plain.toml", tmp_path / "marked.toml"
+    plain.write_text(text, encoding="utf-8")
+    marked.write_bytes(b"\xef\xbb\xbf" + text.encode("utf-8"))
+    outputs = []
+    for scene in (plain, marked):
+        code, out, err = run(capsys, "phase", scene, "--no-progress")
+        assert code == 0, err
+        outputs.append(out)
+    assert outputs[0] == outputs[1]
+    condition = ["solve", "--d-s", "1mm", "--d-l", "2mm", "--m-dot", "18.4", "--gap", "9mm",
+                 "--width", "0.44", "--L", "0.44", *GRID, "--json"]
+    _, percent, _ = run(capsys, *condition, "--solid-fraction", "60%")
+    _, fraction, _ = run(capsys, *condition, "--solid-fraction", "0.6")
+    assert json.loads(percent)["intensity"] == json.loads(fraction)["intensity"]
+    code, _, err = run(capsys, "phase", "--x", "lam:-1:1:3", "--y", "pe:1:10:3", *GRID,
+                       "--no-progress")
+    assert code == 1 and "lam values must be in [0, inf); got -1.0" in err

@@ -11,7 +11,7 @@ import json
 import sys
 from pathlib import Path
 
-from .._units import UnitError, integer, number, parse_integer, parse_number
+from .._units import UnitError, finite_float, integer, number, parse_integer, parse_number
 
 EXIT_OK, EXIT_INVALID, EXIT_USAGE = 0, 1, 2
 
@@ -153,7 +153,7 @@ def grid_value(field, value, label):
             return value
         if (kind.startswith("float") and isinstance(value, (int, float))
                 and not isinstance(value, bool)):
-            return float(value)
+            return finite_float(value)
         wanted = ("true or false" if kind == "bool" else "a whole number" if kind.startswith(
             "int") else "a number" if kind.startswith("float") else "a name (a string)")
         if kind.endswith("| None"):

@@ -33,7 +33,7 @@ import numpy as np
 
 from .._intensity import possible_intensity
 from .._table import TABLE_TOLERANCE, in_table_domain
-from .._units import UnitError, number, parse_integer, parse_quantity, quantity
+from .._units import UnitError, finite_float, number, parse_integer, parse_quantity, quantity
 from .common import (
     CommandError,
     UsageError,
@@ -163,7 +163,9 @@ def _scene(path):
 
     try:
         with open(path, "rb") as file:
-            scene = tomllib.load(file)
+            raw = file.read()
+        # A byte-order mark (editors on Windows write one) is not TOML, but no content either.
+        scene = tomllib.loads(raw.removeprefix(b"\xef\xbb\xbf").decode("utf-8"))
     except tomllib.TOMLDecodeError as error:
         raise CommandError(f"{path}: not valid TOML: {error}") from None
     except UnicodeDecodeError:
@@ -363,7 +365,10 @@ def _constants_text(table):
     for name, value in table.items():  # a number each: text was spliced into the spec
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise CommandError(f"scene [constants]: {name} must be a number; got {value!r}")
-    return ",".join(f"{k}={float(v)!r}" for k, v in table.items()) or None
+    try:
+        return ",".join(f"{k}={finite_float(v)!r}" for k, v in table.items()) or None
+    except UnitError as error:
+        raise CommandError(f"scene [constants]: {error}") from None
 
 
 # -- running ----------------------------------------------------------------------------------

@@ -53,8 +53,9 @@ def add_condition_options(parser):
                        metavar="DEG", help="heap angle α, degrees (default 24)")
     group.add_argument("--rho", type=quantity("density", "kg/m^3"), default=None,
                        metavar="KG/M3", help="particle density for --m-dot, kg/m³ (2500)")
-    group.add_argument("--solid-fraction", type=number, metavar="F",
-                       help="solid volume fraction of the bed for --m-dot (e.g. 0.6)")
+    group.add_argument("--solid-fraction", type=quantity("fraction", "", positive=False),
+                       metavar="F",
+                       help="solid volume fraction of the bed for --m-dot (e.g. 0.6 or 60%%)")
     group.add_argument("--gap", type=quantity("length", "mm"), metavar="MM",
                        help="gap thickness T of the bin for --m-dot, mm")
     group.add_argument("--width", type=quantity("length", "m"), metavar="M",

@@ -38,6 +38,7 @@ from .._kinematics import DEFAULT_HEAP_ANGLE_DEG, dimensionless
 from .._phase import DEFAULT_CHUNK_SIZE, solve_points
 from .._solve import intensity as solve_intensity
 from .._table import check_table_domain, model_or_grid, read_intensity
+from .._validate import check_range
 from ._data import ObservationSet
 from ._loss import TabulatedModel, build_problem, constants_from_log, predictions
 from ._report import _curve, _intensity_template
@@ -89,6 +90,8 @@ def predictive_curves(posterior, sets: list[ObservationSet], *, draws: int = 200
         ``(curves, cases)``: name → (x, quantiles (len(probabilities), n)) per set (x is None
         for a single number), and name → the I_d of every draw, shape (draws,).
     """
+    check_range("probabilities", probabilities, low=0.0, high=1.0, low_open=False,
+                high_open=False, unit="(quantiles)")
     cases = intensity_cases or {}
     templates = [_curve(s) for s in sets]
     extra = [_intensity_template(f"case:{name}", *map(float, condition))
