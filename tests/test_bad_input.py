@@ -137,3 +137,16 @@ def test_figure_and_band_arguments_are_checked_before_any_work():
     with pytest.raises(ValueError, match=r"alpha_deg must be a single number"):
         segjax.phase_map("v_r", [1e-3, 2e-3], "L", [0.5, 1.0], d_s=1e-3, d_l=2e-3,
                          alpha_deg=np.array([10.0, 20.0]), grid=SMALL, progress=False)
+
+
+def test_posterior_draw_counts_are_checked_by_name():
+    # critical_rate_distribution(draws=0) said "d_s, d_l, L, level, alpha_deg hold no point".
+    from types import SimpleNamespace
+
+    from segjax.fitting._posterior_result import Posterior
+
+    draws = SimpleNamespace(flat_log_draws=np.arange(20.0).reshape(4, 5))
+    assert Posterior.thinned(draws, 2).shape == (2, 5)
+    for count in (0, -3, 2.5):
+        with pytest.raises(ValueError, match=rf"draws must be a positive integer.*{count}"):
+            Posterior.thinned(draws, count)

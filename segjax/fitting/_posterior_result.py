@@ -23,6 +23,7 @@ import numpy as np
 
 from .._constants import CONSTANT_NAMES, ScalingConstants
 from .._grid import Grid
+from .._validate import check_positive_int
 from ._identifiability import LOG_NAMES, describe_direction
 from ._priors import LogNormalPrior
 from ._result import FitResult
@@ -213,6 +214,7 @@ class Posterior:
 
     def thinned(self, count: int) -> np.ndarray:
         """``count`` pooled draws of θ, evenly spaced (all of them when fewer), (count, 5)."""
+        check_positive_int("draws", count)
         flat = self.flat_log_draws
         index = np.unique(np.linspace(0, flat.shape[0] - 1, min(count, flat.shape[0]))
                           .round().astype(int))
