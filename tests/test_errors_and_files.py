@@ -923,3 +923,42 @@ def test_second_derivatives_through_the_unrolled_adjoint():
                         for i in range(2)])
     np.testing.assert_allclose(hessian, central, rtol=1e-4, atol=1e-8)
     np.testing.assert_allclose(hessian, hessian.T, rtol=1e-10, atol=1e-14)
+
+
+def test_fit_outputs_are_all_checked_before_the_fit(capsys, tmp_path, monkeypatch):
+    """Only fit_report.json's existence was checked before the fit: --out /proc/x, a
+    fit_report.json that is a folder ('exists; pass --overwrite', then with --overwrite 'is a
+    folder' after the fit), a fit_report.png that is a dangling link, a posterior file that
+    is a folder each failed after the whole fit; --out the folder of a data file named wrote
+    the report among the data."""
+    import re
+    import shutil
+
+    from segjax import fitting
+
+    def no_fit(*args, **kwargs):
+        raise AssertionError("the fit ran before the outputs were checked")
+
+    monkeypatch.setattr(fitting, "fit", no_fit)
+    data = ROOT / "fits" / "data" / "paper"
+    (tmp_path / "json" / "fit_report.json").mkdir(parents=True)
+    (tmp_path / "png").mkdir()
+    (tmp_path / "png" / "fit_report.png").symlink_to(tmp_path / "gone.png")
+    (tmp_path / "bayes" / "posterior_corner.png").mkdir(parents=True)
+    cases = [(["--out", tmp_path / "json", *extra], "--out '.*json': fit_report.json is a folder "
+              "where the report writes a file") for extra in ([], ["--overwrite"])]
+    cases += [(["--out", tmp_path / "png"], "fit_report.png is a link to a missing file"),
+              (["--out", tmp_path / "bayes", "--posterior"],
+               "posterior_corner.png is a folder where the report writes a file")]
+    if Path("/proc/self").is_dir():
+        cases.append((["--out", "/proc/segjax-x"], "--out '/proc/segjax-x': folder '/proc' "
+                                                    "takes no new file"))
+    for argv, match in cases:
+        code, _, err = run(capsys, "fit", data, *argv)
+        assert code == 1, err
+        assert re.search(match, error_line(err)), (argv, err)
+    shutil.copytree(data, tmp_path / "dat")
+    sidecar = tmp_path / "dat" / "fig4_percolation_length.json"
+    code, _, err = run(capsys, "fit", sidecar, "--out", tmp_path / "dat")
+    assert code == 1 and "is the data folder of" in error_line(err)
+    assert sorted(p.name for p in (tmp_path / "dat").iterdir()) == [sidecar.name]

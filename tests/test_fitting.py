@@ -471,3 +471,131 @@ def test_a_negative_seed_is_named():
     """It was NumPy's 'expected non-negative integer', after the data had loaded."""
     with pytest.raises(ValueError, match="seed must be an integer >= 0; got -1"):
         fit([], seed=-1)
+
+
+def test_switches_that_are_not_true_or_false_are_refused(tmp_path):
+    """Any truthy value was a True: overwrite="no" replaced an existing report (write_report,
+    write_posterior_report, refit_shipped_data), quick="no" made a quick fit,
+    scale_by_chi2="yes" and check="no" were taken; sample_posterior took seed=-1, which fit
+    refuses."""
+    from segjax.fitting import write_posterior_report
+
+    sets = kinematic_sets(0)
+    for bad in ({"scale_by_chi2": "yes"}, {"progress": "no"}):
+        (name, value), = bad.items()
+        with pytest.raises(ValueError, match=f"{name} must be True or False; got {value!r}"):
+            fit(sets, grid=GRID, **{"progress": False, **bad})
+    mine = tmp_path / "fit_report.json"
+    mine.write_text("mine")
+    calls = [lambda: refit_shipped_data(tmp_path, overwrite="no", progress=False),
+             lambda: write_report(None, sets, tmp_path, overwrite="no"),
+             lambda: write_posterior_report(None, sets, tmp_path, overwrite="no")]
+    for call in calls:
+        with pytest.raises(ValueError, match="overwrite must be True or False; got 'no'"):
+            call()
+    assert mine.read_text() == "mine" and sorted(p.name for p in tmp_path.iterdir()) == [
+        "fit_report.json"]
+    with pytest.raises(ValueError, match="quick must be True or False; got 'yes'"):
+        refit_shipped_data(tmp_path / "new", quick="yes", progress=False)
+    pytest.importorskip("blackjax")
+    from segjax.fitting import sample_posterior
+
+    for bad, match in (({"seed": -1}, "seed must be an integer >= 0; got -1"),
+                       ({"check": "no"}, "check must be True or False; got 'no'"),
+                       ({"progress": 1}, "progress must be True or False; got 1")):
+        with pytest.raises(ValueError, match=match):
+            sample_posterior(sets, **bad)
+
+
+def test_a_held_constant_that_is_not_a_number_is_named():
+    """fixed={"C_S": "x"} was NumPy's TypeError from isfinite; True was held at 1."""
+    for value in ("x", True):
+        with pytest.raises(ValueError, match=rf"fixed\['C_S'\] must be a finite number > 0; "
+                                             rf"got {value!r}"):
+            fit(kinematic_sets(0), grid=GRID, fixed={"C_S": value}, progress=False)
+
+
+_CONDITIONS = {"d_s": 1e-3, "d_l": 2e-3, "q": 8e-4}
+
+
+@pytest.mark.parametrize("change, match", [
+    (dict(values=np.array([0.01, 0.02]), sigma=0.001),
+     "without a sweep a delta set is a single value; got 2 values"),  # IndexError in _loss
+    (dict(kind="intensity", conditions={"d_s": 1e-3, "d_l": 2e-3, "L": 0.5}, sweep="v_r",
+          values=np.array([0.5, 0.5]), sigma=np.array([0.01, 0.01])),
+     "sweep 'v_r' needs x, the swept values"),  # a TypeError
+    (dict(x=np.array([8e-4])), "x holds swept values but sweep is None"),
+    (dict(kind="deposit", x=np.array([0.1, 0.5]), values=np.array([0.5, 0.5]),
+          sigma=np.array([0.01, 0.01])),
+     "conditions lack 'L'; they need d_s, d_l, L"),  # "the misfit is not finite"
+    (dict(sigma=np.array([1e-320])),
+     r"sigma must be > 0 and at least 1e-15 × \|value\|: .*got 1e-320 at index 0"),  # same
+    (dict(conditions={**_CONDITIONS, "q": True}),
+     r"conditions\['q'\] must be a single number \(SI: m²/s; True and False are switches"),
+    (dict(conditions={**_CONDITIONS, "foo": 1}), "conditions: unknown condition 'foo'"),
+    (dict(conditions={**_CONDITIONS, "d_s": "1 mm"}),
+     r"conditions\['d_s'\] must be a single number \(SI: m; a string with a unit such as "
+     r"'1 mm' is read from sidecar files only\); got '1 mm'"),  # "could not convert string"
+    (dict(conditions={**_CONDITIONS, "v_r": 1e-3, "L": 0.5}),
+     r"conditions: give exactly one of q, v_r, m_dot \(found \['q', 'v_r'\]\)"),
+    (dict(conditions={"d_s": 1e-3, "d_l": 2e-3, "L": 0.5, "m_dot": 0.01}),
+     "conditions lack 'rho': m_dot needs rho, f, T and W"),
+])
+def test_bad_observation_sets_built_in_python_are_named(change, match):
+    """Each passed the checks of a set built in Python and failed deep in the fit, or was
+    fitted (q = True as 1 m²/s, an unknown condition ignored)."""
+    from segjax.fitting import ObservationSet
+
+    bad = ObservationSet(**{**dict(name="a", kind="delta", conditions=_CONDITIONS, sweep=None,
+                                   x=None, values=np.array([0.01]), sigma=np.array([0.001])),
+                            **change})
+    other = ObservationSet(name="s", kind="S", conditions=_CONDITIONS, sweep=None, x=None,
+                           values=np.array([1.8e-4]), sigma=np.array([1e-5]))
+    with pytest.raises(ValueError, match=f"observation set 'a': {match}"):
+        fit([bad, other], grid=segjax.Grid(num_x=24, num_z=12), max_steps=1, progress=False)
+
+
+def test_observation_sets_of_one_name_are_refused():
+    """Two sets named 's' were fitted, and the second's residuals replaced the first's."""
+    import dataclasses
+
+    sets = kinematic_sets(0)
+    with pytest.raises(ValueError, match=r"distinct names; repeated: \['delta'\] \(2 sets"):
+        fit([*sets, dataclasses.replace(sets[1], name="delta")], grid=GRID, progress=False)
+
+
+def test_a_report_that_cannot_be_written_as_asked_is_refused_before_any_work(tmp_path):
+    """extra={"constants": 3} replaced the report's constants; the sets of another fit (a
+    set left out) raised KeyError of its name; a file as the folder FileExistsError from
+    mkdir; extra={"x": object()} a TypeError after the folder was made, left empty; a folder
+    or a dangling link where a report file goes failed after the model curves."""
+    from segjax.fitting._report import REPORT_KEYS
+
+    sets = kinematic_sets(3)
+    result = fit(sets, grid=GRID, progress=False)
+    new = tmp_path / "new"
+    for options, match in [
+        (dict(extra={"note": "mine", "constants": 3}),
+         r"extra would replace the report's own entries \['constants'\]"),
+        (dict(extra={"x": object()}), r"extra\['x'\] cannot be written as JSON"),
+        (dict(extra=[("note", 1)]), "extra must be a dict"),
+        (dict(sets=sets[:1]), r"sets must be the 3 observation sets of the fit \(delta, D, S\); "
+                              r"missing \['D', 'S'\]"),
+        (dict(out_dir=tmp_path / "afile"), r"out_dir '.*afile' exists and is not a folder"),
+        (dict(out_dir=tmp_path / "afile" / "sub"), r"'.*afile' exists and is not a folder"),
+    ]:
+        (tmp_path / "afile").write_text("mine")
+        arguments = {"sets": sets, "out_dir": new, **options}
+        with pytest.raises(ValueError, match=match):
+            write_report(result, arguments.pop("sets"), arguments.pop("out_dir"), **arguments)
+        assert not new.exists(), options
+    (tmp_path / "folder" / "fit_report.json").mkdir(parents=True)
+    (tmp_path / "link").mkdir()
+    (tmp_path / "link" / "fit_report.png").symlink_to(tmp_path / "gone.png")
+    for out, match in (("folder", "fit_report.json is a folder where the report writes a file"),
+                       ("link", "fit_report.png is a link to a missing file")):
+        for overwrite in (False, True):
+            with pytest.raises(ValueError, match=match):
+                write_report(result, sets, tmp_path / out, overwrite=overwrite)
+    record = json.loads(write_report(result, sets, new, extra={"note": 1})[0].read_text())
+    assert set(record) == set(REPORT_KEYS) - {"intensity_with_uncertainty"} | {"note"}

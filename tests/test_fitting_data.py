@@ -18,6 +18,7 @@ from segjax.fitting import (
     synthetic_set,
     write_observation_set,
 )
+from segjax.fitting._files import line_of
 
 DEPOSIT_META = {
     "kind": "deposit",
@@ -324,3 +325,131 @@ def test_a_row_repeated_exactly_warns_at_its_line(tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert load_observation_set(write(tmp_path, "dep", DEPOSIT_META, front)).x.size == 6
+
+
+def _release_pipe_readers(fifo, stop):
+    """Open ``fifo`` for writing whenever a reader waits on it and close it at once (the
+    reader gets end of file): a load that reads the pipe fails instead of hanging."""
+    import errno
+    import os
+    import time
+
+    while not stop.is_set():
+        try:
+            os.close(os.open(fifo, os.O_WRONLY | os.O_NONBLOCK))
+        except OSError as error:
+            if error.errno != errno.ENXIO:  # ENXIO: no reader yet
+                return
+        time.sleep(0.05)
+
+
+@pytest.mark.skipif(not hasattr(__import__("os"), "mkfifo"), reason="no named pipes")
+def test_a_named_pipe_among_the_data_is_refused_by_name(tmp_path):
+    """A *.csv that is a named pipe (mkfifo) hung load_observations and segjax fit forever."""
+    import os
+    import threading
+
+    write(tmp_path, "dep", DEPOSIT_META, DEPOSIT_CSV)
+    fifo = tmp_path / "pipe.csv"
+    os.mkfifo(fifo)
+    (tmp_path / "pipe.json").write_text(json.dumps(DEPOSIT_META))
+    stop = threading.Event()
+    threading.Thread(target=_release_pipe_readers, args=(fifo, stop), daemon=True).start()
+    try:
+        for path in (tmp_path, fifo):
+            with pytest.raises(DataFormatError, match=r"pipe\.csv, line 1: .*not a regular "
+                                                      r"file \(a named pipe"):
+                load_observations(path)
+    finally:
+        stop.set()
+
+
+def test_a_heap_angle_as_a_number_string_is_in_degrees(tmp_path):
+    """"alpha_deg": "24" failed with "unknown unit '' for a angle", where the bare number 24
+    is degrees (fits/README.md: "deg (or a bare number, degrees)"), as "c0": "0.5" loads."""
+    meta = {"kind": "intensity", "sweep": "v_r", "uncertainty": 0.02,
+            "conditions": {"d_s": "1 mm", "d_l": "2 mm", "L": "0.5 m", "alpha_deg": 30}}
+    loaded = {}
+    for alpha in (30, "30", " 30 ", "30 deg"):
+        meta["conditions"]["alpha_deg"] = alpha
+        write(tmp_path, "sweep", meta, "0.002, 0.5\n0.004, 0.4\n")
+        loaded[alpha] = load_observation_set(tmp_path / "sweep.json")
+    for alpha, s in loaded.items():
+        assert s.conditions["alpha_deg"] == 30.0, alpha
+        np.testing.assert_array_equal(s.control_parameters()[2],
+                                      loaded[30].control_parameters()[2])
+    meta["conditions"]["alpha_deg"] = "30 rad"
+    write(tmp_path, "sweep", meta, "0.002, 0.5\n0.004, 0.4\n")
+    with pytest.raises(DataFormatError, match=r"condition alpha_deg: .*unknown unit 'rad'"):
+        load_observation_set(tmp_path / "sweep.json")
+
+
+@pytest.mark.parametrize("uncertainty, csv, match", [
+    (1e-320, DEPOSIT_CSV, r"uncertainty 1e-320 gives σ = 1e-320 for concentration = 0.61 "
+                          r"\(dep.csv, line 1\): σ must be at least 1e-15 × \|value\| \(for c "
+                          r"and I_d at least 1e-15\)"),
+    ("1e-14%", DEPOSIT_CSV, r"uncertainty '1e-14%' gives σ = 6.1e-17 for concentration"),
+])
+def test_an_uncertainty_below_the_values_rounding_is_refused_at_its_line(tmp_path, uncertainty,
+                                                                         csv, match):
+    """σ = 1e-320 loaded (it is > 0) and the fit ended in 'the misfit is not finite … try
+    another initial guess'."""
+    meta = {**DEPOSIT_META, "uncertainty": uncertainty}
+    write(tmp_path, "dep", meta, csv)
+    line = line_of(json.dumps(meta, indent=2), "uncertainty")
+    with pytest.raises(DataFormatError, match=rf"dep\.json, line {line}: {match}"):
+        load_observations(tmp_path)
+
+
+def test_an_observation_set_name_cannot_leave_its_folder(tmp_path):
+    """name="../../evil" wrote ../../evil.json beside the folder given to
+    write_observation_set; the name is refused where the set is made (and by
+    dataclasses.replace)."""
+    import dataclasses
+
+    good = synthetic_set("ok", "delta", {"d_s": 1e-3, "d_l": 2e-3, "q": 8e-4},
+                         uncertainty="5%")
+    for name in ("../../evil", "sub/x", "a\\b", "..", ".", "", None, 3):
+        with pytest.raises(ValueError, match=r"observation set name must be a (plain file stem|"
+                                             r"non-empty string).*got "):
+            dataclasses.replace(good, name=name)
+    folder = tmp_path / "a" / "b"
+    write_observation_set(good, folder)
+    assert sorted(p.name for p in tmp_path.rglob("*") if p.is_file()) == ["ok.json"]
+
+
+@pytest.mark.parametrize("kind, change", [
+    ("delta", dict(values=np.array([0.01]), sigma=np.array([0.001]))),  # uncertainty None
+    ("deposit", dict(sigma=np.full(3, 0.015))),
+    ("deposit", dict(sigma=np.array([0.01, 0.02, 0.03]))),  # varying, no one share: refused
+    ("intensity", dict(sigma=0.04 * np.array([0.5, 0.4, 0.3]))),  # 4 % of each value
+])
+def test_a_written_set_loads_back_with_its_values_and_sigma(tmp_path, kind, change):
+    """A set built in Python with uncertainty=None was written with "uncertainty": null (σ
+    lost), and the file was refused on loading; overwrite="no" replaced existing files."""
+    import dataclasses
+
+    from segjax.fitting import ObservationSet
+
+    conditions = {"d_s": 1e-3, "d_l": 2e-3, "q": 8e-4}
+    made = {"delta": dict(x=None, sweep=None),
+            "deposit": dict(x=np.array([0.1, 0.5, 0.9]), values=np.array([0.3, 0.5, 0.6]),
+                            conditions={**conditions, "L": 0.5}, sweep=None),
+            "intensity": dict(x=np.array([1e-3, 2e-3, 4e-3]), values=np.array([0.5, 0.4, 0.3]),
+                              conditions={"d_s": 1e-3, "d_l": 2e-3, "L": 0.5}, sweep="v_r")}
+    fields = dict(name="a", kind=kind, conditions=conditions, sweep=None, x=None,
+                  values=np.array([0.5]), sigma=np.array([0.1]))
+    s = ObservationSet(**{**fields, **made[kind], **change})
+    if kind == "deposit" and np.ptp(s.sigma) > 0:
+        with pytest.raises(ValueError, match="sigma varies from point to point"):
+            write_observation_set(s, tmp_path)
+        assert not list(tmp_path.iterdir())
+        return
+    write_observation_set(s, tmp_path)
+    (back,) = load_observations(tmp_path)
+    np.testing.assert_array_equal(back.values, s.values)
+    np.testing.assert_allclose(back.sigma, s.sigma, rtol=1e-15)
+    with pytest.raises(ValueError, match="overwrite must be True or False"):
+        write_observation_set(dataclasses.replace(s, values=s.values * 0.9), tmp_path,
+                              overwrite="no")
+    np.testing.assert_array_equal(load_observations(tmp_path)[0].values, s.values)

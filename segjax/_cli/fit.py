@@ -158,12 +158,19 @@ def run_fit(args):
             raise CommandError(f"--out {out_dir} is inside the data folder {data}: the next "
                                "fit of that folder would read the report as data; choose "
                                "another --out")
-    check_writable(paths, args.overwrite)  # before any work
+        if (not data.is_dir() and (data.exists() or data.with_suffix(".json").exists())
+                and out_dir.resolve() == data.resolve().parent):
+            raise CommandError(f"--out {out_dir} is the data folder of {data}: the next fit "
+                               "of that folder would read the report as data; choose another "
+                               "--out")
+    # Every file the run writes, checked before any work (a folder, a dangling link, /proc
+    # failed after the fit, minutes in).
+    check_writable(paths, args.overwrite, option="--out")
     if args.posterior:
         from ..fitting._posterior import _blackjax
         from ..fitting._posterior_report import posterior_paths
 
-        check_writable(posterior_paths(out_dir), args.overwrite)
+        check_writable(posterior_paths(out_dir), args.overwrite, option="--out")
         try:  # the install command, before any work, when BlackJAX is missing
             _blackjax()
         except ImportError as error:

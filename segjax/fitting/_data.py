@@ -35,6 +35,7 @@ from ._files import (
     check_rows,
     is_fit_report,
     line_of,
+    not_regular,
     parse_csv,
     parse_field,
     read_sidecar,
@@ -87,6 +88,13 @@ class ObservationSet:
     path: str = ""
     uncertainty: object = None
 
+    def __post_init__(self):
+        # The name becomes the files name.csv and name.json (write_observation_set): a path
+        # in it ("../../x") would write outside the folder given.
+        problem = name_problem(self.name)
+        if problem:
+            raise ValueError(f"observation set name {problem}; got {self.name!r}")
+
     def control_parameters(self, sweep_values=None):
         """(d_s, d_l, q, L) per observation (or at ``sweep_values`` of the swept parameter).
 
@@ -102,6 +110,49 @@ class ObservationSet:
     @property
     def num_points(self) -> int:
         return int(self.values.size)
+
+
+def name_problem(name) -> str | None:
+    """What makes ``name`` unfit to be an observation set's file stem, or None."""
+    if not isinstance(name, str) or not name.strip():
+        return "must be a non-empty string (the file stem of name.csv and name.json)"
+    if name in (".", "..") or any(c in name for c in "/\\\0"):
+        return ("must be a plain file stem (no '/', '\\' or NUL character, not '.' or '..'): "
+                "it names the files name.csv and name.json")
+    return None
+
+
+SIGMA_FLOOR = 1e-15
+"""The smallest σ relative to its value (to 1 for c and I_d): below it σ is under the value's own
+rounding, and (m − y)/σ overflows χ² (σ = 1e-320 ended as 'the misfit is not finite … try
+another initial guess')."""
+
+
+def sigma_floor(kind: str, values) -> np.ndarray:
+    """The smallest σ each value of a set of ``kind`` may have (:data:`SIGMA_FLOOR`)."""
+    if KIND_DIMENSIONS[kind] == "fraction":
+        return np.full(np.shape(values), SIGMA_FLOOR)
+    return SIGMA_FLOOR * np.abs(values)
+
+
+def missing_condition(stated, kind):
+    """``(key, problem, missing)`` for the first rule that the stated conditions (the sweep
+    included) break — ``key`` the sidecar key the problem is at, ``missing`` the condition
+    missing, if that is the problem — or None. d_s and d_l always; L for deposits and I_d and
+    where q comes from v_r or ṁ (δ, D and |S| do not depend on it); exactly one of q, v_r,
+    m_dot; ṁ with rho, f, T, W."""
+    needs_length = kind in ("deposit", "intensity") or "q" not in stated
+    for key in ("d_s", "d_l", "L") if needs_length else ("d_s", "d_l"):
+        if key not in stated:
+            return "conditions", f"missing condition {key!r}", key
+    rates = [k for k in ("q", "v_r", "m_dot") if k in stated]
+    if len(rates) != 1:
+        return "conditions", f"give exactly one of q, v_r, m_dot (found {rates or 'none'})", None
+    if "m_dot" in stated:
+        for key in ("rho", "f", "T", "W"):
+            if key not in stated:
+                return "m_dot", f"m_dot needs {key!r} (rho, f, T, W give q, eq. 4)", key
+    return None
 
 
 def _flow_rate(conditions):
@@ -137,28 +188,17 @@ def _conditions(path, text, meta, sweep, kind):
         if key not in CONDITION_DIMENSIONS:
             raise DataFormatError(path, line, f"unknown condition {key!r} "
                                   f"(known: {', '.join(CONDITION_DIMENSIONS)})")
-        try:
-            conditions[key] = parse_quantity(value, CONDITION_DIMENSIONS[key])
+        try:  # α is in degrees (its key says so): "24" is 24°, as the bare number 24 is
+            conditions[key] = parse_quantity(value, CONDITION_DIMENSIONS[key],
+                                             default_unit="deg" if key == "alpha_deg" else "")
         except UnitError as error:
             raise DataFormatError(path, line, f"condition {key}: {error}") from error
     if sweep in conditions:  # it was dropped for column 1's values without a word
         raise DataFormatError(path, line_of(text, sweep), f"{sweep} is the sweep (column 1 of "
                               "the CSV) and cannot also be a condition: remove one")
-    stated = set(conditions) | ({sweep} if sweep else set())
-    # δ, D and |S| do not depend on L; it is needed only to turn v_r or ṁ into q.
-    needs_length = kind in ("deposit", "intensity") or "q" not in stated
-    for key in ("d_s", "d_l", "L") if needs_length else ("d_s", "d_l"):
-        if key not in stated:
-            raise DataFormatError(path, line_of(text, "conditions"), f"missing condition {key!r}")
-    rates = [k for k in ("q", "v_r", "m_dot") if k in stated]
-    if len(rates) != 1:
-        raise DataFormatError(path, line_of(text, "conditions"),
-                              f"give exactly one of q, v_r, m_dot (found {rates or 'none'})")
-    if "m_dot" in stated:
-        for key in ("rho", "f", "T", "W"):
-            if key not in stated:
-                raise DataFormatError(path, line_of(text, "m_dot"),
-                                      f"m_dot needs {key!r} (rho, f, T, W give q, eq. 4)")
+    found = missing_condition(set(conditions) | ({sweep} if sweep else set()), kind)
+    if found:
+        raise DataFormatError(path, line_of(text, found[0]), found[1])
     return conditions
 
 
@@ -249,10 +289,22 @@ def load_observation_set(path) -> ObservationSet:
                               f"({meta['uncertainty']}) has σ = 0: give an absolute "
                               "uncertainty (a number, or '<number> <unit>')")
 
+    sigma = np.maximum(absolute, relative * np.abs(values)) * np.ones_like(values)
+    small = np.flatnonzero(~(sigma >= sigma_floor(kind, values)))
+    if small.size:  # 1e-320 passed as > 0 and ended as 'the misfit is not finite'
+        at = int(small[0])
+        raise DataFormatError(sidecar, line_of(text, "uncertainty"), f"uncertainty "
+                              f"{meta['uncertainty']!r} gives σ = {sigma[at]:.3g} for {what} = "
+                              f"{values[at]:g}"
+                              + (f" ({data_path.name}, line {lines[at]})" if x is not None else "")
+                              + f": σ must be at least {SIGMA_FLOOR:g} × |value|"
+                              + (f" (for c and I_d at least {SIGMA_FLOOR:g})"
+                                 if dimension == "fraction" else "")
+                              + "; a smaller one is below the value's own rounding")
+
     observation = ObservationSet(
         name=sidecar.stem, kind=kind, conditions=conditions, sweep=sweep, x=x, values=values,
-        sigma=np.maximum(absolute, relative * np.abs(values)) * np.ones_like(values),
-        species=species, c0=c0, synthetic=bool(meta.get("synthetic", False)),
+        sigma=sigma, species=species, c0=c0, synthetic=bool(meta.get("synthetic", False)),
         source=str(meta.get("source", "")), path=str(sidecar), uncertainty=meta["uncertainty"],
     )
     try:
@@ -372,6 +424,9 @@ def load_observations(*paths) -> list[ObservationSet]:
                               f"skipped (the first: {hidden[0]}); name a hidden set's path "
                               "to load it", stacklevel=2)
             for other in sorted(p for p in path.rglob("*") if not _hidden_below(p, path)):
+                if other.suffix in (".json", ".csv") and not other.is_file():
+                    # a named pipe was read, and waited for a writer, forever
+                    raise DataFormatError(other, 1, not_regular(other))
                 if other.suffix.lower() in (".json", ".csv") and other.suffix not in (".json",
                                                                                       ".csv"):
                     raise DataFormatError(other, 1, f"the suffix {other.suffix!r} is not read: "
@@ -421,6 +476,48 @@ def _is_path(item) -> bool:
     return isinstance(item, str) or hasattr(item, "__fspath__")
 
 
+_SI_UNITS = {"length": "SI: m", "area rate": "SI: m²/s", "velocity": "SI: m/s",
+             "mass rate": "SI: kg/s", "density": "SI: kg/m³", "fraction": "a fraction: 0.6, not 60",
+             "angle": "degrees"}
+"""The unit of each condition's dimension in an :class:`ObservationSet` (for messages)."""
+
+
+def _check_conditions(where, observation):
+    """The conditions of a set built in Python: a dict of known conditions, each one finite
+    number in SI units (unit strings are read from sidecar files only), with those the kind
+    needs (:func:`missing_condition`)."""
+    conditions = observation.conditions
+    if not isinstance(conditions, dict):
+        raise ValueError(f"{where}: conditions must be a dict of d_s, d_l, L and one of q, "
+                         f"v_r, m_dot (SI); got {conditions!r}")
+    for key, value in conditions.items():
+        if key not in CONDITION_DIMENSIONS:
+            raise ValueError(f"{where}: conditions: unknown condition {key!r} (known: "
+                             f"{', '.join(CONDITION_DIMENSIONS)})")
+        unit = _SI_UNITS[CONDITION_DIMENSIONS[key]]
+        array = None if isinstance(value, (str, bytes)) else np.asarray(value)
+        if array is None or array.ndim != 0 or array.dtype.kind not in "iuf":
+            hint = ("; a string with a unit such as '1 mm' is read from sidecar files only"
+                    if isinstance(value, str) else "; True and False are switches, not numbers"
+                    if array is not None and array.dtype.kind == "b" else "")
+            raise ValueError(f"{where}: conditions[{key!r}] must be a single number ({unit}"
+                             f"{hint}); got {value!r}")
+        if not np.isfinite(array):
+            raise ValueError(f"{where}: conditions[{key!r}] must be a finite number ({unit}); "
+                             f"got {value!r}")
+    stated = set(conditions) | ({observation.sweep} if observation.sweep else set())
+    found = missing_condition(stated, observation.kind)
+    if found and found[2] in ("rho", "f", "T", "W"):
+        raise ValueError(f"{where}: conditions lack {found[2]!r}: m_dot needs rho, f, T and W "
+                         "(they give q, eq. 4)")
+    if found and found[2]:
+        raise ValueError(f"{where}: conditions lack {found[2]!r}; they need d_s, d_l, L and "
+                         "one of q, v_r, m_dot (SI; L may be left out of a delta, D or S set "
+                         "with q, which does not depend on it)")
+    if found:
+        raise ValueError(f"{where}: conditions: {found[1]}")
+
+
 def checked_set(observation: ObservationSet) -> ObservationSet:
     """``observation`` with x, values and sigma as float arrays, after the checks that
     :func:`load_observation_set` makes of a file (for a set built in Python, e.g. with
@@ -438,6 +535,8 @@ def checked_set(observation: ObservationSet) -> ObservationSet:
 
     def array(field, value):
         try:
+            if isinstance(value, (str, bytes)) or np.asarray(value).dtype.kind not in "iuf":
+                raise TypeError  # text or True/False are no numbers (NumPy takes "1", True)
             result = np.asarray(value, float)
         except (TypeError, ValueError):
             raise ValueError(f"{where}: {field} must be an array of numbers; "
@@ -463,9 +562,15 @@ def checked_set(observation: ObservationSet) -> ObservationSet:
     if sigma.shape != values.shape:
         raise ValueError(f"{where}: sigma needs one entry per value ({values.size}); got "
                          f"{sigma.size}")
-    if not np.all(sigma > 0.0):
-        raise ValueError(f"{where}: sigma must be > 0; got {sigma[~(sigma > 0.0)][0]:g}")
+    small = np.flatnonzero(~(sigma > 0.0) | ~(sigma >= sigma_floor(observation.kind, values)))
+    if small.size:  # 1e-320 passed as > 0 and ended as 'the misfit is not finite'
+        at = int(small[0])
+        raise ValueError(f"{where}: sigma must be > 0 and at least {SIGMA_FLOOR:g} × |value|"
+                         + (f" (for c and I_d at least {SIGMA_FLOOR:g})" if fraction else "")
+                         + f": a smaller σ is below the value's own rounding; got "
+                         f"{sigma[at]:.3g} at index {at} (value {values[at]:g})")
     x = None if observation.x is None else array("x", observation.x)
+    sweep = observation.sweep
     if observation.kind == "deposit" and x is None:
         raise ValueError(f"{where}: a deposit needs x (x/L of each value)")
     if x is not None and x.shape != values.shape:
@@ -473,21 +578,27 @@ def checked_set(observation: ObservationSet) -> ObservationSet:
     if observation.kind == "deposit" and np.any((x < 0.0) | (x > 1.0)):
         raise ValueError(f"{where}: x/L of a deposit must be in [0, 1]; got "
                          f"{x[(x < 0.0) | (x > 1.0)][0]:g}")
-    sweep = observation.sweep
     if sweep is not None and (observation.kind == "deposit" or sweep not in CONDITION_DIMENSIONS):
         raise ValueError(f"{where}: sweep must be None for a deposit, else one of "
                          f"{', '.join(CONDITION_DIMENSIONS)}; got {sweep!r}")
+    if observation.kind != "deposit":
+        if sweep is not None and x is None:
+            raise ValueError(f"{where}: sweep {sweep!r} needs x, the swept values (one per "
+                             f"value, SI); got x = None")
+        if sweep is None and x is not None:
+            raise ValueError(f"{where}: x holds swept values but sweep is None: name the "
+                             "swept condition (sweep='q', ...), or give x = None for a single "
+                             "value")
+        if sweep is None and values.size != 1:
+            raise ValueError(f"{where}: without a sweep a {observation.kind} set is a single "
+                             f"value; got {values.size} values (give sweep and x, the swept "
+                             "values, for several)")
     if sweep is not None and not np.all(x > 0.0):
         raise ValueError(f"{where}: the swept {sweep} (x) must be > 0; got {x[~(x > 0.0)][0]:g}")
+    _check_conditions(where, observation)
     observation = dataclasses.replace(observation, x=x, values=values, sigma=sigma)
-    if not isinstance(observation.conditions, dict):
-        raise ValueError(f"{where}: conditions must be a dict of d_s, d_l, L and one of q, "
-                         f"v_r, m_dot (SI); got {observation.conditions!r}")
     try:
         problem = _condition_problem(*observation.control_parameters())
-    except KeyError as missing:
-        raise ValueError(f"{where}: conditions lack {missing}; they need d_s, d_l, L and one "
-                         "of q, v_r, m_dot (SI)") from None
     except (TypeError, ValueError) as error:
         raise ValueError(f"{where}: conditions: {error}") from None
     if problem:
@@ -498,7 +609,7 @@ def checked_set(observation: ObservationSet) -> ObservationSet:
 def gather_sets(observations) -> list[ObservationSet]:
     """:class:`ObservationSet` objects as given (checked: :func:`checked_set`), plus those
     loaded from paths (files or folders) among ``observations`` (a single path may be given
-    alone)."""
+    alone); their names must be distinct (each set's residuals are filed under its name)."""
     if _is_path(observations) or isinstance(observations, ObservationSet):
         observations = [observations]
     try:
@@ -514,4 +625,10 @@ def gather_sets(observations) -> list[ObservationSet]:
         raise ValueError("observations is empty: give at least one observation set or path")
     sets = [checked_set(s) for s in items if isinstance(s, ObservationSet)]
     paths = [o for o in items if not isinstance(o, ObservationSet)]
-    return sets + (load_observations(*paths) if paths else [])
+    sets += load_observations(*paths) if paths else []
+    names = [s.name for s in sets]
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated:  # the second set's residuals replaced the first's in the result and report
+        raise ValueError(f"observation sets must have distinct names; repeated: {repeated} "
+                         f"({names.count(repeated[0])} sets named {repeated[0]!r})")
+    return sets

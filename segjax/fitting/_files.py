@@ -57,8 +57,18 @@ STRING_KEYS = ("kind", "sweep", "x_unit", "value_unit", "species", "source", "no
 """Sidecar keys whose value must be a JSON string."""
 
 
+def not_regular(path: Path) -> str:
+    """The problem of an observation file that is there but not a regular file."""
+    kind = "a folder" if path.is_dir() else "a named pipe, a device or a socket"
+    return (f"not a regular file ({kind}): observation files are regular files; remove it "
+            "or rename it (a pipe would be waited on forever)")
+
+
 def read_text(path: Path, what: str, encoding="utf-8") -> str:
-    """The text of ``path``; unreadable or non-UTF-8 bytes are an error at their line."""
+    """The text of ``path``; unreadable or non-UTF-8 bytes are an error at their line, and
+    so is a path that is not a regular file (reading a named pipe waits for a writer)."""
+    if path.exists() and not path.is_file():
+        raise DataFormatError(path, 1, not_regular(path))
     try:
         data = path.read_bytes()
     except OSError as error:
@@ -135,6 +145,8 @@ def read_sidecar(path: Path):
 def is_fit_report(path: Path) -> bool:
     """Whether ``path`` is a fit or posterior report (``segjax.fitting``'s JSON), not a
     sidecar (a posterior report among the data broke the next load: "unknown key")."""
+    if not path.is_file():  # a named pipe: reading it would wait forever
+        return False
     try:
         meta = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError, RecursionError):

@@ -41,6 +41,7 @@ from .._constants import CONSTANT_NAMES, ScalingConstants, check_constants
 from .._grid import Grid
 from .._kinematics import dimensionless
 from .._table import check_table_domain, table_model
+from .._validate import check_bool
 from . import _grid_choice
 from ._data import gather_sets
 from ._grid_choice import REFINED, needed_levels
@@ -131,7 +132,8 @@ def _fixed_spec(fixed, initial):
             raise ValueError(f"fixed names a constant that does not exist: {name!r} "
                              f"(valid: {', '.join(CONSTANT_NAMES)})")
         value = getattr(initial, name) if value is None else value
-        if not (np.isfinite(value) and value > 0):
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real) \
+                or not (np.isfinite(value) and value > 0):  # "x" ended in NumPy's isfinite
             raise ValueError(f"fixed[{name!r}] must be a finite number > 0; got {value!r}")
         spec[name] = float(value)
     if len(spec) == len(CONSTANT_NAMES):
@@ -156,6 +158,11 @@ def _check_arguments(optimizer, gradient, max_steps, tolerance, restarts, learni
         raise ValueError(f"learning_rate must be a number > 0 or None; got {learning_rate!r}")
     if on_ridge not in ("warn", "raise"):
         raise ValueError(f"on_ridge must be 'warn' or 'raise'; got {on_ridge!r}")
+    check_seed(seed)
+
+
+def check_seed(seed):
+    """ValueError unless ``seed`` is an integer >= 0 (``fit``'s and ``sample_posterior``'s)."""
     if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
         raise ValueError(f"seed must be an integer >= 0; got {seed!r}")
 
@@ -291,6 +298,8 @@ def fit(observations, *, initial: ScalingConstants | None = None, fixed=None,
     """
     _check_arguments(optimizer, gradient, max_steps, tolerance, restarts, learning_rate,
                      on_ridge, seed)
+    check_bool("scale_by_chi2", scale_by_chi2)  # "yes" and "no" were both taken as True
+    check_bool("progress", progress)
     choose = isinstance(grid, str)
     if choose and grid not in (REFINED, TABLE):
         raise ValueError(f"grid must be a segjax.Grid, None, {REFINED!r} or {TABLE!r}; "

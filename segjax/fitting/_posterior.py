@@ -48,9 +48,10 @@ from tqdm.auto import tqdm
 from .._constants import CONSTANT_NAMES
 from .._grid import Grid
 from .._table import model_or_grid
+from .._validate import check_bool
 from ._data import gather_sets
 from ._loss import TabulatedModel, build_problem, loss
-from ._optimize import IdentifiabilityWarning, fit
+from ._optimize import IdentifiabilityWarning, check_seed, fit
 from ._posterior_result import Posterior, blackjax_promotion, diagnose
 from ._priors import resolve_priors
 
@@ -209,6 +210,9 @@ def sample_posterior(observations, *, priors=None, num_chains: int = 4, num_samp
     target_acceptance = float(target_acceptance) if isinstance(target_acceptance, int) \
         else target_acceptance
     check_sampler(num_chains, num_samples, num_warmup, max_doublings, target_acceptance)
+    check_seed(seed)  # -1 was taken (as fit refuses it)
+    check_bool("check", check)  # "no" was taken as True
+    check_bool("progress", progress)
     if grid is None:  # a table fit samples on its table; any other, on the posterior's grid
         grid = fit_result.grid if fit_result is not None and isinstance(
             fit_result.grid, TabulatedModel) else POSTERIOR_GRID

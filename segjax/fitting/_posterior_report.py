@@ -32,7 +32,14 @@ from ._data import ObservationSet
 from ._identifiability import intensity_uncertainty
 from ._loss import TabulatedModel
 from ._predictive import critical_rate_distribution, outside_table, predictive_curves
-from ._report import _UNITS, check_writable, draw_data, draw_point
+from ._report import (
+    _UNITS,
+    check_report_sets,
+    check_writable,
+    checked_extra,
+    draw_data,
+    draw_point,
+)
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -163,20 +170,25 @@ def write_posterior_report(posterior, sets: list[ObservationSet], out_dir, *,
     Raises:
         FileExistsError: when one of them exists and ``overwrite`` is False (nothing is
             written then).
+        ValueError: before any work, as for :func:`~segjax.fitting.write_report`: what would
+            stop the files from being written, ``sets`` that are not the posterior's, an
+            ``extra`` that would replace the record's own entries or is not JSON.
     """
     paths = posterior_paths(out_dir)
     check_writable(paths, overwrite)
+    sets = check_report_sets(tuple(posterior.observation_names), sets, "posterior")
     record = posterior.record()
     record["summary"] = posterior.summary()
+    extra = checked_extra(extra, (*record, "predictive"))
     if intensity_cases:
         record["predictive"] = predictive_record(posterior, intensity_cases)
-    record.update(extra or {})
+    record.update(extra)
+    text = json.dumps(json_safe(record), indent=1, ensure_ascii=False) + "\n"
     corner = plot_corner(posterior)
     bands = plot_bands(posterior, sets)
     paths[0].parent.mkdir(parents=True, exist_ok=True)
     with Staged(overwrite=overwrite) as stage:  # all three complete, or none replaced
-        stage.path(paths[0]).write_text(
-            json.dumps(json_safe(record), indent=1, ensure_ascii=False) + "\n", encoding="utf-8")
+        stage.path(paths[0]).write_text(text, encoding="utf-8")
         corner.savefig(stage.path(paths[1]), dpi=110, format="png")
         bands.savefig(stage.path(paths[2]), dpi=110, format="png")
         stage.commit()

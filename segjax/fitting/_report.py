@@ -13,6 +13,9 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
+import tempfile
+from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -21,6 +24,7 @@ import numpy as np
 from .._atomic import Staged, check_free
 from .._constants import CONSTANT_NAMES, PAPER_CONSTANTS
 from .._json import json_safe
+from .._validate import check_bool
 from ._curves import model_with_uncertainty
 from ._data import ObservationSet
 from ._identifiability import describe_direction
@@ -34,6 +38,66 @@ _UNITS = {  # plotting unit: (factor from SI, label)
     "d_s": (1e3, "d_s [mm]"), "d_l": (1e3, "d_l [mm]"), "L": (1.0, "L [m]"),
     "q": (1e3, "q [10⁻³ m²/s]"), "v_r": (1e3, "v_r [mm/s]"), "m_dot": (1e3, "ṁ [g/s]"),
 }
+
+
+REPORT_KEYS = ("constants", "determined", "grid_resolved", "chi2", "dof", "reduced_chi2", "loss",
+               "fit", "identifiability", "log_constants", "observation_sets", "history",
+               "intensity_with_uncertainty")
+"""The entries of a fit report's JSON (the last with ``intensity_cases``): ``extra`` may not
+replace them."""
+
+
+def checked_extra(extra, reserved) -> dict:
+    """``extra`` (more entries for a report's JSON) as a dict, checked before any work: a
+    mapping with text keys, none of them one of ``reserved`` (the report's own, which it
+    replaced), and values that JSON can hold (``object()`` failed after the model curves, and
+    left the report folder made but empty)."""
+    if extra is None:
+        return {}
+    if not isinstance(extra, Mapping):
+        raise ValueError(f"extra must be a dict of more entries for the JSON record; got "
+                         f"{extra!r}")
+    keys = [key for key in extra if not isinstance(key, str)]
+    if keys:
+        raise ValueError(f"extra's keys must be strings; got {keys[0]!r}")
+    clash = [key for key in extra if key in reserved]
+    if clash:
+        raise ValueError(f"extra would replace the report's own entries {clash}: give them "
+                         "other names (the report's entries: " + ", ".join(reserved) + ")")
+    for key, value in extra.items():
+        try:
+            json.dumps(json_safe(value), allow_nan=False)
+        except (TypeError, ValueError, RecursionError) as error:
+            raise ValueError(f"extra[{key!r}] cannot be written as JSON ({error}); give "
+                             "numbers, strings, True/False/None, lists and dicts") from None
+    return dict(extra)
+
+
+def check_report_sets(fitted, sets, what: str = "fit") -> list:
+    """``sets`` as a list, refused unless they are the observation sets named ``fitted`` (the
+    fit's): a set left out raised a bare KeyError of its name."""
+    if isinstance(sets, ObservationSet):
+        sets = [sets]
+    try:
+        sets = list(sets)
+    except TypeError:
+        raise ValueError(f"sets must be the observation sets of the {what}; got "
+                         f"{sets!r}") from None
+    others = [s for s in sets if not isinstance(s, ObservationSet)]
+    if others:
+        raise ValueError(f"sets must be ObservationSet objects (those of the {what}); got "
+                         f"{others[0]!r}")
+    names = [s.name for s in sets]
+    missing = [n for n in fitted if n not in names]
+    foreign = [n for n in names if n not in fitted]
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if missing or foreign or repeated:
+        problems = [f"{label} {found}" for label, found in (
+            ("missing", missing), ("not in the " + what, foreign), ("repeated", repeated))
+            if found]
+        raise ValueError(f"sets must be the {len(fitted)} observation sets of the {what} "
+                         f"({', '.join(fitted)}); {'; '.join(problems)}")
+    return sets
 
 
 def report_dict(result, sets: list[ObservationSet], extra: dict | None = None) -> dict:
@@ -83,6 +147,10 @@ def report_dict(result, sets: list[ObservationSet], extra: dict | None = None) -
                     "gradient_norm": result.history["gradient_norm"]},
     }
     if extra:
+        clash = [key for key in extra if key in record]
+        if clash:
+            raise ValueError(f"extra would replace the report's own entries {clash}: give "
+                             "them other names")
         record.update(extra)
     return json_safe(record)
 
@@ -207,9 +275,49 @@ def report_paths(out_dir, name: str = "fit_report"):
     return out_dir / f"{name}.json", out_dir / f"{name}.png"
 
 
-def check_writable(paths, overwrite: bool):
-    """Raise ``FileExistsError`` naming the first existing path (or an interrupted earlier
-    write of the same report), unless ``overwrite``."""
+def check_writable(paths, overwrite: bool, option: str = "out_dir"):
+    """Refuse, before any work, what would stop the files ``paths`` (of one folder) from
+    being written when the work is done.
+
+    ``option`` names the folder in the messages (``"--out"`` on the command line).
+
+    Raises:
+        ValueError: ``overwrite`` is not True or False (``"no"`` replaced a report); the
+            folder is a file, or it (or the folder that it would be made in) takes no new
+            file (``/proc/x``); one of ``paths`` is a folder, a device or a pipe, or a link
+            to a missing file.
+        FileExistsError: naming the first existing path (or an interrupted earlier write of
+            the same report), unless ``overwrite``.
+    """
+    check_bool("overwrite", overwrite)
+    paths = [Path(p) for p in paths]
+    folder = paths[0].parent
+    nearest = folder  # the folder itself, or the one that it will be made in
+    while not nearest.is_dir():
+        if nearest.exists() or nearest.is_symlink():
+            where = "" if nearest == folder else f": {str(nearest)!r}"
+            raise ValueError(f"{option} {str(folder)!r}{where} exists and is not a folder")
+        nearest = nearest.parent
+    try:
+        handle, probe = tempfile.mkstemp(prefix=".segjax-probe-", dir=nearest)
+    except OSError as error:
+        where = "it" if nearest == folder else f"folder {str(nearest)!r}"
+        raise ValueError(f"{option} {str(folder)!r}: {where} takes no new file "
+                         f"({error.strerror or error})") from None
+    os.close(handle)
+    os.unlink(probe)
+    for path in paths:
+        if path.is_symlink() and not path.exists():
+            raise ValueError(f"{option} {str(folder)!r}: {path.name} is a link to a missing "
+                             f"file ({os.readlink(path)!r}); remove it or choose another "
+                             f"{option}")
+        if path.is_dir():
+            raise ValueError(f"{option} {str(folder)!r}: {path.name} is a folder where the "
+                             f"report writes a file; remove it or choose another {option}")
+        if path.exists() and not path.is_file():
+            raise ValueError(f"{option} {str(folder)!r}: {path.name} exists and is not a "
+                             "regular file (a device or a pipe); segjax writes only regular "
+                             f"files: remove it or choose another {option}")
     check_free(paths, overwrite)
 
 
@@ -229,24 +337,27 @@ def write_report(result, sets: list[ObservationSet], out_dir, *, name: str = "fi
         FileExistsError: when either file exists and ``overwrite`` is False (nothing is
             written then). The two files are renamed into place only once both are
             complete (``segjax._atomic.Staged``).
+        ValueError: before any work, for what would stop the report from being written
+            (:func:`check_writable`), ``sets`` that are not the fit's, and an ``extra`` that
+            would replace the report's own entries or is not JSON (:func:`checked_extra`).
     """
     json_path, png_path = report_paths(out_dir, name)
     check_writable((json_path, png_path), overwrite)
-    json_path.parent.mkdir(parents=True, exist_ok=True)
+    sets = check_report_sets(tuple(result.residuals), sets)
+    extra = checked_extra(extra, REPORT_KEYS)
     curves, cases = model_curves(result, sets, intensity_cases)
-    extra = dict(extra or {})
     if intensity_cases:
         extra["intensity_with_uncertainty"] = {
             name: {**dict(zip(("d_s", "d_l", "q", "L"), map(float, intensity_cases[name]),
                               strict=True)), "I_d": value, "I_d_standard_error": std}
             for name, (value, std) in cases.items()}
-    record = report_dict(result, sets, extra)
+    text = json.dumps(report_dict(result, sets, extra), indent=1, ensure_ascii=False) + "\n"
     figure = plot_fit(result, sets, curves)
+    json_path.parent.mkdir(parents=True, exist_ok=True)  # only now: nothing failed
     # Both files are complete in temporary files before either is renamed into place: a
     # failure leaves no half report (and no old one damaged).
     with Staged(overwrite) as stage:
-        stage.path(json_path).write_text(json.dumps(record, indent=1, ensure_ascii=False)
-                                         + "\n", encoding="utf-8")
+        stage.path(json_path).write_text(text, encoding="utf-8")
         figure.savefig(stage.path(png_path), format="png", dpi=110)
         stage.commit()
     return json_path, png_path

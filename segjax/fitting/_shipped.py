@@ -13,6 +13,7 @@ import os
 from pathlib import Path
 
 from .._grid import Grid
+from .._validate import check_bool
 from ._data import load_observations
 from ._optimize import fit
 from ._report import check_writable, report_paths, write_report
@@ -49,6 +50,8 @@ def refit_shipped_data(out_dir, *, quick: bool = False, overwrite: bool = False,
     Returns:
         The :class:`FitResult`; the report also gives I_d ± σ at the two Fig. 7 conditions.
     """
+    check_bool("quick", quick)  # "no" was a quick fit
+    check_bool("progress", progress)
     json_path, png_path = report_paths(out_dir)
     check_writable((json_path, png_path), overwrite)
     data_dir = shipped_data_dir() if data_dir is None else Path(data_dir)

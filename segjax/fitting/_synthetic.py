@@ -18,7 +18,8 @@ import numpy as np
 from .._atomic import Staged
 from .._constants import PAPER_CONSTANTS, ScalingConstants
 from .._grid import Grid
-from ._data import KINDS, ObservationSet
+from .._validate import check_bool
+from ._data import KINDS, ObservationSet, checked_set
 from ._loss import build_problem, predictions
 from ._units import KIND_DIMENSIONS, parse_uncertainty
 
@@ -67,12 +68,45 @@ def synthetic_set(name: str, kind: str, conditions: dict, *, uncertainty, x=None
     return dataclasses.replace(template, values=values, sigma=sigma)
 
 
+def stated_uncertainty(observation: ObservationSet):
+    """The sidecar's ``"uncertainty"`` that loads back to ``observation.sigma``: the one the
+    set states where it gives that σ, else σ itself where it is one number, else ``"p%"``
+    where σ is one share of the values. A ValueError for a σ that varies otherwise: the file
+    format states one uncertainty for a whole set (fits/README.md)."""
+    dimension = KIND_DIMENSIONS[observation.kind]
+    values, sigma = observation.values, observation.sigma
+    if observation.uncertainty is not None:
+        try:
+            absolute, relative = parse_uncertainty(observation.uncertainty, dimension)
+        except ValueError:
+            absolute = relative = None
+        if absolute is not None and np.allclose(np.maximum(absolute, relative * np.abs(values)),
+                                                sigma, rtol=1e-12, atol=0.0):
+            return observation.uncertainty
+    if np.all(sigma == sigma[0]):
+        return float(sigma[0])
+    if np.all(values != 0.0):
+        share = sigma / np.abs(values)
+        if np.allclose(share, share[0], rtol=1e-12, atol=0.0):
+            return f"{float(share[0]) * 100.0!r}%"
+    raise ValueError(f"observation set {observation.name!r}: sigma varies from point to point "
+                     f"({np.min(sigma):g} to {np.max(sigma):g}) and is no one share of the "
+                     "values: a file states one uncertainty for the whole set (a number or "
+                     "'p%'; fits/README.md); write one set per σ")
+
+
 def write_observation_set(observation: ObservationSet, directory, *, overwrite=False,
                           generator: dict | None = None):
     """Write ``name.csv`` + ``name.json`` (SI units) into ``directory``; returns both paths.
+    What is written loads back to the same values and σ (:func:`stated_uncertainty`).
 
-    Refuses (``FileExistsError``) to replace an existing file unless ``overwrite=True``.
+    Refuses (``FileExistsError``) to replace an existing file unless ``overwrite=True``; a
+    ValueError, before anything is written, for a set that ``fit`` would refuse
+    (``checked_set``) and a σ that the format cannot state.
     """
+    check_bool("overwrite", overwrite)  # "no" replaced the files
+    observation = checked_set(observation)
+    uncertainty = stated_uncertainty(observation)  # None was written, and lost σ
     directory = Path(directory)
     csv_path = directory / f"{observation.name}.csv"
     json_path = directory / f"{observation.name}.json"
@@ -90,7 +124,7 @@ def write_observation_set(observation: ObservationSet, directory, *, overwrite=F
         meta["c0"] = observation.c0
     if not has_csv:
         meta["value"] = float(observation.values[0])
-    meta["uncertainty"] = observation.uncertainty
+    meta["uncertainty"] = uncertainty
     if generator is not None:
         meta["generator"] = generator
     directory.mkdir(parents=True, exist_ok=True)
