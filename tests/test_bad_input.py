@@ -5,6 +5,7 @@ from deep inside Python; the tests hold the answer or the message."""
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 
 import numpy as np
@@ -150,3 +151,21 @@ def test_posterior_draw_counts_are_checked_by_name():
     for count in (0, -3, 2.5):
         with pytest.raises(ValueError, match=rf"draws must be a positive integer.*{count}"):
             Posterior.thinned(draws, count)
+
+
+def test_an_observation_sets_feed_below_the_floor_is_named_before_the_fit(tmp_path):
+    # It ended as "the misfit is not finite ... try another initial guess".
+    from segjax.fitting import ObservationSet, load_observations
+    from segjax.fitting._data import checked_set
+
+    good = ObservationSet(name="a", kind="intensity", conditions={"d_s": 1e-3, "d_l": 2e-3,
+                                                                  "q": 8e-4, "L": 0.5},
+                          sweep=None, x=None, values=np.array([0.4]), sigma=np.array([0.02]))
+    assert checked_set(good).c0 == 0.5
+    with pytest.raises(ValueError, match=r"c0 must be a number in \[1e-150, 1\).*1e-310"):
+        checked_set(dataclasses.replace(good, c0=1e-310))
+    (tmp_path / "a.json").write_text(
+        '{"kind": "intensity", "conditions": {"d_s": 0.001, "d_l": 0.002, "q": 8e-4, '
+        '"L": 0.5}, "value": 0.4, "uncertainty": 0.02, "c0": 1e-310}', encoding="utf-8")
+    with pytest.raises(ValueError, match=r"c0 = 1e-310 is outside \[1e-150, 1\)"):
+        load_observations(tmp_path)

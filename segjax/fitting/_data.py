@@ -30,6 +30,7 @@ from .._kinematics import (
     flow_rate_from_mass_feed,
     flow_rate_from_rise_velocity,
 )
+from .._solve import SOLVABLE_FEED
 from ._files import (
     DataFormatError,
     check_rows,
@@ -121,6 +122,9 @@ def name_problem(name) -> str | None:
                 "it names the files name.csv and name.json")
     return None
 
+
+FEED_FLOOR = SOLVABLE_FEED["float64"]
+"""The smallest feed c0 of a set: below it the model's I_d underflows (``SOLVABLE_FEED``)."""
 
 SIGMA_FLOOR = 1e-15
 """The smallest σ relative to its value (to 1 for c and I_d): below it σ is under the value's own
@@ -241,8 +245,9 @@ def load_observation_set(path) -> ObservationSet:
                               "'<number> <unit>' or '<p>%' (relative)")
     absolute, relative = parse_field(sidecar, text, "uncertainty",
                                      lambda: parse_uncertainty(meta["uncertainty"], dimension))
-    if not 0.0 < c0 < 1.0:
-        raise DataFormatError(sidecar, line_of(text, "c0"), f"c0 = {c0:g} is outside (0, 1)")
+    if not FEED_FLOOR <= c0 < 1.0:
+        raise DataFormatError(sidecar, line_of(text, "c0"), f"c0 = {c0:g} is outside "
+                              f"[{FEED_FLOOR:g}, 1) (a smaller feed's I_d underflows)")
     if dimension == "fraction" and absolute >= 1.0:  # "2" meant as 2 %: σ = 2 on a fraction
         raise DataFormatError(sidecar, line_of(text, "uncertainty"), f"uncertainty "
                               f"{meta['uncertainty']!r} is σ = {absolute:g} on a value in "
@@ -530,8 +535,9 @@ def checked_set(observation: ObservationSet) -> ObservationSet:
         raise ValueError(f"{where}: species must be 'small' or 'large'; "
                          f"got {observation.species!r}")
     if not (isinstance(observation.c0, (int, float, np.floating, np.integer))
-            and not isinstance(observation.c0, bool) and 0.0 < observation.c0 < 1.0):
-        raise ValueError(f"{where}: c0 must be a number in (0, 1); got {observation.c0!r}")
+            and not isinstance(observation.c0, bool) and FEED_FLOOR <= observation.c0 < 1.0):
+        raise ValueError(f"{where}: c0 must be a number in [{FEED_FLOOR:g}, 1) (a smaller "
+                         f"feed's I_d underflows); got {observation.c0!r}")
 
     def array(field, value):
         try:
