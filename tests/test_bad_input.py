@@ -169,3 +169,17 @@ def test_an_observation_sets_feed_below_the_floor_is_named_before_the_fit(tmp_pa
         '"L": 0.5}, "value": 0.4, "uncertainty": 0.02, "c0": 1e-310}', encoding="utf-8")
     with pytest.raises(ValueError, match=r"c0 = 1e-310 is outside \[1e-150, 1\)"):
         load_observations(tmp_path)
+
+
+def test_fitting_functions_name_an_argument_of_the_wrong_kind():
+    # Each raised AttributeError ('str' object has no attribute 'grid' / 'name').
+    from segjax.fitting import intensity_uncertainty, write_observation_set
+
+    with pytest.raises(ValueError, match="result must be a FitResult"):
+        intensity_uncertainty("r", 1e-3, 2e-3, 8e-4, 0.5)
+    with pytest.raises(ValueError, match="expected an ObservationSet"):
+        write_observation_set("x", "unused-folder")
+    from segjax.fitting import sample_posterior  # BlackJAX is in the test extra
+
+    with pytest.raises(ValueError, match="fit_result must be None or a FitResult"):
+        sample_posterior([], fit_result="x")

@@ -527,6 +527,9 @@ def checked_set(observation: ObservationSet) -> ObservationSet:
     """``observation`` with x, values and sigma as float arrays, after the checks that
     :func:`load_observation_set` makes of a file (for a set built in Python, e.g. with
     ``dataclasses.replace``); a ValueError names the set, the field and the value."""
+    if not isinstance(observation, ObservationSet):
+        raise ValueError(f"expected an ObservationSet (segjax.fitting.ObservationSet, or "
+                         f"load_observations(...)); got {observation!r}")
     where = f"observation set {observation.name!r}"
     if observation.kind not in KINDS:
         raise ValueError(f"{where}: kind must be one of {', '.join(KINDS)}; "

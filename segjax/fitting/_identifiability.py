@@ -208,6 +208,11 @@ def intensity_uncertainty(result, d_s, d_l, q, L, *, c0=0.5, grid=None):
     Returns:
         ``(I_d, std)``, NumPy arrays of the broadcast shape.
     """
+    from ._result import FitResult  # here: _result imports this module
+
+    if not isinstance(result, FitResult):
+        raise ValueError(f"result must be a FitResult (what segjax.fitting.fit returns); got "
+                         f"{result!r}")
     grid = result.grid if grid is None else grid
     arrays = [jnp.asarray(a, dtype=float) for a in (d_s, d_l, q, L, c0)]
     _check_conditions(*arrays[:4])

@@ -54,6 +54,7 @@ from ._loss import TabulatedModel, build_problem, loss
 from ._optimize import IdentifiabilityWarning, check_seed, fit
 from ._posterior_result import Posterior, blackjax_promotion, diagnose
 from ._priors import resolve_priors
+from ._result import FitResult
 
 POSTERIOR_GRID = Grid(num_x=48, num_z=24, safeguard=False, grading="quadratic")
 """Default likelihood grid of :func:`sample_posterior` (see the module docstring); its stations
@@ -213,6 +214,9 @@ def sample_posterior(observations, *, priors=None, num_chains: int = 4, num_samp
     check_seed(seed)  # -1 was taken (as fit refuses it)
     check_bool("check", check)  # "no" was taken as True
     check_bool("progress", progress)
+    if fit_result is not None and not isinstance(fit_result, FitResult):
+        raise ValueError("fit_result must be None or a FitResult of the same data (what "
+                         f"segjax.fitting.fit returns); got {fit_result!r}")
     if grid is None:  # a table fit samples on its table; any other, on the posterior's grid
         grid = fit_result.grid if fit_result is not None and isinstance(
             fit_result.grid, TabulatedModel) else POSTERIOR_GRID
