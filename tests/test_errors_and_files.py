@@ -552,7 +552,8 @@ def deposit_set():
 @pytest.mark.parametrize("change, match", [
     (lambda s: dict(values=np.r_[s.values[:-1], np.nan]), "values must be finite; got nan"),
     (lambda s: dict(sigma=np.zeros_like(s.sigma)), "sigma must be > 0"),
-    (lambda s: dict(c0=2.0), r"c0 must be a number in \(0, 1\); got 2.0"),
+    (lambda s: dict(c0=2.0), r"c0 must be a number in \[1e-150, 1\) \(a smaller feed.s I_d "
+                             r"underflows\); got 2.0"),
     (lambda s: dict(conditions={**s.conditions, "q": -1.0}), "conditions need.*q = -1 m²/s"),
     (lambda s: dict(values=np.r_[s.values, 0.5], sigma=np.r_[s.sigma, 0.1]),
      "x needs one entry per value"),
