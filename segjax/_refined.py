@@ -36,7 +36,7 @@ from ._limits import check_map
 from ._phase import solve_points
 from ._refine import accepted, check_ladder, default_ladder, refine_points
 from ._refined_derivatives import derivatives_on, refined_with_derivatives
-from ._solve import SolveStatus, check_solvable
+from ._solve import SolveStatus, check_feed, check_solvable
 from ._validate import (
     check_bool,
     check_number,
@@ -114,7 +114,8 @@ def check_refine_inputs(lam, pe, *, c0, species, tolerance, grid, ladder,
     if not isinstance(grid, Grid):
         raise ValueError(f"grid must be a segjax.Grid; got {grid!r}")
     ladder = check_ladder(ladder, above=grid)
-    check_solvable(lam, pe, grid, *ladder, c0=c0)  # before a climb that could only end in NaN
+    check_solvable(lam, pe, grid, *ladder)  # before a climb that could only end in NaN
+    check_feed(c0, grid, *ladder)
     point_shape(lam=lam, pe=pe)
     lam, pe = np.broadcast_arrays(lam, pe)
     signed = -lam.ravel() if species == "large" else lam.ravel()

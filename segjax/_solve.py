@@ -373,13 +373,11 @@ def check_feed(c0, *grids: Grid):
                 unit=f"(a smaller feed has an I_d ∝ c0 whose square underflows in {dtype})")
 
 
-def check_solvable(lam, pe, *grids: Grid, c0=None):
-    """A ValueError naming Λ, Pe or c0 where a concrete one lies beyond what the march solves
-    in the computed dtype of every one of ``grids`` (``SOLVABLE_LAM``, ``SOLVABLE_PE``,
-    ``SOLVABLE_FEED``; c0, the feed of the species solved for, only where given)."""
+def check_solvable(lam, pe, *grids: Grid):
+    """A ValueError naming Λ or Pe where a concrete one lies beyond what the march solves in
+    the computed dtype of every one of ``grids`` (``SOLVABLE_LAM``, ``SOLVABLE_PE``; the feed:
+    :func:`check_feed`)."""
     dtype = _strictest_dtype(grids)
-    if c0 is not None:
-        check_feed(c0, *grids)
     check_range("lam", lam, low=-SOLVABLE_LAM[dtype], high=SOLVABLE_LAM[dtype], low_open=False,
                 high_open=False, unit=f"(signed; negative = large-particle equation; beyond, a "
                                       f"{dtype} solve no longer conserves mass, and I_d is "
@@ -398,7 +396,8 @@ def _prepare(lam, pe, c0, species, grid, output="intensity"):
         _warn_float32(grid)
     dtype = computed_dtype(grid)
     check_range("c0", c0, low=0.0, high=1.0)
-    check_solvable(lam, pe, grid, c0=c0)
+    check_solvable(lam, pe, grid)
+    check_feed(c0, grid)
     feed = concrete(c0, "c0")
     if feed is not None and dtype != "float64":
         rounded = np.asarray(feed, dtype=dtype)
@@ -467,15 +466,19 @@ def _table_hint(lam, pe, c0, species, reported) -> str:
     where some of the ``reported`` points (a mask of the broadcast shape) lie in the table's
     domain (|Λ|, Pe and the small species' feed; a negative Λ or ``species="large"`` means
     c0 is the large species' feed), else ''."""
-    from ._table import FEED_DOMAIN, LAM_DOMAIN, PE_DOMAIN, in_table_domain
+    from ._table import (
+        FEED_DOMAIN,
+        LAM_DOMAIN,
+        PE_DOMAIN,
+        TABLE_TOLERANCE,
+        solve_in_table_domain,
+    )
 
-    lam, pe, c0 = np.broadcast_arrays(*(np.asarray(v, float) for v in (lam, pe, c0)))
-    large = (lam < 0) | (species == "large")
-    inside = in_table_domain(np.abs(lam), pe, np.where(large, 1.0 - c0, c0)) & reported
+    inside = solve_in_table_domain(lam, pe, c0, species) & reported
     if not np.any(inside):
         return ""
     return (f" For I_d alone, segjax.tabulated_intensity reads converged values off a table "
-            f"(within 1e-3 over Λ ∈ [{LAM_DOMAIN[0]:g}, {LAM_DOMAIN[1]:g}], Pe ∈ "
+            f"(within {TABLE_TOLERANCE:g} over Λ ∈ [{LAM_DOMAIN[0]:g}, {LAM_DOMAIN[1]:g}], Pe ∈ "
             f"[{PE_DOMAIN[0]:g}, {PE_DOMAIN[1]:g}], c0 ∈ [{FEED_DOMAIN[0]:g}, "
             f"{FEED_DOMAIN[1]:g}]; {int(np.sum(inside))} of the {int(np.sum(reported))} "
             "case(s) above lie there) in microseconds, with derivatives; "

@@ -251,6 +251,15 @@ def in_table_domain(lam, pe, c0) -> np.ndarray:
     return _inside(*np.broadcast_arrays(*(np.asarray(v, float) for v in (lam, pe, c0))))
 
 
+def solve_in_table_domain(lam, pe, c0, species="small") -> np.ndarray:
+    """:func:`in_table_domain` for the arguments of a solve (concrete): |Λ|, Pe and the feed
+    c0 of the species solved for, which is the large species' where Λ < 0 or
+    ``species="large"`` (the table's c0 is then 1 − c0)."""
+    lam, pe, c0 = np.broadcast_arrays(*(np.asarray(v, float) for v in (lam, pe, c0)))
+    large = (lam < 0) | (species == "large")
+    return in_table_domain(np.abs(lam), pe, np.where(large, 1.0 - c0, c0))
+
+
 MIN_READ_BATCH = 256
 """Smallest batch :func:`tabulated_points` pads a read to (batches are padded to powers of
 two from it, so that maps and root finds of any size compile a handful of programs)."""

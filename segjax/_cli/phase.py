@@ -490,7 +490,8 @@ def _summary(result, contours) -> str:
                                                          result.setup.c0)))
         lines.append(f"unresolved at {int(unresolved.sum())} points (hatched in a --png "
                      "picture): --refine re-solves them on finer grids to --tolerance"
-                     + (f"; --table reads I_d off the table of converged solves (within 1e-3) "
+                     + ("; --table reads I_d off the table of converged solves (within "
+                        f"{TABLE_TOLERANCE:g}) "
                         f"at the {inside} of them inside its domain" if inside else ""))
     if result.setup.table:
         tabulated = np.asarray(result.status.tabulated, bool)

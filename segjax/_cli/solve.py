@@ -386,13 +386,12 @@ def _grid_verdict(r) -> str:
 def _other_routes(r) -> str:
     """What else reaches the tolerance for an unresolved solve: --refine always, and --table
     where only I_d is asked for (no --png) and the condition lies in the table's domain."""
-    from segjax._table import in_table_domain
+    from segjax._table import TABLE_TOLERANCE, solve_in_table_domain
 
-    small_c0 = 1.0 - r["c0"] if r["species"] == "large" else r["c0"]
-    table = "png" not in r and bool(in_table_domain(abs(r["lam"]), r["pe"], small_c0))
+    table = "png" not in r and bool(solve_in_table_domain(r["lam"], r["pe"], r["c0"]))
     return ("; --refine re-solves on finer grids to --tolerance"
             + ("; for I_d alone, --table reads it off the table of converged solves (within "
-               "1e-3 here)" if table else ""))
+               f"{TABLE_TOLERANCE:g} here)" if table else ""))
 
 
 def _why_unresolved(status, grid) -> str:

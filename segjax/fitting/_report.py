@@ -147,11 +147,7 @@ def report_dict(result, sets: list[ObservationSet], extra: dict | None = None) -
                     "gradient_norm": result.history["gradient_norm"]},
     }
     if extra:
-        clash = [key for key in extra if key in record]
-        if clash:
-            raise ValueError(f"extra would replace the report's own entries {clash}: give "
-                             "them other names")
-        record.update(extra)
+        record.update(extra)  # checked by checked_extra: none of the record's own keys
     return json_safe(record)
 
 
