@@ -9,6 +9,7 @@ COMPARED = {
     "default: capped flux, CN + safeguard, quadratic stations, 96 × 48": Grid(),
     "front stations, 96 × 48": Grid(grading="front"),
     "front stations, 72 × 48": Grid(num_x=72, grading="front"),
+    "front stations, 64 × 48": Grid(num_x=64, grading="front"),
     "fitted flux, TR-BDF2, 96 × 48": Grid(flux="fitted", scheme="tr_bdf2"),
     "front stations, moving z nodes, 96 × 48": Grid(grading="front", z_grading="interface"),
 }

@@ -1,9 +1,9 @@
-"""Smaller grids with front stations and moving z nodes against the default, at matched cost.
+"""Smaller grids with front stations (and moving z nodes) against the default, at matched cost.
 
-The question: does any grid with stations that follow the front and z nodes that follow the
-layer (``Grid(grading="front", z_grading="interface")``) beat the default grid (96 × 48,
-quadratic stations, uniform nodes) over the (Λ, Pe) plane at the default's cost per solve, and
-stay as accurate in the paper's band? For each variant in one run:
+The question: does any grid with stations that follow the front (``Grid(grading="front")``),
+alone or with z nodes that follow the layer (``z_grading="interface"``), beat the default grid
+(96 × 48, quadratic stations, uniform nodes) over the (Λ, Pe) plane at the default's cost per
+solve, and stay as accurate in the paper's band? For each variant in one run:
 
 - the 40 × 40 plane Λ ∈ [1e-2, 1e2] × Pe ∈ [1, 1e3] at c0 = 0.5 against the converged
   reference that ``plane.py --size 40 --no-derivatives --reference-only`` stores
@@ -44,6 +44,9 @@ def moving(num_x, num_z):
 
 VARIANTS = {
     "default, 96 × 48": Grid(),
+    "front stations, 64 × 48": Grid(num_x=64, grading="front"),
+    "front stations, 72 × 48": Grid(num_x=72, grading="front"),
+    "front stations, 80 × 40": Grid(num_x=80, num_z=40, grading="front"),
     "front + moving z, 48 × 24": moving(48, 24),
     "front + moving z, 64 × 24": moving(64, 24),
     "front + moving z, 64 × 32": moving(64, 32),
@@ -90,7 +93,7 @@ def main(argv=None):
     seconds = interleaved_minimum(calls, rounds=args.rounds)
     rows = [row + f"{1e3 * seconds[label] / lam.size:.3f} |" for label, row in cells.items()]
     lines = [
-        "# Front stations and moving z nodes at matched cost", "",
+        "# Front stations (and moving z nodes) at matched cost", "",
         f"Solver fingerprint {solver_fingerprint()}; plane reference of fingerprint "
         f"{reference_fingerprint} (`{REFERENCE.name}`); band reference `Grid.accurate()` "
         f"extrapolated, {band_seconds:.0f} s. Command: `python benchmarks/moving_pareto.py "

@@ -20,7 +20,7 @@ its size matches):
   replaces 1/Pe, and its derivatives are not those of the converged solution.
 
 Then, for each variant in one run (the default grid beside the stations that follow each
-heap's front, ``Grid(grading="front")``, at 96 × 48 and 72 × 48, the fitted-flux TR-BDF2
+heap's front, ``Grid(grading="front")``, at 96 × 48, 72 × 48 and 64 × 48, the fitted-flux TR-BDF2
 scheme, and the front stations with z nodes that follow the layer,
 ``Grid(grading="front", z_grading="interface")``, at 96 × 48 and 384 × 48, the same with
 backward Euler on 192 stations extrapolated in x (``richardson=True``, against 96),

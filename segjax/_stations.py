@@ -42,6 +42,7 @@ about the grid's own error (the derivative does not see the jump).
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
@@ -200,7 +201,13 @@ def front_stations(num_x, position, width, share, dtype):
     # safeguarded Newton inside the bracket (a step that would leave it bisects it).
     table = jnp.linspace(0.0, 1.0, _TABLE, dtype=dtype)[:, None]
     values, _ = cumulative(table)  # (_TABLE, B), increasing in ξ
-    upper = jnp.sum(values[:, None, :] < target[None, :, :], axis=0)  # (num_x + 1, B)
+    # The number of table values below each target, per heap, by a binary search. (Counted
+    # as a sum of comparisons, an array (_TABLE, num_x + 1, B), it took 214 ms for 1600 heaps
+    # on 96 stations and 217 ms for 144 on 1024, against 8 and 3 ms searched: 0.13 ms per heap,
+    # where the default grid's whole solve takes 0.2–0.3.) cummax: the search wants sorted
+    # values, which F's rounding could in principle break.
+    upper = jax.vmap(functools.partial(jnp.searchsorted, side="left"), in_axes=(1, None),
+                     out_axes=1)(jax.lax.cummax(values, axis=0), target[:, 0])  # (num_x + 1, B)
     upper = jnp.clip(upper, 1, _TABLE - 1)
     a = jnp.take_along_axis(jnp.broadcast_to(table, values.shape), upper - 1, axis=0)
     b = a + 1.0 / (_TABLE - 1)

@@ -47,6 +47,28 @@ def test_stations_cluster_around_the_front_and_keep_the_feed_graded():
     assert x[1, 0] < 4.5 / 96**2
 
 
+@pytest.mark.parametrize("num_x, dtype, tolerance", [(96, "float64", 1e-13),
+                                                     (1024, "float64", 1e-13),
+                                                     (96, "float32", 2e-6)])
+def test_each_station_inverts_the_cumulative_share(num_x, dtype, tolerance):
+    # ξ_n = F⁻¹(n / N) (module docstring of segjax._stations): the bracket search and the
+    # safeguarded Newton iteration inside it, at fronts anywhere in the heap, narrow and wide.
+    rng = np.random.default_rng(3)
+    batch = 64
+    position = rng.uniform(0.0, 1.0, batch)
+    width = np.exp(rng.uniform(np.log(MIN_WIDTH), np.log(MAX_WIDTH), batch))
+    share = rng.choice([0.0, 0.1, 0.3, FRONT_SHARE], batch)
+    x, _ = front_stations(num_x, jnp.asarray(position), jnp.asarray(width), jnp.asarray(share),
+                          jnp.dtype(dtype))
+    xi = np.sqrt(np.asarray(x, np.float64))
+    low = np.arctan(-position / width)
+    span = np.arctan((1.0 - position) / width) - low
+    cumulative = (1.0 - share) * xi + share * (np.arctan((xi**2 - position) / width) - low) / span
+    target = np.linspace(0.0, 1.0, num_x + 1)[:, None]
+    np.testing.assert_allclose(cumulative, np.broadcast_to(target, cumulative.shape), rtol=0,
+                               atol=tolerance)
+
+
 @pytest.mark.parametrize("sign", [1.0, -1.0])
 def test_the_front_is_extrapolated_from_the_two_prepasses(sign):
     """Each pre-pass (backward Euler, first order in x) sees the front late by C Δx; the two
