@@ -69,6 +69,30 @@ def test_each_station_inverts_the_cumulative_share(num_x, dtype, tolerance):
                                atol=tolerance)
 
 
+def _largest_intermediate(jaxpr):
+    """The most elements of any value a jaxpr (and the jaxprs inside it) computes."""
+    largest = 0
+    for equation in jaxpr.eqns:
+        for out in equation.outvars:
+            largest = max(largest, int(np.prod(getattr(out.aval, "shape", ()))))
+        for param in equation.params.values():
+            for inner in param if isinstance(param, (list, tuple)) else [param]:
+                inner = getattr(inner, "jaxpr", inner)
+                if hasattr(inner, "eqns"):
+                    largest = max(largest, _largest_intermediate(inner))
+    return largest
+
+
+def test_placing_the_stations_holds_no_array_larger_than_the_stations():
+    # The bracket of each station in the table of F is searched, not counted: a count of the
+    # comparisons held 257 × (num_x + 1) × B values (for 1600 heaps on 96 stations 320 MB,
+    # as long to compute as the default grid's march).
+    batch, num_x = 64, 1024
+    leaves = (jnp.full(batch, 0.5), jnp.full(batch, 0.01), jnp.full(batch, 0.5))
+    closed = jax.make_jaxpr(lambda p, w, s: front_stations(num_x, p, w, s, jnp.float64))(*leaves)
+    assert _largest_intermediate(closed.jaxpr) <= (num_x + 1) * batch
+
+
 @pytest.mark.parametrize("sign", [1.0, -1.0])
 def test_the_front_is_extrapolated_from_the_two_prepasses(sign):
     """Each pre-pass (backward Euler, first order in x) sees the front late by C Δx; the two
