@@ -75,8 +75,8 @@ within a few 1e-7)."""
 
 MIN_MINORITY_MEAN = 1e-150
 """The smallest mean share of either species that :func:`intensity_of_segregation` accepts:
-below it the squares of the deviations underflow and I_d is 0/0 (the solver's feed has the
-same bound, ``segjax._solve.SOLVABLE_FEED``)."""
+below it the squares of the deviations underflow and I_d is 0/0 (the solver's smallest feed
+in float64, ``segjax._solve.SOLVABLE_FEED``, is this value)."""
 
 MIN_PROFILE_STEP = 1e-300
 """The smallest step between positions :func:`intensity_from_profile` accepts (below the

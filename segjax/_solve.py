@@ -19,7 +19,12 @@ import numpy as np
 
 from ._flow import column_geometry
 from ._grid import Grid
-from ._intensity import intensity_from_moments, possible_intensity, quadrature_weights
+from ._intensity import (
+    MIN_MINORITY_MEAN,
+    intensity_from_moments,
+    possible_intensity,
+    quadrature_weights,
+)
 from ._limits import check_solve
 from ._numerics import Column, Physics, cell_peclet, fitted_march, march
 from ._stations import PREPASS_SCHEME, front_stations, locate_front, prepass_grids
@@ -58,13 +63,14 @@ SOLVABLE_PE = {"float64": 1e-12, "float32": 1e-4}
 from 1e-13; float32: from 1e-5). Below it the heap is mixed to the last digit: I_d ∝ Pe², about
 2e-26 at Pe = 1e-12 (Λ = 0.83)."""
 
-SOLVABLE_FEED = {"float64": 1e-150, "float32": 1e-16}
-"""The smallest feed c0 a solve accepts, per dtype. For a trace feed I_d ∝ c0 (1.33 c0 at
-(Λ, Pe) = (0.83, 19.4)); below it the squares of the deposit's departures from c0 underflow
-(float64: I_d / c0 off by 1e-3 at c0 = 1e-152, by 30 % at 1e-153, I_d = 0 from 1e-154 and NaN
-below the smallest normal number, 2.2e-308; float32: off by 4e-4 at 1e-17, by 13 % at 1e-18,
-0 from 1e-19). The other end needs no limit: 1 − c0 ≥ 1.1e-16 whenever c0 < 1 in float64,
-and I_d is right there (6.04 (1 − c0) at the same heap)."""
+SOLVABLE_FEED = {"float64": MIN_MINORITY_MEAN, "float32": 1e-16}
+"""The smallest feed c0 a solve accepts, per dtype (float64: ``MIN_MINORITY_MEAN``, 1e-150, the
+smallest mean share of a species that ``segjax.intensity_of_segregation`` accepts). For a trace
+feed I_d ∝ c0 (1.33 c0 at (Λ, Pe) = (0.83, 19.4)); below it the squares of the deposit's
+departures from c0 underflow (float64: I_d / c0 off by 1e-3 at c0 = 1e-152, by 30 % at 1e-153,
+I_d = 0 from 1e-154 and NaN below the smallest normal number, 2.2e-308; float32: off by 4e-4 at
+1e-17, by 13 % at 1e-18, 0 from 1e-19). The other end needs no limit: 1 − c0 ≥ 1.1e-16 whenever
+c0 < 1 in float64, and I_d is right there (6.04 (1 − c0) at the same heap)."""
 
 
 SECONDS_PER_NODE_STEP = 5e-8
