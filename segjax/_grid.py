@@ -74,9 +74,11 @@ class Grid:
             long, so the order is kept.
         grading: ``"quadratic"`` (x = ξ², fine near the feed, shared by every heap; the
             default), ``"cosine"``, ``"uniform"``, or ``"front"``: the quadratic stations
-            with a share moved to each heap's deposit front, located by two coarse
-            pre-passes (``segjax._stations``; capped flux only); each heap has stations of
-            its own, returned in ``Solution.x``. More accurate wherever the deposit has a front,
+            with a share moved to each heap's deposit front (``segjax._stations``; capped
+            flux only), placed from a table of the front's position, width and drop
+            (``segjax._front_table``; smooth in the parameters and differentiated) or,
+            outside its domain, by two coarse pre-passes; each heap has stations of its
+            own, returned in ``Solution.x``. More accurate wherever the deposit has a front,
             at more run and compile time (both measured in ``benchmarks/physical_band.py``,
             ``benchmarks/plane.py`` and ``docs/measurements.md``).
         dtype: ``"float64"`` (default) or ``"float32"``.

@@ -18,6 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._flow import column_geometry
+from ._front_table import tabulated_cluster
 from ._grid import Grid
 from ._intensity import (
     MIN_MINORITY_MEAN,
@@ -27,7 +28,15 @@ from ._intensity import (
 )
 from ._limits import check_solve
 from ._numerics import Column, Physics, cell_peclet, fitted_march, march
-from ._stations import PREPASS_SCHEME, front_stations, locate_front, prepass_grids
+from ._numerics.batching import all_of_batch
+from ._stations import (
+    PREPASS_SCHEME,
+    cluster,
+    front_parameters,
+    front_stations,
+    prepass_grids,
+    round_cluster,
+)
 from ._validate import (
     check_bool,
     check_number,
@@ -317,10 +326,9 @@ def _solve_flat(lam, pe, c0, *, grid: Grid, output: str):
             None if stations is None else stations.T, nodes)
 
 
-def _front_stations(physics: Physics, grid: Grid):
-    """Stations that follow each heap's deposit front (``segjax._stations``): two coarse
-    pre-passes locate the front; the stations are piecewise constant in the parameters."""
-    # The stations' derivative is zero (``locate_front``): no tangent enters the pre-passes.
+def prepass_front(physics: Physics, grid: Grid):
+    """The front's (position, width, drop) measured on the two coarse pre-passes
+    (``_stations.front_parameters``, not rounded), each (B,); no derivative."""
     lam, inv_pe, c0 = (jax.lax.stop_gradient(leaf) for leaf in physics)
     located = []
     for num_x, num_z in prepass_grids():
@@ -329,9 +337,24 @@ def _front_stations(physics: Physics, grid: Grid):
         _, _, _, deposit, _, _, _ = _solve_flat(lam, 1.0 / inv_pe, c0, grid=prepass,
                                                 output="deposit")
         located += [jnp.asarray(prepass.x_stations(), deposit.dtype), deposit]
-    x, deposit, x_half, deposit_half = located
-    position, width, share = locate_front(x, deposit, c0, x_half, deposit_half)
-    return front_stations(grid.num_x, position, width, share, deposit.dtype)
+    return front_parameters(*located[:2], c0, *located[2:])
+
+
+def _front_stations(physics: Physics, grid: Grid):
+    """Stations that follow each heap's deposit front (``segjax._stations``): inside the
+    table of ``segjax._front_table`` the cluster is read off it (smooth in the parameters,
+    differentiated); outside, the pre-passes measure it (rounded, no derivative). The
+    pre-passes run only where some heap of the batch lies outside the table."""
+    *table, inside = tabulated_cluster(*physics)
+
+    def measured():
+        rounded = round_cluster(*cluster(*prepass_front(physics, grid)))
+        return tuple(jnp.where(inside, a, b) for a, b in zip(table, rounded, strict=True))
+
+    # all_of_batch: under a user's vmap too, one predicate for every mapped case, a cond.
+    position, width, share = jax.lax.cond(all_of_batch(inside), lambda: tuple(table),
+                                          measured)
+    return front_stations(grid.num_x, position, width, share, physics.lam.dtype)
 
 
 @functools.partial(jax.jit, static_argnames=("grid", "output"))

@@ -31,9 +31,16 @@ and put a share of them around the front, per heap:
    strictly increasing; station n is ξ_n = F⁻¹(n/N) (safeguarded Newton), x_n = ξ_n², and
    1 − x_n = (1 − ξ_n)(1 + ξ_n) without cancellation at the wall.
 
-The stations are a piecewise-constant function of (Λ, Pe, c0): the front's position is rounded
-to a multiple of ``POSITION_STEP``, its share and width to a few levels (``SHARE_LEVELS``,
-``WIDTH_LEVELS``). Between the jumps the stations do not move, so the
+Inside the domain of the table of ``segjax._front_table`` (|Λ| ∈ [1e-3, 1e3],
+Pe ∈ [1e-1, 1e5], c0 ∈ [0.01, 0.99]) the three numbers are not measured per solve but read
+off splines through the pre-passes' measurements at the table's nodes: the pre-passes cost
+nothing there, the stations are a smooth function of (Λ, Pe, c0), and :func:`front_stations`
+differentiates the inversion, so that ``jax.grad`` of a solve includes the stations' motion.
+
+Outside it the pre-passes measure them per solve, and the stations are a piecewise-constant
+function of (Λ, Pe, c0): the front's position is rounded to a multiple of
+``POSITION_STEP``, its share and width to a few levels (``SHARE_LEVELS``,
+``WIDTH_LEVELS``; :func:`round_cluster`). Between the jumps the stations do not move, so the
 derivative of the solve on them (no derivative through the pre-passes, which would double the
 gradient's compile time) is the derivative of the computed I_d, as central differences see
 it. Where a rounded value changes, the stations jump, and I_d with them by
@@ -142,8 +149,8 @@ def half_drop_crossing(x, deposit, c0):
     return _crossing(x, _drop(deposit, c0))
 
 
-def locate_front(x, deposit, c0, x_half, deposit_half):
-    """Position, width and share of the front of coarse deposits.
+def front_parameters(x, deposit, c0, x_half, deposit_half):
+    """Position, width and drop of the front of coarse deposits, as measured (not rounded).
 
     Args:
         x: the finer pre-pass's stations, (P,).
@@ -152,49 +159,82 @@ def locate_front(x, deposit, c0, x_half, deposit_half):
         x_half, deposit_half: the same on the pre-pass with half the stations.
 
     Returns:
-        ``(position, width, share)``, each (B,): x_f, w and s of the module docstring;
-        piecewise constant in the deposits (rounded), so their derivative is zero.
+        ``(position, width, drop)``, each (B,): x_f and w of the module docstring (w not yet
+        clipped) and the deposit's drop after its maximum, 0 where the deposit has no front
+        (its maximum at the end wall, or a non-finite pass).
     """
     fine, half = _drop(deposit, c0), _drop(deposit_half, c0)
     slope = -jnp.diff(fine.y, axis=1) / jnp.diff(x)[None, :]
     slope = jnp.where(fine.after[:, :-1], slope, -jnp.inf)
     drop = jnp.clip(fine.top - fine.low, 0.0, 1.0)
-    width = jnp.clip(0.25 * drop / jnp.maximum(jnp.max(slope, axis=1), 1e-12),
-                     MIN_WIDTH, MAX_WIDTH)
+    width = 0.25 * drop / jnp.maximum(jnp.max(slope, axis=1), 1e-12)
     fine_x, half_x = _crossing(x, fine), _crossing(x_half, half)
     # The coarser pass must see the same front: a drop of at least half the finer one's, near.
     trusted = (half.finite & (half.top - half.low >= 0.5 * drop)
                & (jnp.abs(fine_x - half_x) <= EXTRAPOLATION_LIMIT))
     position = jnp.where(trusted, 2.0 * fine_x - half_x, fine_x)
-    position = POSITION_STEP * jnp.round(
-        jnp.clip(position, POSITION_STEP, 1.0 - POSITION_STEP) / POSITION_STEP)
     has_front = (fine.peak < x.shape[0] - 1) & fine.finite
-    # Quantized, so that the stations are piecewise constant in the parameters (see the module
-    # docstring): the share in steps of FRONT_SHARE / SHARE_LEVELS, the width on a log scale.
-    share = jnp.where(has_front, FRONT_SHARE * jnp.round(drop * SHARE_LEVELS) / SHARE_LEVELS,
-                      0.0)
+    return position, width, jnp.where(has_front, drop, 0.0)
+
+
+def cluster(position, width, drop):
+    """The cluster of stations that :func:`front_parameters` asks for: the position clipped
+    into (0, 1), the width into [``MIN_WIDTH``, ``MAX_WIDTH``], and the share
+    s = ``FRONT_SHARE`` · min(1, drop); continuous in the three."""
+    position = jnp.clip(position, POSITION_STEP, 1.0 - POSITION_STEP)
+    width = jnp.clip(width, MIN_WIDTH, MAX_WIDTH)
+    return position, width, FRONT_SHARE * jnp.clip(drop, 0.0, 1.0)
+
+
+def round_cluster(position, width, share):
+    """The cluster rounded: the position to a multiple of ``POSITION_STEP``, the share to
+    ``SHARE_LEVELS`` and the width to ``WIDTH_LEVELS`` levels (piecewise constant, derivative
+    zero)."""
+    position = POSITION_STEP * jnp.round(position / POSITION_STEP)
+    share = FRONT_SHARE * jnp.round(share / FRONT_SHARE * SHARE_LEVELS) / SHARE_LEVELS
     step = jnp.log(MAX_WIDTH / MIN_WIDTH) / (WIDTH_LEVELS - 1)
     width = MIN_WIDTH * jnp.exp(step * jnp.round(jnp.log(width / MIN_WIDTH) / step))
     return position, width, share
 
 
+def locate_front(x, deposit, c0, x_half, deposit_half):
+    """:func:`round_cluster` of the :func:`cluster` of :func:`front_parameters`: piecewise
+    constant in the deposits, so their derivative is zero (the stations of heaps outside the
+    table of ``segjax._front_table``).
+
+    Returns:
+        ``(position, width, share)``, each (B,).
+    """
+    return round_cluster(*cluster(*front_parameters(x, deposit, c0, x_half, deposit_half)))
+
+
+def _cumulative(xi, position, width, share):
+    """F(ξ) of the module docstring and dF/dξ (broadcasting)."""
+    low = jnp.arctan(-position / width)
+    span = jnp.arctan((1.0 - position) / width) - low
+    ratio = (xi * xi - position) / width
+    value = (1.0 - share) * xi + share * (jnp.arctan(ratio) - low) / span
+    slope = (1.0 - share) + share * (2.0 * xi / width) / (1.0 + ratio * ratio) / span
+    return value, slope
+
+
 def front_stations(num_x, position, width, share, dtype):
     """The num_x + 1 stations of each heap and 1 − x at them, each (num_x + 1, B).
 
+    Differentiable in the position, width and share: station n solves F(ξ_n) = n/N, so
+    ξ̇_n = −(∂F/∂(x_f, w, s) · (ẋ_f, ẇ, ṡ)) / F'(ξ_n) (the implicit function theorem; the
+    Newton iterations that find ξ_n are not differentiated).
+
     Args:
         num_x: number of x steps.
-        position, width, share: x_f, w and s per heap, (B,) (see :func:`locate_front`).
+        position, width, share: x_f, w and s per heap, (B,) (see :func:`cluster`).
         dtype: the solve's dtype.
     """
     position, width, share = (jnp.asarray(a, dtype)[None, :] for a in (position, width, share))
-    low = jnp.arctan(-position / width)
-    span = jnp.arctan((1.0 - position) / width) - low
+    fixed = [jax.lax.stop_gradient(a) for a in (position, width, share)]
 
     def cumulative(xi):
-        ratio = (xi * xi - position) / width
-        value = (1.0 - share) * xi + share * (jnp.arctan(ratio) - low) / span
-        slope = (1.0 - share) + share * (2.0 * xi / width) / (1.0 + ratio * ratio) / span
-        return value, slope
+        return _cumulative(xi, *fixed)
 
     target = jnp.linspace(0.0, 1.0, num_x + 1, dtype=dtype)[:, None]
     # Bracket each station between two points of a table of F (``_TABLE`` points in ξ), then
@@ -233,5 +273,8 @@ def front_stations(num_x, position, width, share, dtype):
     # recomputed for every use (≈ 870 000 lines of LLVM IR for one fusion; the compile of a
     # gradient on these stations took over ten minutes, against 4 s).
     xi = jax.lax.fori_loop(0, _ITERATIONS, lambda _, state: newton(state), (start, a, b))[0]
+    # The derivative: F(ξ; p) − F(ξ; p) is 0 in value, ∂F/∂p · ṗ in tangent.
+    value, slope = _cumulative(xi, position, width, share)
+    xi = xi - (value - jax.lax.stop_gradient(value)) / jax.lax.stop_gradient(slope)
     xi = xi.at[0].set(0.0).at[-1].set(1.0)
     return xi * xi, (1.0 - xi) * (1.0 + xi)

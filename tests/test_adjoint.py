@@ -245,8 +245,10 @@ def test_backward_pass_does_not_rerun_the_forward_solve():
     """grad's backward pass rebuilds each step's linearisation from the saved column and θ;
     the forward solve (Newton and safeguard, one ``custom_vmap_call``) appears once in the
     whole program, in the forward scan, not again in the rematerialised backward scan. (With
-    stations that follow the front, the two pre-passes that place them are two more marches:
-    one forward solve each, none in the backward pass.)"""
+    stations that follow the front, the two pre-passes that place them outside the table of
+    ``segjax._front_table`` are two more marches, one forward solve each, none in the backward
+    pass; and the predicate that decides whether they run, over the whole batch, is one more
+    ``custom_vmap_call``.)"""
     lam = jnp.linspace(0.5, 3.0, 4)
 
     def loss(lam):
@@ -263,5 +265,5 @@ def test_backward_pass_does_not_rerun_the_forward_solve():
     forward = _count_primitive(jax.make_jaxpr(loss_front)(lam).jaxpr, "custom_vmap_call")
     gradient = _count_primitive(jax.make_jaxpr(jax.grad(loss_front))(lam).jaxpr,
                                 "custom_vmap_call")
-    marches = 1 + len(prepass_grids())
-    assert forward == marches and gradient == marches, (forward, gradient)
+    calls = 1 + len(prepass_grids()) + 1
+    assert forward == calls and gradient == calls, (forward, gradient)

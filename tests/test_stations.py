@@ -123,15 +123,23 @@ def test_the_front_is_extrapolated_from_the_two_prepasses(sign):
     assert abs(float(alone[0]) - float(half_drop_crossing(x, deposit, c0)[0])) <= POSITION_STEP
 
 
-def test_the_stations_are_piecewise_constant_in_the_parameters():
-    """Share and width are rounded to levels: a small change of Λ leaves the stations as
-    they were, so the derivative needs none of the stations' own."""
+def test_the_stations_move_smoothly_with_the_parameters():
+    """Inside the table of ``segjax._front_table`` the cluster is a smooth function of
+    (Λ, Pe, c0): a relative change of 1e-4 in Λ moves the stations, by less than 1e-5, and
+    I_d along a line in Λ has no jumps. On the line, 81 values of Λ in [0.08, 0.16] at
+    Pe = 100 where the drop passes 0.3, its second differences stay within twice their
+    median (1.15 times); with the cluster measured by the pre-passes and rounded, where the
+    rounded share changed, I_d jumped and the largest was 11 times the median."""
     grid = Grid(num_x=48, num_z=16, grading="front")
-    a = segjax.solve(3.0, 50.0, grid=grid, warn=False).x
-    b = segjax.solve(3.0 * (1 + 1e-4), 50.0, grid=grid, warn=False).x
-    np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    a = np.asarray(segjax.solve(3.0, 50.0, grid=grid, warn=False).x)
+    b = np.asarray(segjax.solve(3.0 * (1 + 1e-4), 50.0, grid=grid, warn=False).x)
+    assert 0.0 < np.max(np.abs(a - b)) < 1e-5
     far = segjax.solve(0.05, 50.0, grid=grid, warn=False).x
-    assert np.max(np.abs(np.asarray(far) - np.asarray(a))) > 1e-3
+    assert np.max(np.abs(np.asarray(far) - a)) > 1e-3
+    values = np.asarray(segjax.intensity(np.geomspace(0.08, 0.16, 81), 100.0, grid=grid,
+                                         warn=False))
+    second = np.abs(np.diff(values, 2))
+    assert np.max(second) <= 2.0 * np.median(second)
 
 
 @pytest.mark.parametrize("lam, pe, c0", [(100.0, 1000.0, 0.5), (10.0, 300.0, 0.3),

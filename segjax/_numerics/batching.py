@@ -80,3 +80,16 @@ def fold_vmap(solve, is_column):
         return folded(*flat)
 
     return call
+
+
+@jax.custom_batching.custom_vmap
+def all_of_batch(mask):
+    """``jnp.all(mask)``, and under ``jax.vmap`` the same over every mapped case: one
+    unmapped bool, so that a ``lax.cond`` on it stays a cond (on a mapped predicate ``vmap``
+    makes it a ``select`` that runs both branches)."""
+    return jnp.all(mask)
+
+
+@all_of_batch.def_vmap
+def _all_of_batch_rule(axis_size, in_batched, mask):
+    return jnp.all(mask), False
