@@ -1,8 +1,8 @@
 """Make the table of the front stations' cluster, ``segjax/data/front_table.npz``
 (``segjax._front_table``).
 
-At every node of the table (1/8 decade in |Λ| over [1e-3, 1e3] and in Pe over [1e-1, 1e5],
-17 feeds uniform in logit c0 over [0.01, 0.99]: 40 817 heaps) the two coarse pre-passes of
+At every node of the table (1/8 decade in |Λ| over [1e-4, 1e4] and in Pe over [1e-2, 1e6],
+17 feeds uniform in logit c0 over [0.01, 0.99]: 71 825 heaps) the two coarse pre-passes of
 ``Grid(grading="front")`` measure the deposit front's position, width and drop
 (``segjax._solve.prepass_front``, float64, not rounded), in batches of ``--batch`` heaps.
 The file holds them with the nodes, the solver fingerprint of the code that measured them
@@ -64,8 +64,10 @@ def main(argv=None):
     print(f"measured {lam.size} heaps in {seconds:.0f} s; {int(np.sum(drop > 0))} with a front")
     buffer = io.BytesIO()
     np.savez_compressed(buffer, log_lam=LOG_LAM_NODES, log_pe=LOG_PE_NODES, c0=FEED_NODES,
-                        position=position.reshape(shape), width=width.reshape(shape),
-                        drop=drop.reshape(shape), fingerprint=solver_fingerprint(tables=False),
+                        position=position.reshape(shape).astype(np.float32),
+                        width=width.reshape(shape).astype(np.float32),
+                        drop=drop.reshape(shape).astype(np.float32),
+                        fingerprint=solver_fingerprint(tables=False),
                         command="python benchmarks/make_front_table.py" + (
                             " --overwrite" if args.overwrite else ""),
                         seconds=seconds)

@@ -64,6 +64,7 @@ FINGERPRINT = solver_fingerprint()
 VARIANTS = {
     "default": Grid(),
     "interface": Grid(z_grading="interface"),
+    "front": Grid(grading="front"),
     "front_interface": Grid(grading="front", z_grading="interface"),
     "stiff": Grid.stiff(),
     "backward_euler_front_interface": Grid(num_x=192, scheme="backward_euler", grading="front",

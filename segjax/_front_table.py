@@ -11,12 +11,14 @@ Those three numbers depend on (Λ, Pe, c0) alone (the pre-passes' grids are fixe
 This module reads them off a table of the pre-passes' own measurements, made once by
 ``benchmarks/make_front_table.py`` and shipped in ``segjax/data/front_table.npz``:
 
-- nodes 1/8 decade apart in |Λ| over [1e-3, 1e3] and in Pe over [1e-1, 1e5], and 17 feeds
+- nodes 1/8 decade apart in |Λ| over [1e-4, 1e4] and in Pe over [1e-2, 1e6] (a decade
+  beyond the stability atlas's range on each side), and 17 feeds
   uniform in logit c0 = ln(c0 / (1 − c0)) over [0.01, 0.99] (c0 of the species solved for:
   by the symmetry c ↦ 1 − c, Λ ↦ −Λ of the equation the large species' front is the small
   one's at 1 − c0);
-- at each node x_f, ln w (w clipped first to [``MIN_WIDTH``, ``MAX_WIDTH``], and
-  ``MAX_WIDTH`` where there is no front) and the drop (0 where there is no front);
+- at each node the measured x_f, w and drop (in float32; the drop 0 where there is no front),
+  read as x_f, ln w (w clipped first to [``MIN_WIDTH``, ``MAX_WIDTH``], and ``MAX_WIDTH``
+  where there is no front) and the drop;
 - read by tensor-product cubic splines (``segjax._spline``, as the tabulated intensity), then
   clipped as the measured values are (``_stations.cluster``).
 
@@ -44,8 +46,8 @@ from ._stations import MAX_WIDTH, MIN_WIDTH, cluster
 FRONT_TABLE_FILE = "front_table.npz"
 """The table's file in ``segjax/data``."""
 
-LOG_LAM_NODES = np.linspace(-3.0, 3.0, 49)
-LOG_PE_NODES = np.linspace(-1.0, 5.0, 49)
+LOG_LAM_NODES = np.linspace(-4.0, 4.0, 65)
+LOG_PE_NODES = np.linspace(-2.0, 6.0, 65)
 FEED_NODES = 1.0 / (1.0 + np.exp(-np.linspace(-np.log(99.0), np.log(99.0), 17)))
 """The table's nodes: log10 |Λ|, log10 Pe, and the feed (uniform in logit c0)."""
 
@@ -84,7 +86,7 @@ def front_table() -> FrontTable:
                                                         FEED_NODES), strict=True):
         if not np.allclose(data[name], nodes, rtol=0, atol=1e-12):
             raise ValueError(f"{FRONT_TABLE_FILE}: its {name} nodes are not the module's")
-    values = table_values(data["position"], data["width"], data["drop"])
+    values = table_values(*(data[name].astype(float) for name in ("position", "width", "drop")))
     splines = []
     # On the device once, and concrete even where the first call is inside a trace.
     with jax.ensure_compile_time_eval():

@@ -31,8 +31,8 @@ and put a share of them around the front, per heap:
    strictly increasing; station n is ξ_n = F⁻¹(n/N) (safeguarded Newton), x_n = ξ_n², and
    1 − x_n = (1 − ξ_n)(1 + ξ_n) without cancellation at the wall.
 
-Inside the domain of the table of ``segjax._front_table`` (|Λ| ∈ [1e-3, 1e3],
-Pe ∈ [1e-1, 1e5], c0 ∈ [0.01, 0.99]) the three numbers are not measured per solve but read
+Inside the domain of the table of ``segjax._front_table`` (|Λ| ∈ [1e-4, 1e4],
+Pe ∈ [1e-2, 1e6], c0 ∈ [0.01, 0.99]) the three numbers are not measured per solve but read
 off splines through the pre-passes' measurements at the table's nodes: the pre-passes cost
 nothing there, the stations are a smooth function of (Λ, Pe, c0), and :func:`front_stations`
 differentiates the inversion, so that ``jax.grad`` of a solve includes the stations' motion.

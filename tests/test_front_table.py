@@ -46,7 +46,8 @@ def _random_nodes(count, seed=0):
 
 
 def test_the_table_is_what_the_prepasses_measure():
-    """64 random nodes measured again: the same position, width and drop to 1e-9. Fails
+    """64 random nodes measured again: the same position, width and drop to the table's
+    float32 (relative 1e-6, 1e-9 absolute). Fails
     where the solver's pre-passes changed and the table was not made again
     (``python benchmarks/make_front_table.py --overwrite``)."""
     index, lam, pe, c0 = _random_nodes(64)
@@ -54,8 +55,8 @@ def test_the_table_is_what_the_prepasses_measure():
         Physics(jnp.asarray(lam), jnp.asarray(1.0 / pe), jnp.asarray(c0)))
     stored = _stored()
     for name, value in zip(("position", "width", "drop"), measured, strict=True):
-        np.testing.assert_allclose(np.asarray(value), stored[name][index], rtol=0, atol=1e-9,
-                                   err_msg=name)
+        np.testing.assert_allclose(np.asarray(value), stored[name][index], rtol=1e-6,
+                                   atol=1e-9, err_msg=name)
     assert np.sum(stored["drop"] > 0.5) > 1000  # most strong fronts are in it
 
 
@@ -65,7 +66,7 @@ def test_the_splines_pass_through_the_nodes():
                                                        jnp.asarray(c0))
     assert bool(jnp.all(inside))
     stored = _stored()
-    values = table_values(stored["position"], stored["width"], stored["drop"])
+    values = table_values(*(stored[name].astype(float) for name in ("position", "width", "drop")))
     expected = cluster(*(jnp.asarray(v[index]) for v in (values[0], np.exp(values[1]),
                                                          values[2])))
     for got, want in zip((position, width, share), expected, strict=True):
@@ -78,7 +79,7 @@ def test_the_large_species_reads_the_small_ones_front():
     for value in (position, width, share):
         assert float(value[0]) == pytest.approx(float(value[1]), rel=1e-12)
     assert bool(jnp.all(inside))
-    outside = inside_table(jnp.array([10.0, 1e4, 10.0, 10.0]), jnp.array([0.01, 0.01, 1e-6, 0.01]),
+    outside = inside_table(jnp.array([10.0, 1e5, 10.0, 10.0]), jnp.array([0.01, 0.01, 1e-7, 0.01]),
                            jnp.array([0.5, 0.5, 0.5, 0.995]))
     assert np.asarray(outside).tolist() == [True, False, False, False]
 
@@ -125,10 +126,10 @@ def test_the_gradient_follows_the_moving_stations(lam, pe, c0, species):
 
 
 def test_outside_the_table_the_prepasses_place_the_stations():
-    """Pe = 2e5 lies beyond the table: that heap's cluster is the pre-passes' rounded one,
+    """Pe = 1e7 lies beyond the table: that heap's cluster is the pre-passes' rounded one,
     and a heap inside keeps the stations it has alone (a heap's stations never depend on the
     others of its batch)."""
-    lam, pe = jnp.array([10.0, 10.0]), jnp.array([100.0, 2e5])
+    lam, pe = jnp.array([10.0, 10.0]), jnp.array([100.0, 1e7])
     both = np.asarray(segjax.solve(lam, pe, grid=FRONT, warn=False).x)
     alone = np.asarray(segjax.solve(10.0, 100.0, grid=FRONT, warn=False).x)
     np.testing.assert_allclose(both[0], alone, rtol=0, atol=1e-15)
