@@ -11,11 +11,10 @@ Those three numbers depend on (Λ, Pe, c0) alone (the pre-passes' grids are fixe
 This module reads them off a table of the pre-passes' own measurements, made once by
 ``benchmarks/make_front_table.py`` and shipped in ``segjax/data/front_table.npz``:
 
-- nodes 1/8 decade apart in |Λ| over [1e-4, 1e4] and in Pe over [1e-2, 1e6] (a decade
-  beyond the stability atlas's range on each side), and 17 feeds
-  uniform in logit c0 = ln(c0 / (1 − c0)) over [0.01, 0.99] (c0 of the species solved for:
-  by the symmetry c ↦ 1 − c, Λ ↦ −Λ of the equation the large species' front is the small
-  one's at 1 − c0);
+- nodes 1/8 decade apart in |Λ| over [1e-4, 1e4] and in Pe over [1e-2, 1e6] (the stability
+  atlas's range and a decade beyond its upper ends), and 17 feeds uniform in logit
+  c0 = ln(c0 / (1 − c0)) over [0.01, 0.99] (c0 of the species solved for: by the symmetry
+  c ↦ 1 − c, Λ ↦ −Λ of the equation the large species' front is the small one's at 1 − c0);
 - at each node the measured x_f, w and drop (in float32; the drop 0 where there is no front),
   read as x_f, ln w (w clipped first to [``MIN_WIDTH``, ``MAX_WIDTH``], and ``MAX_WIDTH``
   where there is no front) and the drop;
