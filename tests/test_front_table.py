@@ -84,6 +84,15 @@ def test_the_large_species_reads_the_small_ones_front():
     assert np.asarray(outside).tolist() == [True, False, False, False]
 
 
+def _central_difference(function, point, k, relative):
+    """(f(p + h e_k) − f(p − h e_k)) / 2h with h = ``relative`` · p_k."""
+    step = relative * point[k]
+    plus, minus = list(point), list(point)
+    plus[k] += step
+    minus[k] -= step
+    return (function(*plus) - function(*minus)) / (2 * step)
+
+
 def test_the_inversion_has_the_derivative_of_central_differences():
     """x_n(x_f, w, s) solves F(√x_n) = n/N: its implicit derivative against central
     differences of the inversion itself, in each of the three."""
@@ -95,11 +104,7 @@ def test_the_inversion_has_the_derivative_of_central_differences():
 
     derivatives = jax.jacfwd(stations, argnums=(0, 1, 2))(*base)
     for k, derivative in enumerate(derivatives):
-        step = 1e-6 * base[k]
-        plus, minus = list(base), list(base)
-        plus[k] += step
-        minus[k] -= step
-        difference = (stations(*plus) - stations(*minus)) / (2 * step)
+        difference = _central_difference(stations, base, k, 1e-6)
         assert float(jnp.max(jnp.abs(difference))) > 1e-3  # the stations do move
         np.testing.assert_allclose(np.asarray(derivative), np.asarray(difference), rtol=1e-5,
                                    atol=1e-8)
@@ -117,11 +122,7 @@ def test_the_gradient_follows_the_moving_stations(lam, pe, c0, species):
     point = (lam, pe, c0)
     grad = jax.grad(intensity, argnums=(0, 1, 2))(*point)
     for k, g in enumerate(grad):
-        step = 1e-4 * point[k]
-        plus, minus = list(point), list(point)
-        plus[k] += step
-        minus[k] -= step
-        difference = (intensity(*plus) - intensity(*minus)) / (2 * step)
+        difference = _central_difference(intensity, point, k, 1e-4)
         assert float(g) == pytest.approx(float(difference), rel=1e-4, abs=1e-8)
 
 
