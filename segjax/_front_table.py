@@ -57,13 +57,12 @@ FEED_SPAN = (0.01, 0.99)
 
 
 class FrontTable(NamedTuple):
-    """The shipped table: the splines of x_f, ln w and the drop, and what made them."""
+    """The shipped table's splines of x_f, ln w and the drop (the file also holds the solver
+    fingerprint and the command that made it)."""
 
     position: TensorSpline
     log_width: TensorSpline
     drop: TensorSpline
-    fingerprint: str
-    """The solver fingerprint (``benchmarks/_fingerprint.py``) of the pre-passes."""
 
 
 def table_values(position, width, drop):
@@ -94,7 +93,7 @@ def front_table() -> FrontTable:
             splines.append(spline._replace(starts=jnp.asarray(spline.starts),
                                            steps=jnp.asarray(spline.steps),
                                            coefficients=jnp.asarray(spline.coefficients)))
-    return FrontTable(*splines, fingerprint=str(data["fingerprint"]))
+    return FrontTable(*splines)
 
 
 def inside_table(lam, inv_pe, c0):

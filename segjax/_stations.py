@@ -145,7 +145,7 @@ def _crossing(x, drop: _Drop):
 def half_drop_crossing(x, deposit, c0):
     """Where y = ±(c − c0) first falls below the middle of its drop after its maximum,
     interpolated linearly between the stations ``x`` (P,); ``deposit`` (B, P), c0 (B,).
-    Returns (B,); meaningful where the deposit has a front (``locate_front``)."""
+    Returns (B,); meaningful where the deposit has a front (``front_parameters``)."""
     return _crossing(x, _drop(deposit, c0))
 
 
@@ -195,17 +195,6 @@ def round_cluster(position, width, share):
     step = jnp.log(MAX_WIDTH / MIN_WIDTH) / (WIDTH_LEVELS - 1)
     width = MIN_WIDTH * jnp.exp(step * jnp.round(jnp.log(width / MIN_WIDTH) / step))
     return position, width, share
-
-
-def locate_front(x, deposit, c0, x_half, deposit_half):
-    """:func:`round_cluster` of the :func:`cluster` of :func:`front_parameters`: piecewise
-    constant in the deposits, so their derivative is zero (the stations of heaps outside the
-    table of ``segjax._front_table``).
-
-    Returns:
-        ``(position, width, share)``, each (B,).
-    """
-    return round_cluster(*cluster(*front_parameters(x, deposit, c0, x_half, deposit_half)))
 
 
 def _cumulative(xi, position, width, share):

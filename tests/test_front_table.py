@@ -19,7 +19,6 @@ from segjax._front_table import (
     FEED_NODES,
     LOG_LAM_NODES,
     LOG_PE_NODES,
-    front_table,
     inside_table,
     table_values,
     tabulated_cluster,
@@ -138,4 +137,3 @@ def test_outside_the_table_the_prepasses_place_the_stations():
     rounded = round_cluster(*cluster(*prepass_front(physics, FRONT)))
     expected = front_stations(FRONT.num_x, *rounded, jnp.float64)[0][:, 1]
     np.testing.assert_allclose(both[1], np.asarray(expected), rtol=0, atol=1e-15)
-    assert front_table().fingerprint == str(_stored()["fingerprint"])

@@ -12,14 +12,21 @@ from segjax._stations import (
     MAX_WIDTH,
     MIN_WIDTH,
     POSITION_STEP,
+    cluster,
+    front_parameters,
     front_stations,
     half_drop_crossing,
-    locate_front,
     prepass_grids,
+    round_cluster,
 )
 
 FRONT = Grid(grading="front")
 QUADRATIC = Grid(grading="quadratic")
+
+
+def _rounded_front(*deposits):
+    """The rounded cluster of a heap outside the front table, as ``segjax._solve`` makes it."""
+    return round_cluster(*cluster(*front_parameters(*deposits)))
 
 
 def test_without_a_front_the_stations_are_the_quadratic_ones():
@@ -107,7 +114,7 @@ def test_the_front_is_extrapolated_from_the_two_prepasses(sign):
         return x, jnp.stack([step.at[0].set(0.5), jnp.full_like(x, 0.5)])
 
     (x, deposit), (x_half, deposit_half) = deposits(fine_x), deposits(coarse_x)
-    position, width, share = locate_front(x, deposit, c0, x_half, deposit_half)
+    position, width, share = _rounded_front(x, deposit, c0, x_half, deposit_half)
     assert abs(float(position[0]) - 0.4) < 2e-3
     for single in (half_drop_crossing(x, deposit, c0),
                    half_drop_crossing(x_half, deposit_half, c0)):
@@ -119,7 +126,7 @@ def test_the_front_is_extrapolated_from_the_two_prepasses(sign):
     assert MIN_WIDTH <= float(width[0]) <= MAX_WIDTH
     # a coarser pass without that front (flat): the finer pass's own position is kept
     flat_half = jnp.full_like(deposit_half, 0.5)
-    alone, _, _ = locate_front(x, deposit, c0, x_half, flat_half)
+    alone, _, _ = _rounded_front(x, deposit, c0, x_half, flat_half)
     assert abs(float(alone[0]) - float(half_drop_crossing(x, deposit, c0)[0])) <= POSITION_STEP
 
 
