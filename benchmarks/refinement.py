@@ -86,7 +86,7 @@ def main():
              f"Solver fingerprint {solver_fingerprint()}; reference `{reference['command']}` "
              f"(fingerprint {reference['fingerprint']}). Shared 2-core CPU, one device: "
              "times are comparable within this table only. 'accepted': status.resolved "
-             "(for the refined map only at a tolerance ≥ 1e-3), or an estimate (1.25 or "
+             "(for the refined map only at a tolerance ≥ 1e-3), or an estimate (2 or "
              "3 × max(|I_k − I_(k−1)|, |I_(k−1) − I_(k−2)| / 8), segjax._refine) within "
              "the tolerance. 'silent': accepted, "
              "yet |ΔI_d| > tolerance + the reference's uncertainty. 'error / estimate': the "

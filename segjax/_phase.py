@@ -195,7 +195,7 @@ class PhaseMap(MapAxes):
         status: :class:`segjax.SolveStatus` of each point (NumPy arrays).
         setup: the fixed parameters, constants and grid, to evaluate further points.
         error: with ``refine=True``, the estimated I_d error of each point that left the
-            map's grid (``segjax._refine.error_estimate``: about 1.25 or 3 × |I_k − I_{k−1}|
+            map's grid (``segjax._refine.error_estimate``: about 2 or 3 × |I_k − I_{k−1}|
             between neighbouring grids of the ladder); NaN where the map's grid resolved the
             point. None without refinement.
         level: with ``refine=True``, which grid gave each value: 0 the map's grid, k the

@@ -16,7 +16,7 @@ it is needed:
    manner of Roache's grid convergence index::
 
        Δ_k = I_k − I_{k−1}
-       e_k = 1.25 |Δ_k|                  where Δ_k and Δ_{k−1} have one sign
+       e_k = 2 |Δ_k|                     where Δ_k and Δ_{k−1} have one sign
                                           and 2 ≤ |Δ_{k−1}| / |Δ_k| ≤ 8
        e_k = 3 max(|Δ_k|, |Δ_{k−1}| / 8)  otherwise (3 |Δ_k| where there is no I_{k−2})
 
@@ -34,6 +34,15 @@ it is needed:
    ceiling at 8 alone, 3 and 1 with the floor |Δ_{k−1}| / 8 as well (the largest such error
    8.8e-4, 6.7e-4, 2.1e-4), for 336, 366, 398 points on the second rung and 45, 62, 92 on the
    third (``benchmarks/results/refinement_40.md``).
+
+   The small factor is 2, not the 1.25 of Roache's index: on front stations whose cluster
+   moves smoothly with (Λ, Pe) the rungs are not yet asymptotic at the stiff corners. At
+   (Λ, Pe) = (10, 1000) the differences from 128 × 16 up to 8192 × 1024 shrink 3.2-, 2.7-,
+   1.3-, 1.7- and 2.5-fold, and 1024 × 128, 5.0e-4 off, had 1.25 |Δ_k| = 4.3e-4. Over the
+   40 × 40 plane (rungs 512 × 64, 1024 × 128, 2048 × 256 solved at every point), of the
+   points off by more than 1e-4 those with an error above 0.7 of the estimate were 32, 16
+   and 4 with 1.25, 2, 0 and 4 with 2 (the worst error / estimate 1.33, 0.96, 2.2 with 1.25;
+   0.83, 0.60, 1.4 with 2, the last at errors of 1.2e-4 on 2048 × 256).
 
    A point leaves the ladder where e_k ≤ tolerance, or (tolerance ≥ 1e-3) where its status on
    G_k says ``resolved``;
@@ -70,7 +79,7 @@ TWO_GRID_FACTOR = 3.0
 """Safety factor on |I_k − I_{k−1}| where two grids are all the evidence (see the module
 docstring)."""
 
-THREE_GRID_FACTOR = 1.25
+THREE_GRID_FACTOR = 2.0
 """Safety factor on |I_k − I_{k−1}| where three grids show monotone convergence at an observed
 order between 1 and 3 (see the module docstring)."""
 
@@ -108,7 +117,7 @@ def accepted(resolved, error, tolerance, status_tolerance=STATUS_TOLERANCE) -> n
 def error_estimate(finer, lower, lowest=None):
     """The estimate e_k of the error of ``finer`` = I_k from the rungs below (NumPy arrays).
 
-    With Δ_k = I_k − I_{k−1} and Δ_{k−1} = I_{k−1} − I_{k−2}: e_k = 1.25 |Δ_k| where Δ_k and
+    With Δ_k = I_k − I_{k−1} and Δ_{k−1} = I_{k−1} − I_{k−2}: e_k = 2 |Δ_k| where Δ_k and
     Δ_{k−1} have the same sign and 2 ≤ |Δ_{k−1}| / |Δ_k| ≤ 8 (monotone, observed order 1 to 3:
     :func:`converging`); otherwise e_k = 3 max(|Δ_k|, |Δ_{k−1}| / 8), and without
     ``lowest`` = I_{k−2}, 3 |Δ_k|.
@@ -121,7 +130,7 @@ def error_estimate(finer, lower, lowest=None):
 
 
 def three_grid_estimate(step, before, one_direction=True) -> np.ndarray:
-    """1.25 |step| where the grids moved ``one_direction`` and :func:`converging`, else
+    """2 |step| where the grids moved ``one_direction`` and :func:`converging`, else
     3 max(|step|, |before| / 8): the rule of the module docstring from the finer pair's
     difference ``step`` and the coarser pair's ``before`` (signed values, or norms)."""
     step, before = np.abs(step), np.abs(before)

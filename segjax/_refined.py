@@ -6,7 +6,7 @@ warning, where that grid may be off. :func:`refined_intensity` goes further for 
 the ladder of ``segjax._refine`` (front stations with moving z nodes, 512 × 64 to
 4096 × 512 by default, each grid the previous one doubled) until the estimate
 
-    e_k = 1.25 |Δ_k|                   (three grids converging monotonically, observed order
+    e_k = 2 |Δ_k|                      (three grids converging monotonically, observed order
                                         1 to 3; Δ_k = I_k − I_{k−1})
     e_k = 3 max(|Δ_k|, |Δ_{k−1}| / 8)   (otherwise)
 

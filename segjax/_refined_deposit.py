@@ -7,13 +7,13 @@ wrong place) where ``Grid.stiff()`` is within 8e-5. :func:`refined_deposit` clim
 refinement ladder of :func:`segjax.refined_intensity` (front stations with moving z nodes,
 512 × 64 … 4096 × 512) until both estimates are within their tolerances:
 
-- I_d: e_k of ``segjax._refine.error_estimate`` (1.25 |I_k − I_{k−1}|, or 3 × the larger of
+- I_d: e_k of ``segjax._refine.error_estimate`` (2 |I_k − I_{k−1}|, or 3 × the larger of
   it and |I_{k−1} − I_{k−2}| / 8);
 - the deposit, in L1 (∫₀¹ |c_k − c_conv| dx, the piecewise-linear deposit between its
   stations, as a fit interpolates it)::
 
       d_k = ∫₀¹ |c_k − c_{k−1}| dx
-      E_k = 1.25 d_k                  where 2 d_k ≤ d_{k−1} ≤ 8 d_k (three grids, observed
+      E_k = 2 d_k                     where 2 d_k ≤ d_{k−1} ≤ 8 d_k (three grids, observed
                                       order 1 to 3)
       E_k = 3 max(d_k, d_{k−1} / 8)   otherwise (3 d_k with two grids only)
 

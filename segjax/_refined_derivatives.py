@@ -9,7 +9,7 @@ own, and I_d and both derivatives climb the ladder together (tangent solves on e
 whose primal is the I_d) until, on one rung, the I_d estimate is within its tolerance and
 both derivatives are within r:
 
-    E_k = 1.25 |Δ_k|                   (three rungs converging monotonically, observed order
+    E_k = 2 |Δ_k|                      (three rungs converging monotonically, observed order
                                         1 to 3; Δ_k = D_k − D_{k−1})
     E_k = 3 max(|Δ_k|, |Δ_{k−1}| / 8)   (otherwise)
 

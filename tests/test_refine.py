@@ -2,7 +2,7 @@
 
 The refinement keeps every point that the map's grid resolves, re-solves the others on a
 ladder of grids, each the previous one doubled, and accepts a point where its status on a rung
-says resolved or the estimate from the rungs below (about 1.25 or 3 × |I_k − I_{k−1}|) is within
+says resolved or the estimate from the rungs below (about 2 or 3 × |I_k − I_{k−1}|) is within
 the tolerance. Checked here: the
 values and estimates are exactly those of direct solves on the rungs, the acceptance rule,
 that the refined values approach converged I_d at unresolved points, that a second map
@@ -16,7 +16,7 @@ import segjax
 import segjax._solve
 from segjax import Grid
 from segjax._phase import phase_map
-from segjax._refine import default_ladder, error_estimate
+from segjax._refine import THREE_GRID_FACTOR, default_ladder, error_estimate
 
 BASE = Grid(num_x=48, num_z=24)
 LADDER = (Grid(num_x=96, num_z=48), Grid(num_x=192, num_z=96))
@@ -72,7 +72,7 @@ def test_refined_values_and_estimates_are_those_of_the_rungs(maps):
 
 
 def test_the_estimate_rule():
-    """1.25 |Δ_k| after monotone convergence at an observed order between 1 and 3 (differences
+    """2 |Δ_k| after monotone convergence at an observed order between 1 and 3 (differences
     shrinking 2- to 8-fold), 3 max(|Δ_k|, |Δ_{k−1}| / 8) otherwise."""
     finer = np.full(8, 0.50)
     lower = np.array([0.49, 0.49, 0.49, 0.51, 0.49, 0.49, 0.49, 0.50])
@@ -83,7 +83,7 @@ def test_the_estimate_rule():
     # |Δ_{k−1}| / 8)
     lowest = np.array([0.47, 0.485, 0.52, 0.53, 0.45, 0.41, 0.39, 0.42])
     np.testing.assert_allclose(error_estimate(finer, lower, lowest),
-                               [0.0125, 0.03, 0.03, 0.0125, 0.0125, 0.0125, 0.0375, 0.03],
+                               [0.02, 0.03, 0.03, 0.02, 0.02, 0.02, 0.0375, 0.03],
                                rtol=1e-12)
     np.testing.assert_allclose(error_estimate(finer, lower), [0.03] * 7 + [0.0], atol=1e-15)
     same = np.full(3, 0.25)  # a value all grids agree on has no error to estimate
@@ -158,7 +158,7 @@ def test_default_ladder_within_the_tolerance_at_the_stiff_corners():
 def test_first_rung_estimate_covers_an_error_that_grows_under_refinement():
     """At (Λ, Pe) = (0.44, 66.8) the differences of the real ladder's first grids shrink
     31-fold (128 × 16 → 256 × 32: 2.2e-3, → 512 × 64: 7.0e-5) while 512 × 64 is still 2.0e-4
-    from 1024 × 128: the small safety factor, 1.25 × 7.0e-5, would be 2.3× below that error
+    from 1024 × 128: the small safety factor, 2 × 7.0e-5, would be 1.4× below that error
     (measured). The estimate from 128 × 16, 256 × 32 and 512 × 64 must cover it. (The case
     used before, (1.43, 289), is now 9.7e-5 from 1024 × 128 on 512 × 64, no longer the case
     this test needs.)"""
@@ -169,7 +169,7 @@ def test_first_rung_estimate_covers_an_error_that_grows_under_refinement():
                                        for g in (half.coarsened(), half, ladder[0], ladder[1]))
     error, step = abs(finer - reference), abs(finer - lower)
     assert abs(lower - lowest) > 8 * step  # shrinking faster than an order the march has
-    assert 1.25 * step < error  # the case is what it was measured to be
+    assert THREE_GRID_FACTOR * step < error  # the case is what it was measured to be
     assert error_estimate(finer, lower, lowest) >= error
 
 

@@ -53,11 +53,11 @@ def test_distance_is_exact_for_piecewise_linear_deposits():
 
 def test_estimate_rule():
     np.testing.assert_allclose(deposit_estimate([1e-3, 1e-3], None), [3e-3, 3e-3])
-    # shrinking 2- to 8-fold (observed order 1 to 3) earns 1.25; less keeps 3; more takes
+    # shrinking 2- to 8-fold (observed order 1 to 3) earns 2; less keeps 3; more takes
     # the distance as at least a third-order step from the one before, d_{k−1} / 8
     np.testing.assert_allclose(
         deposit_estimate([1e-3, 1e-3, 1e-3, 1e-3, 0.0], [2e-3, 1.9e-3, 8e-3, 9e-3, 4e-3]),
-        [1.25e-3, 3e-3, 1.25e-3, 3.375e-3, 1.5e-3])
+        [2e-3, 3e-3, 2e-3, 3.375e-3, 1.5e-3])
 
 
 def test_values_and_estimates_are_those_of_the_rungs(refined):
