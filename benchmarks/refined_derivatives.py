@@ -45,13 +45,20 @@ STIFF = {(0.3, 200.0): 2.125e-4, (1.0, 300.0): 3.58e-5, (0.1, 1000.0): 1.82e-5,
 """Converged ∂I_d/∂Pe at five stiff cases."""
 
 
-def row(label, d_lam, d_pe, accepted, reference, known, seconds):
+def off(d_lam, d_pe, reference):
+    """Relative errors of both derivatives against the reference, and where one of them is
+    off by more than the tolerance and by more than the floor in p ∂I_d/∂p."""
     rel_lam = np.abs(d_lam - reference["d_lam"]) / np.abs(reference["d_lam"])
     rel_pe = np.abs(d_pe - reference["d_pe"]) / np.abs(reference["d_pe"])
     log_lam = np.abs(d_lam - reference["d_lam"]) * reference["lam"]
     log_pe = np.abs(d_pe - reference["d_pe"]) * reference["pe"]
     bad = (((rel_lam > TOLERANCE) & (log_lam > LOG_DERIVATIVE_FLOOR))
            | ((rel_pe > TOLERANCE) & (log_pe > LOG_DERIVATIVE_FLOOR)))
+    return rel_lam, rel_pe, bad
+
+
+def row(label, d_lam, d_pe, accepted, reference, known, seconds):
+    rel_lam, rel_pe, bad = off(d_lam, d_pe, reference)
     within = (rel_lam <= TOLERANCE) & (rel_pe <= TOLERANCE)
     lost = (np.abs(d_lam) < 1e-3 * np.abs(reference["d_lam"])) | (
         np.abs(d_pe) < 1e-3 * np.abs(reference["d_pe"]))
@@ -117,7 +124,20 @@ def main():
               f"estimates; at {int(under.sum())} of the {int((estimated & known).sum())} with "
               "a known reference the ∂I_d/∂Pe estimate is below its error (the largest such "
               f"error {worst_under:.2%} "
-              "relative).", "",
+              "relative)."]
+    rel_lam, rel_pe, bad = off(r.d_lam, r.d_pe, reference)
+
+    def estimate(error, value):
+        return "status" if not np.isfinite(error) else f"{error / abs(value):.2%}"
+
+    for j in np.nonzero(r.resolved & known & bad)[0]:
+        g = r.grids[int(r.level[j])]
+        lines.append(
+            f"Silent: (Λ, Pe) = ({lam[j]:.3g}, {pe[j]:.3g}) on {g.num_x} × {g.num_z}: "
+            f"∂I_d/∂Λ off by {rel_lam[j]:.2%} (estimate {estimate(r.d_lam_error[j], r.d_lam[j])}"
+            f"), ∂I_d/∂Pe by {rel_pe[j]:.2%} (estimate "
+            f"{estimate(r.d_pe_error[j], r.d_pe[j])}).")
+    lines += ["",
               "Five stiff cases (∂I_d/∂Pe, relative error to the converged value):", "",
               "| (Λ, Pe) | default grid | I_d's grid | with the derivative tolerance "
               "| its estimate | grid |", "|---|---|---|---|---|---|"]
