@@ -57,6 +57,11 @@ def off(d_lam, d_pe, reference):
     return rel_lam, rel_pe, bad
 
 
+def relative_estimate(error, value) -> str:
+    """An estimate relative to its derivative, or 'status' where none was made (NaN)."""
+    return "status" if not np.isfinite(error) else f"{error / abs(value):.2%}"
+
+
 def row(label, d_lam, d_pe, accepted, reference, known, seconds):
     rel_lam, rel_pe, bad = off(d_lam, d_pe, reference)
     within = (rel_lam <= TOLERANCE) & (rel_pe <= TOLERANCE)
@@ -126,17 +131,13 @@ def main():
               f"error {worst_under:.2%} "
               "relative)."]
     rel_lam, rel_pe, bad = off(r.d_lam, r.d_pe, reference)
-
-    def estimate(error, value):
-        return "status" if not np.isfinite(error) else f"{error / abs(value):.2%}"
-
     for j in np.nonzero(r.resolved & known & bad)[0]:
         g = r.grids[int(r.level[j])]
         lines.append(
             f"Silent: (Λ, Pe) = ({lam[j]:.3g}, {pe[j]:.3g}) on {g.num_x} × {g.num_z}: "
-            f"∂I_d/∂Λ off by {rel_lam[j]:.2%} (estimate {estimate(r.d_lam_error[j], r.d_lam[j])}"
-            f"), ∂I_d/∂Pe by {rel_pe[j]:.2%} (estimate "
-            f"{estimate(r.d_pe_error[j], r.d_pe[j])}).")
+            f"∂I_d/∂Λ off by {rel_lam[j]:.2%} (estimate "
+            f"{relative_estimate(r.d_lam_error[j], r.d_lam[j])}), ∂I_d/∂Pe by "
+            f"{rel_pe[j]:.2%} (estimate {relative_estimate(r.d_pe_error[j], r.d_pe[j])}).")
     lines += ["",
               "Five stiff cases (∂I_d/∂Pe, relative error to the converged value):", "",
               "| (Λ, Pe) | default grid | I_d's grid | with the derivative tolerance "
@@ -149,11 +150,10 @@ def main():
                                      derivative_tolerance=TOLERANCE)
     for j, (a, b) in enumerate(STIFF):
         g = tight.grids[int(tight.level[j])]
-        estimate = tight.d_pe_error[j] / abs(tight.d_pe[j])
         lines.append(f"| ({a:g}, {b:g}) | {default_pe[j] / converged[j] - 1:+.1%} | "
                      f"{plain.d_pe[j] / converged[j] - 1:+.2%} | "
                      f"{tight.d_pe[j] / converged[j] - 1:+.2%} | "
-                     f"{'status' if not np.isfinite(estimate) else f'{estimate:.2%}'} | "
+                     f"{relative_estimate(tight.d_pe_error[j], tight.d_pe[j])} | "
                      f"{g.num_x} × {g.num_z} |")
     emit("\n".join(lines) + "\n", args.out)
 

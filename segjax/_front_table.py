@@ -74,17 +74,29 @@ def table_values(position, width, drop):
     return position, np.log(width), drop
 
 
+def stored_table() -> dict:
+    """The arrays of ``segjax/data/front_table.npz``: the nodes, the measured position, width
+    and drop (float32), the solver fingerprint and the command that made it."""
+    with resources.files("segjax").joinpath("data", FRONT_TABLE_FILE).open("rb") as handle:
+        return dict(np.load(handle))
+
+
+def stored_values(data: dict):
+    """:func:`table_values` of the measurements in ``data`` (:func:`stored_table`), in
+    float64."""
+    return table_values(*(data[name].astype(float) for name in ("position", "width", "drop")))
+
+
 @functools.lru_cache(maxsize=1)
 def front_table() -> FrontTable:
     """The table of ``segjax/data/front_table.npz`` and its splines (read once)."""
-    with resources.files("segjax").joinpath("data", FRONT_TABLE_FILE).open("rb") as handle:
-        data = dict(np.load(handle))
+    data = stored_table()
     axes = (LOG_LAM_NODES, LOG_PE_NODES, logit(FEED_NODES))
     for name, nodes in zip(("log_lam", "log_pe", "c0"), (LOG_LAM_NODES, LOG_PE_NODES,
                                                         FEED_NODES), strict=True):
         if not np.allclose(data[name], nodes, rtol=0, atol=1e-12):
             raise ValueError(f"{FRONT_TABLE_FILE}: its {name} nodes are not the module's")
-    values = table_values(*(data[name].astype(float) for name in ("position", "width", "drop")))
+    values = stored_values(data)
     splines = []
     # On the device once, and concrete even where the first call is inside a trace.
     with jax.ensure_compile_time_eval():

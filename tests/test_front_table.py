@@ -20,7 +20,8 @@ from segjax._front_table import (
     LOG_LAM_NODES,
     LOG_PE_NODES,
     inside_table,
-    table_values,
+    stored_table,
+    stored_values,
     tabulated_cluster,
 )
 from segjax._numerics import Physics
@@ -28,13 +29,6 @@ from segjax._solve import prepass_front
 from segjax._stations import cluster, front_stations, round_cluster
 
 FRONT = Grid(num_x=48, num_z=16, grading="front")
-
-
-def _stored():
-    from importlib import resources
-
-    with resources.files("segjax").joinpath("data", "front_table.npz").open("rb") as handle:
-        return dict(np.load(handle))
 
 
 def _random_nodes(count, seed=0):
@@ -52,7 +46,7 @@ def test_the_table_is_what_the_prepasses_measure():
     index, lam, pe, c0 = _random_nodes(64)
     measured = jax.jit(lambda p: prepass_front(p, Grid(grading="front")))(
         Physics(jnp.asarray(lam), jnp.asarray(1.0 / pe), jnp.asarray(c0)))
-    stored = _stored()
+    stored = stored_table()
     for name, value in zip(("position", "width", "drop"), measured, strict=True):
         np.testing.assert_allclose(np.asarray(value), stored[name][index], rtol=1e-6,
                                    atol=1e-9, err_msg=name)
@@ -64,8 +58,8 @@ def test_the_splines_pass_through_the_nodes():
     position, width, share, inside = tabulated_cluster(jnp.asarray(lam), jnp.asarray(1.0 / pe),
                                                        jnp.asarray(c0))
     assert bool(jnp.all(inside))
-    stored = _stored()
-    values = table_values(*(stored[name].astype(float) for name in ("position", "width", "drop")))
+    stored = stored_table()
+    values = stored_values(stored)
     expected = cluster(*(jnp.asarray(v[index]) for v in (values[0], np.exp(values[1]),
                                                          values[2])))
     for got, want in zip((position, width, share), expected, strict=True):
